@@ -1,0 +1,416 @@
+"""The AIOC game for fixed weights: payoffs from marginals, subgame LP, double oracle.
+
+Rows are learner policies j (the learner minimises), columns adversary policies k (the
+adversary maximises)::
+
+    M[j, k] = l[j, k] + psi_k,   l[j, k] = sum_t ml_j[t] . (L^T md_k[t]),   psi_k = w . Phi_k
+
+with ``Phi_k = E[sum_t phi(S_t) | adversary policy k]``. Only ``psi`` depends on w, and with
+``sum_j q_j = 1`` the LP row of column k, ``sum_j M[j, k] q_j <= v``, is
+``sum_j l[j, k] q_j - v <= -psi_k``: a new w changes only row bounds, so HiGHS re-solves from
+the previous basis and the strategy sets carry over between w steps (Algorithm 2).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import highspy
+import numpy as np
+
+from .policy import mixture_policy
+from .process import DecisionProcess
+from .structures import Features, StateLoss, as_features, as_loss
+
+_INF = highspy.kHighsInf
+
+
+class _Stack:
+    """A growable stack of equally shaped arrays (amortised O(1) append, O(1) view)."""
+
+    def __init__(self, shape: tuple, dtype=float):
+        self._data = np.empty((4,) + tuple(shape), dtype=dtype)
+        self.n = 0
+
+    def append(self, x: np.ndarray) -> None:
+        if self.n == self._data.shape[0]:
+            grown = np.empty((2 * self.n,) + self._data.shape[1:], dtype=self._data.dtype)
+            grown[: self.n] = self._data[: self.n]
+            self._data = grown
+        self._data[self.n] = x
+        self.n += 1
+
+    @property
+    def view(self) -> np.ndarray:
+        return self._data[: self.n]
+
+    def keep(self, idx: np.ndarray) -> None:
+        kept = self._data[idx].copy()
+        self._data = np.empty((max(4, 2 * kept.shape[0]),) + kept.shape[1:], dtype=kept.dtype)
+        self._data[: kept.shape[0]] = kept
+        self.n = kept.shape[0]
+
+
+class _SubgameLP:
+    """``min v  s.t.  sum_j l[j, k] q_j - v <= -psi_k,  sum_j q_j = 1,  q >= 0`` in HiGHS.
+
+    Column 0 is v, column 1 + j is q_j; row 0 is the simplex row, row 1 + k is adversary k.
+    Rows and columns are added in place, so each re-solve starts from the last basis.
+    """
+
+    def __init__(self):
+        h = highspy.Highs()
+        h.silent()
+        h.setOptionValue('output_flag', False)
+        h.addCol(1.0, -_INF, _INF, 0, np.empty(0, np.int32), np.empty(0))
+        h.addRow(1.0, 1.0, 0, np.empty(0, np.int32), np.empty(0))
+        self.h = h
+        self.n_learner = 0
+        self.n_adversary = 0
+
+    def add_learner(self, losses: np.ndarray) -> None:
+        """A new q column with its loss against every existing adversary row."""
+        K = self.n_adversary
+        idx = np.arange(K + 1, dtype=np.int32)
+        vals = np.concatenate(([1.0], losses[:K]))
+        self.h.addCol(0.0, 0.0, _INF, K + 1, idx, vals)
+        self.n_learner += 1
+
+    def add_adversary(self, losses: np.ndarray, psi: float) -> None:
+        """A new row with its loss against every existing learner column."""
+        J = self.n_learner
+        idx = np.arange(J + 1, dtype=np.int32)
+        vals = np.concatenate(([-1.0], losses[:J]))
+        self.h.addRow(-_INF, -psi, J + 1, idx, vals)
+        self.n_adversary += 1
+
+    def set_psi(self, psi: np.ndarray) -> None:
+        K = self.n_adversary
+        if K:
+            rows = np.arange(1, K + 1, dtype=np.int32)
+            self.h.changeRowsBounds(K, rows, np.full(K, -_INF), -np.asarray(psi, float))
+
+    def solve(self):
+        h = self.h
+        h.run()
+        if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+            return None
+        sol = h.getSolution()
+        x = np.asarray(sol.col_value)
+        q = _distribution(x[1:])
+        r = _distribution(-np.asarray(sol.row_dual)[1:])
+        return float(x[0]), q, r
+
+
+def _distribution(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, None)
+    s = x.sum()
+    return x / s if s > 0 else np.full(x.size, 1.0 / x.size)
+
+
+def solve_matrix_game(payoff: np.ndarray):
+    """Value and optimal mixtures of the zero-sum game ``min_q max_r q^T M r`` by LP.
+
+    Returns ``(value, q, r)``; the row player minimises. Used for subgames and in tests.
+    """
+    M = np.asarray(payoff, dtype=float)
+    lp = _SubgameLP()
+    J, K = M.shape
+    for k in range(K):
+        lp.add_adversary(np.empty(0), 0.0)
+    for j in range(J):
+        lp.add_learner(M[j])
+    out = lp.solve()
+    if out is None:
+        raise RuntimeError('solve_matrix_game: HiGHS did not reach an optimal solution')
+    return out
+
+
+class StrategySets:
+    """The deterministic policies found so far for one (demonstrator, learner, loss, features).
+
+    Holds everything the payoff needs, so that a later :func:`solve_game` with other weights
+    (or after pruning) starts from them: pass it as ``warm_start``.
+    """
+
+    def __init__(self, demonstrator: DecisionProcess, learner: DecisionProcess, loss: StateLoss,
+                 features: Features):
+        self.demonstrator, self.learner, self.loss, self.features = demonstrator, learner, loss, features
+        T = demonstrator.horizon
+        Gd, Gl = loss.matrix.shape
+        self.learner_policies = _Stack((T, learner.n_states), np.intp)
+        self.learner_marginals = _Stack((T, learner.n_states))
+        self.learner_reduced = _Stack((T * Gl,))
+        self.adversary_policies = _Stack((T, demonstrator.n_states), np.intp)
+        self.adversary_marginals = _Stack((T, demonstrator.n_states))
+        self.adversary_reduced = _Stack((T * Gd,))
+        self.adversary_features = _Stack((features.n_features,))
+        self.losses = np.zeros((0, 0))       # l[j, k]
+        self.age_learner: list = []          # insertion counter, to keep the newest on pruning
+        self.age_adversary: list = []
+        self._clock = 0
+        self.lp = _SubgameLP()
+
+    @property
+    def sizes(self) -> tuple:
+        return self.learner_policies.n, self.adversary_policies.n
+
+    def add_learner(self, policy: np.ndarray) -> None:
+        m = self.learner.marginals(policy)
+        mlg = self.loss.reduce_learner(m)
+        # l[j, k] for the new row: <Lg^T mdg_k, mlg_j> over all columns at once.
+        row = self.adversary_reduced.view @ (mlg @ self.loss.matrix.T).ravel()
+        self.learner_policies.append(policy)
+        self.learner_marginals.append(m)
+        self.learner_reduced.append(mlg.ravel())
+        self.losses = np.vstack([self.losses, row[None, :]])
+        self.lp.add_learner(row)
+        self.age_learner.append(self._tick())
+
+    def add_adversary(self, policy: np.ndarray, weights: np.ndarray) -> None:
+        m = self.demonstrator.marginals(policy)
+        mdg = self.loss.reduce_demonstrator(m)
+        col = self.learner_reduced.view @ (mdg @ self.loss.matrix).ravel()
+        phi = self.features.expectation(m)
+        self.adversary_policies.append(policy)
+        self.adversary_marginals.append(m)
+        self.adversary_reduced.append(mdg.ravel())
+        self.adversary_features.append(phi)
+        self.losses = np.hstack([self.losses, col[:, None]])
+        self.lp.add_adversary(col, float(phi @ weights))
+        self.age_adversary.append(self._tick())
+
+    def _tick(self) -> int:
+        self._clock += 1
+        return self._clock
+
+    def prune(self, learner_weights: np.ndarray, adversary_weights: np.ndarray,
+              max_strategies: int, keep_recent: int = 2) -> bool:
+        """Drop zero-weight strategies when a set is larger than ``max_strategies``.
+
+        The newest ``keep_recent`` of each set always stay (they are the freshest best
+        responses and likely to matter at the next w). Returns True when anything was dropped;
+        the LP is then rebuilt (cheap: the payoff entries are kept).
+        """
+        J, K = self.sizes
+        if J <= max_strategies and K <= max_strategies:
+            return False
+        keep_j = _keep(learner_weights, self.age_learner, keep_recent)
+        keep_k = _keep(adversary_weights, self.age_adversary, keep_recent)
+        if keep_j.size == J and keep_k.size == K:
+            return False
+        for s in (self.learner_policies, self.learner_marginals, self.learner_reduced):
+            s.keep(keep_j)
+        for s in (self.adversary_policies, self.adversary_marginals, self.adversary_reduced,
+                  self.adversary_features):
+            s.keep(keep_k)
+        self.losses = self.losses[np.ix_(keep_j, keep_k)]
+        self.age_learner = [self.age_learner[i] for i in keep_j]
+        self.age_adversary = [self.age_adversary[i] for i in keep_k]
+        self.lp = _SubgameLP()
+        for k in range(keep_k.size):
+            self.lp.add_adversary(np.empty(0), 0.0)
+        for j in range(keep_j.size):
+            self.lp.add_learner(self.losses[j])
+        return True
+
+
+def _keep(weights: np.ndarray, ages: list, keep_recent: int) -> np.ndarray:
+    ages = np.asarray(ages)
+    recent = np.argsort(ages)[-keep_recent:]
+    mask = weights > 1e-12
+    mask[recent] = True
+    return np.flatnonzero(mask)
+
+
+@dataclass
+class GameResult:
+    """The certified equilibrium of one AIOC game (see :func:`solve_game`)."""
+
+    value: float                     # value of the final subgame (learner's guaranteed loss + w.Phi)
+    lower: float                     # learner best response against the adversary's mixture
+    upper: float                     # adversary best response against the learner's mixture
+    gap: float                       # upper - lower >= 0: certifies how far from equilibrium
+    iterations: int
+    converged: bool
+    learner_mixture: np.ndarray      # (J,) weights over learner_policies
+    adversary_mixture: np.ndarray    # (K,) weights over adversary_policies
+    learner_policies: np.ndarray     # (J, T, S_l) deterministic policies
+    adversary_policies: np.ndarray   # (K, T, S_d)
+    learner_marginals: np.ndarray    # (T, S_l) of the learner's mixture
+    adversary_marginals: np.ndarray  # (T, S_d) of the adversary's mixture
+    learner_policy: np.ndarray       # (T, S_l, A_l) Markov policy with the mixture's marginals
+    feature_expectation: np.ndarray  # (K_phi,) adversary's E[sum_t phi]
+    expected_loss: float             # E[sum_t loss] at the equilibrium pair
+    strategies: StrategySets = field(repr=False)
+    solve_time: float = 0.0
+    message: str = ''
+
+
+def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, features,
+               weights, *, tol: float = 1e-6, max_iter: int = 1000,
+               warm_start: Optional[StrategySets] = None, max_strategies: Optional[int] = None,
+               markov_policy: bool = True,
+               callback: Optional[Callable[[int, float, float, float], None]] = None) -> GameResult:
+    """Equilibrium of the AIOC game for fixed Lagrange weights, by double oracle (Algorithm 1).
+
+    The learner (rows) minimises and the adversary (columns) maximises
+    ``E[sum_t L(S_demo_t, S_learner_t)] + w . E[sum_t phi_t(S_demo_t)]``.
+
+    Each iteration solves the subgame LP once, then adds the adversary's best response to the
+    learner's mixture and the learner's best response to the adversary's mixture (the standard
+    double oracle; the paper's Algorithm 1 interleaves two LP solves per iteration and reaches
+    the same fixed point). The two best-response values bracket the game value, so the result
+    is certified: ``lower <= value <= upper``, stopping when
+    ``upper - lower <= tol * max(1, |value|)``.
+
+    Parameters
+    ----------
+    demonstrator, learner
+        The two decision processes (same horizon; state and action sets may differ).
+    loss
+        :class:`StateLoss` or a dense (S_demo, S_learner) matrix.
+    features
+        :class:`Features`, :class:`ProductFeatures` or a dense (S, K) / (T, S, K) array over
+        demonstrator states.
+    weights
+        (K,) Lagrange weights w.
+    tol
+        Relative tolerance on the certified gap.
+    warm_start
+        ``result.strategies`` of an earlier solve of the same task (any weights).
+    max_strategies
+        Prune zero-weight strategies when a set grows beyond this size (None: never).
+    markov_policy
+        Compute ``learner_policy`` (T, S_l, A_l); switch off when only values are needed.
+    callback
+        Called as ``callback(iteration, lower, value, upper)`` after each iteration.
+    """
+    start = time.perf_counter()
+    loss = as_loss(loss)
+    features = as_features(features)
+    _check_game(demonstrator, learner, loss, features)
+    w = np.asarray(weights, dtype=float)
+    if w.shape != (features.n_features,):
+        raise ValueError(f'weights: expected shape ({features.n_features},), got {w.shape}')
+    if not np.all(np.isfinite(w)):
+        raise ValueError('weights: contains NaN or inf')
+    if not tol > 0:
+        raise ValueError(f'tol: must be positive, got {tol}')
+    T = demonstrator.horizon
+    feature_reward = features.reward(w, T)                       # (T, S_d), fixed for this w
+    Lg = loss.matrix
+
+    sets = warm_start
+    if sets is not None and not (sets.demonstrator is demonstrator and sets.learner is learner
+                                 and sets.loss is loss and sets.features is features):
+        sets = _transfer(sets, demonstrator, learner, loss, features, w)
+    if sets is None:
+        sets = StrategySets(demonstrator, learner, loss, features)
+    if sets.adversary_policies.n == 0:
+        # Seed: the adversary that ignores the loss, then the learner's answer to it.
+        sets.add_adversary(demonstrator.best_response(feature_reward).policy, w)
+    if sets.learner_policies.n == 0:
+        cost = loss.learner_cost(sets.adversary_marginals.view[0])
+        sets.add_learner(learner.best_response(cost, maximize=False).policy)
+    psi = sets.adversary_features.view @ w
+    sets.lp.set_psi(psi)
+
+    converged, message = False, ''
+    value = lower = upper = np.nan
+    q = r = None
+    it = 0
+    for it in range(1, max_iter + 1):
+        out = sets.lp.solve()
+        if out is None:
+            message = 'subgame LP failed'
+            break
+        value, q, r = out
+        Gd, Gl = Lg.shape
+        mlg_q = (q @ sets.learner_reduced.view).reshape(T, Gl)
+        adversary_reward = loss.expand_demonstrator(mlg_q @ Lg.T) + feature_reward
+        br_adv = demonstrator.best_response(adversary_reward, maximize=True)
+        mdg_r = (r @ sets.adversary_reduced.view).reshape(T, Gd)
+        learner_cost = loss.expand_learner(mdg_r @ Lg)
+        br_learner = learner.best_response(learner_cost, maximize=False)
+        psi = sets.adversary_features.view @ w
+        upper = br_adv.value
+        lower = br_learner.value + float(r @ psi)
+        scale = max(1.0, abs(value))
+        if callback is not None:
+            callback(it, lower, value, upper)
+        if upper - lower <= tol * scale:
+            converged, message = True, 'certified gap below tolerance'
+            break
+        added = False
+        if upper - value > 0.25 * tol * scale:
+            sets.add_adversary(br_adv.policy, w)
+            added = True
+        if value - lower > 0.25 * tol * scale:
+            sets.add_learner(br_learner.policy)
+            added = True
+        if not added:
+            message = 'no best response improves the subgame (LP accuracy limit)'
+            break
+        if max_strategies is not None and sets.prune(q_pad(q, sets.sizes[0]),
+                                                     q_pad(r, sets.sizes[1]), max_strategies):
+            sets.lp.set_psi(sets.adversary_features.view @ w)
+    else:
+        message = f'max_iter={max_iter} reached'
+
+    if q is None:
+        raise RuntimeError(f'solve_game: {message}')
+    # The strategies the certificate speaks of are those of the last LP solve.
+    J, K = q.size, r.size
+    lp_ = sets.learner_policies.view[:J]
+    lm = sets.learner_marginals.view[:J]
+    am = sets.adversary_marginals.view[:K]
+    learner_marginals = np.tensordot(q, lm, axes=1)
+    adversary_marginals = np.tensordot(r, am, axes=1)
+    result = GameResult(
+        value=float(value), lower=float(lower), upper=float(upper),
+        gap=float(max(upper - lower, 0.0)), iterations=it, converged=converged,
+        learner_mixture=q, adversary_mixture=r,
+        learner_policies=lp_.copy(), adversary_policies=sets.adversary_policies.view[:K].copy(),
+        learner_marginals=learner_marginals, adversary_marginals=adversary_marginals,
+        learner_policy=(mixture_policy(lp_, lm, q, learner.n_actions) if markov_policy else None),
+        feature_expectation=r @ sets.adversary_features.view[:K],
+        expected_loss=float(q @ sets.losses[:J, :K] @ r),
+        strategies=sets, solve_time=time.perf_counter() - start, message=message)
+    return result
+
+
+def q_pad(x: np.ndarray, n: int) -> np.ndarray:
+    """Mixture weights padded with zeros for strategies added after the LP solve."""
+    out = np.zeros(n)
+    out[: x.size] = x
+    return out
+
+
+def _check_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss: StateLoss,
+                features: Features) -> None:
+    if not isinstance(demonstrator, DecisionProcess):
+        raise ValueError('demonstrator: expected a DecisionProcess')
+    if not isinstance(learner, DecisionProcess):
+        raise ValueError('learner: expected a DecisionProcess')
+    if demonstrator.horizon != learner.horizon:
+        raise ValueError(f'learner: horizon {learner.horizon} differs from the demonstrator\'s '
+                         f'{demonstrator.horizon}')
+    if loss.shape != (demonstrator.n_states, learner.n_states):
+        raise ValueError(f'loss: shape {loss.shape} does not match (S_demonstrator, S_learner) '
+                         f'= {(demonstrator.n_states, learner.n_states)}')
+    features.check(demonstrator.horizon, demonstrator.n_states)
+
+
+def _transfer(old: StrategySets, demonstrator, learner, loss, features, w) -> Optional[StrategySets]:
+    """Re-evaluate an earlier task's policies on new processes of the same shape."""
+    if (old.demonstrator.n_states, old.learner.n_states, old.demonstrator.horizon) != \
+            (demonstrator.n_states, learner.n_states, demonstrator.horizon):
+        raise ValueError('warm_start: strategy sets come from processes of another shape')
+    new = StrategySets(demonstrator, learner, loss, features)
+    for p in old.adversary_policies.view:
+        new.add_adversary(p, w)
+    for p in old.learner_policies.view:
+        new.add_learner(p)
+    return new

@@ -1,0 +1,289 @@
+"""Finite-horizon decision processes with sparse successor lists.
+
+A process has S states, A actions and a horizon of T time steps (states at t = 0 .. T-1, so
+T-1 transitions). Transitions are stored as successor lists: for each action a and state s the
+K most likely next states ``successors[a, s, k]`` with probabilities ``probabilities[a, s, k]``
+(padding entries have probability 0). In the tasks of this package K is between 1 and 4, so a
+backward or forward step costs O(A S K) instead of O(A S^2).
+
+Transitions may be time-varying: arrays of shape (T-1, A, S, K).
+
+The two passes every solver here is built from:
+
+* :meth:`DecisionProcess.marginals` -- forward pass: the state marginals (T, S) of a
+  deterministic time-varying policy (T, S) or a stochastic one (T, S, A).
+* :meth:`DecisionProcess.best_response` -- backward pass: the deterministic time-varying policy
+  that maximises (or minimises) a time-varying state reward (T, S), by value iteration.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional, Union
+
+import numpy as np
+from scipy import sparse
+
+ArrayLike = Union[np.ndarray, list, tuple]
+
+_PROB_ATOL = 1e-8
+
+
+def _check_finite(name: str, x: np.ndarray) -> None:
+    if not np.all(np.isfinite(x)):
+        raise ValueError(f'{name}: contains NaN or inf')
+
+
+@dataclass(frozen=True)
+class BestResponse:
+    """A deterministic time-varying policy and its value from the initial distribution."""
+
+    policy: np.ndarray   # (T, S) int action per time and state
+    value: float         # expected total reward (or cost) from the initial distribution
+    values: np.ndarray   # (S,) value of each state at t = 0
+
+
+class DecisionProcess:
+    """A finite-horizon Markov decision process (no rewards: those come per query).
+
+    Parameters
+    ----------
+    transitions
+        Dense ``P[a, s, s']`` of shape (A, S, S) or time-varying (T-1, A, S, S); or a list of A
+        scipy sparse (S, S) matrices. Converted once to successor lists.
+    initial
+        Initial state distribution (S,), or one state index.
+    horizon
+        Number of time steps T >= 1.
+    mask
+        Optional (S, A) boolean array, True where the action is feasible. Rows of infeasible
+        actions may be all zero. Every state needs at least one feasible action.
+    """
+
+    def __init__(self, transitions, initial, horizon: int, mask: Optional[ArrayLike] = None):
+        successors, probabilities = _successor_lists(transitions)
+        self._init(successors, probabilities, initial, horizon, mask)
+
+    @classmethod
+    def from_successors(cls, successors: ArrayLike, probabilities: ArrayLike, initial,
+                        horizon: int, mask: Optional[ArrayLike] = None) -> 'DecisionProcess':
+        """Build from successor lists directly: arrays (A, S, K) or time-varying (T-1, A, S, K)."""
+        self = cls.__new__(cls)
+        succ = np.asarray(successors)
+        if not np.issubdtype(succ.dtype, np.integer):
+            raise ValueError(f'successors: must be integer state indices, got {succ.dtype}')
+        self._init(succ, np.asarray(probabilities, dtype=float), initial, horizon, mask)
+        return self
+
+    # -- construction and validation -------------------------------------------------------
+
+    def _init(self, succ: np.ndarray, prob: np.ndarray, initial, horizon, mask) -> None:
+        if int(horizon) != horizon or horizon < 1:
+            raise ValueError(f'horizon: must be a positive integer, got {horizon!r}')
+        self.horizon = T = int(horizon)
+        if succ.shape != prob.shape:
+            raise ValueError(f'successors/probabilities: shapes differ, {succ.shape} vs {prob.shape}')
+        if succ.ndim == 4:
+            if succ.shape[0] != T - 1:
+                raise ValueError(f'transitions: time-varying transitions need T-1 = {T - 1} '
+                                 f'steps, got {succ.shape[0]}')
+        elif succ.ndim != 3:
+            raise ValueError(f'transitions: expected (A, S, K) or (T-1, A, S, K), got {succ.shape}')
+        A, S = succ.shape[-3], succ.shape[-2]
+        if A < 1 or S < 1:
+            raise ValueError(f'transitions: need at least one action and one state, got A={A}, S={S}')
+        self.n_actions, self.n_states = A, S
+        _check_finite('transitions', prob)
+        if np.any(prob < 0):
+            raise ValueError('transitions: negative probabilities')
+        if np.any((succ < 0) | (succ >= S)):
+            raise ValueError(f'transitions: successor index outside 0..{S - 1}')
+
+        if mask is None:
+            feasible = np.ones((S, A), dtype=bool)
+        else:
+            feasible = np.asarray(mask, dtype=bool)
+            if feasible.shape != (S, A):
+                raise ValueError(f'mask: expected shape (S, A) = {(S, A)}, got {feasible.shape}')
+        dead = np.flatnonzero(~feasible.any(axis=1))
+        if dead.size:
+            raise ValueError(f'mask: state {int(dead[0])} has every action masked')
+        row_sums = prob.sum(axis=-1)                        # (..., A, S)
+        ok = np.isclose(row_sums, 1.0, atol=1e-6) | ~feasible.T
+        if not np.all(ok):
+            bad = np.argwhere(~ok)[0]
+            raise ValueError(f'transitions: row {tuple(int(i) for i in bad)} (…, action, state) '
+                             f'sums to {float(row_sums[tuple(bad)]):.6g}, not 1')
+        # Infeasible rows may be empty; make them self-loops so passes never lose mass.
+        if not feasible.all():
+            a_idx, s_idx = np.nonzero(~feasible.T)
+            succ = succ.copy()
+            prob = prob.copy()
+            succ[..., a_idx, s_idx, :] = s_idx[:, None]
+            prob[..., a_idx, s_idx, :] = 0.0
+            prob[..., a_idx, s_idx, 0] = 1.0
+        self.successors = np.ascontiguousarray(succ, dtype=np.intp)
+        self.probabilities = np.ascontiguousarray(prob, dtype=float)
+        self.mask = feasible
+        self._any_masked = not feasible.all()
+        self._penalty = np.where(feasible.T, 0.0, -np.inf)  # (A, S), added to Q when maximising
+        self._deterministic = self.successors.shape[-1] == 1
+        self.initial = _initial_distribution(initial, S)
+        self._rows = np.arange(S)
+
+    @property
+    def time_varying(self) -> bool:
+        return self.successors.ndim == 4
+
+    def __repr__(self) -> str:
+        return (f'DecisionProcess(S={self.n_states}, A={self.n_actions}, T={self.horizon}, '
+                f'K={self.successors.shape[-1]}, time_varying={self.time_varying})')
+
+    def with_initial(self, initial) -> 'DecisionProcess':
+        """The same dynamics from another initial distribution (shares the transition arrays)."""
+        other = self.__class__.__new__(self.__class__)
+        other.__dict__.update(self.__dict__)
+        other.initial = _initial_distribution(initial, self.n_states)
+        return other
+
+    def with_horizon(self, horizon: int) -> 'DecisionProcess':
+        """The same stationary dynamics over another horizon."""
+        if self.time_varying:
+            raise ValueError('with_horizon: only for stationary transitions')
+        return DecisionProcess.from_successors(self.successors, self.probabilities, self.initial,
+                                               horizon, self.mask)
+
+    def _step(self, t: int):
+        if self.successors.ndim == 4:
+            return self.successors[t], self.probabilities[t]
+        return self.successors, self.probabilities
+
+    def transition_matrix(self, action: int, t: int = 0) -> sparse.csr_matrix:
+        """P[action] at step t as a sparse (S, S) matrix (for inspection and tests)."""
+        succ, prob = self._step(t)
+        S = self.n_states
+        rows = np.repeat(self._rows, succ.shape[-1])
+        return sparse.csr_matrix((prob[action].ravel(), (rows, succ[action].ravel())), shape=(S, S))
+
+    # -- the two passes --------------------------------------------------------------------
+
+    def expected_next(self, values: np.ndarray, t: int = 0) -> np.ndarray:
+        """E[V(s') | s, a] for every action and state: (A, S)."""
+        succ, prob = self._step(t)
+        if self._deterministic:
+            return values[succ[..., 0]]
+        return np.einsum('ask,ask->as', prob, values[succ])
+
+    def best_response(self, reward: np.ndarray, maximize: bool = True) -> BestResponse:
+        """Best deterministic time-varying policy for a state reward (T, S), by value iteration.
+
+        ``maximize=False`` minimises (the reward is then a cost). The value counts the reward of
+        every visited state, t = 0 .. T-1, from the initial distribution. Ties go to the lowest
+        action index, so the result is reproducible.
+        """
+        T, S = self.horizon, self.n_states
+        reward = np.asarray(reward, dtype=float)
+        if reward.shape != (T, S):
+            raise ValueError(f'reward: expected shape (T, S) = {(T, S)}, got {reward.shape}')
+        sign = 1.0 if maximize else -1.0
+        r = reward if maximize else -reward
+        policy = np.empty((T, S), dtype=np.intp)
+        # At the last step the action has no effect: take the first feasible one.
+        policy[T - 1] = np.argmax(self.mask, axis=1)
+        value = r[T - 1].copy()
+        penalty = self._penalty if self._any_masked else None
+        rows = self._rows
+        for t in range(T - 2, -1, -1):
+            q = self.expected_next(value, t)
+            if penalty is not None:
+                q = q + penalty
+            a = q.argmax(axis=0)
+            policy[t] = a
+            value = r[t] + q[a, rows]
+        return BestResponse(policy, sign * float(self.initial @ value), sign * value)
+
+    def marginals(self, policy: np.ndarray) -> np.ndarray:
+        """State marginals (T, S) of a deterministic (T, S) or stochastic (T, S, A) policy."""
+        T, S, A = self.horizon, self.n_states, self.n_actions
+        policy = np.asarray(policy)
+        m = np.empty((T, S))
+        m[0] = self.initial
+        rows = self._rows
+        if policy.shape == (T, S):
+            if not np.issubdtype(policy.dtype, np.integer):
+                raise ValueError('policy: a deterministic policy must hold integer actions')
+            for t in range(T - 1):
+                succ, prob = self._step(t)
+                a = policy[t]
+                nxt = succ[a, rows]
+                if self._deterministic:
+                    m[t + 1] = np.bincount(nxt[:, 0], weights=m[t], minlength=S)
+                else:
+                    m[t + 1] = np.bincount(nxt.ravel(), weights=(m[t][:, None] * prob[a, rows]).ravel(),
+                                           minlength=S)
+            return m
+        if policy.shape == (T, S, A):
+            for t in range(T - 1):
+                succ, prob = self._step(t)
+                w = (m[t][:, None] * policy[t]).T[:, :, None] * prob       # (A, S, K)
+                m[t + 1] = np.bincount(succ.ravel(), weights=w.ravel(), minlength=S)
+            return m
+        raise ValueError(f'policy: expected (T, S) = {(T, S)} or (T, S, A) = {(T, S, A)}, '
+                         f'got {policy.shape}')
+
+    def policy_value(self, policy: np.ndarray, reward: np.ndarray) -> float:
+        """Expected total reward of a policy: sum_t m[t] . reward[t]."""
+        return float(np.sum(self.marginals(policy) * reward))
+
+
+def _initial_distribution(initial, S: int) -> np.ndarray:
+    if np.ndim(initial) == 0:
+        if isinstance(initial, (bool, np.bool_)) or int(initial) != initial:
+            raise ValueError(f'initial: expected a state index or a distribution, got {initial!r}')
+        i = int(initial)
+        if not 0 <= i < S:
+            raise ValueError(f'initial: state {i} is off the state set 0..{S - 1}')
+        p = np.zeros(S)
+        p[i] = 1.0
+        return p
+    p = np.asarray(initial, dtype=float)
+    if p.shape != (S,):
+        raise ValueError(f'initial: expected a distribution of shape ({S},), got {p.shape}')
+    _check_finite('initial', p)
+    if np.any(p < 0) or not np.isclose(p.sum(), 1.0, atol=1e-6):
+        raise ValueError(f'initial: must be non-negative and sum to 1 (sums to {p.sum():.6g})')
+    return p
+
+
+def _successor_lists(transitions):
+    """Dense or sparse transition matrices -> successor lists (..., A, S, K)."""
+    if isinstance(transitions, (list, tuple)) and transitions and sparse.issparse(transitions[0]):
+        mats = [sparse.csr_matrix(m) for m in transitions]
+        S = mats[0].shape[0]
+        for a, m in enumerate(mats):
+            if m.shape != (S, S):
+                raise ValueError(f'transitions: action {a} matrix has shape {m.shape}, not {(S, S)}')
+        dense_rows = max(int(np.diff(m.indptr).max(initial=0)) for m in mats) or 1
+        succ = np.zeros((len(mats), S, dense_rows), dtype=np.intp)
+        prob = np.zeros((len(mats), S, dense_rows))
+        for a, m in enumerate(mats):
+            m.sort_indices()
+            counts = np.diff(m.indptr)
+            slot = np.arange(m.nnz) - np.repeat(m.indptr[:-1], counts)
+            row = np.repeat(np.arange(S), counts)
+            succ[a, row, slot] = m.indices
+            prob[a, row, slot] = m.data
+            succ[a, counts == 0, :] = np.flatnonzero(counts == 0)[:, None]
+        return succ, prob
+    P = np.asarray(transitions, dtype=float)
+    if P.ndim not in (3, 4) or P.shape[-1] != P.shape[-2]:
+        raise ValueError(f'transitions: expected P[a, s, s\'] of shape (A, S, S) or '
+                         f'(T-1, A, S, S), got {P.shape}')
+    _check_finite('transitions', P)
+    if np.any(P < 0):
+        raise ValueError('transitions: negative probabilities')
+    K = max(int((P > 0).sum(axis=-1).max(initial=0)), 1)
+    # The K largest entries of each row, in state order for reproducibility.
+    order = np.argsort(-P, axis=-1, kind='stable')[..., :K]
+    order.sort(axis=-1)
+    prob = np.take_along_axis(P, order, axis=-1)
+    return order.astype(np.intp), prob

@@ -1,0 +1,1 @@
+"""Pure functions between ROS 2 messages and numpy arrays (no spinning, no maths)."""
