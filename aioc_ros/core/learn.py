@@ -7,8 +7,9 @@ feature counts ``c_n = sum_t phi_t(s_n,t)``, the objective
 
 is convex and piecewise linear in w; ``g = (1/N) sum_n (E_adv_n[sum_t phi] - c_n) + l2 w`` is a
 subgradient (Theorem 3 and section 4.2 of the paper). We descend with a diagonal AdaGrad step,
-which is invariant to the scale of each feature and does not oscillate like a fixed step, keep
-the best iterate, and warm-start each demonstration's strategy sets from the previous step.
+which is invariant to the scale of each feature, keep the best iterate, restart from it with a
+halved step when progress stalls, and warm-start each demonstration's strategy sets from the
+previous step. :func:`aioc_ros.core.fit_lp` solves the same problem exactly as one LP.
 """
 from __future__ import annotations
 
@@ -80,7 +81,8 @@ class FitResult:
 
 
 def fit(demonstrations: Sequence[Demonstration], *, l2: float = 0.0, step_size: float = 1.0,
-        max_iter: int = 200, gtol: float = 1e-4, ftol: float = 1e-6, patience: int = 20,
+        max_iter: int = 200, gtol: float = 1e-4, ftol: float = 1e-6, patience: int = 8,
+        min_step: float = 1e-3,
         solve_tol: float = 1e-6, weights0: Optional[np.ndarray] = None,
         max_strategies: Optional[int] = 40, progress: bool = False,
         callback: Optional[Callable[[int, np.ndarray, float, np.ndarray], None]] = None
@@ -97,9 +99,11 @@ def fit(demonstrations: Sequence[Demonstration], *, l2: float = 0.0, step_size: 
         AdaGrad base step: the first step moves every weight by at most this much.
     gtol
         Stop when the subgradient norm falls below this (features matched).
-    ftol, patience
-        Stop when the best objective has not improved by ``ftol * max(1, |F|)`` for
-        ``patience`` iterations (a piecewise-linear minimum may keep a non-zero subgradient).
+    ftol, patience, min_step
+        When the best objective has not improved by ``ftol * max(1, |F|)`` for ``patience``
+        iterations, restart from the best w with half the step (a piecewise-linear objective
+        makes a plain subgradient method circle its minimum); stop once the step is below
+        ``min_step * step_size``.
     solve_tol
         Relative certified-gap tolerance of each equilibrium.
     max_strategies
@@ -127,6 +131,8 @@ def fit(demonstrations: Sequence[Demonstration], *, l2: float = 0.0, step_size: 
     accum = np.zeros(K)
     best = (np.inf, w.copy(), np.inf, np.zeros(K))
     since_best = 0
+    step = step_size
+    best_g = np.zeros(K)
     hist = {'objective': [], 'gradient_norm': [], 'max_gap': [], 'iterations': [], 'time': []}
     bar = _progress(max_iter, progress)
     converged, message = False, f'max_iter={max_iter} reached'
@@ -149,6 +155,7 @@ def fit(demonstrations: Sequence[Demonstration], *, l2: float = 0.0, step_size: 
             bar.set_postfix(F=f'{F:.5g}', g=f'{gnorm:.3g}')
         if F < best[0] - ftol * max(1.0, abs(best[0]) if np.isfinite(best[0]) else 1.0):
             best = (F, w.copy(), gnorm, gap_vec)
+            best_g = g.copy()
             since_best = 0
         else:
             since_best += 1
@@ -157,10 +164,14 @@ def fit(demonstrations: Sequence[Demonstration], *, l2: float = 0.0, step_size: 
             converged, message = True, 'subgradient norm below gtol'
             break
         if since_best >= patience:
-            converged, message = True, f'objective stalled for {patience} iterations'
-            break
+            step /= 2.0
+            if step < min_step * step_size:
+                converged, message = True, 'step size below min_step after repeated stalls'
+                break
+            w, accum, since_best = best[1].copy(), np.zeros(K), 0
+            g = best_g.copy()
         accum += g * g
-        w = w - step_size * g / (np.sqrt(accum) + 1e-12)
+        w = w - step * g / (np.sqrt(accum) + 1e-12)
     if bar is not None:
         bar.close()
     return FitResult(weights=best[1], objective=best[0], gradient_norm=best[2], iterations=it,

@@ -26,9 +26,10 @@ def mixture_policy(policies: np.ndarray, marginals: np.ndarray, weights: np.ndar
     fallback = np.zeros((T, S, n_actions))
     t_idx, s_idx = np.indices((T, S))
     for j in keep:          # a handful of strategies carry weight; the work per j is vectorised
+        # Within one policy every (t, s) names one action, so plain fancy-index += is exact.
         a = policies[j]
-        np.add.at(numerator, (t_idx, s_idx, a), weights[j] * marginals[j])
-        np.add.at(fallback, (t_idx, s_idx, a), weights[j])
+        numerator[t_idx, s_idx, a] += weights[j] * marginals[j]
+        fallback[t_idx, s_idx, a] += weights[j]
     total = numerator.sum(axis=2, keepdims=True)
     reached = total > 1e-300
     pi = np.where(reached, numerator / np.where(reached, total, 1.0), fallback)

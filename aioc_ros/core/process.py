@@ -191,14 +191,13 @@ class DecisionProcess:
         policy[T - 1] = np.argmax(self.mask, axis=1)
         value = r[T - 1].copy()
         penalty = self._penalty if self._any_masked else None
-        rows = self._rows
         for t in range(T - 2, -1, -1):
             q = self.expected_next(value, t)
             if penalty is not None:
                 q = q + penalty
-            a = q.argmax(axis=0)
-            policy[t] = a
-            value = r[t] + q[a, rows]
+            policy[t] = q.argmax(axis=0)
+            value = q.max(axis=0)
+            value += r[t]
         return BestResponse(policy, sign * float(self.initial @ value), sign * value)
 
     def marginals(self, policy: np.ndarray) -> np.ndarray:

@@ -1,0 +1,108 @@
+"""Algorithm 2 (fit), the single-LP fit, the model file, and the core's import boundary."""
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from aioc_ros.core import AIOCModel, Demonstration, fit, fit_lp, objective, predict
+
+from conftest import random_process
+
+
+def random_demos(rng, n=4, T=5, Sd=6, Sl=5, K=3):
+    d = random_process(rng, Sd, 3, T)
+    l = random_process(rng, Sl, 2, T)
+    L = rng.random((Sd, Sl))
+    phi = rng.normal(size=(Sd, K))
+    demos = []
+    for _ in range(n):
+        dn = d.with_initial(int(rng.integers(Sd)))
+        ln = l.with_initial(int(rng.integers(Sl)))
+        m = dn.marginals(rng.integers(0, 3, (T, Sd)))
+        states = np.array([rng.choice(Sd, p=m[t] / m[t].sum()) for t in range(T)])
+        demos.append(Demonstration.from_states(dn, ln, L, phi, states))
+    return demos
+
+
+def test_fit_and_fit_lp_reach_the_same_minimum(rng):
+    compared = 0
+    for _ in range(12):
+        demos = random_demos(rng)
+        lp = fit_lp(demos, bound=50.0)
+        assert lp.converged
+        # The LP is exact: its value is F at its own w, and no lower than any other F(w).
+        assert objective(demos, lp.weights) == pytest.approx(lp.objective, abs=1e-7)
+        sg = fit(demos, max_iter=400, step_size=0.5)
+        assert sg.objective >= lp.objective - 1e-7
+        for w in (np.zeros(3), sg.weights, np.clip(lp.weights + 0.1, -50, 50)):
+            assert objective(demos, w) >= lp.objective - 1e-7
+        if np.abs(lp.weights).max() < 49.0:     # F bounded below: both find its minimum
+            assert sg.converged, sg.message
+            assert sg.objective == pytest.approx(lp.objective, rel=1e-3, abs=1e-3)
+            compared += 1
+    assert compared >= 4
+
+
+def test_fit_decreases_the_objective_and_reports_history(rng):
+    demos = random_demos(rng)
+    res = fit(demos, max_iter=50, step_size=0.5)
+    F0 = objective(demos, np.zeros(3))
+    assert res.objective <= F0 + 1e-12
+    assert res.history['objective'][0] == pytest.approx(F0, abs=1e-6)
+    assert len(res.history['objective']) == res.iterations
+    assert res.objective == pytest.approx(res.history['objective'].min())
+
+
+def test_l2_regularisation_shrinks_the_weights(rng):
+    demos = random_demos(rng)
+    free = fit(demos, max_iter=150, step_size=0.5)
+    shrunk = fit(demos, l2=5.0, max_iter=150, step_size=0.5)
+    assert np.linalg.norm(shrunk.weights) < np.linalg.norm(free.weights)
+
+
+def test_fit_lp_box_binds(rng):
+    demos = random_demos(rng)
+    res = fit_lp(demos, bound=0.01)
+    assert np.all(np.abs(res.weights) <= 0.01 + 1e-9)
+
+
+def test_predict_returns_a_certified_equilibrium(rng):
+    demos = random_demos(rng)
+    w = fit_lp(demos, bound=50.0).weights
+    d = demos[0]
+    res = predict(w, d.demonstrator, d.learner, d.loss, d.features)
+    assert res.converged and res.gap <= 1e-6 * max(1, abs(res.value))
+    assert res.learner_policy.shape == (d.learner.horizon, d.learner.n_states, d.learner.n_actions)
+
+
+def test_model_round_trip_and_corrupt_file(tmp_path):
+    m = AIOCModel(np.array([0.5, -1.0]), ['a', 'b'], {'task': 'grid', 'n': 3})
+    path = tmp_path / 'model.npz'
+    m.save(path)
+    back = AIOCModel.load(path)
+    np.testing.assert_array_equal(back.weights, m.weights)
+    assert back.feature_names == ['a', 'b'] and back.metadata == {'task': 'grid', 'n': 3}
+    assert not [p for p in tmp_path.iterdir() if p.name != 'model.npz']   # no temp left
+    path.write_bytes(b'not a zip file')
+    with pytest.raises(ValueError, match='not a valid aioc_ros model'):
+        AIOCModel.load(path)
+
+
+def test_demonstration_validation(rng):
+    d = random_demos(rng, n=1)[0]
+    with pytest.raises(ValueError, match='states'):
+        Demonstration.from_states(d.demonstrator, d.learner, d.loss, d.features, [0, 1])
+    with pytest.raises(ValueError, match='feature_counts'):
+        Demonstration(d.demonstrator, d.learner, d.loss, d.features, np.zeros(2))
+    with pytest.raises(ValueError, match='demonstrations'):
+        fit([])
+
+
+def test_core_imports_nothing_above_it():
+    code = ('import sys, aioc_ros.core; '
+            'bad = [m for m in sys.modules if m.startswith(("rclpy", "msg_adapters")) '
+            'or (m.startswith("aioc_ros.") and not m.startswith("aioc_ros.core"))]; '
+            'print(bad); sys.exit(1 if bad else 0)')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stdout + out.stderr
