@@ -1,0 +1,378 @@
+"""Camera demonstrations as standard rosbag2 directories with MCAP storage (via `rosbags`).
+
+Topics (docs/CONVENTIONS.md):
+- /game/state              std_msgs/msg/Float64MultiArray  X_t, layout.dim[0] = presence
+- /operator/joint_states   sensor_msgs/msg/JointState      camera_pan position (rad), velocity (rad/s)
+- /demonstration/marker    std_msgs/msg/String             'begin <name>' / 'end <name>'
+
+Frames are stamped at their frame time; consecutive sequences are separated by 1 s of silence.
+No rclpy here: the player node publishes the raw CDR bytes that `iter_raw` yields.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Iterator, NamedTuple, Sequence
+
+import numpy as np
+
+from aioc_ros.data.sequences import FRAME_RATE_HZ, PAN_MAX_DEG, PAN_MIN_DEG, CameraSequence
+
+GAME_STATE_TOPIC = '/game/state'
+OPERATOR_TOPIC = '/operator/joint_states'
+MARKER_TOPIC = '/demonstration/marker'
+GAME_STATE_TYPE = 'std_msgs/msg/Float64MultiArray'
+JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
+MARKER_TYPE = 'std_msgs/msg/String'
+PAN_JOINT = 'camera_pan'
+CAMERA_FRAME = 'camera'
+PRESENCE_LABEL = 'presence'
+
+# 2026-01-01T00:00:00Z: a fixed, recognisable bag start so generated bags are reproducible.
+DEFAULT_START_NS = 1_767_225_600 * 1_000_000_000
+DEFAULT_GAP_S = 1.0
+# read_sequences without markers: a silence longer than this starts a new sequence.
+SPLIT_GAP_S = 0.5
+
+
+class BagError(ValueError):
+    """A bag that is missing, unreadable or not in the camera-demonstration layout."""
+
+    def __init__(self, path: os.PathLike | str, reason: str):
+        self.path = Path(path)
+        self.reason = reason
+        super().__init__(f'{self.path}: {reason}')
+
+
+class RawMessage(NamedTuple):
+    """One recorded message, still serialized."""
+
+    topic: str
+    msgtype: str
+    timestamp_ns: int
+    data: bytes
+
+
+@dataclass(frozen=True)
+class TopicSummary:
+    topic: str
+    msgtype: str
+    count: int
+
+
+@dataclass(frozen=True)
+class BagInfo:
+    path: Path
+    storage: str
+    start_ns: int
+    end_ns: int
+    message_count: int
+    topics: tuple[TopicSummary, ...]
+    size_bytes: int
+
+    @property
+    def duration_s(self) -> float:
+        return (self.end_ns - self.start_ns) / 1e9
+
+
+def _typestore():
+    from rosbags.typesys import Stores, get_typestore
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def _qos_reliable(depth: int):
+    """Offered QoS recorded in metadata.yaml: `ros2 bag play` replays with these."""
+    from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
+                                    QosReliability, QosTime)
+    zero = QosTime(0, 0)
+    return Qos(QosHistory.KEEP_LAST, depth, QosReliability.RELIABLE, QosDurability.VOLATILE,
+               zero, zero, QosLiveliness.AUTOMATIC, zero, False)
+
+
+def _dir_size(path: Path) -> int:
+    if path.is_file():
+        return path.stat().st_size
+    return sum(f.stat().st_size for f in path.rglob('*') if f.is_file())
+
+
+def atomic_bag_dir(path: os.PathLike | str, write, *, overwrite: bool = False) -> Path:
+    """Run `write(tmp_bag_path)` and move the result to `path` only if it succeeded.
+
+    The bag is written under a hidden sibling directory on the same filesystem and renamed
+    into place, so an interrupted or failed write never leaves a half-written bag at `path`.
+    (rosbags names the .mcap file after the bag directory, so the temporary bag already has
+    the final name, inside a temporary parent.)
+    """
+    path = Path(path)
+    if path.exists() and not overwrite:
+        raise FileExistsError(f'{path}: exists already (choose another path or overwrite)')
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp_parent = path.parent / f'.{path.name}.partial-{uuid.uuid4().hex[:8]}'
+    tmp_parent.mkdir()
+    try:
+        tmp_bag = tmp_parent / path.name
+        write(tmp_bag)
+        if path.exists():
+            # Swap: move the old bag aside first so `path` is never a mixture of both.
+            trash = tmp_parent / (path.name + '.old')
+            path.rename(trash)
+        tmp_bag.rename(path)
+    finally:
+        shutil.rmtree(tmp_parent, ignore_errors=True)
+    return path
+
+
+def _frame_times_ns(n_frames: int, rate_hz: float, start_ns: int) -> np.ndarray:
+    return start_ns + np.round(np.arange(n_frames) * (1e9 / rate_hz)).astype(np.int64)
+
+
+def write_sequences(path: os.PathLike | str, sequences: Sequence[CameraSequence], *,
+                    start_ns: int = DEFAULT_START_NS, gap_s: float = DEFAULT_GAP_S,
+                    overwrite: bool = False, qos_depth: int = 100,
+                    compress: bool = True) -> Path:
+    """Write `sequences` as one rosbag2 MCAP bag directory at `path` (atomically).
+
+    Each frame gives a /game/state and an /operator/joint_states message at the frame time;
+    'begin <name>' is stamped at a sequence's first frame and 'end <name>' one frame period
+    after its last; the next sequence starts `gap_s` after that. Returns the path.
+
+    `compress` zstd-compresses the MCAP chunks (inside the file, which every MCAP reader
+    including rosbag2's handles; metadata.yaml then says no file/message compression). It
+    makes the basketball bags about 4.5x smaller.
+    """
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+
+    sequences = list(sequences)
+    if not sequences:
+        raise ValueError('write_sequences: no sequences to write')
+    if gap_s <= SPLIT_GAP_S:
+        raise ValueError(f'gap_s must exceed {SPLIT_GAP_S} s so that readers can cut on gaps, '
+                         f'got {gap_s}')
+    n_features = sequences[0].game_state.shape[1]
+    names = set()
+    for k, seq in enumerate(sequences):
+        label = seq.name or f'sequence {k}'
+        if seq.game_state.shape[1] != n_features:
+            raise ValueError(f'{label}: {seq.game_state.shape[1]} features, the first sequence '
+                             f'has {n_features}')
+        if len(seq) < 1 or not seq.rate_hz > 0:
+            raise ValueError(f'{label}: needs at least one frame and a positive rate')
+        if not (np.all(np.isfinite(seq.game_state)) and np.all(np.isfinite(seq.pan_deg))):
+            raise ValueError(f'{label}: non-finite values')
+        if seq.name and (seq.name in names or any(c.isspace() for c in seq.name)):
+            raise ValueError(f'{label}: names must be unique and without spaces')
+        names.add(seq.name)
+
+    ts = _typestore()
+    Float64MultiArray = ts.types[GAME_STATE_TYPE]
+    MultiArrayLayout = ts.types['std_msgs/msg/MultiArrayLayout']
+    MultiArrayDimension = ts.types['std_msgs/msg/MultiArrayDimension']
+    JointState = ts.types[JOINT_STATE_TYPE]
+    Header = ts.types['std_msgs/msg/Header']
+    Time = ts.types['builtin_interfaces/msg/Time']
+    String = ts.types[MARKER_TYPE]
+    layout = MultiArrayLayout(
+        dim=[MultiArrayDimension(label=PRESENCE_LABEL, size=n_features, stride=n_features)],
+        data_offset=0)
+    empty = np.zeros(0, dtype=np.float64)
+
+    def write(tmp: Path):
+        qos = [_qos_reliable(qos_depth)]
+        writer = Writer(tmp, version=9, storage_plugin=StoragePlugin.MCAP)
+        if compress:
+            writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        with writer:
+            writer.set_custom_data('aioc_ros.layout', 'camera-demonstrations/1')
+            c_marker = writer.add_connection(MARKER_TOPIC, MARKER_TYPE, typestore=ts,
+                                             offered_qos_profiles=qos)
+            c_state = writer.add_connection(GAME_STATE_TOPIC, GAME_STATE_TYPE, typestore=ts,
+                                            offered_qos_profiles=qos)
+            c_joint = writer.add_connection(OPERATOR_TOPIC, JOINT_STATE_TYPE, typestore=ts,
+                                            offered_qos_profiles=qos)
+            t0 = int(start_ns)
+            for k, seq in enumerate(sequences):
+                name = seq.name or f'seq_{k:03d}'
+                stamps = _frame_times_ns(len(seq), seq.rate_hz, t0)
+                pan_rad = np.radians(seq.pan_deg)
+                rate_rad = np.radians(seq.pan_velocity_deg * seq.rate_hz)
+                writer.write(c_marker, int(stamps[0]),
+                             ts.serialize_cdr(String(data=f'begin {name}'), MARKER_TYPE))
+                for i, stamp in enumerate(stamps.tolist()):
+                    state = Float64MultiArray(layout=layout, data=seq.game_state[i])
+                    writer.write(c_state, stamp, ts.serialize_cdr(state, GAME_STATE_TYPE))
+                    joint = JointState(
+                        header=Header(stamp=Time(sec=stamp // 1_000_000_000,
+                                                 nanosec=stamp % 1_000_000_000),
+                                      frame_id=CAMERA_FRAME),
+                        name=[PAN_JOINT], position=pan_rad[i:i + 1], velocity=rate_rad[i:i + 1],
+                        effort=empty)
+                    writer.write(c_joint, stamp, ts.serialize_cdr(joint, JOINT_STATE_TYPE))
+                end_ns = int(stamps[-1] + round(1e9 / seq.rate_hz))
+                writer.write(c_marker, end_ns,
+                             ts.serialize_cdr(String(data=f'end {name}'), MARKER_TYPE))
+                t0 = end_ns + int(round(gap_s * 1e9))
+
+    return atomic_bag_dir(path, write, overwrite=overwrite)
+
+
+def _open_reader(path: Path):
+    from rosbags.rosbag2 import Reader
+    if not path.exists():
+        raise BagError(path, 'no such bag')
+    try:
+        reader = Reader(path)
+        reader.open()
+    except Exception as exc:  # rosbags raises ReaderError, yaml and OS errors
+        raise BagError(path, f'cannot open bag: {exc}') from exc
+    return reader
+
+
+def iter_raw(path: os.PathLike | str, topics: Iterable[str] | None = None,
+             start_ns: int | None = None) -> Iterator[RawMessage]:
+    """Messages of the bag in timestamp order, still serialized (CDR bytes).
+
+    `topics` restricts to those topics; `start_ns` skips messages stamped before it.
+    Raises BagError for a missing or corrupt bag (also part-way through a corrupt file).
+    """
+    path = Path(path)
+    reader = _open_reader(path)
+    try:
+        wanted = None if topics is None else set(topics)
+        connections = [c for c in reader.connections if wanted is None or c.topic in wanted]
+        if not connections:
+            return
+        try:
+            for conn, stamp, data in reader.messages(connections=connections, start=start_ns):
+                yield RawMessage(conn.topic, conn.msgtype, int(stamp), bytes(data))
+        except BagError:
+            raise
+        except Exception as exc:
+            raise BagError(path, f'corrupt bag: {exc}') from exc
+    finally:
+        try:
+            reader.close()
+        except Exception:
+            pass
+
+
+def bag_info(path: os.PathLike | str) -> BagInfo:
+    """Summary of a bag from its metadata (cheap: does not read the messages). Accepts a
+    rosbag2 directory or a bare .mcap/.db3 file, like every reader here."""
+    path = Path(path)
+    reader = _open_reader(path)
+    try:
+        topics = tuple(sorted(
+            (TopicSummary(name, info.msgtype or '', info.msgcount)
+             for name, info in reader.topics.items()), key=lambda t: t.topic))
+        files = [path] if path.is_file() else list(path.iterdir())
+        suffixes = {f.suffix for f in files}
+        storage = 'mcap' if '.mcap' in suffixes else 'sqlite3' if '.db3' in suffixes else '?'
+        return BagInfo(path=path, storage=storage, start_ns=int(reader.start_time),
+                       end_ns=int(reader.end_time), message_count=int(reader.message_count),
+                       topics=topics, size_bytes=_dir_size(path))
+    except Exception as exc:
+        raise BagError(path, f'cannot read metadata: {exc}') from exc
+    finally:
+        reader.close()
+
+
+def _deserialize(ts, path: Path, msg: RawMessage):
+    try:
+        return ts.deserialize_cdr(msg.data, msg.msgtype)
+    except Exception as exc:
+        raise BagError(path, f'cannot decode {msg.topic} message at {msg.timestamp_ns} ns: '
+                             f'{exc}') from exc
+
+
+def read_sequences(path: os.PathLike | str) -> list[CameraSequence]:
+    """The camera demonstrations in a bag, in recorded order.
+
+    Sequences are cut at /demonstration/marker 'begin'/'end' messages; without markers, at
+    silences longer than 0.5 s (names seq_000, ...). A frame is a /game/state message paired
+    with the /operator/joint_states message nearest in time (within half a frame period);
+    unpaired messages are dropped. rate_hz is estimated from the frame times.
+    """
+    path = Path(path)
+    ts = _typestore()
+    states_t, states, joints_t, pans, markers = [], [], [], [], []
+    for msg in iter_raw(path, topics=[GAME_STATE_TOPIC, OPERATOR_TOPIC, MARKER_TOPIC]):
+        m = _deserialize(ts, path, msg)
+        if msg.topic == GAME_STATE_TOPIC:
+            states_t.append(msg.timestamp_ns)
+            states.append(np.asarray(m.data, dtype=float))
+        elif msg.topic == OPERATOR_TOPIC:
+            if PAN_JOINT not in m.name:
+                continue
+            joints_t.append(msg.timestamp_ns)
+            pans.append(float(m.position[list(m.name).index(PAN_JOINT)]))
+        else:
+            markers.append((msg.timestamp_ns, m.data))
+    if not states or not pans:
+        raise BagError(path, f'no camera demonstrations (needs {GAME_STATE_TOPIC} and '
+                             f'{OPERATOR_TOPIC} with joint {PAN_JOINT!r})')
+    widths = {s.shape[0] for s in states}
+    if len(widths) != 1:
+        raise BagError(path, f'{GAME_STATE_TOPIC} messages of different sizes {sorted(widths)}')
+
+    states_t = np.asarray(states_t, dtype=np.int64)
+    joints_t = np.asarray(joints_t, dtype=np.int64)
+    pans = np.degrees(np.asarray(pans))
+    states = np.stack(states)
+    # Pair each game state with the nearest joint state (vectorised over frames).
+    idx = np.clip(np.searchsorted(joints_t, states_t), 1, max(len(joints_t) - 1, 1))
+    if len(joints_t) == 1:
+        idx = np.zeros_like(states_t)
+    else:
+        idx = np.where(np.abs(joints_t[idx - 1] - states_t) <= np.abs(joints_t[idx] - states_t),
+                       idx - 1, idx)
+    tol_ns = 0.5e9 / FRAME_RATE_HZ
+    if len(states_t) > 1:
+        tol_ns = 0.5 * float(np.median(np.diff(states_t)))
+    paired = np.abs(joints_t[idx] - states_t) <= tol_ns
+    frame_t, frame_x, frame_pan = states_t[paired], states[paired], pans[idx[paired]]
+    if frame_t.size == 0:
+        raise BagError(path, 'no /game/state message has a matching /operator/joint_states')
+
+    segments = _segments_from_markers(frame_t, markers) if markers else None
+    if not segments:
+        cuts = np.flatnonzero(np.diff(frame_t) > SPLIT_GAP_S * 1e9) + 1
+        bounds = np.concatenate([[0], cuts, [frame_t.size]])
+        segments = [(f'seq_{k:03d}', a, b) for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:]))]
+
+    sequences = []
+    for name, a, b in segments:
+        if b <= a:
+            continue
+        t = frame_t[a:b]
+        rate = FRAME_RATE_HZ if b - a < 2 else round((b - a - 1) * 1e9 / float(t[-1] - t[0]), 6)
+        pan = frame_pan[a:b]
+        if np.any(pan < PAN_MIN_DEG - 1e-6) or np.any(pan > PAN_MAX_DEG + 1e-6):
+            raise BagError(path, f'{name}: pan outside [{PAN_MIN_DEG}, {PAN_MAX_DEG}] deg')
+        sequences.append(CameraSequence(game_state=frame_x[a:b], pan_deg=pan, rate_hz=rate,
+                                        name=name))
+    return sequences
+
+
+def _segments_from_markers(frame_t: np.ndarray, markers: list) -> list:
+    """(name, first, stop) frame index ranges from 'begin X' ... 'end X' markers.
+
+    A 'begin' without an 'end' runs until the next 'begin' (or the end of the bag).
+    """
+    segments, open_name, open_t = [], None, None
+    for stamp, text in markers:
+        kind, _, name = text.partition(' ')
+        if kind == 'begin':
+            if open_name is not None:
+                segments.append((open_name, open_t, stamp, 'left'))
+            open_name, open_t = name, stamp
+        elif kind == 'end' and open_name is not None:
+            # 'end' comes after the last frame; a frame stamped with it still belongs inside.
+            segments.append((open_name, open_t, stamp, 'right'))
+            open_name = None
+    if open_name is not None:
+        segments.append((open_name, open_t, int(frame_t[-1]), 'right'))
+    return [(name, int(np.searchsorted(frame_t, t0, 'left')),
+             int(np.searchsorted(frame_t, t1, side))) for name, t0, t1, side in segments]

@@ -1,0 +1,96 @@
+"""`aioc-bags`: generate the bundled basketball bags, import text demonstrations, inspect bags.
+
+    aioc-bags generate [--out bags/] [--seed 0]   bags/basketball_train/ and basketball_test/
+    aioc-bags import FILE.txt OUT_BAG [--rate 60] [--force]
+    aioc-bags info BAG
+
+Errors (missing or malformed input) print one line and exit with status 2.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+N_TRAIN = 23  # the paper: first 23 sequences train, the remaining 23 test
+
+
+def _generate(args) -> int:
+    from aioc_ros.data.bags import write_sequences
+    from aioc_ros.data.basketball import simulate_dataset
+
+    sequences = simulate_dataset(n_sequences=args.n_sequences, seed=args.seed)
+    n_train = args.n_sequences // 2
+    out = Path(args.out)
+    # Regenerating replaces the bags (deterministic given the seed), atomically.
+    for name, part in (('basketball_train', sequences[:n_train]),
+                       ('basketball_test', sequences[n_train:])):
+        path = write_sequences(out / name, part, overwrite=True)
+        frames = sum(len(s) for s in part)
+        print(f'{path}: {len(part)} sequences, {frames} frames')
+    return 0
+
+
+def _import(args) -> int:
+    from aioc_ros.data.text_import import text_to_bag
+
+    sequences = text_to_bag(args.file, args.bag, rate_hz=args.rate, overwrite=args.force)
+    frames = sum(len(s) for s in sequences)
+    print(f'{args.bag}: {len(sequences)} sequences, {frames} frames from {args.file}')
+    return 0
+
+
+def _info(args) -> int:
+    from aioc_ros.data.bags import bag_info, read_sequences
+
+    info = bag_info(args.bag)
+    print(f'path:      {info.path}')
+    print(f'storage:   {info.storage}, {info.size_bytes / 1e6:.2f} MB')
+    print(f'duration:  {info.duration_s:.3f} s  (start {info.start_ns} ns)')
+    print(f'messages:  {info.message_count}')
+    for t in info.topics:
+        print(f'  {t.topic:<28} {t.msgtype:<34} {t.count}')
+    try:
+        sequences = read_sequences(args.bag)
+    except ValueError:
+        return 0  # not a camera-demonstration bag: the summary above is all there is
+    lengths = [len(s) for s in sequences]
+    print(f'sequences: {len(sequences)}, frames {sum(lengths)} '
+          f'(length mean {sum(lengths) / len(lengths):.1f}, min {min(lengths)}, '
+          f'max {max(lengths)}), rate {sequences[0].rate_hz:g} Hz')
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog='aioc-bags', description=__doc__.split('\n')[0])
+    sub = parser.add_subparsers(dest='command', required=True)
+    g = sub.add_parser('generate', help='simulate the 46 basketball sequences and write the '
+                                        'train/test bags (synthetic stand-in data)')
+    g.add_argument('--out', default='bags', help='output directory (default: bags)')
+    g.add_argument('--seed', type=int, default=0)
+    g.add_argument('--n-sequences', type=int, default=2 * N_TRAIN,
+                   help='first half train, second half test (default: 46)')
+    g.set_defaults(func=_generate)
+    i = sub.add_parser('import', help='convert a text demonstration file to a bag')
+    i.add_argument('file', help='text file: header row, then frame, pan_deg, features...')
+    i.add_argument('bag', help='output bag directory (must not exist unless --force)')
+    i.add_argument('--rate', type=float, default=60.0, help='frame rate in Hz (default: 60)')
+    i.add_argument('--force', action='store_true', help='replace an existing output bag')
+    i.set_defaults(func=_import)
+    n = sub.add_parser('info', help='summarise a bag')
+    n.add_argument('bag')
+    n.set_defaults(func=_info)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, OSError) as exc:  # BagError and TextFormatError are ValueErrors
+        print(f'aioc-bags {args.command}: error: {exc}', file=sys.stderr)
+        return 2
+
+
+if __name__ == '__main__':
+    sys.exit(main())
