@@ -22,7 +22,7 @@ Embodiment options for the learner camera (the human's camera uses the defaults)
 Features ``[theta, theta^2, thetadot, thetadot^2, theta X_t, thetadot X_t]`` (4 + 2 * 14 = 32) are
 :class:`~aioc_ros.core.ProductFeatures` with time part ``[1, X_t]`` and state part
 ``[theta, theta^2, thetadot, thetadot^2]``, every part scaled to about [-1, 1] (theta / 30,
-thetadot / 2, X_t centred on 0.5), because the subgradient steps of the fit need the feature
+thetadot / 2, X_t presence fractions in [0, 1]), because the subgradient steps of the fit need the feature
 term and the normalised loss to be of comparable size (shared/notes/solver-math.md). A constant
 feature would add nothing: every policy visits exactly T states, so its expectation equals its
 empirical count for every w.
@@ -240,17 +240,18 @@ def camera_state_features() -> np.ndarray:
 
 
 def camera_time_features(game_state: np.ndarray) -> np.ndarray:
-    """Time part (T, 15): [1, X_t], with presence features in [0, 1] centred to [-1, 1].
+    """Time part (T, 15): [1, X_t].
 
-    Centring makes ``theta * X_t`` carry the correlation of pan with the game rather than a
-    copy of ``theta`` scaled by the mean presence.
+    X_t are player-presence fractions in [0, 1] (they sum to about 1 over the 14 zones), already
+    on the unit scale the fit wants; they are not centred, because centring on 0.5 would make
+    every ``theta * X_t`` nearly ``-0.9 theta`` and the features almost collinear.
     """
     X = np.asarray(game_state, dtype=float)
     if X.ndim != 2 or X.shape[1] != N_GAME_FEATURES:
         raise ValueError(f'game_state: expected (T, {N_GAME_FEATURES}), got {X.shape}')
     if not np.all(np.isfinite(X)):
         raise ValueError('game_state: contains NaN or inf')
-    return np.hstack([np.ones((X.shape[0], 1)), 2.0 * X - 1.0])
+    return np.hstack([np.ones((X.shape[0], 1)), X])
 
 
 def feature_pairs() -> np.ndarray:
