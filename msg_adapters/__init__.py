@@ -1,1 +1,25 @@
-"""Pure functions between ROS 2 messages and numpy arrays (no spinning, no maths)."""
+"""Pure functions between ROS 2 messages and numpy arrays (no spinning, no maths).
+
+In the style of nav2_simple_commander: a message is converted to numpy once, at the edge, and
+everything after stays in numpy. Structural problems of an incoming message (wrong sizes, NaN,
+unknown joint names, a layout that does not say what it holds) raise :class:`AdapterError`,
+whose ``reason`` is a short stable word that callers count per reason.
+
+Angles on topics are radians (REP 103); these functions speak degrees to the rest of the
+package, as docs/CONVENTIONS.md asks.
+"""
+from .errors import AdapterError
+from .stamps import duration_to_seconds, seconds_to_duration, seconds_to_stamp, stamp_to_seconds
+from .joint_state import PanReading, joint_state_from_pan, pan_from_joint_state
+from .multiarray import (array_from_multiarray, game_state_from_msg, game_state_to_msg,
+                         multiarray_from_array, policy_to_msg, weights_to_msg)
+from .trajectory import PlannedPan, plan_from_trajectory, trajectory_from_plan
+from .diagnostics import diagnostic_array, diagnostic_status, diagnostics_to_dict
+
+__all__ = [
+    'AdapterError', 'PanReading', 'PlannedPan', 'array_from_multiarray', 'diagnostic_array',
+    'diagnostic_status', 'diagnostics_to_dict', 'duration_to_seconds', 'game_state_from_msg',
+    'game_state_to_msg', 'joint_state_from_pan', 'multiarray_from_array', 'pan_from_joint_state',
+    'plan_from_trajectory', 'policy_to_msg', 'seconds_to_duration', 'seconds_to_stamp',
+    'stamp_to_seconds', 'trajectory_from_plan', 'weights_to_msg',
+]
