@@ -27,6 +27,7 @@ Everything is seeded: `simulate_dataset(seed=s)` gives the same data on every ma
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -88,7 +89,7 @@ class OperatorParams:
     gain_per_s: float = 24.0          # while panning: desired pan rate = gain * error
     max_speed_deg: float = 2.0        # per frame
     max_accel_deg: float = 0.3        # per frame^2
-    hold_decay: float = 0.75          # per frame, of the pan rate while holding
+    hold_decay: float = 0.5           # per frame, of the pan rate while holding
     offset_sd_deg: float = 1.2        # framing preference, slowly drifting
     offset_tau_s: float = 3.0
     jitter_sd_deg: float = 0.06       # per frame hand jitter
@@ -317,28 +318,32 @@ def operator_pan(focus_deg: np.ndarray, rng: np.random.Generator,
     # What the operator reacts to at frame t is what happened lag_frames earlier.
     seen = np.concatenate([np.full(lag_frames, focus_deg[0]), focus_deg])[:n]
     a = 1.0 / (params.offset_tau_s * rate_hz)
-    offset_noise = rng.normal(0, params.offset_sd_deg * np.sqrt(2 * a), n)
-    jitter = rng.normal(0, params.jitter_sd_deg, n)
+    offset_noise = rng.normal(0, params.offset_sd_deg * np.sqrt(2 * a), n).tolist()
+    jitter = rng.normal(0, params.jitter_sd_deg, n).tolist()
+    seen = seen.tolist()
     gain = params.gain_per_s / rate_hz
     dead_band = rng.uniform(*params.dead_band_deg)
     pan = np.empty(n)
     theta = float(np.clip(seen[0], PAN_MIN_DEG, PAN_MAX_DEG))
-    vel, offset, panning = 0.0, rng.normal(0, params.offset_sd_deg), False
+    vel, offset, panning = 0.0, float(rng.normal(0, params.offset_sd_deg)), False
     for t in range(n):  # a feedback loop: inherently sequential
         offset += -a * offset + offset_noise[t]
         error = seen[t] + offset - theta
         if panning:
-            panning = abs(error) > params.settle_deg
+            panning = abs(error) > params.settle_deg or abs(vel) > 0.2
         else:
             panning = abs(error) > dead_band
         if panning:
-            want = np.clip(gain * error, -params.max_speed_deg, params.max_speed_deg)
-            vel += np.clip(want - vel, -params.max_accel_deg, params.max_accel_deg)
+            # No faster than allows stopping on target at the acceleration limit (no overshoot).
+            speed = min(params.max_speed_deg, gain * abs(error),
+                        math.sqrt(2 * params.max_accel_deg * abs(error)))
+            accel = math.copysign(speed, error) - vel
+            vel += max(-params.max_accel_deg, min(params.max_accel_deg, accel))
         else:
             vel *= params.hold_decay
         theta += vel + jitter[t]
-        if not PAN_MIN_DEG <= theta <= PAN_MAX_DEG:
-            theta, vel = float(np.clip(theta, PAN_MIN_DEG, PAN_MAX_DEG)), 0.0
+        if not PAN_MIN_DEG <= theta <= PAN_MAX_DEG:  # the pan head's end stops
+            theta, vel = max(PAN_MIN_DEG, min(PAN_MAX_DEG, theta)), 0.0
         pan[t] = theta
     return pan
 
