@@ -127,8 +127,19 @@ class DecisionProcess:
         self._any_masked = not feasible.all()
         self._penalty = np.where(feasible.T, 0.0, -np.inf)  # (A, S), added to Q when maximising
         self._deterministic = self.successors.shape[-1] == 1
+        # With several successors a CSR mat-vec over all (a, s) rows beats a gather + einsum.
+        self._csr = None if self._deterministic else [
+            self._stacked_csr(self.successors[t], self.probabilities[t])
+            for t in range(T - 1)] if self.successors.ndim == 4 else \
+            self._stacked_csr(self.successors, self.probabilities)
         self.initial = _initial_distribution(initial, S)
         self._rows = np.arange(S)
+
+    @staticmethod
+    def _stacked_csr(succ: np.ndarray, prob: np.ndarray) -> sparse.csr_matrix:
+        A, S, K = succ.shape
+        indptr = np.arange(0, A * S * K + 1, K)
+        return sparse.csr_matrix((prob.ravel(), succ.ravel(), indptr), shape=(A * S, S))
 
     @property
     def time_varying(self) -> bool:
@@ -168,10 +179,11 @@ class DecisionProcess:
 
     def expected_next(self, values: np.ndarray, t: int = 0) -> np.ndarray:
         """E[V(s') | s, a] for every action and state: (A, S)."""
-        succ, prob = self._step(t)
         if self._deterministic:
+            succ = self.successors[t] if self.successors.ndim == 4 else self.successors
             return values[succ[..., 0]]
-        return np.einsum('ask,ask->as', prob, values[succ])
+        csr = self._csr[t] if self.successors.ndim == 4 else self._csr
+        return (csr @ values).reshape(self.n_actions, self.n_states)
 
     def best_response(self, reward: np.ndarray, maximize: bool = True) -> BestResponse:
         """Best deterministic time-varying policy for a state reward (T, S), by value iteration.
