@@ -1,0 +1,267 @@
+"""Maximum causal entropy IRL (Ziebart et al. 2010), finite horizon, on core processes; and an
+adapter that runs the PyPI ``irl-maxent`` package on the same tasks.
+
+Ours (:func:`fit_maxent`): for the cost ``c_t(s) = phi_t(s) . w`` the soft backward pass
+
+    V_{T-1}(s) = -c_{T-1}(s),   Q_t(s, a) = -c_t(s) + sum_s' P(s'|s, a) V_{t+1}(s'),
+    V_t(s) = logsumexp_a Q_t(s, a),   pi_t(a|s) = exp(Q_t(s, a) - V_t(s))
+
+(infeasible actions masked out), vectorised over states and actions with the process's successor
+lists (:meth:`DecisionProcess.expected_next`); forward marginals give ``Phi(pi)``. The
+state-only negative log-likelihood of a demonstration is ``w . c_n + V_0(s_n,0)`` (exact for
+deterministic dynamics; for stochastic dynamics it differs from the causal likelihood of the
+unobserved actions by a term that does not depend on w in expectation), its gradient is
+``c_n - Phi_n(pi)``, i.e. the likelihood ascends along ``Phi(pi) - c`` (solver-math.md).
+AdaGrad descent with L2, best iterate kept.
+
+The package (:func:`fit_maxent_package`): ``irl-maxent`` 0.1.0 implements *stationary,
+infinite-horizon* MaxEnt on a single MDP with dense ``p_transition[from, to, action]`` and a set
+of terminal states (its backward pass iterates ``2 |S|`` times, its forward pass until the
+visitation frequencies converge, with terminal states made absorbing-with-no-mass). Its causal
+variant (``irl_causal``) uses ``np.float``, removed in numpy 1.24, and fails on this numpy, so
+we use its plain MaxEnt (Ziebart et al. 2008) functions. Differences from ours, on purpose:
+no horizon (trajectories are truncated at the first arrival at the target, which is the
+package's terminal state), a stationary policy, the non-causal backward pass (wrong in
+principle for stochastic dynamics), and several tasks (each with its own MDP) handled by summing
+the package's per-task gradients ``e_features - features^T e_svf`` and stepping the package's
+own optimiser once per iteration. Infeasible actions are given all-zero transition rows, which
+the package's passes treat as zero-probability actions. Its reward is ``features . theta``, so
+``theta = -w`` in our cost convention.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Optional, Sequence, Union
+
+import numpy as np
+from scipy.special import logsumexp
+
+from ..core import DecisionProcess, Features, as_features
+
+
+@dataclass
+class SoftPolicy:
+    """A soft-optimal (MaxEnt) stochastic policy."""
+
+    policy: np.ndarray   # (T, S, A)
+    values: np.ndarray   # (S,) soft value V_0 (log partition) at t = 0
+    value: float         # initial . V_0
+
+
+def soft_backward(process: DecisionProcess, cost: np.ndarray) -> SoftPolicy:
+    """Finite-horizon soft value iteration for a state cost (T, S)."""
+    T, S, A = process.horizon, process.n_states, process.n_actions
+    cost = np.asarray(cost, dtype=float)
+    if cost.shape != (T, S):
+        raise ValueError(f'cost: expected shape (T, S) = {(T, S)}, got {cost.shape}')
+    mask = process.mask.T                                  # (A, S)
+    pi = np.empty((T, S, A))
+    # The last step's action has no effect: uniform over feasible actions.
+    pi[T - 1] = (mask / mask.sum(axis=0, keepdims=True)).T
+    v = -cost[T - 1]
+    for t in range(T - 2, -1, -1):
+        q = -cost[t][None, :] + process.expected_next(v, t)   # (A, S)
+        q = np.where(mask, q, -np.inf)
+        v = logsumexp(q, axis=0)
+        pi[t] = np.exp(q - v[None, :]).T
+    return SoftPolicy(pi, v, float(process.initial @ v))
+
+
+@dataclass
+class MaxEntResult:
+    """Result of :func:`fit_maxent` / :func:`fit_maxent_package`."""
+
+    weights: np.ndarray       # cost weights w (cost = phi . w)
+    objective: float          # mean NLL (+ l2) at the best w
+    iterations: int
+    converged: bool
+    message: str
+    feature_gap: np.ndarray   # mean (Phi(pi) - c) at the best w
+    history: dict = field(repr=False, default_factory=dict)
+    fit_time: float = 0.0
+
+
+def _per_task(name: str, x, n: int) -> list:
+    if isinstance(x, (list, tuple)):
+        if len(x) != n:
+            raise ValueError(f'{name}: expected {n} entries, got {len(x)}')
+        return list(x)
+    return [x] * n
+
+
+def maxent_terms(weights: np.ndarray, process: DecisionProcess, features: Features,
+                 counts: np.ndarray, start: int) -> tuple:
+    """NLL ``w . c + V_0(s_0)`` and ``Phi(pi)`` of one demonstration."""
+    sp = soft_backward(process, features.reward(weights, process.horizon))
+    phi = features.expectation(process.marginals(sp.policy))
+    return float(weights @ counts + sp.values[start]), phi
+
+
+def fit_maxent(processes: Sequence[DecisionProcess], features: Union[Features, Sequence[Features]],
+               states: Sequence[np.ndarray], *, l2: float = 1e-3, step_size: float = 0.5,
+               max_iter: int = 100, weights0: Optional[np.ndarray] = None, gtol: float = 1e-4,
+               ftol: float = 1e-7, patience: int = 20) -> MaxEntResult:
+    """Maximum causal entropy IRL by AdaGrad on the mean state-only NLL.
+
+    Each process's initial distribution is replaced by its demonstration's first state for
+    the expected features (MaxEnt conditions on the observed start).
+    """
+    procs = list(processes)
+    N = len(procs)
+    if N == 0:
+        raise ValueError('processes: need at least one demonstration')
+    feats = [as_features(f) for f in _per_task('features', features, N)]
+    seqs = [np.asarray(s) for s in states]
+    if len(seqs) != N:
+        raise ValueError(f'states: expected {N} sequences, got {len(seqs)}')
+    K = feats[0].n_features
+    if l2 < 0 or not step_size > 0 or max_iter < 1:
+        raise ValueError('fit_maxent: need l2 >= 0, step_size > 0, max_iter >= 1')
+    counts, starts = [], []
+    for n, (p, f, s) in enumerate(zip(procs, feats, seqs)):
+        if f.n_features != K:
+            raise ValueError(f'features[{n}]: {f.n_features} features, expected {K}')
+        f.check(p.horizon, p.n_states)
+        if s.shape != (p.horizon,) or s.min() < 0 or s.max() >= p.n_states:
+            raise ValueError(f'states[{n}]: expected {p.horizon} states in 0..{p.n_states - 1}')
+        counts.append(f.counts(s))
+        starts.append(int(s[0]))
+    procs = [p.with_initial(s0) for p, s0 in zip(procs, starts)]
+    t0 = time.perf_counter()
+    w = np.zeros(K) if weights0 is None else np.array(weights0, dtype=float)
+    c_mean = np.mean(counts, axis=0)
+    accum = np.zeros(K)
+    best = (np.inf, w.copy(), np.zeros(K))
+    since_best = 0
+    hist = {'objective': [], 'gradient_norm': []}
+    converged, message = False, f'max_iter={max_iter} reached'
+    it = 0
+    for it in range(1, max_iter + 1):
+        nll, phis = zip(*(maxent_terms(w, p, f, c, s0)
+                          for p, f, c, s0 in zip(procs, feats, counts, starts)))
+        F = float(np.mean(nll) + 0.5 * l2 * w @ w)
+        gap = np.mean(phis, axis=0) - c_mean
+        g = -gap + l2 * w                   # gradient of the NLL: c - Phi(pi)
+        gnorm = float(np.linalg.norm(g))
+        hist['objective'].append(F)
+        hist['gradient_norm'].append(gnorm)
+        if F < best[0] - ftol * max(1.0, abs(best[0]) if np.isfinite(best[0]) else 1.0):
+            best = (F, w.copy(), gap)
+            since_best = 0
+        else:
+            since_best += 1
+        if gnorm <= gtol:
+            converged, message = True, 'gradient norm below gtol'
+            break
+        if since_best >= patience:
+            converged, message = True, f'objective stalled for {patience} iterations'
+            break
+        accum += g * g
+        w = w - step_size * g / (np.sqrt(accum) + 1e-12)
+    return MaxEntResult(weights=best[1], objective=best[0], iterations=it, converged=converged,
+                        message=message, feature_gap=best[2],
+                        history={k: np.asarray(v) for k, v in hist.items()},
+                        fit_time=time.perf_counter() - t0)
+
+
+def maxent_policy(weights: np.ndarray, process: DecisionProcess, features) -> SoftPolicy:
+    """MaxEnt's prediction under ``process`` (the learner's dynamics): the soft policy of
+    cost ``phi . w``."""
+    features = as_features(features)
+    features.check(process.horizon, process.n_states)
+    return soft_backward(process, features.reward(np.asarray(weights, float), process.horizon))
+
+
+# -- the PyPI irl-maxent package, side by side -------------------------------------------------
+
+def _mask_rows(P: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    out = P.copy()
+    s_idx, a_idx = np.nonzero(~mask)
+    out[s_idx, :, a_idx] = 0.0
+    return out
+
+
+def truncate_at(states: np.ndarray, terminal: int) -> np.ndarray:
+    """The trajectory up to and including its first visit of ``terminal``."""
+    states = np.asarray(states)
+    hit = np.flatnonzero(states == terminal)
+    return states[: hit[0] + 1] if hit.size else states
+
+
+def fit_maxent_package(processes: Sequence[DecisionProcess], features: Sequence[Features],
+                       states: Sequence[np.ndarray], terminals: Sequence[int], *,
+                       lr0: float = 0.2, max_iter: int = 50, eps: float = 1e-4,
+                       eps_svf: float = 1e-5) -> MaxEntResult:
+    """The ``irl-maxent`` package's MaxEnt (2008) over several MDPs (see the module docstring).
+
+    ``features`` must be stationary (S, K); ``terminals`` is each task's terminal state (the
+    grid's target). Steps ``irl_maxent.optimizer.Sga(linear_decay(lr0))`` on the summed
+    (mean) gradient until the parameters change by less than ``eps`` or ``max_iter``.
+    """
+    from irl_maxent import maxent as M
+    from irl_maxent import optimizer as O
+    from irl_maxent.trajectory import Trajectory
+
+    procs = list(processes)
+    N = len(procs)
+    if N == 0:
+        raise ValueError('processes: need at least one demonstration')
+    feats = [as_features(f) for f in features]
+    if len(feats) != N or len(states) != N or len(terminals) != N:
+        raise ValueError('fit_maxent_package: one features/states/terminal per process')
+    t0 = time.perf_counter()
+    data = []
+    for p, f, s, term in zip(procs, feats, states, terminals):
+        if f.phi is None or f.phi.ndim != 2:
+            raise ValueError('fit_maxent_package: the package needs stationary (S, K) features')
+        P = _mask_rows(np.stack([p.transition_matrix(a).toarray() for a in range(p.n_actions)],
+                                axis=2), p.mask)
+        s = truncate_at(s, term)
+        # The package's Trajectory wants (from, action, to) triples; actions are not used.
+        traj = Trajectory([(int(a), 0, int(b)) for a, b in zip(s[:-1], s[1:])]
+                          or [(int(s[0]), 0, int(s[0]))])
+        e_feat = M.feature_expectation_from_trajectories(f.phi, [traj])
+        p_init = M.initial_probabilities_from_trajectories(p.n_states, [traj])
+        data.append((P, f.phi, [int(term)], e_feat, p_init))
+    K = feats[0].n_features
+    theta = O.Constant(0.0)(K)
+    optim = O.Sga(lr=O.linear_decay(lr0=lr0))
+    optim.reset(theta)
+    hist = {'gradient_norm': []}
+    converged, message = False, f'max_iter={max_iter} reached'
+    it = 0
+    grad = np.zeros(K)
+    for it in range(1, max_iter + 1):
+        old = theta.copy()
+        grad = np.zeros(K)
+        for P, phi, term, e_feat, p_init in data:
+            e_svf = M.compute_expected_svf(P, p_init, term, phi @ theta, eps_svf)
+            grad += e_feat - phi.T @ e_svf
+        grad /= N
+        hist['gradient_norm'].append(float(np.linalg.norm(grad)))
+        optim.step(grad)
+        if np.max(np.abs(theta - old)) < eps:
+            converged, message = True, 'parameter change below eps (package criterion)'
+            break
+    return MaxEntResult(weights=-theta.copy(), objective=float('nan'), iterations=it,
+                        converged=converged, message=message, feature_gap=-grad,
+                        history={k: np.asarray(v) for k, v in hist.items()},
+                        fit_time=time.perf_counter() - t0)
+
+
+def maxent_package_policy(weights: np.ndarray, process: DecisionProcess, features,
+                          terminal: int) -> np.ndarray:
+    """The package's stationary MaxEnt policy of cost ``phi . w`` under ``process``, as a
+    (T, S, A) policy for the core's forward pass."""
+    from irl_maxent import maxent as M
+    features = as_features(features)
+    P = _mask_rows(np.stack([process.transition_matrix(a).toarray()
+                             for a in range(process.n_actions)], axis=2), process.mask)
+    with np.errstate(invalid='ignore', divide='ignore'):
+        pa = M.local_action_probabilities(P, [int(terminal)], -(features.phi @ weights))
+    pa = np.where(np.isfinite(pa), pa, 0.0) * process.mask
+    z = pa.sum(axis=1, keepdims=True)
+    uniform = process.mask / process.mask.sum(axis=1, keepdims=True)
+    pa = np.where(z > 0, pa / np.where(z > 0, z, 1.0), uniform)
+    return np.broadcast_to(pa, (process.horizon,) + pa.shape)

@@ -1,0 +1,197 @@
+"""Maximum margin planning (Ratliff, Bagnell and Zinkevich, 2006), generic over core processes.
+
+For demonstrations n = 1..N with demonstrated demonstrator-state sequences ``s_n`` (T,),
+feature counts ``c_n = sum_t phi_t(s_n,t)`` and a state loss ``L``, MMP minimises the
+regularised structured hinge loss
+
+    F(w) = (l2 / 2) |w|^2 + (1/N) sum_n [ w . c_n - min_pi ( w . Phi_n(pi) - Loss_n(pi) ) ]
+
+where ``Loss_n(pi) = sum_t sum_s m_pi[t, s] L(s_n,t, s)`` is the expected loss of the planned
+states against the demonstrated ones. The inner minimisation is loss-augmented planning: a best
+response of the demonstrator process to the cost ``phi_t(s) . w - L(s_n,t, s)``. A subgradient is
+``l2 w + (1/N) sum_n (c_n - Phi_n(pi*_n))`` (solver-math.md, "Baselines").
+
+We descend with diagonal AdaGrad (invariant to per-feature scale, no oscillation of a fixed
+step on a piecewise-linear objective), project onto ``w >= 0`` after each step so that the
+learned cost ``phi . w`` of non-negative features stays non-negative (planning with negative
+costs is degenerate: the trivial w = 0 or loops that rack up reward), and keep the best iterate.
+
+MMP predicts with the optimal policy of cost ``phi . w`` under the *learner's* dynamics
+(:func:`mmp_policy`): it learns under the demonstrator's dynamics and is executed under the
+learner's.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Optional, Sequence, Union
+
+import numpy as np
+
+from ..core import BestResponse, DecisionProcess, Features, StateLoss, as_features, as_loss
+
+
+@dataclass
+class MMPResult:
+    """Result of :func:`fit_mmp`."""
+
+    weights: np.ndarray        # best w found (>= 0 when nonnegative)
+    objective: float           # F(best w)
+    iterations: int
+    converged: bool
+    message: str
+    margin_violation: float    # mean hinge term at the best w (>= 0 means demos not yet optimal by the margin)
+    history: dict = field(repr=False, default_factory=dict)
+    fit_time: float = 0.0
+
+
+def _per_task(name: str, x, n: int) -> list:
+    if isinstance(x, (list, tuple)):
+        if len(x) != n:
+            raise ValueError(f'{name}: expected {n} entries (one per demonstration), got {len(x)}')
+        return list(x)
+    return [x] * n
+
+
+def augmented_loss(loss: StateLoss, states: np.ndarray, n_states: int) -> np.ndarray:
+    """``L(s_n,t, s)`` as a (T, S) array: the loss of planned state s against the demonstration.
+
+    Uses the loss's group structure (one-hot demonstrated marginals times the loss), so a
+    factored camera loss costs O(T G) rather than O(T S^2).
+    """
+    states = np.asarray(states)
+    T = states.size
+    onehot = np.zeros((T, n_states))
+    onehot[np.arange(T), states] = 1.0
+    return loss.learner_cost(onehot)
+
+
+def mmp_objective_terms(weights: np.ndarray, process: DecisionProcess, features: Features,
+                        counts: np.ndarray, aug: np.ndarray) -> tuple:
+    """Hinge term ``w . c - min_pi (w . Phi - Loss)`` and ``Phi(pi*)`` for one demonstration."""
+    T = process.horizon
+    cost = features.reward(weights, T) - aug
+    br = process.best_response(cost, maximize=False)
+    phi = features.expectation(process.marginals(br.policy))
+    return float(weights @ counts - br.value), phi
+
+
+def fit_mmp(processes: Sequence[DecisionProcess], features: Union[Features, Sequence[Features]],
+            states: Sequence[np.ndarray], losses: Union[StateLoss, Sequence[StateLoss]], *,
+            l2: float = 1e-2, step_size: float = 0.5, max_iter: int = 100,
+            nonnegative: bool = True, weights0: Optional[np.ndarray] = None,
+            gtol: float = 1e-5, ftol: float = 1e-6, patience: int = 20,
+            progress: bool = False) -> MMPResult:
+    """Fit MMP weights by projected AdaGrad subgradient descent on the structured hinge loss.
+
+    Parameters
+    ----------
+    processes
+        The demonstrator process of each demonstration (its dynamics, initial state, horizon).
+    features
+        One :class:`Features` / :class:`ProductFeatures` per demonstration, or one shared;
+        time-varying features are fine (only ``reward`` / ``expectation`` / ``counts`` are used).
+    states
+        Demonstrated demonstrator-state sequences, (T_n,) each.
+    losses
+        :class:`StateLoss` between demonstrator states (square), per demonstration or shared.
+    l2
+        Regularisation strength; it sets the scale of w against the unit margin.
+    step_size
+        AdaGrad base step (the first step moves each weight by at most this much).
+    nonnegative
+        Project onto w >= 0 (requires non-negative features for non-negative costs).
+    gtol, ftol, patience
+        Stop on a small projected subgradient or when the best objective has stalled.
+    """
+    procs = list(processes)
+    N = len(procs)
+    if N == 0:
+        raise ValueError('processes: need at least one demonstration')
+    feats = [as_features(f) for f in _per_task('features', features, N)]
+    loss_list = [as_loss(l) for l in _per_task('losses', losses, N)]
+    seqs = [np.asarray(s) for s in states]
+    if len(seqs) != N:
+        raise ValueError(f'states: expected {N} sequences, got {len(seqs)}')
+    K = feats[0].n_features
+    if l2 < 0 or not step_size > 0 or max_iter < 1:
+        raise ValueError('fit_mmp: need l2 >= 0, step_size > 0, max_iter >= 1')
+    counts, augs = [], []
+    for n, (p, f, L, s) in enumerate(zip(procs, feats, loss_list, seqs)):
+        if f.n_features != K:
+            raise ValueError(f'features[{n}]: {f.n_features} features, expected {K}')
+        f.check(p.horizon, p.n_states)
+        if L.shape != (p.n_states, p.n_states):
+            raise ValueError(f'losses[{n}]: shape {L.shape}; MMP needs a loss between '
+                             f'demonstrator states ({p.n_states}, {p.n_states})')
+        if s.shape != (p.horizon,) or not np.issubdtype(s.dtype, np.integer) \
+                or s.min() < 0 or s.max() >= p.n_states:
+            raise ValueError(f'states[{n}]: expected {p.horizon} integer states in '
+                             f'0..{p.n_states - 1}')
+        counts.append(f.counts(s))
+        augs.append(augmented_loss(L, s, p.n_states))
+    start = time.perf_counter()
+    w = np.zeros(K) if weights0 is None else np.array(weights0, dtype=float)
+    if w.shape != (K,):
+        raise ValueError(f'weights0: expected shape ({K},), got {w.shape}')
+    if nonnegative:
+        w = np.maximum(w, 0.0)
+    c_mean = np.mean(counts, axis=0)
+    accum = np.zeros(K)
+    best = (np.inf, w.copy(), np.nan)
+    since_best = 0
+    hist = {'objective': [], 'gradient_norm': []}
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=max_iter, desc='fit MMP', unit='step', leave=False)
+    converged, message = False, f'max_iter={max_iter} reached'
+    it = 0
+    for it in range(1, max_iter + 1):
+        hinge, phis = zip(*(mmp_objective_terms(w, p, f, c, a)
+                            for p, f, c, a in zip(procs, feats, counts, augs)))
+        F = float(np.mean(hinge) + 0.5 * l2 * w @ w)
+        g = c_mean - np.mean(phis, axis=0) + l2 * w
+        # The projected subgradient: components pushing a zero weight below zero do not count.
+        g_proj = np.where(nonnegative & (w <= 0) & (g > 0), 0.0, g)
+        gnorm = float(np.linalg.norm(g_proj))
+        hist['objective'].append(F)
+        hist['gradient_norm'].append(gnorm)
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(F=f'{F:.5g}', g=f'{gnorm:.3g}')
+        if F < best[0] - ftol * max(1.0, abs(best[0]) if np.isfinite(best[0]) else 1.0):
+            best = (F, w.copy(), float(np.mean(hinge)))
+            since_best = 0
+        else:
+            since_best += 1
+        if gnorm <= gtol:
+            converged, message = True, 'projected subgradient norm below gtol'
+            break
+        if since_best >= patience:
+            converged, message = True, f'objective stalled for {patience} iterations'
+            break
+        accum += g_proj * g_proj
+        w = w - step_size * g_proj / (np.sqrt(accum) + 1e-12)
+        if nonnegative:
+            w = np.maximum(w, 0.0)
+    if bar is not None:
+        bar.close()
+    return MMPResult(weights=best[1], objective=best[0], iterations=it, converged=converged,
+                     message=message, margin_violation=best[2],
+                     history={k: np.asarray(v) for k, v in hist.items()},
+                     fit_time=time.perf_counter() - start)
+
+
+def mmp_policy(weights: np.ndarray, process: DecisionProcess, features) -> BestResponse:
+    """The optimal policy of the learned cost ``phi . w`` under ``process`` (the learner's).
+
+    ``features`` must be defined over this process's states (for the grid the learner and the
+    demonstrator share cells).
+    """
+    features = as_features(features)
+    w = np.asarray(weights, dtype=float)
+    if w.shape != (features.n_features,):
+        raise ValueError(f'weights: expected shape ({features.n_features},), got {w.shape}')
+    features.check(process.horizon, process.n_states)
+    return process.best_response(features.reward(w, process.horizon), maximize=False)
