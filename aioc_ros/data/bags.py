@@ -65,6 +65,8 @@ class TopicSummary:
 
 @dataclass(frozen=True)
 class BagInfo:
+    """start_ns / end_ns: stamps of the earliest and the latest message."""
+
     path: Path
     storage: str
     start_ns: int
@@ -270,8 +272,11 @@ def bag_info(path: os.PathLike | str) -> BagInfo:
         files = [path] if path.is_file() else list(path.iterdir())
         suffixes = {f.suffix for f in files}
         storage = 'mcap' if '.mcap' in suffixes else 'sqlite3' if '.db3' in suffixes else '?'
+        count = int(reader.message_count)
+        # rosbags' end_time is one past the latest message; ours is the latest message's stamp.
+        end_ns = int(reader.end_time) - 1 if count else int(reader.start_time)
         return BagInfo(path=path, storage=storage, start_ns=int(reader.start_time),
-                       end_ns=int(reader.end_time), message_count=int(reader.message_count),
+                       end_ns=end_ns, message_count=count,
                        topics=topics, size_bytes=_dir_size(path))
     except Exception as exc:
         raise BagError(path, f'cannot read metadata: {exc}') from exc
