@@ -71,7 +71,7 @@ class Settings:
     adv_l2: float = 0.0
     adv_step: float = 0.5
     adv_iter: int = 30
-    adv_lp_bound: float = 5.0
+    adv_lp_bound: float = 1.0
     mmp_l2: float = 1e-1
     mmp_step: float = 0.5
     mmp_iter: int = 100
