@@ -136,6 +136,29 @@ def test_topics_remap_start_offset_and_clock(ros_node, small_bag):
         stamps[-1] <= recorded[-1].timestamp_ns
 
 
+def test_start_paused_until_set_paused_false(ros_node, small_bag):
+    from std_srvs.srv import SetBool
+    node, executor = ros_node
+    states = subscribe_raw(node, '/game/state', 'std_msgs/msg/Float64MultiArray')
+    client = node.create_client(SetBool, '/bag_player/set_paused')
+    proc = start_player(small_bag, '--start-paused', '--wait-for-subscribers', '--rate', 4.0,
+                        '--topics', '/game/state')
+    deadline = time.monotonic() + 20
+    while not client.service_is_ready() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    assert client.service_is_ready()
+    end = time.monotonic() + 1.0
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.05)
+    assert states == [] and proc.poll() is None  # paused: nothing published, still running
+    future = client.call_async(SetBool.Request(data=False))
+    executor.spin_until_future_complete(future, timeout_sec=10)
+    assert future.result().success
+    rc, _out, err = spin_until_exit(executor, proc, timeout_s=20)
+    assert rc == 0, err
+    assert len(states) == sum(m.topic == '/game/state' for m in iter_raw(small_bag))
+
+
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_signal_ends_playback_cleanly(small_bag, sig):
     proc = start_player(small_bag, '--loop', domain_id=DOMAIN_ID + 1)
