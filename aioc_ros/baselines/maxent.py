@@ -175,11 +175,18 @@ def maxent_policy(weights: np.ndarray, process: DecisionProcess, features) -> So
 
 # -- the PyPI irl-maxent package, side by side -------------------------------------------------
 
-def _mask_rows(P: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    out = P.copy()
-    s_idx, a_idx = np.nonzero(~mask)
-    out[s_idx, :, a_idx] = 0.0
-    return out
+def _package_transitions(process: DecisionProcess, terminal: int) -> np.ndarray:
+    """``p_transition[from, to, action]`` for the package: infeasible actions get all-zero rows
+    (zero probability in its passes). The terminal keeps its A self-loops: its partition value
+    then grows as A^k in the package's backward pass (an implicit per-step discount of log A,
+    which keeps the non-terminal partition values from outgrowing it at w = 0). Keeping a single
+    self-loop instead makes the package's first gradients ~20x larger and its default step
+    diverge (NaN) on these grids."""
+    P = np.stack([process.transition_matrix(a).toarray() for a in range(process.n_actions)],
+                 axis=2)
+    s_idx, a_idx = np.nonzero(~process.mask)
+    P[s_idx, :, a_idx] = 0.0
+    return P
 
 
 def truncate_at(states: np.ndarray, terminal: int) -> np.ndarray:
@@ -215,8 +222,7 @@ def fit_maxent_package(processes: Sequence[DecisionProcess], features: Sequence[
     for p, f, s, term in zip(procs, feats, states, terminals):
         if f.phi is None or f.phi.ndim != 2:
             raise ValueError('fit_maxent_package: the package needs stationary (S, K) features')
-        P = _mask_rows(np.stack([p.transition_matrix(a).toarray() for a in range(p.n_actions)],
-                                axis=2), p.mask)
+        P = _package_transitions(p, int(term))
         s = truncate_at(s, term)
         # The package's Trajectory wants (from, action, to) triples; actions are not used.
         traj = Trajectory([(int(a), 0, int(b)) for a, b in zip(s[:-1], s[1:])]
@@ -256,8 +262,7 @@ def maxent_package_policy(weights: np.ndarray, process: DecisionProcess, feature
     (T, S, A) policy for the core's forward pass."""
     from irl_maxent import maxent as M
     features = as_features(features)
-    P = _mask_rows(np.stack([process.transition_matrix(a).toarray()
-                             for a in range(process.n_actions)], axis=2), process.mask)
+    P = _package_transitions(process, int(terminal))
     with np.errstate(invalid='ignore', divide='ignore'):
         pa = M.local_action_probabilities(P, [int(terminal)], -(features.phi @ weights))
     pa = np.where(np.isfinite(pa), pa, 0.0) * process.mask
