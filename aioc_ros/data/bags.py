@@ -2,7 +2,7 @@
 
 Topics (docs/CONVENTIONS.md):
 - /game/state              std_msgs/msg/Float64MultiArray  X_t, layout.dim[0] = presence
-- /operator/joint_states   sensor_msgs/msg/JointState      camera_pan position (rad), velocity (rad/s)
+- /operator/joint_states   sensor_msgs/msg/JointState      camera_pan position rad, velocity rad/s
 - /demonstration/marker    std_msgs/msg/String             'begin <name>' / 'end <name>'
 
 Frames are stamped at their frame time; consecutive sequences are separated by 1 s of silence.

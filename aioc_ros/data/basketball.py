@@ -179,7 +179,9 @@ class _Game:
             behind = np.abs(self.pos[dfn, 0] - bx[0]) > np.abs(home[:, 0] - bx[0]) + 2.0
             targets[dfn] = np.where(behind[:, None], home, targets[dfn])
             if self.leaker >= 0:
-                targets[self.leaker] = bx + np.array([-np.sign(bx[0] - COURT_LENGTH_M / 2) * 1.0, 0.0])
+                # The leaker runs to a metre in front of the basket.
+                in_front = -np.sign(bx[0] - COURT_LENGTH_M / 2) * 1.0
+                targets[self.leaker] = bx + np.array([in_front, 0.0])
                 speeds[self.leaker] = p.sprint_speed * 1.08
         return targets, speeds
 
@@ -188,7 +190,8 @@ class _Game:
         self.phase_time += dt
         # Offence players wander around their spots (Ornstein-Uhlenbeck).
         a = dt / p.wander_tau_s
-        self.wander += -a * self.wander + p.wander_m * np.sqrt(2 * a) * rng.normal(size=self.wander.shape)
+        noise = rng.normal(size=self.wander.shape)
+        self.wander += -a * self.wander + p.wander_m * np.sqrt(2 * a) * noise
 
         targets, speeds = self._targets()
         delta = targets - self.pos
@@ -411,7 +414,8 @@ def simulate_dataset(n_sequences: int = 46, seed: int = 0, *, mean_length: int =
     """
     if int(n_sequences) != n_sequences or n_sequences < 1:
         raise ValueError(f'n_sequences must be a positive integer, got {n_sequences!r}')
-    lengths = sequence_lengths(int(n_sequences), np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(0,))),
+    length_rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(0,)))
+    lengths = sequence_lengths(int(n_sequences), length_rng,
                                mean_length, min_length, max_length)
     children = np.random.SeedSequence(seed, spawn_key=(1,)).spawn(int(n_sequences))
     return [simulate_sequence(np.random.default_rng(child), int(n), name=f'seq_{k:03d}',

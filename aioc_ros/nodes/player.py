@@ -186,67 +186,65 @@ class BagPlayer(Node):
             raise PlayerError(str(exc)) from exc
         super().__init__('bag_player')
         try:
-            self._setup(options, info, start_ns, wanted, messages)
+            self.options = options
+            self.finished = False
+            self.published = 0
+            self._stop = threading.Event()
+            self._thread = None
+            self._messages: list[RawMessage] = messages
+            if wanted:
+                missing = wanted - {t.topic for t in info.topics}
+                if missing:
+                    self.get_logger().warning(f'topics not in the bag: {sorted(missing)}')
+            self._start_ns, self._end_ns = start_ns, info.end_ns
+
+            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=options.qos_depth,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)
+            self._pubs = {}
+            types = {m.topic: m.msgtype for m in self._messages}
+            for topic, msgtype in sorted(types.items()):
+                try:
+                    cls = message_class(msgtype)
+                except (ImportError, AttributeError, ValueError):
+                    self.get_logger().warning(f'skipping {topic}: no Python package for {msgtype}')
+                    continue
+                out = options.remap.get(topic, topic)
+                try:
+                    self._pubs[topic] = self.create_publisher(cls, out, qos)
+                except Exception as exc:  # invalid remapped name
+                    reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                    raise PlayerError(f'cannot publish {topic} as {out!r}: {reason}') from exc
+            self._messages = [m for m in self._messages if m.topic in self._pubs]
+            if not self._messages:
+                raise PlayerError(f'{options.bag}: nothing to play (no messages on playable topics'
+                                  f'{" " + str(sorted(wanted)) if wanted else ""} after the start '
+                                  f'offset)')
+
+            self.clock = PlaybackClock(self._start_ns, options.rate, paused=True)
+            self._clock_pub = None
+            if options.clock_hz:
+                clock_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                                       reliability=ReliabilityPolicy.BEST_EFFORT,
+                                       durability=DurabilityPolicy.VOLATILE)
+                self._clock_pub = self.create_publisher(Clock, '/clock', clock_qos)
+                self.create_timer(1.0 / options.clock_hz, self._publish_clock)
+            if options.progress_period > 0:
+                self.create_timer(options.progress_period, self._report)
+            self.create_service(SetBool, '~/set_paused', self._on_set_paused)
+            self._playing = False
+            self._want_paused = options.start_paused
+            self.get_logger().info(
+                f'playing {len(self._messages)} messages on {len(self._pubs)} topics from '
+                f'{options.bag} at rate {options.rate:g}'
+                f'{", looping" if options.loop else ""}'
+                f'{", paused (call ~/set_paused false)" if options.start_paused else ""}')
+            self._thread = threading.Thread(target=self._play, name='bag_player', daemon=True)
+            self._thread.start()
         except Exception:
+            # Invalid remap or nothing to play: release what was created so far.
             super().destroy_node()
             raise
-
-    def _setup(self, options, info, start_ns, wanted, messages):
-        self.options = options
-        self.finished = False
-        self.published = 0
-        self._stop = threading.Event()
-        self._thread = None
-        self._messages: list[RawMessage] = messages
-        if wanted:
-            missing = wanted - {t.topic for t in info.topics}
-            if missing:
-                self.get_logger().warning(f'topics not in the bag: {sorted(missing)}')
-        self._start_ns, self._end_ns = start_ns, info.end_ns
-
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=options.qos_depth,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
-        self._pubs = {}
-        types = {m.topic: m.msgtype for m in self._messages}
-        for topic, msgtype in sorted(types.items()):
-            try:
-                cls = message_class(msgtype)
-            except (ImportError, AttributeError, ValueError):
-                self.get_logger().warning(f'skipping {topic}: no Python package for {msgtype}')
-                continue
-            out = options.remap.get(topic, topic)
-            try:
-                self._pubs[topic] = self.create_publisher(cls, out, qos)
-            except Exception as exc:  # invalid remapped name
-                reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-                raise PlayerError(f'cannot publish {topic} as {out!r}: {reason}') from exc
-        self._messages = [m for m in self._messages if m.topic in self._pubs]
-        if not self._messages:
-            raise PlayerError(f'{options.bag}: nothing to play (no messages on playable topics'
-                              f'{" " + str(sorted(wanted)) if wanted else ""} after the start '
-                              f'offset)')
-
-        self.clock = PlaybackClock(self._start_ns, options.rate, paused=True)
-        self._clock_pub = None
-        if options.clock_hz:
-            clock_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                                   reliability=ReliabilityPolicy.BEST_EFFORT,
-                                   durability=DurabilityPolicy.VOLATILE)
-            self._clock_pub = self.create_publisher(Clock, '/clock', clock_qos)
-            self.create_timer(1.0 / options.clock_hz, self._publish_clock)
-        if options.progress_period > 0:
-            self.create_timer(options.progress_period, self._report)
-        self.create_service(SetBool, '~/set_paused', self._on_set_paused)
-        self._playing = False
-        self._want_paused = options.start_paused
-        self.get_logger().info(
-            f'playing {len(self._messages)} messages on {len(self._pubs)} topics from '
-            f'{options.bag} at rate {options.rate:g}'
-            f'{", looping" if options.loop else ""}'
-            f'{", paused (call ~/set_paused false)" if options.start_paused else ""}')
-        self._thread = threading.Thread(target=self._play, name='bag_player', daemon=True)
-        self._thread.start()
 
     # Playback runs in a worker thread so that timing does not depend on the executor.
     def _play(self):
