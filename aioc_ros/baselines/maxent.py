@@ -204,7 +204,8 @@ def fit_maxent_package(processes: Sequence[DecisionProcess], features: Sequence[
 
     ``features`` must be stationary (S, K); ``terminals`` is each task's terminal state (the
     grid's target). Steps ``irl_maxent.optimizer.Sga(linear_decay(lr0))`` on the summed
-    (mean) gradient until the parameters change by less than ``eps`` or ``max_iter``.
+    (mean) gradient, normalised by the package's ``normalize_grad()``, until the parameters
+    change by less than ``eps`` or ``max_iter``.
     """
     from irl_maxent import maxent as M
     from irl_maxent import optimizer as O
@@ -232,12 +233,15 @@ def fit_maxent_package(processes: Sequence[DecisionProcess], features: Sequence[
         data.append((P, f.phi, [int(term)], e_feat, p_init))
     K = feats[0].n_features
     theta = O.Constant(0.0)(K)
-    optim = O.Sga(lr=O.linear_decay(lr0=lr0))
+    optim = O.Sga(lr=O.linear_decay(lr0=lr0)).normalize_grad()
     optim.reset(theta)
     hist = {'gradient_norm': []}
     converged, message = False, f'max_iter={max_iter} reached'
     it = 0
     grad = np.zeros(K)
+    # The package's plain Sga on raw gradients (feature counts of tens of steps) overshoots
+    # on the first step and underflows exp(reward) to 0/0 = NaN from N = 13 on; its own
+    # normalize_grad() wrapper (unit-norm steps, linearly decaying) is stable on every grid.
     for it in range(1, max_iter + 1):
         old = theta.copy()
         grad = np.zeros(K)

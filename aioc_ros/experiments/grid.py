@@ -78,7 +78,7 @@ class Settings:
     maxent_l2: float = 1e-3
     maxent_step: float = 0.5
     maxent_iter: int = 40
-    pkg_lr: float = 0.2
+    pkg_lr: float = 0.5
     pkg_iter: int = 20
     solve_tol: float = 1e-6
     methods: tuple = METHODS
@@ -335,14 +335,19 @@ def markdown(agg: dict, rows: list, sweeps: Sequence[str], wall: float) -> str:
             out.append(f'| {sweep} | {v} | ' + ' | '.join(cells) + ' |')
     # Training time per task, mean over runs.
     times: dict = {}
+    totals: dict = {}
     for r in rows:
         if r['method'] not in REFERENCES:
             times.setdefault(r['method'], []).append(r['fit_time_per_task_s'])
-    out += ['', '| method | mean fit time per training task (s) | ratio to MMP |', '|---|---|---|']
+            totals[r['method']] = totals.get(r['method'], 0.0) + r['fit_time_s'] + r['predict_time_s']
+    out += ['', '| method | mean fit time per training task (s) | ratio to MMP | '
+            'fit + predict time, all runs (s) | share |', '|---|---|---|---|---|']
     mmp = np.mean(times['MMP']) if 'MMP' in times else np.nan
+    grand = sum(totals.values()) or 1.0
     for m in methods:
         if m in times:
-            out.append(f'| {m} | {np.mean(times[m]):.4f} | {np.mean(times[m]) / mmp:.2f} |')
+            out.append(f'| {m} | {np.mean(times[m]):.4f} | {np.mean(times[m]) / mmp:.2f} | '
+                       f'{totals[m]:.0f} | {100 * totals[m] / grand:.0f}% |')
     out += ['', f'Wall time of the whole run: {wall:.0f} s.']
     return '\n'.join(out) + '\n'
 
