@@ -269,8 +269,26 @@ def aggregate(task_rows: list) -> dict:
     """(sweep, value, method) -> (mean, ci95, n) pooled over test tasks and seeds."""
     groups: dict = {}
     for r in task_rows:
-        groups.setdefault((r['sweep'], r['value'], r['method']), []).append(r['loss'])
+        groups.setdefault((r['sweep'], str(r['value']), r['method']), []).append(float(r['loss']))
     return {k: (float(np.mean(v)), _ci95(np.asarray(v)), len(v)) for k, v in groups.items()}
+
+
+def paired(task_rows: list, a: str, b: str) -> dict:
+    """(sweep, value) -> mean and 95% CI of the per-test-task difference ``loss_a - loss_b``.
+
+    Both methods see the same test tasks, and task difficulty varies far more than the gap
+    between methods, so the paired difference is the sharper comparison.
+    """
+    by: dict = {}
+    for r in task_rows:
+        if r['method'] in (a, b):
+            key = (r['sweep'], str(r['value']), str(r['seed']), str(r['task']))
+            by.setdefault(key, {})[r['method']] = float(r['loss'])
+    diffs: dict = {}
+    for (sweep, value, _, _), d in by.items():
+        if a in d and b in d:
+            diffs.setdefault((sweep, value), []).append(d[a] - d[b])
+    return {k: (float(np.mean(v)), _ci95(np.asarray(v)), len(v)) for k, v in diffs.items()}
 
 
 def _method_order(agg: dict) -> list:
@@ -302,7 +320,7 @@ def plot(agg: dict, sweeps: Sequence[str], path: str) -> None:
             ax.plot(x, mu, ('--' if ref else '-o'), color=colors.get(m), label=m,
                     lw=1.2 if ref else 1.8, ms=4)
             if not ref:
-                ax.fill_between(x, mu - ci, mu + ci, color=colors.get(m), alpha=0.18, lw=0)
+                ax.fill_between(x, mu - ci, mu + ci, color=colors.get(m), alpha=0.10, lw=0)
         ax.set_xlabel(SWEEP_LABELS[sweep])
         ax.set_ylabel('expected normalised loss per test task')
         ax.grid(alpha=0.3)
@@ -316,10 +334,14 @@ def plot(agg: dict, sweeps: Sequence[str], path: str) -> None:
     plt.close(fig)
 
 
-def markdown(agg: dict, rows: list, sweeps: Sequence[str], wall: float) -> str:
+def markdown(agg: dict, rows: list, sweeps: Sequence[str], wall: float,
+             task_rows: Sequence[dict] = ()) -> str:
     methods = _method_order(agg)
-    out = ['| sweep | value | ' + ' | '.join(methods) + ' |',
-           '|---|---|' + '---|' * len(methods)]
+    pairs = [(a, b) for a, b in (('Adv', 'MMP'), ('Adv', 'Adv-LP')) if a in methods and b in methods]
+    diffs = {p: paired(list(task_rows), *p) for p in pairs}
+    out = ['| sweep | value | ' + ' | '.join(methods)
+           + ''.join(f' | {a} − {b} (paired)' for a, b in pairs) + ' |',
+           '|---|---|' + '---|' * (len(methods) + len(pairs))]
     for sweep in sweeps:
         for v in sorted({k[1] for k in agg if k[0] == sweep}, key=float):
             best = min((agg[(sweep, v, m)][0], m) for m in methods
@@ -332,14 +354,18 @@ def markdown(agg: dict, rows: list, sweeps: Sequence[str], wall: float) -> str:
                 mu, ci, _ = agg[(sweep, v, m)]
                 txt = f'{mu:.3f} ± {ci:.3f}'
                 cells.append(f'**{txt}**' if m == best else txt)
+            for p in pairs:
+                d = diffs[p].get((sweep, v))
+                cells.append('' if d is None else f'{d[0]:+.3f} ± {d[1]:.3f}')
             out.append(f'| {sweep} | {v} | ' + ' | '.join(cells) + ' |')
     # Training time per task, mean over runs.
     times: dict = {}
     totals: dict = {}
     for r in rows:
         if r['method'] not in REFERENCES:
-            times.setdefault(r['method'], []).append(r['fit_time_per_task_s'])
-            totals[r['method']] = totals.get(r['method'], 0.0) + r['fit_time_s'] + r['predict_time_s']
+            times.setdefault(r['method'], []).append(float(r['fit_time_per_task_s']))
+            totals[r['method']] = (totals.get(r['method'], 0.0) + float(r['fit_time_s'])
+                                   + float(r['predict_time_s']))
     out += ['', '| method | mean fit time per training task (s) | ratio to MMP | '
             'fit + predict time, all runs (s) | share |', '|---|---|---|---|---|']
     mmp = np.mean(times['MMP']) if 'MMP' in times else np.nan
@@ -364,7 +390,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     ap.add_argument('--backend', choices=('joblib', 'dask', 'serial'), default='joblib')
     ap.add_argument('--scheduler', default=None, help='dask scheduler address (with --backend dask)')
     ap.add_argument('--no-progress', action='store_true')
+    ap.add_argument('--replot', action='store_true',
+                    help='only rebuild grid.png and grid.md from the CSVs already in --out')
     args = ap.parse_args(argv)
+    if args.replot:
+        return _replot(args.out, args.sweeps)
     if args.seeds < 1:
         ap.error('--seeds must be >= 1')
     if args.scheduler and args.backend != 'dask':
@@ -394,7 +424,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     _write_csv(os.path.join(args.out, 'test_losses.csv'), task_rows)
     agg = aggregate(task_rows)
     plot(agg, args.sweeps, os.path.join(args.out, 'grid.png'))
-    md = markdown(agg, rows, args.sweeps, wall)
+    md = markdown(agg, rows, args.sweeps, wall, task_rows)
     with open(os.path.join(args.out, 'grid.md'), 'w') as fh:
         fh.write(md)
     with open(os.path.join(args.out, 'config.json'), 'w') as fh:
@@ -402,6 +432,26 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                        values=values, wall_time_s=wall, backend=args.backend), fh, indent=1)
     print(md)
     print(f'wrote {args.out}/runs.csv, test_losses.csv, grid.png, grid.md ({wall:.0f} s)')
+    return 0
+
+
+def _replot(out: str, sweeps: Sequence[str]) -> int:
+    def read(name):
+        with open(os.path.join(out, name), newline='') as fh:
+            return list(csv.DictReader(fh))
+    try:
+        rows, task_rows = read('runs.csv'), read('test_losses.csv')
+        with open(os.path.join(out, 'config.json')) as fh:
+            wall = float(json.load(fh).get('wall_time_s', float('nan')))
+    except (OSError, ValueError) as e:
+        raise SystemExit(f'aioc-grid --replot: cannot read the results in {out}: {e}')
+    sweeps = [s for s in sweeps if any(r['sweep'] == s for r in rows)]
+    agg = aggregate(task_rows)
+    plot(agg, sweeps, os.path.join(out, 'grid.png'))
+    md = markdown(agg, rows, sweeps, wall, task_rows)
+    with open(os.path.join(out, 'grid.md'), 'w') as fh:
+        fh.write(md)
+    print(md)
     return 0
 
 
