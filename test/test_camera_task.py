@@ -179,3 +179,12 @@ def test_demonstration_from_sequence_variants():
     # The game solves and its certificate closes.
     g = solve_game(sl.demonstrator, sl.learner, sl.loss, sl.features, np.zeros(32), tol=1e-6)
     assert g.converged and g.gap <= 1e-5 * max(1.0, abs(g.value))
+
+
+def test_learner_can_start_at_a_home_position_without_the_start_location():
+    seq = _sequence(T=20, start=12.0)
+    p0 = cam.start_distribution([10.0, -10.0])
+    home = int(cam.state_index(0, 0))
+    d = cam.demonstration_from_sequence(seq, initial=p0, learner_initial=home)
+    np.testing.assert_allclose(d.demonstrator.initial, p0)
+    assert d.learner.initial[home] == 1.0 and d.learner is not d.demonstrator

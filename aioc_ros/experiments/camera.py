@@ -215,8 +215,10 @@ def run_regressions(train, test, limits: reg.CameraLimits, variant: str) -> List
 
 
 def _demos(seqs, learner_options, with_start, initial):
+    """``initial``: None (with_start) or (demonstrator distribution, learner home state)."""
+    demo0, home = (None, None) if initial is None else initial
     return [cam.demonstration_from_sequence(s, learner_options, with_start=with_start,
-                                            initial=initial) for s in seqs]
+                                            initial=demo0, learner_initial=home) for s in seqs]
 
 
 def run_adv(train, test, learner_options: dict, with_start: bool, initial, cfg: ExperimentConfig,
@@ -293,8 +295,15 @@ def run(cfg: ExperimentConfig) -> dict:
     log(f'[camera] {len(train)} training, {len(test)} test sequences '
         f'({"simulator" if cfg.simulate else "bags"}); mean length '
         f'{np.mean([len(s) for s in train + test]):.0f} frames')
-    initial = cam.start_distribution([s.pan_deg[0] for s in train],
-                                     smoothing_deg=cfg.start_smoothing_deg)
+    # Without the start location (Adv, MMP) the adversary starts from the training starts'
+    # smoothed histogram and the learner's camera from a home position: the training starts'
+    # mean angle at rest (an independent random learner start would charge it for not knowing
+    # its own position).
+    starts = np.array([s.pan_deg[0] for s in train])
+    home_deg = float(np.rint(starts.mean()))
+    initial = (cam.start_distribution(starts, smoothing_deg=cfg.start_smoothing_deg),
+               int(cam.state_index(home_deg, 0)))
+    log(f'[camera] learner home position without start location: {home_deg:+.0f} deg')
     variants = [('same', {}, reg.CameraLimits(max_speed=2.0))]
     if cfg.embodiment:
         emb = dict(max_speed=cfg.emb_max_speed, max_accel=cfg.emb_max_accel, slip=cfg.emb_slip)

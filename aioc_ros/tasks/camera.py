@@ -292,6 +292,7 @@ HUMAN_OPTIONS = dict(max_speed=2, max_accel=None, slip=0.0, pan_limits=(-30, 30)
 def demonstration_from_sequence(seq: CameraSequence, learner_options: Optional[dict] = None, *,
                                 with_start: bool = False,
                                 initial: Optional[np.ndarray] = None,
+                                learner_initial=None,
                                 loss: Optional[StateLoss] = None) -> Demonstration:
     """The core :class:`Demonstration` of one camera sequence.
 
@@ -300,8 +301,11 @@ def demonstration_from_sequence(seq: CameraSequence, learner_options: Optional[d
 
     with_start
         True (Adv_SL): both processes start in the human's first state (its pan, velocity 0).
-        False (Adv): both start from ``initial`` (default: uniform over pan levels at
-        velocity 0; pass :func:`start_distribution` of the training starts for the empirical one).
+        False (Adv): the demonstrator starts from ``initial`` (default: uniform over pan levels
+        at velocity 0; pass :func:`start_distribution` of the training starts for the empirical
+        one), the learner from ``learner_initial`` (a state index or distribution; default: the
+        same as the demonstrator). The learner does not see where the human starts, but its own
+        camera does start somewhere it knows, e.g. a home position.
     """
     if not isinstance(seq, CameraSequence):
         raise ValueError('seq: expected a CameraSequence')
@@ -323,7 +327,8 @@ def demonstration_from_sequence(seq: CameraSequence, learner_options: Optional[d
     else:
         p = start_distribution(pan_limits=opts.get('pan_limits', (-30, 30))) if initial is None \
             else initial
-        demo_init = learner_init = p
+        demo_init = p
+        learner_init = p if learner_initial is None else learner_initial
     demonstrator = _cached_process(T, demo_init, HUMAN_OPTIONS)
     learner_full = {**HUMAN_OPTIONS, **opts}
     if _same_options(learner_full, HUMAN_OPTIONS) and np.array_equal(np.asarray(demo_init),
