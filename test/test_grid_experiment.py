@@ -31,7 +31,12 @@ def test_quick_run_writes_csv_png_md(tmp_path):
                           and o['value'] == r['value'] and o['seed'] == r['seed'])
             assert float(r['loss_mean']) >= float(oracle['loss_mean']) - 1e-9
     md = (out / 'grid.md').read_text()
-    assert '| sweep | value |' in md and 'ratio to MMP' in md
+    assert '| sweep | value |' in md and 'ratio to MMP' in md and 'Adv − MMP (paired)' in md
+    (out / 'grid.md').unlink()
+    assert grid.main(['--replot', '--out', str(out)]) == 0
+    assert 'Adv − MMP (paired)' in (out / 'grid.md').read_text()
+    with pytest.raises(SystemExit):
+        grid.main(['--replot', '--out', str(tmp_path / 'missing')])
 
 
 @pytest.mark.parametrize('backend', ['serial', 'joblib', 'dask'])
