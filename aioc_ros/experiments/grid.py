@@ -317,8 +317,10 @@ def plot(agg: dict, sweeps: Sequence[str], path: str) -> None:
             mu = np.array([p[1][0] for p in pts])
             ci = np.nan_to_num(np.array([p[1][1] for p in pts]))
             ref = m in REFERENCES
-            ax.plot(x, mu, ('--' if ref else '-o'), color=colors.get(m), label=m,
-                    lw=1.2 if ref else 1.8, ms=4)
+            # Adv-LP usually lies on top of Adv: draw it dashed and Adv above everything.
+            style = '--' if ref else (':s' if m == 'Adv-LP' else '-o')
+            ax.plot(x, mu, style, color=colors.get(m), label=m, lw=1.2 if ref else 1.8,
+                    ms=4 if m != 'Adv-LP' else 3, zorder=5 if m == 'Adv' else 3)
             if not ref:
                 ax.fill_between(x, mu - ci, mu + ci, color=colors.get(m), alpha=0.10, lw=0)
         ax.set_xlabel(SWEEP_LABELS[sweep])
