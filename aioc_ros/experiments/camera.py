@@ -427,7 +427,7 @@ def plot_trajectory(path: Path, results, test, index: int = 0) -> None:
         ax.set_xlabel('time (s)')
         ax.grid(alpha=0.3)
     axes[0, 0].set_ylabel('pan angle (deg)')
-    axes[0, -1].legend(fontsize=8, ncol=2)
+    axes[0, 0].legend(fontsize=8, ncol=2)      # the first panel has every method (LS too)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
