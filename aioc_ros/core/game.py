@@ -19,6 +19,7 @@ from typing import Callable, Optional
 import highspy
 import numpy as np
 
+from ._blas import one_blas_thread
 from .policy import mixture_policy
 from .process import DecisionProcess
 from .structures import Features, StateLoss, as_features, as_loss
@@ -248,6 +249,7 @@ class GameResult:
     message: str = ''
 
 
+@one_blas_thread
 def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, features,
                weights, *, tol: float = 1e-6, max_iter: int = 1000,
                warm_start: Optional[StrategySets] = None, max_strategies: Optional[int] = None,

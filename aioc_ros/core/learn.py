@@ -22,6 +22,7 @@ from typing import Callable, Optional, Sequence
 
 import numpy as np
 
+from ._blas import one_blas_thread
 from .game import GameResult, StrategySets, solve_game
 from .process import DecisionProcess
 from .structures import Features, StateLoss, as_features, as_loss
@@ -80,6 +81,7 @@ class FitResult:
     fit_time: float = 0.0
 
 
+@one_blas_thread
 def fit(demonstrations: Sequence[Demonstration], *, l2: float = 0.0, step_size: float = 1.0,
         max_iter: int = 200, gtol: float = 1e-4, ftol: float = 1e-6, patience: int = 8,
         min_step: float = 1e-3,
@@ -180,6 +182,7 @@ def fit(demonstrations: Sequence[Demonstration], *, l2: float = 0.0, step_size: 
                      fit_time=time.perf_counter() - start)
 
 
+@one_blas_thread
 def evaluate(demos: Sequence[Demonstration], weights: np.ndarray, sets: Optional[list] = None,
              solve_tol: float = 1e-6, max_strategies: Optional[int] = 40):
     """Solve every demonstration's game at w; returns values, E_adv[phi], gaps, iterations.

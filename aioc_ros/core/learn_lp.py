@@ -23,12 +23,14 @@ from typing import Optional, Sequence
 import highspy
 import numpy as np
 
+from ._blas import one_blas_thread
 from .game import StrategySets, _check_game
 from .learn import Demonstration, FitResult, _progress
 
 _INF = highspy.kHighsInf
 
 
+@one_blas_thread
 def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol: float = 1e-7,
            max_iter: int = 500, progress: bool = False) -> FitResult:
     """Fit w by solving the constrained game of Definition 3 directly as one LP.

@@ -198,18 +198,26 @@ class DecisionProcess:
             raise ValueError(f'reward: expected shape (T, S) = {(T, S)}, got {reward.shape}')
         sign = 1.0 if maximize else -1.0
         r = reward if maximize else -reward
-        policy = np.empty((T, S), dtype=np.intp)
-        # At the last step the action has no effect: take the first feasible one.
-        policy[T - 1] = np.argmax(self.mask, axis=1)
+        # Q-values and their maxima of every step are kept and the argmax found once at the
+        # end, with A vectorised comparisons over (T, S) instead of T small strided argmaxes.
+        A = self.n_actions
+        q_all = np.empty((T, A, S))
+        best = np.empty((T, S))
         value = r[T - 1].copy()
         penalty = self._penalty if self._any_masked else None
         for t in range(T - 2, -1, -1):
-            q = self.expected_next(value, t)
+            q = q_all[t]
+            q[...] = self.expected_next(value, t)
             if penalty is not None:
-                q = q + penalty
-            policy[t] = q.argmax(axis=0)
-            value = q.max(axis=0)
-            value += r[t]
+                q += penalty
+            np.max(q, axis=0, out=best[t])
+            value = best[t] + r[t]
+        # At the last step the action has no effect: take the first feasible one.
+        q_all[T - 1] = np.where(self.mask.T, 0.0, -np.inf)
+        best[T - 1] = 0.0
+        policy = np.full((T, S), A - 1, dtype=np.intp)
+        for a in range(A - 2, -1, -1):          # descending, so ties go to the lowest action
+            policy[q_all[:, a, :] >= best] = a
         return BestResponse(policy, sign * float(self.initial @ value), sign * value)
 
     def marginals(self, policy: np.ndarray) -> np.ndarray:
@@ -222,14 +230,23 @@ class DecisionProcess:
         if policy.shape == (T, S):
             if not np.issubdtype(policy.dtype, np.integer):
                 raise ValueError('policy: a deterministic policy must hold integer actions')
-            for t in range(T - 1):
-                succ, prob = self._step(t)
-                a = policy[t]
-                nxt = succ[a, rows]
-                if self._deterministic:
-                    m[t + 1] = np.bincount(nxt[:, 0], weights=m[t], minlength=S)
-                else:
-                    m[t + 1] = np.bincount(nxt.ravel(), weights=(m[t][:, None] * prob[a, rows]).ravel(),
+            # Gather every step's successors and probabilities under the policy in one call;
+            # the sequential part is then one bincount per step.
+            a = policy[: T - 1]
+            if self.successors.ndim == 4:
+                steps = np.arange(T - 1)[:, None]
+                nxt = self.successors[steps, a, rows]                  # (T-1, S, K)
+                prob = self.probabilities[steps, a, rows]
+            else:
+                nxt = self.successors[a, rows]
+                prob = self.probabilities[a, rows]
+            if self._deterministic:
+                nxt = nxt[..., 0]
+                for t in range(T - 1):
+                    m[t + 1] = np.bincount(nxt[t], weights=m[t], minlength=S)
+            else:
+                for t in range(T - 1):
+                    m[t + 1] = np.bincount(nxt[t].ravel(), weights=(m[t][:, None] * prob[t]).ravel(),
                                            minlength=S)
             return m
         if policy.shape == (T, S, A):
