@@ -49,6 +49,24 @@ def test_quick_run_writes_csv_png_and_markdown(tmp_path):
                                         'embodiment/Adv_SL'}
 
 
+def test_quick_run_with_algorithm_2(tmp_path):
+    out = tmp_path / 'sub'
+    env = {k: v for k, v in os.environ.items() if not k.endswith('_NUM_THREADS')}
+    proc = subprocess.run([sys.executable, '-m', 'aioc_ros.experiments.camera', '--simulate',
+                           '--quick', '--fitter', 'subgradient', '--no-embodiment',
+                           '--no-progress', '--out', str(out)],
+                          capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    with open(out / 'fit_history.csv') as fh:
+        hist = [r for r in csv.DictReader(fh) if r['run'] == 'same/Adv_SL']
+    # Algorithm 2 records the feature-matching gap |g| per step; it must have come down.
+    gaps = [float(r['feature_gap_norm']) for r in hist]
+    assert len(gaps) >= 2 and min(gaps[1:]) < gaps[0]
+    table = (out / 'table.md').read_text()
+    assert all(line.count('|') == 9 for line in table.splitlines()
+               if line.startswith('| same/'))
+
+
 def test_missing_bags_is_a_clear_error(tmp_path, capsys):
     rc = exp.main(['--bag-dir', str(tmp_path / 'nowhere'), '--out', str(tmp_path / 'o'),
                    '--no-progress'])

@@ -400,7 +400,7 @@ def markdown_table(summaries: Sequence[Summary], infos: dict, n_train: int) -> s
             if 'added' in h:        # LP: policies priced out per round
                 prog = f'{int(h["added"][0])} -> {int(h["added"][-1])} added'
             else:                   # subgradient: feature-matching gap |g|
-                prog = f'|g| {h["gradient_norm"][0]:.3g} -> {h["gradient_norm"][-1]:.3g}'
+                prog = f'gap norm {h["gradient_norm"][0]:.3g} -> {h["gradient_norm"][-1]:.3g}'
             lines.append(f'| {key} | {f.iterations} | {f.fit_time:.1f} | {per_step:.2f} | '
                          f'{per_step / n_train:.3f} | {prog} | {np.linalg.norm(f.feature_gap):.3g} | '
                          f'{info["solve_times"].mean():.3f} |')
