@@ -32,7 +32,7 @@ each step's loss lies in [0, 1]; :func:`camera_loss` with ``normalized=False`` g
 """
 from __future__ import annotations
 
-from typing import Optional, Sequence, Tuple, Union
+from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
