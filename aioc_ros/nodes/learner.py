@@ -1,0 +1,431 @@
+"""The AIOC learner node: learns w online from the operator and steers the learner camera.
+
+rclpy glue only; the mathematics is :mod:`aioc_ros.online` and the message conversions are
+:mod:`msg_adapters`.
+
+Topics (QoS chosen per topic; README "The learner node" has the table):
+
+=============================== ================================ =====================================
+subscribed                      type                             QoS
+=============================== ================================ =====================================
+/game/state                     std_msgs/Float64MultiArray       reliable, keep last 1000, volatile
+/operator/joint_states          sensor_msgs/JointState           reliable, keep last 1000, volatile
+/demonstration/marker           std_msgs/String                  reliable, keep last 100, volatile
+/camera/joint_states (optional) sensor_msgs/JointState           best effort, keep last 5 (sensor)
+=============================== ================================ =====================================
+
+Demonstration inputs are reliable with deep queues so that a burst (a bag replayed at 1 kHz)
+is buffered rather than dropped; the camera's own reading only matters when fresh.
+
+=============================== ================================ =====================================
+published                       type                             QoS
+=============================== ================================ =====================================
+/camera/pan_command             sensor_msgs/JointState           reliable, keep last 10, volatile
+/camera/planned_trajectory      trajectory_msgs/JointTrajectory  reliable, keep last 10, volatile
+/learner/policy                 std_msgs/Float64MultiArray       reliable, keep last 1, transient local
+/learner/weights                std_msgs/Float64MultiArray       reliable, keep last 1, transient local
+/diagnostics                    diagnostic_msgs/DiagnosticArray  reliable, keep last 10, volatile
+=============================== ================================ =====================================
+
+The command is a JointState (not a bare Float64) because it then carries the joint name, the
+stamp of the input it answers, and a velocity set-point, and a controller or a recorder can
+read it like any other joint state. Policy and weights are latched (transient local) so that
+a late subscriber gets the current ones.
+
+Threads: subscriptions and the control timer run on a MultiThreadedExecutor in separate
+callback groups (a solve never delays input callbacks); w updates run on a plain worker thread
+fed by a queue, so learning never blocks the executor.
+"""
+from __future__ import annotations
+
+import os
+
+# One BLAS thread: the solver's products are small, and on a loaded 2-core machine a
+# multi-threaded BLAS made them 10-50x slower (see aioc_ros/experiments/camera.py). Must be set
+# before numpy is imported.
+for _var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
+    os.environ.setdefault(_var, '1')
+
+import queue  # noqa: E402
+import sys  # noqa: E402
+import threading  # noqa: E402
+import time  # noqa: E402
+from dataclasses import asdict, replace  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Optional  # noqa: E402
+
+import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,  # noqa: E402
+                                SetParametersResult)
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup  # noqa: E402
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,  # noqa: E402
+                       qos_profile_sensor_data)
+from rclpy.serialization import serialize_message  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64MultiArray, String  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+
+import msg_adapters as ma  # noqa: E402
+from aioc_ros.online import LearnerConfig, OnlineAIOC  # noqa: E402
+
+PACKAGE = 'aioc_ros'
+CONFIG_NAME = 'learner.yaml'
+
+QOS_INPUT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+QOS_MARKER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+QOS_OUTPUT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+QOS_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+TYPE_NAMES = {JointState: 'sensor_msgs/msg/JointState',
+              Float64MultiArray: 'std_msgs/msg/Float64MultiArray',
+              String: 'std_msgs/msg/String',
+              JointTrajectory: 'trajectory_msgs/msg/JointTrajectory',
+              DiagnosticArray: 'diagnostic_msgs/msg/DiagnosticArray'}
+
+
+def _float_range(lo: float, hi: float) -> list:
+    return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+
+
+def _int_range(lo: int, hi: int) -> list:
+    return [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+
+
+# name: (description, range (lo, hi) or None, read_only). Defaults come from LearnerConfig.
+PARAMETERS = {
+    'control_rate': ('Hz of the control timer: commands and plans', (0.5, 60.0), False),
+    'horizon': ('H, frames planned ahead by each receding-horizon solve', (2, 600), False),
+    'frame_rate': ('Hz of the learner decision steps (the data frames)', (1.0, 1000.0), True),
+    'plan_tol': ('relative certified gap of each plan', (1e-9, 1.0), False),
+    'stale_s': ('no plan from a game state older than this (s)', (0.01, 60.0), False),
+    'start_at_operator': ('each sequence starts the camera at the operator pan (Adv_SL)', None, False),
+    'max_speed': ('learner camera speed limit, deg per frame', (0, 2), False),
+    'max_accel': ('learner camera acceleration limit, deg per frame^2 (0 = none)', (0, 4), False),
+    'slip': ('probability the learner camera keeps its velocity instead of the command', (0.0, 0.95), False),
+    'pan_min': ('learner camera lower pan limit (deg)', (-30, 29), False),
+    'pan_max': ('learner camera upper pan limit (deg)', (-29, 30), False),
+    'learner_model': ("'parameters', or 'observed' (slip estimated from /camera/joint_states)", None, False),
+    'model_min_transitions': ('observed transitions before the slip estimate is used', (1, 1000000), False),
+    'joint_name': ('joint of the pan axis in JointState messages', None, True),
+    'gap_s': ('silence (s) that ends a demonstrated sequence', (0.02, 60.0), False),
+    'marker_grace_s': ("frames still accepted after an 'end' marker (s)", (0.0, 10.0), False),
+    'min_frames': ('shorter sequences are not used as demonstrations', (2, 100000), False),
+    'max_demonstrations': ('the demonstration set keeps the newest this many', (1, 100000), False),
+    'pan_tolerance_deg': ('pan beyond [-30, 30] deg by more than this is rejected', (0.0, 10.0), False),
+    'min_stamp_interval': ('header stamps closer than this (s) are a burst and rejected', (0.0, 1.0), False),
+    'learn': ('update w from new demonstrations', None, False),
+    'steps_per_demonstration': ('Algorithm 2 steps after each new demonstration', (0, 100), False),
+    'batch_size': ('demonstrations per step: the newest and a random sample of the rest', (1, 1000), False),
+    'step_size': ('AdaGrad base step of the w updates', (1e-6, 100.0), False),
+    'l2': ('L2 regularisation of w', (0.0, 1000.0), False),
+    'solve_tol': ('relative certified gap of each equilibrium while learning', (1e-9, 1.0), False),
+    'max_strategies': ('prune warm-start strategy sets beyond this size', (2, 10000), False),
+}
+EXTRA_PARAMETERS = {
+    # name: (default, description, range, read_only)
+    'state_file': ('', "weights + demonstration set (.npz), saved after each update, reloaded on "
+                   "start; '' = no persistence", None, True),
+    'record': ('', "MCAP file recording what the node receives and publishes; '' = off", None, True),
+    'policy_period': (1.0, 'seconds between /learner/policy messages (a policy is H*305*5 values)',
+                      (0.0, 3600.0), False),
+    'diagnostics_period': (1.0, 'seconds between /diagnostics messages', (0.05, 3600.0), False),
+}
+
+
+def find_config() -> Optional[str]:
+    """config/learner.yaml: installed share (ament index) first, then the source tree."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        path = Path(get_package_share_directory(PACKAGE)) / 'config' / CONFIG_NAME
+        if path.is_file():
+            return str(path)
+    except Exception:        # PackageNotFoundError, or no AMENT_PREFIX_PATH (ros-on-pip.md)
+        pass
+    path = Path(__file__).resolve().parents[2] / 'config' / CONFIG_NAME
+    return str(path) if path.is_file() else None
+
+
+class LearnerNode(Node):
+    """Subscriptions, timers, publishers and parameters around :class:`OnlineAIOC`."""
+
+    def __init__(self, **kwargs):
+        super().__init__('learner', **kwargs)
+        defaults = asdict(LearnerConfig())
+        for name, (description, bounds, read_only) in PARAMETERS.items():
+            self._declare(name, defaults[name], description, bounds, read_only)
+        for name, (default, description, bounds, read_only) in EXTRA_PARAMETERS.items():
+            self._declare(name, default, description, bounds, read_only)
+        config = self._config()
+        reason = config.validate()
+        if reason:
+            raise ValueError(f'learner parameters: {reason}')
+        self.online = OnlineAIOC(config, state_file=self._param('state_file'))
+        if self.online.persistence['status'] == 'corrupt':
+            self.get_logger().error(f'state file unreadable: {self.online.persistence["detail"]}')
+        elif self.online.persistence['status'] == 'loaded':
+            self.get_logger().info(f'state loaded: {self.online.persistence["detail"]}')
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
+
+        record = self._param('record')
+        self.recorder = None
+        if record:
+            from aioc_ros.data.recording import McapRecorder
+            self.recorder = McapRecorder(record)
+
+        self._received = {'game_state': 0, 'operator': 0, 'marker': 0, 'camera': 0}
+        self._last_input_wall: Optional[float] = None
+        self._last_policy_time = -1e18
+        self._counts_lock = threading.Lock()
+
+        inputs = MutuallyExclusiveCallbackGroup()
+        control = MutuallyExclusiveCallbackGroup()
+        joint = config.joint_name
+        self.create_subscription(Float64MultiArray, '/game/state', self._on_game_state,
+                                 QOS_INPUT, callback_group=inputs)
+        self.create_subscription(JointState, '/operator/joint_states', self._on_operator,
+                                 QOS_INPUT, callback_group=inputs)
+        self.create_subscription(String, '/demonstration/marker', self._on_marker, QOS_MARKER,
+                                 callback_group=inputs)
+        self.create_subscription(JointState, '/camera/joint_states', self._on_camera,
+                                 qos_profile_sensor_data, callback_group=inputs)
+        self._joint = joint
+        self.command_pub = self.create_publisher(JointState, '/camera/pan_command', QOS_OUTPUT)
+        self.plan_pub = self.create_publisher(JointTrajectory, '/camera/planned_trajectory',
+                                              QOS_OUTPUT)
+        self.policy_pub = self.create_publisher(Float64MultiArray, '/learner/policy', QOS_LATCHED)
+        self.weights_pub = self.create_publisher(Float64MultiArray, '/learner/weights',
+                                                 QOS_LATCHED)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS_OUTPUT)
+        self.control_timer = self.create_timer(1.0 / config.control_rate, self._on_control,
+                                               callback_group=control)
+        self.diagnostics_timer = self.create_timer(self._param('diagnostics_period'),
+                                                   self._on_diagnostics, callback_group=control)
+
+        self._work: queue.Queue = queue.Queue()
+        self._worker = threading.Thread(target=self._work_loop, name='aioc-learning', daemon=True)
+        self._worker.start()
+        self._publish_weights()
+        self.get_logger().info(
+            f'learner up: {config.control_rate:g} Hz control, H={config.horizon} frames, '
+            f'{len(self.online.learner.sequences)} demonstrations, config {find_config()}')
+
+    # -- parameters ------------------------------------------------------------------------
+
+    def _declare(self, name, default, description, bounds, read_only) -> None:
+        d = ParameterDescriptor(description=description, read_only=read_only)
+        if bounds is not None:
+            if isinstance(default, bool):
+                pass
+            elif isinstance(default, int):
+                d.integer_range = _int_range(*bounds)
+            elif isinstance(default, float):
+                d.floating_point_range = _float_range(*bounds)
+        self.declare_parameter(name, default, d)
+
+    def _param(self, name: str):
+        return self.get_parameter(name).value
+
+    def _config(self, overrides: Optional[dict] = None) -> LearnerConfig:
+        values = {name: self._param(name) for name in PARAMETERS}
+        values.update(overrides or {})
+        return LearnerConfig.from_dict(values)
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        """Refuse a change that makes the configuration inconsistent (with the reason)."""
+        changes = {p.name: p.value for p in params if p.name in PARAMETERS}
+        try:
+            candidate = self._config(changes)
+        except (TypeError, ValueError) as e:
+            return SetParametersResult(successful=False, reason=str(e))
+        reason = candidate.validate()
+        if reason:
+            return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def _after_set_parameters(self, params) -> None:
+        """Rebuild the learner model (dynamics, planner) from the accepted parameters."""
+        names = {p.name for p in params}
+        config = self._config()
+        self.online.reconfigure(config)
+        if 'control_rate' in names:
+            self.control_timer.timer_period_ns = int(1e9 / config.control_rate)
+        if 'diagnostics_period' in names:
+            self.diagnostics_timer.timer_period_ns = int(1e9 * self._param('diagnostics_period'))
+        self.get_logger().info(f'parameters changed: {sorted(names)}; learner model rebuilt')
+
+    # -- inputs ----------------------------------------------------------------------------
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _record(self, topic: str, msg, stamp_s: Optional[float] = None) -> None:
+        if self.recorder is not None:
+            t = int((self._now() if stamp_s is None else stamp_s) * 1e9)
+            self.recorder.write(topic, TYPE_NAMES[type(msg)], serialize_message(msg), t)
+
+    def _count(self, topic: str) -> None:
+        with self._counts_lock:
+            self._received[topic] += 1
+
+    def _on_game_state(self, msg: Float64MultiArray) -> None:
+        self._count('game_state')
+        self._record('/game/state', msg)
+        try:
+            x = ma.game_state_from_msg(msg)
+        except ma.AdapterError as e:
+            self.online.reject('game_state', e.reason)
+            return
+        if self.online.on_game_state(x, self._now()):
+            self._last_input_wall = time.perf_counter()
+
+    def _on_operator(self, msg: JointState) -> None:
+        self._count('operator')
+        self._record('/operator/joint_states', msg)
+        try:
+            r = ma.pan_from_joint_state(msg, self._joint)
+        except ma.AdapterError as e:
+            self.online.reject('operator', e.reason)
+            return
+        self.online.on_operator(r.stamp, r.pan_deg, self._now())
+
+    def _on_marker(self, msg: String) -> None:
+        self._count('marker')
+        self._record('/demonstration/marker', msg)
+        self.online.on_marker(msg.data, self._now())
+
+    def _on_camera(self, msg: JointState) -> None:
+        self._count('camera')
+        self._record('/camera/joint_states', msg)
+        try:
+            r = ma.pan_from_joint_state(msg, self._joint)
+        except ma.AdapterError as e:
+            self.online.reject('camera', e.reason)
+            return
+        self.online.on_camera(r.pan_deg, r.velocity_deg_s, self._now())
+
+    # -- control ---------------------------------------------------------------------------
+
+    def _on_control(self) -> None:
+        now = self._now()
+        for seq in self.online.finished_sequences(now):
+            self._work.put(seq)
+        input_wall = self._last_input_wall
+        cmd = self.online.control(now)
+        if cmd is None:
+            return
+        fr = self.online.config.frame_rate
+        command = ma.joint_state_from_pan(cmd.pan_deg, cmd.velocity_deg_s, cmd.stamp, self._joint)
+        plan = cmd.plan
+        # Points from the next frame on: states[0] is where the camera is now.
+        trajectory = ma.trajectory_from_plan(cmd.stamp, plan.pan_deg[1:],
+                                             plan.velocity_deg_s[1:], 1.0 / fr, self._joint,
+                                             first_offset=1.0 / fr)
+        trajectory.header.stamp = ma.seconds_to_stamp(plan.stamp)
+        self.command_pub.publish(command)
+        self.plan_pub.publish(trajectory)
+        if input_wall is not None:
+            self.online.note_latency(time.perf_counter() - input_wall)
+        self._record('/camera/pan_command', command)
+        self._record('/camera/planned_trajectory', trajectory)
+        period = self._param('policy_period')
+        if cmd.fresh and period > 0 and now - self._last_policy_time >= period:
+            self._last_policy_time = now
+            policy = ma.policy_to_msg(plan.policy)
+            self.policy_pub.publish(policy)
+            self._record('/learner/policy', policy)
+
+    def _on_diagnostics(self) -> None:
+        status = self.online.status()
+        with self._counts_lock:
+            received = dict(self._received)
+        level, message = 'ok', 'learning' if self.online.config.learn else 'learning paused'
+        if self.online.persistence['status'] == 'corrupt':
+            level, message = 'warn', 'state file was unreadable and moved aside'
+        elif status['solver_failures']:
+            level, message = 'warn', f'{status["solver_failures"]} solver failures (last good ' \
+                                     f'policy kept)'
+        values = {**{f'received/{k}': v for k, v in received.items()},
+                  'pending_updates': self._work.qsize(), **status}
+        msg = ma.diagnostic_array(self._now(), [
+            ma.diagnostic_status('learner: aioc', level, message, values, hardware_id='camera')])
+        self.diagnostics_pub.publish(msg)
+        self._record('/diagnostics', msg)
+
+    # -- learning --------------------------------------------------------------------------
+
+    def _work_loop(self) -> None:
+        while True:
+            seq = self._work.get()
+            if seq is None:
+                return
+            try:
+                report = self.online.learn(seq)
+            except Exception as e:        # a failed update keeps the previous w
+                self.online.reject('demonstration', 'update_failed')
+                self.get_logger().error(f'w update failed on {seq.name}: {e}')
+                continue
+            finally:
+                self._work.task_done()
+            if report is not None:
+                self._publish_weights()
+                self.get_logger().info(
+                    f'{seq.name}: {report.steps} steps over {report.demonstrations_used}/'
+                    f'{report.demonstrations_total} demonstrations in {report.seconds:.2f} s, '
+                    f'|g|={report.gradient_norm:.3g}')
+
+    def _publish_weights(self) -> None:
+        msg = ma.weights_to_msg(self.online.learner.current_weights())
+        self.weights_pub.publish(msg)
+        self._record('/learner/weights', msg)
+
+    def destroy_node(self) -> None:
+        self._work.put(None)
+        self._worker.join(timeout=10.0)
+        if self.recorder is not None:
+            self.recorder.close()
+        super().destroy_node()
+
+
+def _argv_with_config(args: Optional[list]) -> list:
+    """argv with config/learner.yaml loaded first, so command-line parameters override it."""
+    argv = list(sys.argv if args is None else args)
+    config = find_config()
+    if config is None:
+        return argv
+    if not argv or argv[0].startswith('-'):      # a list of arguments without a program name
+        argv = ['learner'] + argv
+    head, tail = argv[:1], argv[1:]
+    return head + ['--ros-args', '--params-file', config, '--'] + tail
+
+
+def main(args=None) -> int:
+    rclpy.init(args=_argv_with_config(args))
+    node = None
+    try:
+        node = LearnerNode()
+        executor = MultiThreadedExecutor(num_threads=3)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

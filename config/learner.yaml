@@ -1,0 +1,42 @@
+# Parameters of the AIOC learner node (aioc_ros/nodes/learner.py); every one is declared with a
+# description and a range, and a change at run time is validated (a bad value is refused with a
+# reason). The node loads this file first (share/aioc_ros/config from an install, else the
+# source tree); `--ros-args -p name:=value` overrides it.
+/**:
+  ros__parameters:
+    # control: receding-horizon plans of the learner camera
+    control_rate: 10.0            # Hz: commands on /camera/pan_command, plans on /camera/planned_trajectory
+    horizon: 30                   # frames planned ahead (0.5 s at 60 Hz); X_t held over the horizon
+    frame_rate: 60.0              # Hz of the learner's decision steps (the data's frames), read-only
+    plan_tol: 0.001               # relative certified gap of each plan
+    stale_s: 0.5                  # no plan from a game state older than this (s)
+    start_at_operator: true       # Adv_SL: each sequence starts the camera at the operator's first pan
+    # the learner camera's embodiment (rebuilds the learner model when changed)
+    max_speed: 2                  # deg per frame
+    max_accel: 0                  # deg per frame^2, 0 = no limit
+    slip: 0.0                     # probability that the camera keeps its velocity instead of the command
+    pan_min: -30
+    pan_max: 30
+    learner_model: parameters     # or 'observed': slip estimated from /camera/joint_states transitions
+    model_min_transitions: 120
+    # demonstrations
+    joint_name: camera_pan        # read-only
+    gap_s: 0.5                    # silence that ends a sequence (s); markers cut sequences too
+    marker_grace_s: 0.25          # frames still accepted after an 'end' marker (s)
+    min_frames: 30                # shorter sequences are dropped (counted)
+    max_demonstrations: 200       # the set keeps the newest
+    pan_tolerance_deg: 0.5        # |pan| > 30 deg + this is rejected
+    min_stamp_interval: 0.002     # s; header stamps closer than this are a burst (8x the 60 Hz rate)
+    # learning: online Algorithm 2 after each new demonstration
+    learn: true
+    steps_per_demonstration: 2
+    batch_size: 4                 # the newest demonstration + a random sample of earlier ones
+    step_size: 0.5                # AdaGrad base step
+    l2: 0.0
+    solve_tol: 0.001
+    max_strategies: 20
+    # persistence, recording, publishing
+    state_file: ''                # e.g. ~/.ros/aioc_learner.npz; '' = no persistence
+    record: ''                    # MCAP file of everything received and published; '' = off
+    policy_period: 1.0            # s between /learner/policy messages
+    diagnostics_period: 1.0       # s between /diagnostics messages
