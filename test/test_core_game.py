@@ -141,3 +141,17 @@ def test_matrix_game_known_value():
     assert v == pytest.approx(0.5)
     np.testing.assert_allclose(q, [0.5, 0.5])
     np.testing.assert_allclose(r, [0.5, 0.5])
+
+
+def test_warm_start_across_horizons_keeps_the_value(rng):
+    """Strategy sets of a longer or shorter task are only candidates: the value is the same."""
+    d = random_process(rng, 3, 2, 4)
+    l = random_process(rng, 3, 2, 4)
+    L, phi, w = rng.random((3, 3)), rng.normal(size=(3, 2)), rng.normal(size=2)
+    long = solve_game(d.with_horizon(6), l.with_horizon(6), L, phi, w, tol=1e-10)
+    for T in (2, 4, 8):
+        cold = solve_game(d.with_horizon(T), l.with_horizon(T), L, phi, w, tol=1e-10)
+        warm = solve_game(d.with_horizon(T), l.with_horizon(T), L, phi, w, tol=1e-10,
+                          warm_start=long.strategies)
+        assert warm.value == pytest.approx(cold.value, abs=1e-8)
+        assert warm.learner_policy.shape == (T, 3, 2)

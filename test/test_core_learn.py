@@ -106,3 +106,10 @@ def test_core_imports_nothing_above_it():
             'print(bad); sys.exit(1 if bad else 0)')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True)
     assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_fit_lp_stall_rule_stops_early_and_says_so(rng):
+    demos = random_demos(rng)
+    res = fit_lp(demos, bound=50.0, ftol=1e9, patience=1)
+    assert not res.converged and 'not proven optimal' in res.message
+    assert res.iterations == 2

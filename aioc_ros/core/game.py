@@ -140,11 +140,13 @@ class StrategySets:
         self.demonstrator, self.learner, self.loss, self.features = demonstrator, learner, loss, features
         T = demonstrator.horizon
         Gd, Gl = loss.matrix.shape
-        self.learner_policies = _Stack((T, learner.n_states), np.intp)
-        self.learner_marginals = _Stack((T, learner.n_states))
+        # Only what the payoffs need is kept per strategy: the policy (compact integers) and
+        # marginals reduced to loss groups. Full (T, S) marginals are recomputed at the end for
+        # the few strategies in the support; keeping them cost 0.6-1.3 GB per camera fit.
+        self.learner_policies = _Stack((T, learner.n_states), _action_dtype(learner.n_actions))
         self.learner_reduced = _Stack((T * Gl,))
-        self.adversary_policies = _Stack((T, demonstrator.n_states), np.intp)
-        self.adversary_marginals = _Stack((T, demonstrator.n_states))
+        self.adversary_policies = _Stack((T, demonstrator.n_states),
+                                         _action_dtype(demonstrator.n_actions))
         self.adversary_reduced = _Stack((T * Gd,))
         self.adversary_features = _Stack((features.n_features,))
         self.losses = np.zeros((0, 0))       # l[j, k]
@@ -157,13 +159,24 @@ class StrategySets:
     def sizes(self) -> tuple:
         return self.learner_policies.n, self.adversary_policies.n
 
+    def adversary_reward(self, learner_mixture: np.ndarray) -> np.ndarray:
+        """Expected loss of each demonstrator state against a learner mixture: (T, S_d)."""
+        T, (Gd, Gl) = self.demonstrator.horizon, self.loss.matrix.shape
+        mlg = (learner_mixture @ self.learner_reduced.view).reshape(T, Gl)
+        return self.loss.expand_demonstrator(mlg @ self.loss.matrix.T)
+
+    def learner_cost(self, adversary_mixture: np.ndarray) -> np.ndarray:
+        """Expected loss of each learner state against an adversary mixture: (T, S_l)."""
+        T, (Gd, Gl) = self.demonstrator.horizon, self.loss.matrix.shape
+        mdg = (adversary_mixture @ self.adversary_reduced.view).reshape(T, Gd)
+        return self.loss.expand_learner(mdg @ self.loss.matrix)
+
     def add_learner(self, policy: np.ndarray) -> None:
         m = self.learner.marginals(policy)
         mlg = self.loss.reduce_learner(m)
         # l[j, k] for the new row: <Lg^T mdg_k, mlg_j> over all columns at once.
         row = self.adversary_reduced.view @ (mlg @ self.loss.matrix.T).ravel()
         self.learner_policies.append(policy)
-        self.learner_marginals.append(m)
         self.learner_reduced.append(mlg.ravel())
         self.losses = np.vstack([self.losses, row[None, :]])
         self.lp.add_learner(row)
@@ -175,7 +188,6 @@ class StrategySets:
         col = self.learner_reduced.view @ (mdg @ self.loss.matrix).ravel()
         phi = self.features.expectation(m)
         self.adversary_policies.append(policy)
-        self.adversary_marginals.append(m)
         self.adversary_reduced.append(mdg.ravel())
         self.adversary_features.append(phi)
         self.losses = np.hstack([self.losses, col[:, None]])
@@ -201,10 +213,9 @@ class StrategySets:
         keep_k = _keep(adversary_weights, self.age_adversary, keep_recent)
         if keep_j.size == J and keep_k.size == K:
             return False
-        for s in (self.learner_policies, self.learner_marginals, self.learner_reduced):
+        for s in (self.learner_policies, self.learner_reduced):
             s.keep(keep_j)
-        for s in (self.adversary_policies, self.adversary_marginals, self.adversary_reduced,
-                  self.adversary_features):
+        for s in (self.adversary_policies, self.adversary_reduced, self.adversary_features):
             s.keep(keep_k)
         self.losses = self.losses[np.ix_(keep_j, keep_k)]
         self.age_learner = [self.age_learner[i] for i in keep_j]
@@ -215,6 +226,10 @@ class StrategySets:
         for j in range(keep_j.size):
             self.lp.add_learner(self.losses[j])
         return True
+
+
+def _action_dtype(n_actions: int):
+    return np.int8 if n_actions <= 127 else np.int16 if n_actions <= 32767 else np.intp
 
 
 def _keep(weights: np.ndarray, ages: list, keep_recent: int) -> np.ndarray:
@@ -302,7 +317,6 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         raise ValueError(f'tol: must be positive, got {tol}')
     T = demonstrator.horizon
     feature_reward = features.reward(w, T)                       # (T, S_d), fixed for this w
-    Lg = loss.matrix
 
     sets = warm_start
     if sets is not None and not (sets.demonstrator is demonstrator and sets.learner is learner
@@ -314,8 +328,8 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         # Seed: the adversary that ignores the loss, then the learner's answer to it.
         sets.add_adversary(demonstrator.best_response(feature_reward).policy, w)
     if sets.learner_policies.n == 0:
-        cost = loss.learner_cost(sets.adversary_marginals.view[0])
-        sets.add_learner(learner.best_response(cost, maximize=False).policy)
+        sets.add_learner(learner.best_response(sets.learner_cost(np.array([1.0])),
+                                               maximize=False).policy)
     psi = sets.adversary_features.view @ w
     sets.lp.set_psi(psi)
 
@@ -329,13 +343,8 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
             message = 'subgame LP failed'
             break
         value, q, r = out
-        Gd, Gl = Lg.shape
-        mlg_q = (q @ sets.learner_reduced.view).reshape(T, Gl)
-        adversary_reward = loss.expand_demonstrator(mlg_q @ Lg.T) + feature_reward
-        br_adv = demonstrator.best_response(adversary_reward, maximize=True)
-        mdg_r = (r @ sets.adversary_reduced.view).reshape(T, Gd)
-        learner_cost = loss.expand_learner(mdg_r @ Lg)
-        br_learner = learner.best_response(learner_cost, maximize=False)
+        br_adv = demonstrator.best_response(sets.adversary_reward(q) + feature_reward, maximize=True)
+        br_learner = learner.best_response(sets.learner_cost(r), maximize=False)
         psi = sets.adversary_features.view @ w
         upper = br_adv.value
         lower = br_learner.value + float(r @ psi)
@@ -366,17 +375,19 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
     # The strategies the certificate speaks of are those of the last LP solve.
     J, K = q.size, r.size
     lp_ = sets.learner_policies.view[:J]
-    lm = sets.learner_marginals.view[:J]
-    am = sets.adversary_marginals.view[:K]
-    learner_marginals = np.tensordot(q, lm, axes=1)
-    adversary_marginals = np.tensordot(r, am, axes=1)
+    support_j, support_k = np.flatnonzero(q > 0), np.flatnonzero(r > 0)
+    lm = np.array([learner.marginals(lp_[j]) for j in support_j])
+    am = np.array([demonstrator.marginals(sets.adversary_policies.view[k]) for k in support_k])
+    learner_marginals = np.tensordot(q[support_j], lm, axes=1)
+    adversary_marginals = np.tensordot(r[support_k], am, axes=1)
     result = GameResult(
         value=float(value), lower=float(lower), upper=float(upper),
         gap=float(max(upper - lower, 0.0)), iterations=it, converged=converged,
         learner_mixture=q, adversary_mixture=r,
         learner_policies=lp_.copy(), adversary_policies=sets.adversary_policies.view[:K].copy(),
         learner_marginals=learner_marginals, adversary_marginals=adversary_marginals,
-        learner_policy=(mixture_policy(lp_, lm, q, learner.n_actions) if markov_policy else None),
+        learner_policy=(mixture_policy(lp_[support_j], lm, q[support_j], learner.n_actions)
+                        if markov_policy else None),
         feature_expectation=r @ sets.adversary_features.view[:K],
         expected_loss=float(q @ sets.losses[:J, :K] @ r),
         strategies=sets, solve_time=time.perf_counter() - start, message=message)
@@ -405,14 +416,28 @@ def _check_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss: S
     features.check(demonstrator.horizon, demonstrator.n_states)
 
 
-def _transfer(old: StrategySets, demonstrator, learner, loss, features, w) -> Optional[StrategySets]:
-    """Re-evaluate an earlier task's policies on new processes of the same shape."""
-    if (old.demonstrator.n_states, old.learner.n_states, old.demonstrator.horizon) != \
-            (demonstrator.n_states, learner.n_states, demonstrator.horizon):
-        raise ValueError('warm_start: strategy sets come from processes of another shape')
+def _transfer(old: StrategySets, demonstrator, learner, loss, features, w) -> StrategySets:
+    """Re-evaluate an earlier task's policies on new processes (same state sets).
+
+    Policies from a task of another horizon are cut to the new horizon, or extended by
+    repeating their last step: they are only candidate strategies, so any choice is sound.
+    """
+    if (old.demonstrator.n_states, old.learner.n_states) != (demonstrator.n_states, learner.n_states):
+        raise ValueError('warm_start: strategy sets come from processes with other state sets')
+    T = demonstrator.horizon
     new = StrategySets(demonstrator, learner, loss, features)
     for p in old.adversary_policies.view:
-        new.add_adversary(p, w)
+        new.add_adversary(_fit_horizon(p, T, demonstrator), w)
     for p in old.learner_policies.view:
-        new.add_learner(p)
+        new.add_learner(_fit_horizon(p, T, learner))
     return new
+
+
+def _fit_horizon(policy: np.ndarray, T: int, process: DecisionProcess) -> np.ndarray:
+    if policy.shape[0] >= T:
+        p = policy[:T]
+    else:
+        p = np.concatenate([policy, np.repeat(policy[-1:], T - policy.shape[0], axis=0)])
+    # A policy from other dynamics may pick actions masked here: replace them by a feasible one.
+    feasible = process.mask[np.arange(process.n_states)[None, :], p]
+    return np.where(feasible, p, np.argmax(process.mask, axis=1)[None, :]).astype(p.dtype)

@@ -32,7 +32,8 @@ _INF = highspy.kHighsInf
 
 @one_blas_thread
 def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol: float = 1e-7,
-           max_iter: int = 500, progress: bool = False) -> FitResult:
+           max_iter: int = 500, ftol: float = 0.0, patience: int = 10,
+           progress: bool = False) -> FitResult:
     """Fit w by solving the constrained game of Definition 3 directly as one LP.
 
     Parameters
@@ -44,6 +45,11 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         equals the unregularised minimiser of F.
     tol
         Absolute pricing tolerance for adding a column or row (relative to max(1, |objective|)).
+    ftol, patience
+        With ``ftol > 0``, also stop when the LP objective has moved by less than
+        ``ftol * max(1, |objective|)`` over the last ``patience`` rounds: on long horizons
+        near-ties keep pricing in new policies that no longer change the objective. The result
+        then says so (``converged`` stays False: optimality is not proven).
 
     Returns a :class:`FitResult` whose ``objective`` is the LP optimum, equal to ``min F(w)``
     over the box at convergence, and whose ``feature_gap`` is
@@ -104,8 +110,8 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
 
     for n, d in enumerate(demos):
         add_column(n, d.demonstrator.best_response(d.features.reward(zero_w, d.demonstrator.horizon)).policy)
-        cost = d.loss.learner_cost(sets[n].adversary_marginals.view[0])
-        add_row(n, d.learner.best_response(cost, maximize=False).policy)
+        add_row(n, d.learner.best_response(sets[n].learner_cost(np.array([1.0])),
+                                           maximize=False).policy)
 
     bar = _progress(max_iter, progress)
     converged, message = False, f'max_iter={max_iter} reached'
@@ -132,15 +138,12 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
             r = _normalise(x[r_cols[n]])
             q = _normalise(-y[q_rows[n]])
             T = d.demonstrator.horizon
-            Gd, Gl = d.loss.matrix.shape
             # Column: the adversary's best response to q_n, priced with w.
-            mlg = (q @ s.learner_reduced.view).reshape(T, Gl)
-            reward = d.loss.expand_demonstrator(mlg @ d.loss.matrix.T) + d.features.reward(w, T)
-            br = d.demonstrator.best_response(reward, maximize=True)
+            br = d.demonstrator.best_response(s.adversary_reward(q) + d.features.reward(w, T),
+                                              maximize=True)
             in_set = float(np.max(q @ s.losses + s.adversary_features.view @ w))
             # Row: the learner's best response to r_n (both priced before either set grows).
-            mdg = (r @ s.adversary_reduced.view).reshape(T, Gd)
-            brl = d.learner.best_response(d.loss.expand_learner(mdg @ d.loss.matrix), maximize=False)
+            brl = d.learner.best_response(s.learner_cost(r), maximize=False)
             if br.value > in_set + tol * scale:
                 add_column(n, br.policy)
                 added += 1
@@ -155,6 +158,10 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
             bar.set_postfix(F=f'{objective_value:.5g}', added=added)
         if added == 0:
             converged, message = True, 'no column or row prices out'
+            break
+        recent = hist['objective'][-patience - 1:]
+        if ftol > 0 and len(recent) > patience and max(recent) - min(recent) <= ftol * scale:
+            message = f'objective moved less than ftol for {patience} rounds (not proven optimal)'
             break
     if bar is not None:
         bar.close()
