@@ -19,9 +19,8 @@ def test_ratio_ci_is_the_frame_weighted_mean():
 
 def test_quick_run_writes_csv_png_and_markdown(tmp_path):
     out = tmp_path / 'camera'
-    # In a subprocess: it exercises the command line, and the module can pin BLAS to one
-    # thread before numpy loads (multi-threaded BLAS is much slower on a loaded 2-core box).
-    env = {k: v for k, v in os.environ.items() if not k.endswith('_NUM_THREADS')}
+    # In a subprocess: it exercises the command line as a user runs it.
+    env = dict(os.environ)
     proc = subprocess.run([sys.executable, '-m', 'aioc_ros.experiments.camera', '--simulate',
                            '--quick', '--no-progress', '--out', str(out)],
                           capture_output=True, text=True, timeout=300, env=env)

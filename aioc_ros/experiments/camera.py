@@ -22,29 +22,20 @@ sequence, human vs each method's expected pan), ``losses.png`` (the two loss pan
 """
 from __future__ import annotations
 
-import os
+import argparse
+import csv
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Dict, List, Optional, Sequence
 
-# One BLAS thread: the solver's matrix products are small ((T, 305) by (305, 61)), and on a
-# loaded 2-core machine multi-threaded OpenBLAS made them 10-50x slower (measured: 1.0 ms vs
-# 11.8 ms for one (376, 305) @ (305, 61)). Effective when this module imports numpy first
-# (the aioc-camera command and python -m); set the variables yourself otherwise.
-for _var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
-    os.environ.setdefault(_var, '1')
+import numpy as np
 
-import argparse  # noqa: E402
-import csv  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
-from dataclasses import dataclass, field  # noqa: E402
-from pathlib import Path  # noqa: E402
-from typing import Callable, Dict, List, Optional, Sequence  # noqa: E402
-
-import numpy as np  # noqa: E402
-
-from ..baselines import regression as reg  # noqa: E402
-from ..core import fit, fit_lp, predict  # noqa: E402
-from ..data.sequences import CameraSequence  # noqa: E402
-from ..tasks import camera as cam  # noqa: E402
+from ..baselines import regression as reg
+from ..core import fit, fit_lp, predict
+from ..data.sequences import CameraSequence
+from ..tasks import camera as cam
 
 METHODS = ['LS', 'LS_C', 'LS_MI', 'MMP', 'MMP_SL', 'Adv', 'Adv_SL']
 COLORS = {'Human': 'black', 'LS': '#bbbbbb', 'LS_C': '#888888', 'LS_MI': '#8c564b',
