@@ -149,6 +149,8 @@ class Rejections:
 @dataclass
 class _OpenSequence:
     name: str
+    marked: bool = False               # named by a 'begin' marker
+    first_recv: Optional[float] = None
     stamps: list = field(default_factory=list)
     game_state: list = field(default_factory=list)
     pan_deg: list = field(default_factory=list)
@@ -226,6 +228,7 @@ class DemonstrationSet:
             self._open = _OpenSequence(name=f'seq_{self._counter:04d}')
         if not self._open.stamps:
             status = 'start'
+            self._open.first_recv = recv
             self.started.append((stamp, pan_deg))
         self._open.stamps.append(stamp)
         self._open.game_state.append(self.latest_game_state)
@@ -244,9 +247,16 @@ class DemonstrationSet:
             return False
         name = parts[1] if len(parts) > 1 else ''
         if parts[0] == 'begin':
+            o = self._open
+            if o is not None and not o.marked and o.first_recv is not None \
+                    and recv - o.first_recv <= self.config.marker_grace_s:
+                # The marker came after the sequence's first frames (topics are not ordered
+                # with each other): they belong to it.
+                o.name, o.marked = name or o.name, True
+                return True
             self._close(self._finished)
             self._counter += 1
-            self._open = _OpenSequence(name=name or f'seq_{self._counter:04d}')
+            self._open = _OpenSequence(name=name or f'seq_{self._counter:04d}', marked=True)
             self._last_stamp = None       # a new sequence may restart its stamps
         elif self._open is not None:
             # Frames of this sequence may still be in flight on the other topics.

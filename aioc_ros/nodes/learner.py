@@ -32,9 +32,12 @@ stamp of the input it answers, and a velocity set-point, and a controller or a r
 read it like any other joint state. Policy and weights are latched (transient local) so that
 a late subscriber gets the current ones.
 
-Threads: subscriptions and the control timer run on a MultiThreadedExecutor in separate
-callback groups (a solve never delays input callbacks); w updates run on a plain worker thread
-fed by a queue, so learning never blocks the executor.
+Threads: the executor (single-threaded: rclpy's multi-threaded one costs more per message than
+the callbacks themselves) only runs light callbacks -- input conversion and validation, and a
+control tick that hands the current time to the planning thread. Planning (a receding-horizon
+solve) runs on its own thread and publishes from there; a tick that finds it still busy is
+counted as an overrun and skipped, so input callbacks never wait for a solve. w updates run on
+a third thread fed by a queue, so learning never blocks the executor or the control loop.
 """
 from __future__ import annotations
 
@@ -59,7 +62,8 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,  # noqa: E402
                                 SetParametersResult)
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup  # noqa: E402
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor  # noqa: E402
+from rclpy.clock import Clock, ClockType  # noqa: E402
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,  # noqa: E402
                        qos_profile_sensor_data)
@@ -189,8 +193,7 @@ class LearnerNode(Node):
         self._last_policy_time = -1e18
         self._counts_lock = threading.Lock()
 
-        inputs = MutuallyExclusiveCallbackGroup()
-        control = MutuallyExclusiveCallbackGroup()
+        inputs = control = MutuallyExclusiveCallbackGroup()   # one executor thread anyway
         joint = config.joint_name
         self.create_subscription(Float64MultiArray, '/game/state', self._on_game_state,
                                  QOS_INPUT, callback_group=inputs)
@@ -210,9 +213,20 @@ class LearnerNode(Node):
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS_OUTPUT)
         self.control_timer = self.create_timer(1.0 / config.control_rate, self._on_control,
                                                callback_group=control)
+        # Diagnostics on the steady clock: with use_sim_time and no /clock yet (before a bag
+        # plays) the node clock stands still, and a silent node would look dead.
         self.diagnostics_timer = self.create_timer(self._param('diagnostics_period'),
-                                                   self._on_diagnostics, callback_group=control)
+                                                   self._on_diagnostics, callback_group=control,
+                                                   clock=Clock(clock_type=ClockType.STEADY_TIME))
 
+        self._tick_lock = threading.Lock()
+        self._tick_event = threading.Event()
+        self._tick: Optional[tuple] = None
+        self._overruns = 0
+        self._stop = threading.Event()
+        self._planner_thread = threading.Thread(target=self._plan_loop, name='aioc-control',
+                                                daemon=True)
+        self._planner_thread.start()
         self._work: queue.Queue = queue.Queue()
         self._worker = threading.Thread(target=self._work_loop, name='aioc-learning', daemon=True)
         self._worker.start()
@@ -318,10 +332,31 @@ class LearnerNode(Node):
     # -- control ---------------------------------------------------------------------------
 
     def _on_control(self) -> None:
+        """Control tick (executor thread): hand the time to the planning thread."""
         now = self._now()
         for seq in self.online.finished_sequences(now):
             self._work.put(seq)
-        input_wall = self._last_input_wall
+        with self._tick_lock:
+            if self._tick is not None:
+                self._overruns += 1       # the previous plan is still being solved
+            self._tick = (now, self._last_input_wall)
+        self._tick_event.set()
+
+    def _plan_loop(self) -> None:
+        while not self._stop.is_set():
+            if not self._tick_event.wait(0.2):
+                continue
+            with self._tick_lock:
+                tick, self._tick = self._tick, None
+                self._tick_event.clear()
+            if tick is None:
+                continue
+            try:
+                self._control(*tick)
+            except Exception as e:            # never let the control loop die
+                self.get_logger().error(f'control tick failed: {e}')
+
+    def _control(self, now: float, input_wall: Optional[float]) -> None:
         cmd = self.online.control(now)
         if cmd is None:
             return
@@ -357,7 +392,8 @@ class LearnerNode(Node):
             level, message = 'warn', f'{status["solver_failures"]} solver failures (last good ' \
                                      f'policy kept)'
         values = {**{f'received/{k}': v for k, v in received.items()},
-                  'pending_updates': self._work.qsize(), **status}
+                  'pending_updates': self._work.unfinished_tasks, 'control_overruns': self._overruns,
+                  **status}
         msg = ma.diagnostic_array(self._now(), [
             ma.diagnostic_status('learner: aioc', level, message, values, hardware_id='camera')])
         self.diagnostics_pub.publish(msg)
@@ -391,6 +427,8 @@ class LearnerNode(Node):
         self._record('/learner/weights', msg)
 
     def destroy_node(self) -> None:
+        self._stop.set()
+        self._planner_thread.join(timeout=5.0)
         self._work.put(None)
         self._worker.join(timeout=10.0)
         if self.recorder is not None:
@@ -415,7 +453,7 @@ def main(args=None) -> int:
     node = None
     try:
         node = LearnerNode()
-        executor = MultiThreadedExecutor(num_threads=3)
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -1,0 +1,438 @@
+"""The main job: the learner node learns from the training bag, then steers on the test bag.
+
+Everything runs as separate processes over DDS on localhost, in a domain of its own:
+
+1. ``learner`` (learn on, state file in the output folder) + ``player bags/basketball_train
+   --clock``: the node cuts the 23 demonstrations at their markers and takes online Algorithm 2
+   steps after each; we wait (watching /diagnostics) until every demonstration is learned, then
+   stop it with SIGINT; it has saved w and the demonstration set.
+2. ``learner`` again (learn off: the same weights for every test sequence, as a fixed model) +
+   ``player bags/basketball_test --clock``: the node reloads its state and publishes a command
+   and a planned horizon at 10 Hz (sim time); this process records them.
+3. Evaluation per test frame: the learner camera's pan is the latest plan made before the
+   frame in the same sequence, followed to the frame (the camera executes the plan between
+   ticks); the first frames of a sequence, before its first plan, are the start pan (Adv_SL and
+   LS_MI start from the human's first angle, LS_C too). Squared (deg^2) and absolute (deg) loss
+   per frame against the human's recorded pan. LS_C and LS_MI are fitted on the training bag
+   and run causally (frame by frame, each prediction from past inputs only) on the same test
+   stream.
+
+Output (``--out``, default results/replay/): ``summary.csv``, ``frames.csv`` (per test frame),
+``commands.png`` (commands vs the human's pan on three test sequences), ``losses.png`` (per-frame
+loss over the test bag), and the learner's MCAP recording of the test phase.
+
+    python -m aioc_ros.experiments.replay [--train-rate 4] [--test-rate 2] [--out DIR]
+"""
+from __future__ import annotations
+
+import os
+
+for _var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
+    os.environ.setdefault(_var, '1')
+
+import argparse  # noqa: E402
+import csv  # noqa: E402
+import signal  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import threading  # noqa: E402
+import time  # noqa: E402
+from dataclasses import dataclass  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Dict, List, Optional, Sequence  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from ..baselines import regression as reg  # noqa: E402
+from ..data.bags import iter_raw, read_sequences  # noqa: E402
+from ..data.sequences import CameraSequence  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
+TRAIN_BAG = ROOT / 'bags' / 'basketball_train'
+TEST_BAG = ROOT / 'bags' / 'basketball_test'
+FRAME_RATE = 60.0
+
+
+# -- ground truth from the bag: stamped frames cut at markers ----------------------------------
+
+@dataclass
+class StampedSequence:
+    name: str
+    stamps: np.ndarray       # (T,) header stamps, s
+    pan_deg: np.ndarray      # (T,)
+    game_state: np.ndarray   # (T, 14)
+
+
+def stamped_sequences(bag: Path) -> List[StampedSequence]:
+    """The bag's sequences with the operator frames' header stamps (what the learner answers)."""
+    from rosbags.typesys import Stores, get_typestore
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    plain = read_sequences(bag)
+    stamps, pans = [], []
+    for m in iter_raw(bag, ['/operator/joint_states']):
+        msg = ts.deserialize_cdr(m.data, m.msgtype)
+        stamps.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+        pans.append(np.degrees(msg.position[list(msg.name).index('camera_pan')]))
+    stamps, pans = np.asarray(stamps), np.asarray(pans)
+    out, i = [], 0
+    for seq in plain:
+        # read_sequences keeps the bag order; match each sequence's frames by its pan values.
+        T = len(seq)
+        j = i
+        while j + T <= pans.size and not np.allclose(pans[j:j + T], seq.pan_deg, atol=1e-6):
+            j += 1
+        if j + T > pans.size:
+            raise RuntimeError(f'{bag}: cannot align sequence {seq.name} with its frames')
+        out.append(StampedSequence(seq.name, stamps[j:j + T], seq.pan_deg, seq.game_state))
+        i = j + T
+    return out
+
+
+# -- the learner camera's pan per frame from its plans -----------------------------------------
+
+def executed_pan(seq: StampedSequence, plans: Sequence[tuple]) -> np.ndarray:
+    """Pan per frame of a camera that follows the latest plan (stamp, offsets, pans).
+
+    Plans are (stamp, time_from_start (H,), pan (H,)) with points from the frame after the stamp.
+    """
+    start = float(np.clip(np.rint(seq.pan_deg[0]), -30, 30))
+    out = np.full(seq.stamps.size, start)
+    inside = [p for p in plans if seq.stamps[0] - 1e-6 <= p[0] <= seq.stamps[-1] + 1e-6]
+    if not inside:
+        return out
+    plan_stamps = np.asarray([p[0] for p in inside])
+    for k, t in enumerate(seq.stamps):
+        j = int(np.searchsorted(plan_stamps, t - 1e-6)) - 1     # latest plan strictly before
+        if j < 0:
+            continue
+        stamp, offsets, pan = inside[j]
+        i = int(np.clip(np.searchsorted(offsets, t - stamp - 1e-6), 0, pan.size - 1))
+        out[k] = pan[i]
+    return out
+
+
+def baselines(train: Sequence[CameraSequence], test: Sequence[StampedSequence]) -> Dict[str, list]:
+    """LS_C and LS_MI fitted on the training bag, run causally on each test sequence."""
+    ls = reg.fit_ls(train)
+    mi = reg.fit_ls_mi(train)
+    out = {'LS_C': [], 'LS_MI': []}
+    for s in test:
+        out['LS_C'].append(reg.predict_ls_c(ls, s.game_state, start_pan=s.pan_deg[0]))
+        out['LS_MI'].append(reg.predict_ls_mi(mi, s.game_state, s.pan_deg[0]))
+    return out
+
+
+# -- processes over DDS ------------------------------------------------------------------------
+
+class Monitor:
+    """An rclpy node in this process: diagnostics, commands and plans of the learner."""
+
+    def __init__(self, domain_id: int):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from diagnostic_msgs.msg import DiagnosticArray
+        from sensor_msgs.msg import JointState
+        from trajectory_msgs.msg import JointTrajectory
+        import msg_adapters as ma
+        from ..nodes.learner import QOS_OUTPUT
+        # Read by the RMW when the context starts: the same localhost-only discovery as the
+        # processes (a LOCALHOST participant and a SUBNET one do not reliably find each other).
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        os.environ.pop('ROS_LOCALHOST_ONLY', None)
+        for k, v in TRANSPORT_ENV.items():
+            os.environ.setdefault(k, v)
+        self._ma = ma
+        self.context = rclpy.context.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node('replay_monitor', context=self.context)
+        self.diagnostics: dict = {}
+        self.commands: List[tuple] = []      # (wall time, stamp, pan deg)
+        self.plans: List[tuple] = []         # (stamp, offsets, pan)
+        self._lock = threading.Lock()
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, QOS_OUTPUT)
+        self.node.create_subscription(JointState, '/camera/pan_command', self._on_cmd, QOS_OUTPUT)
+        self.node.create_subscription(JointTrajectory, '/camera/planned_trajectory',
+                                      self._on_plan, QOS_OUTPUT)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        try:
+            self.executor.spin()
+        except Exception:
+            pass
+
+    def _on_diag(self, msg):
+        with self._lock:
+            self.diagnostics = self._ma.diagnostics_to_dict(msg).get('learner: aioc', {})
+
+    def _on_cmd(self, msg):
+        r = self._ma.pan_from_joint_state(msg)
+        with self._lock:
+            self.commands.append((time.monotonic(), r.stamp, r.pan_deg))
+
+    def _on_plan(self, msg):
+        p = self._ma.plan_from_trajectory(msg)
+        with self._lock:
+            self.plans.append((p.stamp, p.time_from_start, p.pan_deg))
+
+    def diag(self) -> dict:
+        with self._lock:
+            return dict(self.diagnostics)
+
+    def clear(self):
+        with self._lock:
+            self.commands, self.plans, self.diagnostics = [], [], {}
+
+    def close(self):
+        import rclpy
+        rclpy.try_shutdown(context=self.context)     # ends spin() in the thread
+        self._thread.join(timeout=5.0)
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+
+
+# Loopback UDP only: on a shared machine, shared-memory segments left in /dev/shm by killed
+# Fast DDS processes made delivery between new processes fail silently (participants
+# discovered, no data); UDP over loopback does not depend on them and is fast enough here.
+TRANSPORT_ENV = {'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'}
+
+
+def dds_env(domain_id: int) -> dict:
+    """Environment of a process in this run's own localhost-only DDS domain."""
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.pop('ROS_LOCALHOST_ONLY', None)
+    for k, v in TRANSPORT_ENV.items():
+        env.setdefault(k, v)
+    return env
+
+
+_env = dds_env
+
+
+def start_learner(domain_id: int, params: dict, log: Path) -> subprocess.Popen:
+    args = [sys.executable, '-m', 'aioc_ros.nodes.learner', '--ros-args']
+    for k, v in params.items():
+        args += ['-p', f'{k}:={str(v).lower() if isinstance(v, bool) else v}']
+    return subprocess.Popen(args, env=_env(domain_id), stdout=open(log, 'w'),
+                            stderr=subprocess.STDOUT, cwd=str(ROOT))
+
+
+def start_player(domain_id: int, bag: Path, rate: float, log: Path) -> subprocess.Popen:
+    args = [sys.executable, '-m', 'aioc_ros.nodes.player', str(bag), '--rate', str(rate),
+            '--clock', '--wait-for-subscribers', '--delay', '1.0', '--qos-depth', '1000']
+    return subprocess.Popen(args, env=_env(domain_id), stdout=open(log, 'w'),
+                            stderr=subprocess.STDOUT, cwd=str(ROOT))
+
+
+def stop(proc: subprocess.Popen, timeout: float = 20.0) -> int:
+    """SIGINT, then wait (the learner saves on update, so SIGINT loses nothing)."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode
+
+
+def wait_for_log(path: Path, text: str, timeout: float) -> bool:
+    return wait_until(lambda: path.exists() and text in path.read_text(errors='replace'),
+                      timeout, 0.1)
+
+
+def wait_until(pred, timeout: float, period: float = 0.2) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(period)
+    return pred()
+
+
+def run(out: Path, *, train_rate: float = 4.0, test_rate: float = 2.0, domain_id: int = 57,
+        learner_params: Optional[dict] = None, train_bag: Path = TRAIN_BAG,
+        test_bag: Path = TEST_BAG, log=print) -> dict:
+    """Both phases and the evaluation; returns the summary (and writes the files)."""
+    out.mkdir(parents=True, exist_ok=True)
+    state = out / 'learner_state.npz'
+    if state.exists():
+        state.unlink()
+    train_seqs = read_sequences(train_bag)
+    test_seqs = stamped_sequences(test_bag)
+    base = {'use_sim_time': True, 'state_file': str(state), **(learner_params or {})}
+    t0 = time.monotonic()
+    procs: List[subprocess.Popen] = []
+    monitor = None
+    try:
+        # Phase 1: learning from the training bag.
+        learner = start_learner(domain_id, {**base, 'learn': True}, out / 'learner_train.log')
+        procs.append(learner)
+        # Join the domain after the learner: a subscriber that was there first did not always
+        # get its data (observed with Fast DDS from the wheels on this machine).
+        wait_for_log(out / 'learner_train.log', 'learner up', 60)
+        monitor = Monitor(domain_id)
+        if not wait_until(lambda: monitor.diag(), 60):
+            raise RuntimeError('learner did not come up (no /diagnostics within 60 s)')
+        player = start_player(domain_id, train_bag, train_rate, out / 'player_train.log')
+        procs.append(player)
+        n_train = len(train_seqs)
+        player.wait()
+        done = wait_until(lambda: int(monitor.diag().get('demonstrations', 0)) >= n_train
+                          and int(monitor.diag().get('pending_updates', 1)) == 0, 600, 0.5)
+        d = monitor.diag()
+        log(f'[replay] training: {d.get("demonstrations")} demonstrations, {d.get("updates")} '
+            f'updates, {d.get("frames_accepted")} frames, rejected {d.get("rejected_total")} '
+            f'({time.monotonic() - t0:.0f} s)')
+        rc_train = stop(learner)
+        if not done:
+            raise RuntimeError(f'training did not finish: {d}')
+        # Phase 2: the fixed learned model steers on the test bag.
+        monitor.close()
+        monitor = None
+        record = out / 'learner_test.mcap'
+        learner = start_learner(domain_id, {**base, 'learn': False, 'record': str(record)},
+                                out / 'learner_test.log')
+        procs.append(learner)
+        wait_for_log(out / 'learner_test.log', 'learner up', 60)
+        monitor = Monitor(domain_id)
+        if not wait_until(lambda: monitor.diag(), 60):
+            raise RuntimeError('learner did not come up for the test phase')
+        d = monitor.diag()
+        log(f'[replay] test: learner reloaded {d.get("persistence_detail")}')
+        t1 = time.monotonic()
+        player = start_player(domain_id, test_bag, test_rate, out / 'player_test.log')
+        procs.append(player)
+        player.wait()
+        time.sleep(1.0)
+        d = monitor.diag()
+        rc_test = stop(learner)
+        test_wall = time.monotonic() - t1
+        with monitor._lock:
+            commands = list(monitor.commands)
+            plans = sorted(monitor.plans, key=lambda p: p[0])
+    finally:
+        for proc in procs:          # never leave a process behind, whatever happened
+            stop(proc, 10.0)
+        if monitor is not None:
+            monitor.close()
+    for name, rc in (('training', rc_train), ('test', rc_test)):
+        if rc != 0:
+            log(f'[replay] warning: learner exit status {rc} after the {name} phase')
+
+    # Evaluation.
+    adv = [executed_pan(s, plans) for s in test_seqs]
+    preds = {'Adv_SL (online node)': adv, **baselines(train_seqs, test_seqs)}
+    human = np.concatenate([s.pan_deg for s in test_seqs])
+    summary = {}
+    for name, p in preds.items():
+        e = np.concatenate(p) - human
+        summary[name] = {'squared': float(np.mean(e ** 2)), 'absolute': float(np.mean(np.abs(e)))}
+    # Achieved control rate in sim time: commands per second of bag time while frames flowed.
+    stamps = np.asarray([c[1] for c in commands])
+    in_seq = sum(int(np.sum((stamps >= s.stamps[0]) & (stamps <= s.stamps[-1]))) for s in test_seqs)
+    seq_time = sum(float(s.stamps[-1] - s.stamps[0]) for s in test_seqs)
+    summary['_run'] = {'commands': len(commands), 'plans': len(plans),
+                       'control_rate_hz': in_seq / seq_time if seq_time else 0.0,
+                       'test_frames': int(human.size), 'test_wall_s': test_wall,
+                       'total_wall_s': time.monotonic() - t0,
+                       'solve_time_median_ms': float(d.get('solve_time_median_ms', 'nan')),
+                       'solve_time_p99_ms': float(d.get('solve_time_p99_ms', 'nan')),
+                       'command_latency_p99_ms': float(d.get('command_latency_p99_ms', 'nan')),
+                       'rejected_total': int(d.get('rejected_total', 0))}
+    _write(out, summary, test_seqs, preds)
+    _plot(out, test_seqs, preds)
+    return summary
+
+
+def _write(out: Path, summary: dict, test: Sequence[StampedSequence], preds: dict) -> None:
+    with open(out / 'summary.csv', 'w', newline='') as fh:
+        w = csv.writer(fh)
+        w.writerow(['method', 'squared_loss_deg2', 'absolute_loss_deg'])
+        for k, v in summary.items():
+            if not k.startswith('_'):
+                w.writerow([k, f'{v["squared"]:.3f}', f'{v["absolute"]:.3f}'])
+    with open(out / 'frames.csv', 'w', newline='') as fh:
+        w = csv.writer(fh)
+        names = list(preds)
+        w.writerow(['sequence', 'stamp', 'human_pan_deg'] + [f'{n} pan_deg' for n in names])
+        for i, s in enumerate(test):
+            for k in range(s.stamps.size):
+                w.writerow([s.name, f'{s.stamps[k]:.4f}', f'{s.pan_deg[k]:.3f}']
+                           + [f'{preds[n][i][k]:.3f}' for n in names])
+
+
+def _plot(out: Path, test: Sequence[StampedSequence], preds: dict) -> None:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    colors = {'Adv_SL (online node)': '#2ca02c', 'LS_C': '#888888', 'LS_MI': '#8c564b'}
+    show = [0, len(test) // 2, len(test) - 1]
+    fig, axes = plt.subplots(len(show), 1, figsize=(10, 2.6 * len(show)), sharex=False)
+    for ax, i in zip(np.atleast_1d(axes), show):
+        s = test[i]
+        t = s.stamps - s.stamps[0]
+        ax.plot(t, s.pan_deg, 'k', lw=2, label='human')
+        for n, p in preds.items():
+            ax.plot(t, p[i], color=colors.get(n), lw=1.2, label=n)
+        ax.set_ylabel('pan (deg)')
+        ax.set_title(s.name, fontsize=9)
+    np.atleast_1d(axes)[0].legend(fontsize=8, ncol=4)
+    np.atleast_1d(axes)[-1].set_xlabel('time in sequence (s)')
+    fig.tight_layout()
+    fig.savefig(out / 'commands.png', dpi=110)
+    plt.close(fig)
+
+    human = np.concatenate([s.pan_deg for s in test])
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
+    for n, p in preds.items():
+        e = np.concatenate(p) - human
+        a1.plot(e ** 2, color=colors.get(n), lw=0.6,
+                label=f'{n}: mean {np.mean(e ** 2):.1f} deg^2')
+        a2.plot(np.abs(e), color=colors.get(n), lw=0.6,
+                label=f'{n}: mean {np.mean(np.abs(e)):.2f} deg')
+    a1.set_ylabel('squared loss (deg^2)')
+    a2.set_ylabel('absolute loss (deg)')
+    a2.set_xlabel('test frame (23 sequences, concatenated)')
+    a1.legend(fontsize=8)
+    a2.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / 'losses.png', dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog='replay', description=__doc__.split('\n\n')[0])
+    p.add_argument('--out', type=Path, default=ROOT / 'results' / 'replay')
+    p.add_argument('--train-rate', type=float, default=4.0, help='player rate, training bag')
+    p.add_argument('--test-rate', type=float, default=2.0, help='player rate, test bag')
+    p.add_argument('--domain-id', type=int, default=57, help='ROS_DOMAIN_ID of this run')
+    p.add_argument('-p', '--param', action='append', default=[], metavar='NAME:=VALUE',
+                   help='extra learner parameter (repeatable)')
+    a = p.parse_args(argv)
+    params = {}
+    for item in a.param:
+        k, _, v = item.partition(':=')
+        params[k] = v
+    summary = run(a.out, train_rate=a.train_rate, test_rate=a.test_rate,
+                  domain_id=a.domain_id, learner_params=params)
+    r = summary.pop('_run')
+    print(f'\nTest bag ({r["test_frames"]} frames, 23 sequences), loss per frame against the '
+          f'human pan:')
+    print(f'  {"method":24s} {"squared (deg^2)":>16s} {"absolute (deg)":>15s}')
+    for k, v in summary.items():
+        print(f'  {k:24s} {v["squared"]:16.2f} {v["absolute"]:15.3f}')
+    print(f'  commands: {r["commands"]}, control rate {r["control_rate_hz"]:.2f} Hz (sim time), '
+          f'plan solve median {r["solve_time_median_ms"]:.1f} ms / p99 '
+          f'{r["solve_time_p99_ms"]:.1f} ms, rejected inputs {r["rejected_total"]}')
+    print(f'  wall time {r["total_wall_s"]:.0f} s; figures in {a.out}/commands.png, losses.png')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

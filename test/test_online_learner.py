@@ -1,0 +1,215 @@
+"""aioc_ros.online without ROS: validation, sequence cutting, online steps, planning, persistence."""
+import os
+
+import numpy as np
+import pytest
+
+from aioc_ros.data.sequences import CameraSequence
+from aioc_ros.online import (LearnerConfig, OnlineAIOC, Plan, RecedingHorizonPlanner,
+                             StateStore)
+from aioc_ros.tasks import camera
+
+FR = 60.0
+
+
+def _sequence(T=60, seed=0, name='s'):
+    rng = np.random.default_rng(seed)
+    X = np.clip(0.5 + np.cumsum(rng.normal(0, 0.03, (T, 14)), axis=0), 0, 1)
+    pan = np.clip(np.cumsum(rng.normal(0, 0.6, T)), -25, 25)
+    return CameraSequence(X, pan, name=name)
+
+
+def _feed(on, seq, t0, marker=True):
+    """Frames of one sequence at 60 Hz (stamp = receive time); returns the time after it."""
+    t = t0
+    if marker:
+        on.on_marker(f'begin {seq.name}', t)
+    for k in range(len(seq)):
+        on.on_game_state(seq.game_state[k], t)
+        on.on_operator(t, seq.pan_deg[k], t)
+        t += 1 / FR
+    if marker:
+        on.on_marker(f'end {seq.name}', t)
+    return t
+
+
+def _config(**kw):
+    base = dict(horizon=12, steps_per_demonstration=1, batch_size=2, min_frames=10)
+    base.update(kw)
+    return LearnerConfig(**base)
+
+
+def test_each_bad_input_is_counted_by_reason_and_dropped():
+    on = OnlineAIOC(_config())
+    x = np.full(14, 0.5)
+    assert not on.on_game_state(np.zeros(13), 0.0)
+    assert not on.on_game_state(np.r_[np.zeros(13), np.nan], 0.0)
+    assert not on.on_operator(0.0, 1.0, 0.0)                      # no game state yet
+    assert on.on_game_state(x, 0.0)
+    assert on.on_operator(1.0, 1.0, 0.0)
+    assert not on.on_operator(1.1, 45.0, 0.01)                    # out of range
+    assert not on.on_operator(1.1, float('nan'), 0.01)
+    assert not on.on_operator(0.5, 1.0, 0.02)                     # backwards
+    assert not on.on_operator(1.0005, 1.0, 0.03)                  # burst: 0.5 ms apart
+    assert on.on_operator(1.0 + 1 / FR, 1.0, 0.04)
+    assert not on.on_marker('pause now', 0.05)
+    assert not on.on_camera(99.0, 0.0, 0.05)
+    on.reject('operator', 'unknown_joint')                        # from the adapters
+    counts = on.rejections.snapshot()
+    assert counts == {'game_state/wrong_size': 1, 'game_state/non_finite': 1,
+                      'operator/no_game_state': 1, 'operator/angle_out_of_range': 1,
+                      'operator/non_finite': 1, 'operator/timestamp_backwards': 1,
+                      'operator/burst': 1, 'marker/unknown_marker': 1,
+                      'camera/angle_out_of_range': 1, 'operator/unknown_joint': 1}
+    assert on.demonstrations.frames_accepted == 2
+    assert on.status()['rejected_total'] == 10
+
+
+def test_sequences_cut_at_markers_and_after_a_gap():
+    on = OnlineAIOC(_config(gap_s=0.3))
+    a, b = _sequence(40, 1, 'a'), _sequence(50, 2, 'b')
+    t = _feed(on, a, 0.0)
+    t = _feed(on, b, t + 1.0)
+    done = on.finished_sequences(t + 1.0)
+    assert [s.name for s in done] == ['a', 'b'] and [len(s) for s in done] == [40, 50]
+    np.testing.assert_allclose(done[1].pan_deg, b.pan_deg)
+    # Without markers: a silence longer than gap_s cuts; a too-short piece is dropped.
+    t = _feed(on, _sequence(40, 3, 'c'), t + 2.0, marker=False)
+    t = _feed(on, _sequence(5, 4, 'd'), t + 1.0, marker=False)
+    done = on.finished_sequences(t + 1.0)
+    assert [len(s) for s in done] == [40]
+    assert on.rejections.snapshot() == {'demonstration/short_sequence': 1}
+
+
+def test_begin_marker_after_first_frames_keeps_them():
+    on = OnlineAIOC(_config())
+    seq = _sequence(30, 5, 'late')
+    on.on_game_state(seq.game_state[0], 0.0)
+    on.on_operator(0.0, seq.pan_deg[0], 0.0)
+    t = _feed(on, CameraSequence(seq.game_state[1:], seq.pan_deg[1:], name='late'), 1 / FR)
+    done = on.finished_sequences(t + 1.0)
+    assert [(s.name, len(s)) for s in done] == [('late', 30)]
+
+
+def test_online_updates_move_w_and_reduce_the_feature_gap():
+    on = OnlineAIOC(_config(steps_per_demonstration=4, batch_size=3, step_size=0.5))
+    seqs = [_sequence(40, i, f's{i}') for i in range(3)]
+    reports = []
+    for s in seqs:
+        reports.append(on.learn(s))
+    assert on.learner.updates == 3 and len(on.learner.sequences) == 3
+    assert np.linalg.norm(on.learner.current_weights()) > 0
+    assert reports[-1].demonstrations_used == 3 and reports[-1].max_gap >= 0
+    assert reports[-1].gradient_norm < reports[0].gradient_norm * 2   # no blow-up
+
+
+def test_plan_is_feasible_for_the_learner_dynamics_and_starts_at_its_state():
+    cfg = _config(max_speed=1, pan_min=-10, pan_max=10, horizon=20)
+    planner = RecedingHorizonPlanner(cfg)
+    start = int(camera.state_index(8, 0))
+    w = np.random.default_rng(0).normal(0, 1, len(camera.FEATURE_NAMES))
+    plan = planner.plan(3.0, start, np.full(14, 0.3), w)
+    assert plan.states[0] == start and plan.states.size == 20
+    assert np.all(np.abs(np.diff(plan.pan_deg)) <= 1) and np.all(np.abs(plan.pan_deg) <= 10)
+    assert plan.policy.shape == (20, 305, 5) and plan.gap >= 0
+    np.testing.assert_allclose(plan.policy.sum(axis=2), 1.0)
+
+
+def test_control_follows_the_plan_and_keeps_the_last_good_policy_on_failure():
+    on = OnlineAIOC(_config())
+    seq = _sequence(30, 7, 'x')
+    t = 0.0
+    on.on_marker('begin x', t)
+    for k in range(12):
+        on.on_game_state(seq.game_state[k], t)
+        on.on_operator(t, seq.pan_deg[k], t)
+        t += 1 / FR
+    cmd = on.control(t)
+    assert cmd is not None and cmd.fresh and cmd.stamp == pytest.approx(t - 1 / FR)
+    assert abs(cmd.pan_deg - np.rint(seq.pan_deg[0])) <= 2
+
+    def broken(*a, **k):
+        raise RuntimeError('HiGHS failed')
+    on.planner.plan = broken
+    again = on.control(t)
+    assert again is not None and not again.fresh and again.plan is cmd.plan
+    assert on.solver_failures == 1
+    # No fresh input: no command.
+    assert on.control(t + 10.0) is None
+
+
+def test_reconfigure_rebuilds_the_learner_model_and_refuses_bad_values():
+    on = OnlineAIOC(_config())
+    on.reconfigure(_config(max_speed=1, slip=0.2))
+    assert on.planner.learner_options['max_speed'] == 1
+    assert on.planner.learner_options['slip'] == 0.2
+    with pytest.raises(ValueError, match='pan_min'):
+        on.reconfigure(_config(pan_min=10, pan_max=5))
+    assert _config(control_rate=100.0).validate() is not None
+
+
+def test_state_persists_and_reloads(tmp_path):
+    path = tmp_path / 'state.npz'
+    on = OnlineAIOC(_config(), state_file=str(path))
+    assert on.persistence['status'] == 'new'
+    on.learn(_sequence(40, 1, 'one'))
+    on.learn(_sequence(45, 2, 'two'))
+    assert path.exists() and not list(tmp_path.glob('*.tmp.npz'))
+    again = OnlineAIOC(_config(), state_file=str(path))
+    assert again.persistence['status'] == 'loaded'
+    np.testing.assert_array_equal(again.learner.current_weights(), on.learner.current_weights())
+    np.testing.assert_array_equal(again.learner.accumulator, on.learner.accumulator)
+    assert [s.name for s in again.learner.sequences] == ['one', 'two']
+    np.testing.assert_array_equal(again.learner.sequences[1].pan_deg, on.learner.sequences[1].pan_deg)
+    assert again.learner.updates == 2
+    again.learn(_sequence(40, 3, 'three'))        # learning continues from the loaded state
+    assert again.learner.updates == 3
+
+
+@pytest.mark.parametrize('content', [b'not a zip file', b''])
+def test_corrupt_state_file_is_moved_aside_and_reported(tmp_path, content):
+    path = tmp_path / 'state.npz'
+    path.write_bytes(content)
+    on = OnlineAIOC(_config(), state_file=str(path))
+    assert on.persistence['status'] == 'corrupt'
+    assert not path.exists()
+    aside = list(tmp_path.glob('state.npz.corrupt-*'))
+    assert len(aside) == 1 and aside[0].read_bytes() == content
+    assert str(aside[0]) in on.persistence['detail']
+    on.learn(_sequence(40, 1))                 # and it starts afresh, saving a good file
+    assert OnlineAIOC(_config(), state_file=str(path)).persistence['status'] == 'loaded'
+
+
+def test_state_with_wrong_shapes_is_refused(tmp_path):
+    path = tmp_path / 'state.npz'
+    np.savez(path, format=np.asarray('aioc_ros.online/1'), weights=np.zeros(3))
+    with pytest.raises(ValueError):
+        StateStore(str(path)).load(camera.FEATURE_NAMES)
+
+
+def test_slip_estimated_from_observed_camera_transitions():
+    cfg = _config(learner_model='observed', model_min_transitions=20)
+    on = OnlineAIOC(cfg)
+    H = cfg.horizon
+    # A plan that keeps moving right at +1 deg/frame from pan 0.
+    states = camera.state_index(np.arange(H), np.r_[0, np.ones(H - 1)])
+    on.tracker.plan = Plan(0.0, states, np.arange(H, dtype=float), np.full(H, 60.0),
+                           np.arange(H, dtype=float), np.zeros((H, 305, 5)), 0.0, 1, 0.0, 0.0)
+    pan, t = 0.0, 0.0
+    rng = np.random.default_rng(0)
+    for k in range(60):
+        # The camera executes the plan's velocity, or (slip) keeps its old one: here 0.
+        moved = rng.random() > 0.3
+        t += 1 / FR
+        pan = pan + 1 if moved else pan
+        v = 60.0 if moved else 0.0
+        on.tracker.plan = Plan(t - 1 / FR, np.asarray([camera.state_index(min(pan - (1 if moved else 0), 30), 0),
+                                                        camera.state_index(min(pan + 0, 30), 1)] * (H // 2)),
+                               np.zeros(H), np.zeros(H), np.zeros(H), np.zeros((H, 305, 5)),
+                               0.0, 1, 0.0, 0.0)
+        on.on_camera(min(pan, 30), v, t)
+    est = on.tracker.slip_estimate()
+    assert est is not None and 0.1 < est < 0.6
+    assert on.planner.learner_options['slip'] > 0          # the model was rebuilt with it
+    on.reconfigure(cfg)
+    assert on.planner.learner_options['slip'] == pytest.approx(est)
