@@ -12,6 +12,8 @@ the previous basis and the strategy sets carry over between w steps (Algorithm 2
 """
 from __future__ import annotations
 
+import os
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Optional
@@ -53,6 +55,35 @@ class _Stack:
         self.n = kept.shape[0]
 
 
+_banner_shown = False
+
+
+def new_highs() -> highspy.Highs:
+    """A silent HiGHS instance.
+
+    HiGHS prints its banner to the C-level stdout when the first instance of a process is
+    made, before any option can switch output off; every worker of a parallel sweep would print
+    it. The first construction runs with file descriptor 1 pointed at /dev/null.
+    """
+    global _banner_shown
+    if _banner_shown:
+        h = highspy.Highs()
+    else:
+        sys.stdout.flush()
+        saved = os.dup(1)
+        try:
+            with open(os.devnull, 'wb') as null:
+                os.dup2(null.fileno(), 1)
+                h = highspy.Highs()
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
+        _banner_shown = True
+    h.silent()
+    h.setOptionValue('output_flag', False)
+    return h
+
+
 class _SubgameLP:
     """``min v  s.t.  sum_j l[j, k] q_j - v <= -psi_k,  sum_j q_j = 1,  q >= 0`` in HiGHS.
 
@@ -61,9 +92,7 @@ class _SubgameLP:
     """
 
     def __init__(self):
-        h = highspy.Highs()
-        h.silent()
-        h.setOptionValue('output_flag', False)
+        h = new_highs()
         h.addCol(1.0, -_INF, _INF, 0, np.empty(0, np.int32), np.empty(0))
         h.addRow(1.0, 1.0, 0, np.empty(0, np.int32), np.empty(0))
         self.h = h

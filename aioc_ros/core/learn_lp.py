@@ -24,7 +24,7 @@ import highspy
 import numpy as np
 
 from ._blas import one_blas_thread
-from .game import StrategySets, _check_game
+from .game import StrategySets, _check_game, new_highs
 from .learn import Demonstration, FitResult, _progress
 
 _INF = highspy.kHighsInf
@@ -69,9 +69,7 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
             raise ValueError(f'demonstrations[{i}]: {d.features.n_features} features, expected {K}')
     c_mean = np.mean([d.feature_counts for d in demos], axis=0)
 
-    h = highspy.Highs()
-    h.silent()
-    h.setOptionValue('output_flag', False)
+    h = new_highs()
     none_i, none_v = np.empty(0, np.int32), np.empty(0)
     # Columns: v_n (N), u+ (K), u- (K); rows: features (K), simplexes (N). HiGHS minimises.
     for _ in range(N):

@@ -183,7 +183,7 @@ class DecisionProcess:
             succ = self.successors[t] if self.successors.ndim == 4 else self.successors
             return values[succ[..., 0]]
         csr = self._csr[t] if self.successors.ndim == 4 else self._csr
-        return (csr @ values).reshape(self.n_actions, self.n_states)
+        return _csr_matvec(csr, values).reshape(self.n_actions, self.n_states)
 
     def best_response(self, reward: np.ndarray, maximize: bool = True) -> BestResponse:
         """Best deterministic time-varying policy for a state reward (T, S), by value iteration.
@@ -261,6 +261,30 @@ class DecisionProcess:
     def policy_value(self, policy: np.ndarray, reward: np.ndarray) -> float:
         """Expected total reward of a policy: sum_t m[t] . reward[t]."""
         return float(np.sum(self.marginals(policy) * reward))
+
+
+def _csr_matvec_public(csr: sparse.csr_matrix, x: np.ndarray) -> np.ndarray:
+    return csr @ x
+
+
+def _csr_matvec_direct(csr: sparse.csr_matrix, x: np.ndarray) -> np.ndarray:
+    y = np.zeros(csr.shape[0])
+    _sparsetools.csr_matvec(csr.shape[0], csr.shape[1], csr.indptr, csr.indices, csr.data, x, y)
+    return y
+
+
+# ``csr @ x`` spends about 2 us per call in scipy's operator dispatch, as long as the product
+# itself on these small matrices; a backward pass calls it T times. Use scipy's own kernel
+# directly when this scipy has it (checked once on a tiny matrix), the public operator otherwise.
+try:
+    from scipy.sparse import _sparsetools
+
+    _probe = sparse.csr_matrix(np.array([[0.0, 2.0], [1.0, 0.0]]))
+    if not np.allclose(_csr_matvec_direct(_probe, np.array([1.0, 3.0])), [6.0, 1.0]):
+        raise ImportError('unexpected csr_matvec result')
+    _csr_matvec = _csr_matvec_direct
+except Exception:                                    # noqa: BLE001 - any failure: use the public API
+    _csr_matvec = _csr_matvec_public
 
 
 def _initial_distribution(initial, S: int) -> np.ndarray:
