@@ -127,6 +127,7 @@ class DecisionProcess:
         self._any_masked = not feasible.all()
         self._penalty = np.where(feasible.T, 0.0, -np.inf)  # (A, S), added to Q when maximising
         self._deterministic = self.successors.shape[-1] == 1
+        self._next_state = self.successors[..., 0].copy() if self._deterministic else None
         # With several successors a CSR mat-vec over all (a, s) rows beats a gather + einsum.
         self._csr = None if self._deterministic else [
             self._stacked_csr(self.successors[t], self.probabilities[t])
@@ -177,13 +178,18 @@ class DecisionProcess:
 
     # -- the two passes --------------------------------------------------------------------
 
-    def expected_next(self, values: np.ndarray, t: int = 0) -> np.ndarray:
-        """E[V(s') | s, a] for every action and state: (A, S)."""
+    def expected_next(self, values: np.ndarray, t: int = 0,
+                      out: Optional[np.ndarray] = None) -> np.ndarray:
+        """E[V(s') | s, a] for every action and state: (A, S), written into ``out`` if given."""
+        if out is None:
+            out = np.empty((self.n_actions, self.n_states))
         if self._deterministic:
-            succ = self.successors[t] if self.successors.ndim == 4 else self.successors
-            return values[succ[..., 0]]
+            succ = self._next_state[t] if self.successors.ndim == 4 else self._next_state
+            return values.take(succ, out=out)
         csr = self._csr[t] if self.successors.ndim == 4 else self._csr
-        return _csr_matvec(csr, values).reshape(self.n_actions, self.n_states)
+        out.fill(0.0)
+        _csr_matvec(csr, values, out.reshape(-1))
+        return out
 
     def best_response(self, reward: np.ndarray, maximize: bool = True) -> BestResponse:
         """Best deterministic time-varying policy for a state reward (T, S), by value iteration.
@@ -206,11 +212,10 @@ class DecisionProcess:
         value = r[T - 1].copy()
         penalty = self._penalty if self._any_masked else None
         for t in range(T - 2, -1, -1):
-            q = q_all[t]
-            q[...] = self.expected_next(value, t)
+            q = self.expected_next(value, t, out=q_all[t])
             if penalty is not None:
                 q += penalty
-            np.max(q, axis=0, out=best[t])
+            np.maximum.reduce(q, axis=0, out=best[t])      # the ufunc: no wrapper overhead
             value = best[t] + r[t]
         # At the last step the action has no effect: take the first feasible one.
         q_all[T - 1] = np.where(self.mask.T, 0.0, -np.inf)
@@ -263,14 +268,14 @@ class DecisionProcess:
         return float(np.sum(self.marginals(policy) * reward))
 
 
-def _csr_matvec_public(csr: sparse.csr_matrix, x: np.ndarray) -> np.ndarray:
-    return csr @ x
+def _csr_matvec_public(csr: sparse.csr_matrix, x: np.ndarray, y: np.ndarray) -> None:
+    y += csr @ x
 
 
-def _csr_matvec_direct(csr: sparse.csr_matrix, x: np.ndarray) -> np.ndarray:
-    y = np.zeros(csr.shape[0])
+def _csr_matvec_direct(csr: sparse.csr_matrix, x: np.ndarray, y: np.ndarray) -> None:
+    """y += csr @ x, in place (y must be a contiguous float64 array; x is made one)."""
+    x = np.ascontiguousarray(x, dtype=np.float64)
     _sparsetools.csr_matvec(csr.shape[0], csr.shape[1], csr.indptr, csr.indices, csr.data, x, y)
-    return y
 
 
 # ``csr @ x`` spends about 2 us per call in scipy's operator dispatch, as long as the product
@@ -279,8 +284,9 @@ def _csr_matvec_direct(csr: sparse.csr_matrix, x: np.ndarray) -> np.ndarray:
 try:
     from scipy.sparse import _sparsetools
 
-    _probe = sparse.csr_matrix(np.array([[0.0, 2.0], [1.0, 0.0]]))
-    if not np.allclose(_csr_matvec_direct(_probe, np.array([1.0, 3.0])), [6.0, 1.0]):
+    _probe, _y = sparse.csr_matrix(np.array([[0.0, 2.0], [1.0, 0.0]])), np.zeros(2)
+    _csr_matvec_direct(_probe, np.array([1.0, 3.0]), _y)
+    if not np.allclose(_y, [6.0, 1.0]):
         raise ImportError('unexpected csr_matvec result')
     _csr_matvec = _csr_matvec_direct
 except Exception:                                    # noqa: BLE001 - any failure: use the public API
