@@ -3,12 +3,14 @@
     python benchmarks/bench_solver.py [--repeats 15] [--fit-demos 100]
 
 Measures, on this machine:
-* the median equilibrium time, iterations and certified gap of a 9x9 grid game (T = 16,
-  4 actions, slip 0.7, the grid experiment's features and loss);
+* the median equilibrium time, iterations and certified gap of a 9x9 grid game (16 moves,
+  so T = 17 states in time, 4 actions, slip 0.7, the grid experiment's features and loss, at the
+  weights Algorithm 2 learns there);
 * the same for the 305-state, 5-action camera process over T = 376 frames with the camera's
   product features and factored squared loss, with weights from a short fit (so the game is
   the one Algorithm 2 meets, not a trivial one);
-* one full Algorithm 2 fit (`fit`) and one single-LP fit (`fit_lp`) on 100 grid demonstrations.
+* one full Algorithm 2 fit (`fit`) and one single-LP fit (`fit_lp`) on 100 grid demonstrations,
+  with the grid experiment's settings.
 Targets (issue 2): 9x9 under 10 ms median; 305-state T = 376 under 200 ms median.
 """
 from __future__ import annotations
@@ -57,21 +59,18 @@ def main(argv=None) -> None:
     tasks = _grid_tasks(max(args.fit_demos, args.repeats))
     demos = [Demonstration.from_states(t.demonstrator, t.learner, t.loss, t.features, t.states)
              for t in tasks[: args.fit_demos]]
-    t0 = time.perf_counter()
-    lp = fit_lp(demos, bound=20.0)
-    lp_time = time.perf_counter() - t0
-    grid_games = [(t.demonstrator, t.learner, t.loss, t.features) for t in tasks]
-    solve_game(*grid_games[0], lp.weights)                 # first call pays imports and caches
-    _report('9x9 grid, T=16, 4 actions', *_time_solves(grid_games, lp.weights, args.repeats), 10)
-
-    t0 = time.perf_counter()
-    sg = fit(demos, max_iter=200, step_size=0.5)
-    sg_time = time.perf_counter() - t0
-    print(f'Algorithm 2 fit on {len(demos)} grid demonstrations: {sg_time:.2f} s, '
-          f'{sg.iterations} steps, F = {sg.objective:.6f} ({sg.message})')
-    print(f'single-LP fit on {len(demos)} grid demonstrations: {lp_time:.2f} s, '
+    # The grid experiment's settings (aioc_ros/experiments/grid.py): Algorithm 2 with 30
+    # AdaGrad steps of 0.5 (early stopping regularises), the single-LP fit with |w| <= 1.
+    sg = fit(demos, max_iter=30, step_size=0.5)
+    print(f'Algorithm 2 fit on {len(demos)} grid demonstrations (30 steps): {sg.fit_time:.2f} s, '
+          f'F = {sg.objective:.6f}, {sg.fit_time / len(demos) * 1e3:.0f} ms per demonstration')
+    lp = fit_lp(demos, bound=1.0)
+    print(f'single-LP fit on {len(demos)} grid demonstrations (|w| <= 1): {lp.fit_time:.2f} s, '
           f'{lp.iterations} rounds, F = {lp.objective:.6f} ({lp.message}); '
           f'|w_fit - w_lp|_inf = {np.abs(sg.weights - lp.weights).max():.3g}')
+    grid_games = [(t.demonstrator, t.learner, t.loss, t.features) for t in tasks]
+    solve_game(*grid_games[0], sg.weights)                 # first call pays imports and caches
+    _report('9x9 grid, T=17 (16 moves), 4 actions', *_time_solves(grid_games, sg.weights, args.repeats), 10)
 
     seqs = simulate_dataset(n_sequences=4, seed=0)
     games, cam_demos = [], []

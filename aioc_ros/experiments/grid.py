@@ -24,7 +24,7 @@ test tasks, fit and predict times, iterations), ``test_losses.csv`` (every test 
 ``grid.md`` (the table) and ``config.json``.
 
 Methods: ``Adv`` (the core's Algorithm 2 fit, then the equilibrium learner policy per test task),
-``Adv-LP`` (the core's single-LP fit, when ``aioc_ros.core.fit_lp`` exists), ``MMP``,
+``Adv-LP`` (the core's single-LP fit), ``MMP``,
 ``MaxEnt`` (ours, finite-horizon causal, soft policy), ``MaxEnt-pkg`` (PyPI irl-maxent),
 ``BC``; references ``Oracle`` (the learner's best response to the true demonstrator marginals:
 a lower bound for any method) and ``TrueCost`` (planning the true cost under the learner's
@@ -127,9 +127,8 @@ def run_point(sweep: str, value, seed: int, settings: dict) -> dict:
     from ..baselines.maxent import (fit_maxent, fit_maxent_package, maxent_package_policy,
                                     maxent_policy)
     from ..baselines.mmp import fit_mmp, mmp_policy
-    from ..core import Demonstration, fit, predict
+    from ..core import Demonstration, fit, fit_lp, predict
     from ..tasks.gridworld import make_tasks, relative_keys
-    from .. import core
 
     st = Settings(**settings)
     ss = np.random.SeedSequence([int(seed), SWEEPS.index(sweep), int(round(float(value) * 1000))])
@@ -181,15 +180,11 @@ def run_point(sweep: str, value, seed: int, settings: dict) -> dict:
         losses, pt = adv_losses(res.weights)
         record('Adv', res.fit_time, losses, pt, iterations=res.iterations,
                objective=res.objective, message=res.message, weights=res.weights.tolist())
-    if 'Adv-LP' in methods and hasattr(core, 'fit_lp'):
-        t0 = time.perf_counter()
-        res = core.fit_lp(demos, bound=st.adv_lp_bound)
-        ft = time.perf_counter() - t0
-        losses, pt = adv_losses(np.asarray(res.weights, float))
-        record('Adv-LP', ft, losses, pt, iterations=getattr(res, 'iterations', -1),
-               objective=float(getattr(res, 'objective', np.nan)),
-               message=str(getattr(res, 'message', '')),
-               weights=np.asarray(res.weights, float).tolist())
+    if 'Adv-LP' in methods:
+        res = fit_lp(demos, bound=st.adv_lp_bound)
+        losses, pt = adv_losses(res.weights)
+        record('Adv-LP', res.fit_time, losses, pt, iterations=res.iterations,
+               objective=res.objective, message=res.message, weights=res.weights.tolist())
     if 'MMP' in methods:
         res = fit_mmp(procs, feats, states, train[0].loss, l2=st.mmp_l2, step_size=st.mmp_step,
                       max_iter=st.mmp_iter)
