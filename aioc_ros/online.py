@@ -85,6 +85,9 @@ class LearnerConfig:
     l2: float = 0.0
     solve_tol: float = 1e-3
     max_strategies: int = 20
+    update_method: str = 'subgradient'  # or 'lp': re-solve w over the set with the one-LP fit
+    lp_bound: float = 10.0              # box |w_k| <= C of the one-LP fit
+    lp_max_iter: int = 60               # its pricing rounds
 
     def learner_options(self) -> dict:
         return dict(max_speed=int(self.max_speed),
@@ -107,6 +110,8 @@ class LearnerConfig:
             return f'pan_min ({self.pan_min}) must be below pan_max ({self.pan_max})'
         if not (PAN_MIN_DEG <= self.pan_min and self.pan_max <= PAN_MAX_DEG):
             return 'pan limits must lie within -30..30 deg'
+        if self.update_method not in ('subgradient', 'lp'):
+            return f"update_method: 'subgradient' or 'lp', got {self.update_method!r}"
         if self.learner_model not in ('parameters', 'observed'):
             return f"learner_model: 'parameters' or 'observed', got {self.learner_model!r}"
         if not 0 <= self.max_speed <= camera.MAX_VELOCITY:
@@ -176,13 +181,14 @@ class DemonstrationSet:
         self._last_frame_recv: Optional[float] = None
         self.latest_game_state: Optional[np.ndarray] = None
         self.latest_game_recv: Optional[float] = None
+        self.latest_game_stamp: Optional[float] = None     # node-clock time of its arrival
         self.latest_frame: Optional[Tuple[float, float]] = None   # (stamp, recv) of last frame
         self.started: List[Tuple[float, float]] = []   # (stamp, pan) of sequence starts, to read
         self.frames_accepted = 0
         self._finished: List[CameraSequence] = []
 
     # inputs
-    def add_game_state(self, x: np.ndarray, recv: float) -> bool:
+    def add_game_state(self, x: np.ndarray, recv: float, stamp: Optional[float] = None) -> bool:
         x = np.asarray(x, dtype=float)
         if x.shape != (N_GAME_FEATURES,):
             self.rejections.add('game_state', 'wrong_size')
@@ -191,6 +197,7 @@ class DemonstrationSet:
             self.rejections.add('game_state', 'non_finite')
             return False
         self.latest_game_state, self.latest_game_recv = x, recv
+        self.latest_game_stamp = recv if stamp is None else stamp
         return True
 
     def add_operator(self, stamp: float, pan_deg: float, recv: float) -> Optional[str]:
@@ -370,9 +377,12 @@ class OnlineLearner:
         return self._demos[i]
 
     def update(self, steps: Optional[int] = None) -> Optional[UpdateReport]:
-        """Subgradient steps with the newest demonstration in every batch."""
+        """Subgradient steps with the newest demonstration in every batch (or, with
+        ``update_method='lp'``, w re-solved over the whole set by the core's one-LP fit)."""
         c = self.config
         n = len(self.sequences)
+        if n and c.update_method == 'lp':
+            return self._update_lp()
         steps = c.steps_per_demonstration if steps is None else steps
         if n == 0 or steps <= 0:
             return None
@@ -403,6 +413,25 @@ class OnlineLearner:
                 self.weights = w.copy()
         self.updates += 1
         return UpdateReport(steps, len(used), n, F, gnorm, max_gap, iterations,
+                            time.perf_counter() - start)
+
+
+    def _update_lp(self) -> UpdateReport:
+        """w = argmin F over the box |w| <= lp_bound, by column/row generation (learn_lp).
+
+        Costs about one equilibrium per demonstration and pricing round, so it grows with the
+        set; the subgradient steps cost the same however large the set is.
+        """
+        from .core.learn_lp import fit_lp
+        c = self.config
+        start = time.perf_counter()
+        demos = [self._demo(i) for i in range(len(self.sequences))]
+        res = fit_lp(demos, bound=c.lp_bound, max_iter=c.lp_max_iter)
+        with self._lock:
+            self.weights = np.asarray(res.weights, float).copy()
+        self.updates += 1
+        return UpdateReport(int(res.iterations), len(demos), len(demos), float(res.objective),
+                            float(res.gradient_norm), float('nan'), int(res.iterations),
                             time.perf_counter() - start)
 
 
@@ -677,9 +706,11 @@ class OnlineAIOC:
         return self.tracker.slip_estimate() if config.learner_model == 'observed' else None
 
     # inputs (each returns False when the input was dropped; reasons are counted)
-    def on_game_state(self, x: np.ndarray, recv: float) -> bool:
+    def on_game_state(self, x: np.ndarray, recv: float, stamp: Optional[float] = None) -> bool:
+        """``recv``: arrival on the steady clock (freshness, silences); ``stamp``: arrival on
+        the node clock (what a command answers when no operator frame carries a stamp)."""
         with self._lock:
-            return self.demonstrations.add_game_state(x, recv)
+            return self.demonstrations.add_game_state(x, recv, stamp)
 
     def on_operator(self, stamp: float, pan_deg: float, recv: float) -> bool:
         with self._lock:
@@ -716,19 +747,23 @@ class OnlineAIOC:
             return self.demonstrations.poll(now)
 
     # learning (worker thread)
-    def learn(self, seq: CameraSequence) -> Optional[UpdateReport]:
-        """Add one demonstration and take the online steps; saves after the update."""
+    def learn(self, seq) -> Optional[UpdateReport]:
+        """Add one demonstration (or a list of them) and update w once; saves after it."""
         if not self.config.learn:
             return None
-        self.learner.add(seq)
+        for s in (seq if isinstance(seq, (list, tuple)) else [seq]):
+            self.learner.add(s)
         report = self.learner.update()
         self.last_report = report
         self.save()
         return report
 
     # control (timer)
-    def control(self, now: float, wall_recv_of_input: Optional[float] = None) -> Optional[Command]:
+    def control(self, now: float) -> Optional[Command]:
         """The command for the latest input, or None when there is no fresh input.
+
+        ``now`` is on the clock of the inputs' ``recv`` (the node uses the steady clock, so that
+        silences and freshness are judged in real time whether or not sim time runs).
 
         The plan is solved outside the lock so that inputs keep flowing during a solve.
         """
@@ -741,7 +776,8 @@ class OnlineAIOC:
             frame = self.demonstrations.latest_frame
             # Answer the frame's own stamp when the operator stream is live (exact frame time),
             # else the game state's receive time.
-            stamp = frame[0] if frame is not None and abs(frame[1] - recv) <= c.stale_s else recv
+            stamp = frame[0] if frame is not None and abs(frame[1] - recv) <= c.stale_s \
+                else self.demonstrations.latest_game_stamp
             state = self.tracker.current(stamp)
             planner = self.planner
         w = self.learner.current_weights()

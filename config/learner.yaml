@@ -35,6 +35,9 @@
     l2: 0.0
     solve_tol: 0.001
     max_strategies: 20
+    update_method: subgradient    # or 'lp': w re-solved over the whole set by the core's one-LP fit (better w, cost grows with the set)
+    lp_bound: 10.0                # box |w_k| <= C of the one-LP fit
+    lp_max_iter: 60               # its pricing rounds
     # persistence, recording, publishing
     state_file: ''                # e.g. ~/.ros/aioc_learner.npz; '' = no persistence
     record: ''                    # MCAP file of everything received and published; '' = off

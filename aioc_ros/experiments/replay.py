@@ -265,7 +265,11 @@ def run(out: Path, *, train_rate: float = 4.0, test_rate: float = 2.0, domain_id
         state.unlink()
     train_seqs = read_sequences(train_bag)
     test_seqs = stamped_sequences(test_bag)
-    base = {'use_sim_time': True, 'state_file': str(state), **(learner_params or {})}
+    # The one-LP fit for the w updates: at this data size (23 sequences) it finds a much better
+    # w than the same time of subgradient steps (README, main job); -p update_method:=subgradient
+    # runs the online Algorithm 2 steps instead.
+    base = {'use_sim_time': True, 'state_file': str(state), 'update_method': 'lp',
+            **(learner_params or {})}
     t0 = time.monotonic()
     procs: List[subprocess.Popen] = []
     monitor = None
@@ -335,10 +339,10 @@ def run(out: Path, *, train_rate: float = 4.0, test_rate: float = 2.0, domain_id
         summary[name] = {'squared': float(np.mean(e ** 2)), 'absolute': float(np.mean(np.abs(e)))}
     # Achieved control rate in sim time: commands per second of bag time while frames flowed.
     stamps = np.asarray([c[1] for c in commands])
-    in_seq = sum(int(np.sum((stamps >= s.stamps[0]) & (stamps <= s.stamps[-1]))) for s in test_seqs)
-    seq_time = sum(float(s.stamps[-1] - s.stamps[0]) for s in test_seqs)
+    gaps = np.diff(stamps) if stamps.size > 1 else np.zeros(0)
+    gaps = gaps[(gaps > 0) & (gaps < 0.5)]          # within sequences, in frame (sim) time
     summary['_run'] = {'commands': len(commands), 'plans': len(plans),
-                       'control_rate_hz': in_seq / seq_time if seq_time else 0.0,
+                       'control_rate_hz': 1.0 / float(np.mean(gaps)) if gaps.size else 0.0,
                        'test_frames': int(human.size), 'test_wall_s': test_wall,
                        'total_wall_s': time.monotonic() - t0,
                        'solve_time_median_ms': float(d.get('solve_time_median_ms', 'nan')),

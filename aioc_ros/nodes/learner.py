@@ -135,6 +135,10 @@ PARAMETERS = {
     'l2': ('L2 regularisation of w', (0.0, 1000.0), False),
     'solve_tol': ('relative certified gap of each equilibrium while learning', (1e-9, 1.0), False),
     'max_strategies': ('prune warm-start strategy sets beyond this size', (2, 10000), False),
+    'update_method': ("'subgradient' (online Algorithm 2 steps) or 'lp' (w re-solved over the "
+                      "set by the one-LP fit)", None, False),
+    'lp_bound': ('box bound |w_k| <= C of the one-LP fit', (0.01, 1000.0), False),
+    'lp_max_iter': ('pricing rounds of the one-LP fit', (1, 10000), False),
 }
 EXTRA_PARAMETERS = {
     # name: (default, description, range, read_only)
@@ -301,7 +305,7 @@ class LearnerNode(Node):
         except ma.AdapterError as e:
             self.online.reject('game_state', e.reason)
             return
-        if self.online.on_game_state(x, self._now()):
+        if self.online.on_game_state(x, time.monotonic(), self._now()):
             self._last_input_wall = time.perf_counter()
 
     def _on_operator(self, msg: JointState) -> None:
@@ -312,12 +316,12 @@ class LearnerNode(Node):
         except ma.AdapterError as e:
             self.online.reject('operator', e.reason)
             return
-        self.online.on_operator(r.stamp, r.pan_deg, self._now())
+        self.online.on_operator(r.stamp, r.pan_deg, time.monotonic())
 
     def _on_marker(self, msg: String) -> None:
         self._count('marker')
         self._record('/demonstration/marker', msg)
-        self.online.on_marker(msg.data, self._now())
+        self.online.on_marker(msg.data, time.monotonic())
 
     def _on_camera(self, msg: JointState) -> None:
         self._count('camera')
@@ -333,9 +337,8 @@ class LearnerNode(Node):
 
     def _on_control(self) -> None:
         """Control tick (executor thread): hand the time to the planning thread."""
-        now = self._now()
-        for seq in self.online.finished_sequences(now):
-            self._work.put(seq)
+        now = time.monotonic()
+        self._queue_finished(now)
         with self._tick_lock:
             if self._tick is not None:
                 self._overruns += 1       # the previous plan is still being solved
@@ -381,7 +384,14 @@ class LearnerNode(Node):
             self.policy_pub.publish(policy)
             self._record('/learner/policy', policy)
 
+    def _queue_finished(self, now: float) -> None:
+        for seq in self.online.finished_sequences(now):
+            self._work.put(seq)
+
     def _on_diagnostics(self) -> None:
+        # Also here (steady clock): after a bag ends, sim time stops and so does the control
+        # timer, but the last sequence still has to be closed and learned.
+        self._queue_finished(time.monotonic())
         status = self.online.status()
         with self._counts_lock:
             received = dict(self._received)
@@ -403,21 +413,31 @@ class LearnerNode(Node):
 
     def _work_loop(self) -> None:
         while True:
-            seq = self._work.get()
-            if seq is None:
-                return
+            batch = [self._work.get()]
+            # Sequences that queued up during the last update are learned in one update.
+            while True:
+                try:
+                    batch.append(self._work.get_nowait())
+                except queue.Empty:
+                    break
+            stop_after = batch[-1] is None
+            batch = [b for b in batch if b is not None]
             try:
-                report = self.online.learn(seq)
+                report = self.online.learn(batch) if batch else None
             except Exception as e:        # a failed update keeps the previous w
                 self.online.reject('demonstration', 'update_failed')
-                self.get_logger().error(f'w update failed on {seq.name}: {e}')
-                continue
+                self.get_logger().error(f'w update failed on {[b.name for b in batch]}: {e}')
+                report = None
             finally:
-                self._work.task_done()
+                for _ in range(len(batch) + int(stop_after)):
+                    self._work.task_done()
+            if stop_after:
+                return
+            seq = batch[-1] if batch else None
             if report is not None:
                 self._publish_weights()
                 self.get_logger().info(
-                    f'{seq.name}: {report.steps} steps over {report.demonstrations_used}/'
+                    f'{seq.name if seq else "-"}: {report.steps} steps over {report.demonstrations_used}/'
                     f'{report.demonstrations_total} demonstrations in {report.seconds:.2f} s, '
                     f'|g|={report.gradient_norm:.3g}')
 

@@ -1,0 +1,284 @@
+"""The learner node: bad inputs, parameters, persistence, recording, signals, DDS end to end.
+
+In-process tests call the node's callbacks directly (no spinning needed for what they check);
+process tests run ``python -m aioc_ros.nodes.learner`` over DDS on localhost in domains 50-69.
+"""
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+
+import msg_adapters as ma  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64MultiArray, String  # noqa: E402
+
+from aioc_ros.experiments.replay import dds_env, stop, wait_for_log, wait_until  # noqa: E402
+from aioc_ros.nodes import learner as learner_mod  # noqa: E402
+from aioc_ros.nodes.learner import LearnerNode, find_config  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture
+def context():
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx, domain_id=50)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
+def _node(context, **params):
+    overrides = [Parameter(k, value=v) for k, v in params.items()]
+    return LearnerNode(context=context, parameter_overrides=overrides)
+
+
+def _feed(node, n=40, t0=100.0, pan=lambda k: 5 * math.sin(k / 20), name='s1'):
+    node._on_marker(String(data=f'begin {name}'))
+    for k in range(n):
+        node._on_game_state(ma.game_state_to_msg(np.full(14, 0.2 + 0.01 * (k % 10))))
+        node._on_operator(ma.joint_state_from_pan(pan(k), 0.0, t0 + k / 60))
+    node._on_marker(String(data=f'end {name}'))
+
+
+def test_bad_inputs_are_counted_dropped_and_the_node_survives(context):
+    node = _node(context)
+    try:
+        bad_game = [Float64MultiArray(data=[0.0] * 3),
+                    Float64MultiArray(data=[float('nan')] * 14)]
+        wrong_layout = ma.game_state_to_msg(np.zeros(14))
+        wrong_layout.layout.dim[0].label = 'rgb'
+        bad_game.append(wrong_layout)
+        for m in bad_game:
+            node._on_game_state(m)
+        node._on_game_state(ma.game_state_to_msg(np.full(14, 0.5)))
+        bad_joint = [JointState(name=['tilt'], position=[0.0]),
+                     JointState(name=['camera_pan'], position=[]),
+                     JointState(name=['camera_pan'], position=[float('inf')]),
+                     ma.joint_state_from_pan(50.0, 0.0, 10.0)]
+        for m in bad_joint:
+            node._on_operator(m)
+        node._on_operator(ma.joint_state_from_pan(1.0, 0.0, 10.0))
+        node._on_operator(ma.joint_state_from_pan(1.0, 0.0, 9.0))          # backwards
+        node._on_operator(ma.joint_state_from_pan(1.0, 0.0, 10.0001))      # burst
+        node._on_marker(String(data='rewind'))
+        node._on_camera(JointState(name=['camera_pan'], position=[0.0, 1.0]))
+        counts = node.online.rejections.snapshot()
+        assert counts == {'game_state/wrong_size': 1, 'game_state/non_finite': 1,
+                          'game_state/bad_layout': 1, 'operator/unknown_joint': 1,
+                          'operator/wrong_size': 1, 'operator/non_finite': 1,
+                          'operator/angle_out_of_range': 1, 'operator/timestamp_backwards': 1,
+                          'operator/burst': 1, 'marker/unknown_marker': 1,
+                          'camera/wrong_size': 1}
+        # Still alive: good frames are accepted and a command comes out.
+        node._on_operator(ma.joint_state_from_pan(1.0, 0.0, 10.0 + 1 / 60))
+        assert node.online.demonstrations.frames_accepted == 2
+        assert node.online.control(time.monotonic()) is not None
+        status = node.online.status()
+        assert status['rejected_total'] == 11
+        assert status['rejected/operator/burst'] == 1
+    finally:
+        node.destroy_node()
+
+
+def test_parameters_bad_values_refused_with_reason_good_ones_rebuild_the_model(context):
+    node = _node(context)
+    try:
+        r = node.set_parameters_atomically([Parameter('pan_min', value=10),
+                                            Parameter('pan_max', value=5)])  # crossed limits
+        assert not r.successful and 'pan_min' in r.reason
+        r = node.set_parameters([Parameter('control_rate', value=55.0),
+                                 Parameter('frame_rate', value=30.0)])[1]
+        assert not r.successful                                          # read-only
+        r = node.set_parameters([Parameter('max_speed', value=7)])[0]   # outside its range
+        assert not r.successful
+        r = node.set_parameters([Parameter('learner_model', value='magic')])[0]
+        assert not r.successful and 'learner_model' in r.reason
+        r = node.set_parameters([Parameter('state_file', value='/tmp/x.npz')])[0]  # read-only
+        assert not r.successful
+        assert node.online.planner.learner_options['max_speed'] == 2
+        r = node.set_parameters([Parameter('max_speed', value=1), Parameter('slip', value=0.1),
+                                 Parameter('pan_min', value=-20)])
+        assert all(x.successful for x in r)
+        opts = node.online.planner.learner_options
+        assert opts['max_speed'] == 1 and opts['slip'] == 0.1 and opts['pan_limits'] == (-20, 30)
+        r = node.set_parameters([Parameter('control_rate', value=20.0)])[0]
+        assert r.successful and node.control_timer.timer_period_ns == int(1e9 / 20.0)
+    finally:
+        node.destroy_node()
+
+
+def test_restart_reloads_persisted_state_and_sets_a_corrupt_file_aside(context, tmp_path):
+    state = tmp_path / 'learner.npz'
+    node = _node(context, state_file=str(state), min_frames=20, steps_per_demonstration=1)
+    try:
+        _feed(node, 40)
+        node._on_control()            # the tick hands finished sequences to the worker
+        for s in node.online.finished_sequences(time.monotonic() + 10.0):
+            node._work.put(s)
+        assert wait_until(lambda: node.online.learner.updates >= 1 and state.exists(), 60)
+        w = node.online.learner.current_weights()
+    finally:
+        node.destroy_node()
+    again = _node(context, state_file=str(state))
+    try:
+        assert again.online.persistence['status'] == 'loaded'
+        np.testing.assert_array_equal(again.online.learner.current_weights(), w)
+        assert len(again.online.learner.sequences) == 1
+    finally:
+        again.destroy_node()
+    state.write_bytes(b'\x00garbage')
+    third = _node(context, state_file=str(state))
+    try:
+        assert third.online.persistence['status'] == 'corrupt'
+        assert list(tmp_path.glob('learner.npz.corrupt-*'))
+        third._on_diagnostics()       # reported as a warning, not a crash
+    finally:
+        third.destroy_node()
+
+
+def test_recording_is_readable_back(context, tmp_path):
+    from mcap_ros2.reader import read_ros2_messages
+    rec = tmp_path / 'rec.mcap'
+    node = _node(context, record=str(rec))
+    try:
+        _feed(node, 20)
+        node._control(time.monotonic(), None)
+        node._on_diagnostics()
+    finally:
+        node.destroy_node()
+    assert rec.exists() and not Path(str(rec) + '.partial').exists()
+    topics = {}
+    for m in read_ros2_messages(str(rec)):
+        topics.setdefault(m.channel.topic, []).append(m.ros_msg)
+    assert len(topics['/game/state']) == 20 and len(topics['/operator/joint_states']) == 20
+    assert [m.data for m in topics['/demonstration/marker']] == ['begin s1', 'end s1']
+    cmd = topics['/camera/pan_command'][0]
+    assert list(cmd.name) == ['camera_pan'] and len(cmd.position) == 1
+    assert len(topics['/camera/planned_trajectory'][0].points) == 29
+    assert topics['/diagnostics'][0].status[0].name == 'learner: aioc'
+    assert [d.label for d in topics['/learner/policy'][0].layout.dim] == ['time', 'state', 'action']
+
+
+def test_config_found_in_source_tree_and_in_an_install(tmp_path, monkeypatch):
+    assert find_config() == str(ROOT / 'config' / 'learner.yaml')
+    prefix = tmp_path / 'install'
+    (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages').mkdir(parents=True)
+    (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'aioc_ros').touch()
+    cfg = prefix / 'share' / 'aioc_ros' / 'config'
+    cfg.mkdir(parents=True)
+    (cfg / 'learner.yaml').write_text('/**:\n  ros__parameters: {}\n')
+    monkeypatch.setenv('AMENT_PREFIX_PATH', str(prefix))
+    assert find_config() == str(cfg / 'learner.yaml')
+    argv = learner_mod._argv_with_config(['learner', '--ros-args', '-p', 'horizon:=9'])
+    assert argv[:4] == ['learner', '--ros-args', '--params-file', str(cfg / 'learner.yaml')]
+    assert argv[-2:] == ['-p', 'horizon:=9']
+
+
+def _start(domain, log, *params):
+    args = [sys.executable, '-m', 'aioc_ros.nodes.learner', '--ros-args']
+    for p in params:
+        args += ['-p', p]
+    proc = subprocess.Popen(args, env=dds_env(domain), stdout=open(log, 'w'),
+                            stderr=subprocess.STDOUT, cwd=str(ROOT))
+    assert wait_for_log(log, 'learner up', 60), Path(log).read_text()
+    return proc
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_sigint_and_sigterm_exit_cleanly(tmp_path, sig):
+    log = tmp_path / 'learner.log'
+    rec = tmp_path / 'rec.mcap'
+    proc = _start(51 if sig == signal.SIGINT else 52, log, f'record:={rec}')
+    time.sleep(1.0)
+    proc.send_signal(sig)
+    try:
+        rc = proc.wait(20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert rc == 0, log.read_text()
+    assert rec.exists()                          # the recording was closed properly
+    assert 'Traceback' not in log.read_text()
+
+
+class _Listener:
+    def __init__(self, domain):
+        for k, v in dds_env(domain).items():
+            if k.startswith(('ROS_', 'FASTDDS_')):
+                os.environ[k] = v
+        from rclpy.executors import SingleThreadedExecutor
+        from aioc_ros.nodes.learner import QOS_OUTPUT
+        self.ctx = rclpy.context.Context()
+        rclpy.init(context=self.ctx, domain_id=domain)
+        self.node = rclpy.create_node('test_listener', context=self.ctx)
+        self.commands = []
+        self.node.create_subscription(JointState, '/camera/pan_command',
+                                      lambda m: self.commands.append(ma.pan_from_joint_state(m)),
+                                      QOS_OUTPUT)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        import threading
+        self.t = threading.Thread(target=self._spin, daemon=True)
+        self.t.start()
+
+    def _spin(self):
+        try:
+            self.ex.spin()
+        except Exception:
+            pass
+
+    def close(self):
+        rclpy.try_shutdown(context=self.ctx)
+        self.t.join(5)
+
+
+def test_player_to_learner_over_dds_commands_at_the_configured_rate(tmp_path):
+    """player (test bag, --clock) -> learner (use_sim_time) -> this process: ~10 Hz commands
+    stamped with the frames they answer, for ~12 s of bag time."""
+    domain = 53
+    learner = _start(domain, tmp_path / 'learner.log', 'use_sim_time:=true')
+    listener = _Listener(domain)
+    player = None
+    try:
+        time.sleep(2.0)
+        player = subprocess.Popen(
+            [sys.executable, '-m', 'aioc_ros.nodes.player', str(ROOT / 'bags' / 'basketball_test'),
+             '--clock', '--wait-for-subscribers', '--qos-depth', '1000'],
+            env=dds_env(domain), stdout=open(tmp_path / 'player.log', 'w'),
+            stderr=subprocess.STDOUT, cwd=str(ROOT))
+        assert wait_until(lambda: len(listener.commands) >= 120, 60), \
+            (tmp_path / 'learner.log').read_text()
+    finally:
+        if player is not None:
+            stop(player)
+        rc = stop(learner)
+        listener.close()
+    assert rc == 0
+    stamps = np.asarray([c.stamp for c in listener.commands])
+    assert np.all(np.diff(stamps) >= 0)                     # in order, answering frames
+    d = np.diff(stamps)
+    within = d[d < 0.5]                                     # not across a sequence gap
+    rate = 1.0 / np.median(within)
+    assert 8.0 <= rate <= 12.5, rate
+    pans = np.asarray([c.pan_deg for c in listener.commands])
+    assert np.all(np.abs(pans) <= 30) and np.all(np.abs(np.diff(pans)[d < 0.5]) <= 2 * 6 + 1e-6)
+
+
+@pytest.mark.slow
+def test_main_job_online_learner_against_ls_c_and_ls_mi(tmp_path):
+    """The whole main job (both bags, ~3 min): the node's commands vs LS_C and LS_MI online."""
+    from aioc_ros.experiments.replay import run
+    summary = run(tmp_path / 'replay', domain_id=54)
+    adv = summary['Adv_SL (online node)']['squared']
+    assert summary['_run']['control_rate_hz'] > 8.0
+    assert adv < summary['LS_C']['squared'] and adv < summary['LS_MI']['squared'], summary
