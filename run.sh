@@ -3,4 +3,4 @@
 set -euo pipefail
 source "$(dirname "$0")/tools/venv.sh"
 cd "$here"
-exec python -m aioc_ros.experiments.demo "$@"
+exec python -m aioc_ros.experiments.replay "$@"

@@ -185,7 +185,10 @@ def run(args) -> None:
         acc = int(d.get('frames_accepted', 0))
         print(f'  {label}: frames sent {sent} (cumulative), received {got} operator / '
               f'{d.get("received/game_state")} game state, accepted {acc}, dropped '
-              f'{sent - got}; rejected {d.get("rejected_total")}  [{sent / 2 if label == "1 kHz" else sent} frames in {wall:.1f} s]')
+              f'{sent - got}; rejected {d.get("rejected_total")} '
+              f'({n60} frames in {wall:.1f} s)')
+    reasons = {k: v for k, v in dend.items() if k.startswith('rejected/')}
+    print(f'  rejections by reason: {reasons or "none"}')
     print(f'  updates {dend.get("updates")} (last {float(dend.get("update_seconds", 0)):.2f} s over '
           f'{dend.get("demonstrations_used")} demonstrations), pending {dend.get("pending_updates")}')
 
