@@ -213,3 +213,12 @@ def test_slip_estimated_from_observed_camera_transitions():
     assert on.planner.learner_options['slip'] > 0          # the model was rebuilt with it
     on.reconfigure(cfg)
     assert on.planner.learner_options['slip'] == pytest.approx(est)
+
+
+def test_lp_update_method_re_solves_w_over_the_set():
+    on = OnlineAIOC(_config(update_method='lp', lp_max_iter=20))
+    r1 = on.learn([_sequence(40, 1, 'a'), _sequence(40, 2, 'b')])     # a batch, one update
+    assert on.learner.updates == 1 and r1.demonstrations_used == 2
+    w = on.learner.current_weights()
+    assert np.all(np.abs(w) <= 10.0 + 1e-9) and np.any(w != 0)
+    assert _config(update_method='newton').validate() is not None
