@@ -116,8 +116,10 @@ class Driver:
 
     def close(self):
         import rclpy
-        rclpy.try_shutdown(context=self.ctx)
+        rclpy.try_shutdown(context=self.ctx)      # ends spin() in the thread
         self._t.join(5)
+        self.ex.shutdown(timeout_sec=1.0)         # before interpreter exit tears rclpy down
+        self.node.destroy_node()
 
 
 def run(args) -> None:
