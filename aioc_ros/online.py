@@ -85,7 +85,7 @@ class LearnerConfig:
     l2: float = 0.0
     solve_tol: float = 1e-3
     max_strategies: int = 20
-    update_method: str = 'subgradient'  # or 'lp': re-solve w over the set with the one-LP fit
+    update_method: str = 'lp'           # or 'subgradient': online Algorithm 2 steps (see README)
     lp_bound: float = 10.0              # box |w_k| <= C of the one-LP fit
     lp_max_iter: int = 60               # its pricing rounds
 

@@ -27,7 +27,7 @@
     max_demonstrations: 200       # the set keeps the newest
     pan_tolerance_deg: 0.5        # |pan| > 30 deg + this is rejected
     min_stamp_interval: 0.002     # s; header stamps closer than this are a burst (8x the 60 Hz rate)
-    # learning: online Algorithm 2 after each new demonstration
+    # learning after each new demonstration
     learn: true
     steps_per_demonstration: 2
     batch_size: 4                 # the newest demonstration + a random sample of earlier ones
@@ -35,7 +35,7 @@
     l2: 0.0
     solve_tol: 0.001
     max_strategies: 20
-    update_method: subgradient    # or 'lp': w re-solved over the whole set by the core's one-LP fit (better w, cost grows with the set)
+    update_method: lp             # w re-solved over the whole set by the core's one-LP fit; 'subgradient': online Algorithm 2 steps (cheaper per update, far from the minimiser after a few: README)
     lp_bound: 10.0                # box |w_k| <= C of the one-LP fit
     lp_max_iter: 60               # its pricing rounds
     # persistence, recording, publishing

@@ -92,7 +92,8 @@ def test_begin_marker_after_first_frames_keeps_them():
 
 
 def test_online_updates_move_w_and_reduce_the_feature_gap():
-    on = OnlineAIOC(_config(steps_per_demonstration=4, batch_size=3, step_size=0.5))
+    on = OnlineAIOC(_config(update_method='subgradient', steps_per_demonstration=4, batch_size=3,
+                            step_size=0.5))
     seqs = [_sequence(40, i, f's{i}') for i in range(3)]
     reports = []
     for s in seqs:
