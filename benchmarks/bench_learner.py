@@ -16,44 +16,33 @@ from this process with demonstration frames, as a bag player would:
 """
 from __future__ import annotations
 
-import os
+import argparse
+import sys
+import threading
+import time
+from pathlib import Path
 
-for _var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
-    os.environ.setdefault(_var, '1')
-
-import argparse  # noqa: E402
-import sys  # noqa: E402
-import threading  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-import numpy as np  # noqa: E402
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from aioc_ros.data.bags import read_sequences  # noqa: E402
-from aioc_ros.experiments.replay import dds_env, stop, wait_for_log, wait_until  # noqa: E402
+from aioc_ros.data.bags import read_sequences
+from aioc_ros.experiments.replay import dds_env, stop, wait_for_log, wait_until
+from aioc_ros.nodes.background import BackgroundNode
 
 
-class Driver:
+class Driver(BackgroundNode):
     """Publisher of frames + subscriber of commands and diagnostics, in this process."""
 
     def __init__(self, domain_id: int):
-        for k, v in dds_env(domain_id).items():
-            if k.startswith(('ROS_', 'FASTDDS_')):
-                os.environ[k] = v
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
         from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64MultiArray, String
         import msg_adapters as ma
         from aioc_ros.nodes.learner import QOS_INPUT, QOS_MARKER, QOS_OUTPUT
+        super().__init__('bench_driver', domain_id)
         self.ma = ma
-        self.ctx = rclpy.context.Context()
-        rclpy.init(context=self.ctx, domain_id=domain_id)
-        self.node = rclpy.create_node('bench_driver', context=self.ctx)
         self.game = self.node.create_publisher(Float64MultiArray, '/game/state', QOS_INPUT)
         self.operator = self.node.create_publisher(JointState, '/operator/joint_states', QOS_INPUT)
         self.marker = self.node.create_publisher(String, '/demonstration/marker', QOS_MARKER)
@@ -65,16 +54,7 @@ class Driver:
         self._lock = threading.Lock()
         self.node.create_subscription(JointState, '/camera/pan_command', self._on_cmd, QOS_OUTPUT)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, QOS_OUTPUT)
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
-        self._t = threading.Thread(target=self._spin, daemon=True)
-        self._t.start()
-
-    def _spin(self):
-        try:
-            self.ex.spin()
-        except Exception:
-            pass
+        self.start()
 
     def _on_cmd(self, msg):
         now = time.perf_counter()
@@ -113,13 +93,6 @@ class Driver:
             self.marker.publish(self.String(data=f'end {seq.name}'))
             t += 1.0            # a second of stamp time between sequences, like the bags
         return t
-
-    def close(self):
-        import rclpy
-        rclpy.try_shutdown(context=self.ctx)      # ends spin() in the thread
-        self._t.join(5)
-        self.ex.shutdown(timeout_sec=1.0)         # before interpreter exit tears rclpy down
-        self.node.destroy_node()
 
 
 def run(args) -> None:

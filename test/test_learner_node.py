@@ -4,7 +4,6 @@ In-process tests call the node's callbacks directly (no spinning needed for what
 process tests run ``python -m aioc_ros.nodes.learner`` over DDS on localhost in domains 50-69.
 """
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -23,6 +22,7 @@ from std_msgs.msg import Float64MultiArray, String  # noqa: E402
 
 from aioc_ros.experiments.replay import dds_env, stop, wait_for_log, wait_until  # noqa: E402
 from aioc_ros.nodes import learner as learner_mod  # noqa: E402
+from aioc_ros.nodes.background import BackgroundNode  # noqa: E402
 from aioc_ros.nodes.learner import LearnerNode, find_config  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -211,35 +211,15 @@ def test_sigint_and_sigterm_exit_cleanly(tmp_path, sig):
     assert 'Traceback' not in log.read_text()
 
 
-class _Listener:
+class _Listener(BackgroundNode):
     def __init__(self, domain):
-        for k, v in dds_env(domain).items():
-            if k.startswith(('ROS_', 'FASTDDS_')):
-                os.environ[k] = v
-        from rclpy.executors import SingleThreadedExecutor
         from aioc_ros.nodes.learner import QOS_OUTPUT
-        self.ctx = rclpy.context.Context()
-        rclpy.init(context=self.ctx, domain_id=domain)
-        self.node = rclpy.create_node('test_listener', context=self.ctx)
+        super().__init__('test_listener', domain)
         self.commands = []
         self.node.create_subscription(JointState, '/camera/pan_command',
                                       lambda m: self.commands.append(ma.pan_from_joint_state(m)),
                                       QOS_OUTPUT)
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
-        import threading
-        self.t = threading.Thread(target=self._spin, daemon=True)
-        self.t.start()
-
-    def _spin(self):
-        try:
-            self.ex.spin()
-        except Exception:
-            pass
-
-    def close(self):
-        rclpy.try_shutdown(context=self.ctx)
-        self.t.join(5)
+        self.start()
 
 
 def test_player_to_learner_over_dds_commands_at_the_configured_rate(tmp_path):

@@ -14,14 +14,13 @@ from aioc_ros.data.basketball import simulate_dataset
 rclpy = pytest.importorskip('rclpy')
 pytestmark = pytest.mark.ros
 
+from aioc_ros.nodes.background import LOCAL_DDS, local_dds_env  # noqa: E402
+
 DOMAIN_ID = 43  # player tests use 40-49 (docs/CONVENTIONS.md)
 
 
 def player_env(domain_id=DOMAIN_ID):
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               ROS_DOMAIN_ID=str(domain_id), PYTHONUNBUFFERED='1')
-    env.pop('ROS_LOCALHOST_ONLY', None)
-    return env
+    return dict(local_dds_env(domain_id), PYTHONUNBUFFERED='1')
 
 
 def start_player(*args, domain_id=DOMAIN_ID):
@@ -42,7 +41,8 @@ def ros_node(monkeypatch):
     """A node in this process on the player tests' domain, loopback discovery only."""
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    for key, value in LOCAL_DDS.items():        # the same transport as the player process
+        monkeypatch.setenv(key, value)
     monkeypatch.delenv('ROS_LOCALHOST_ONLY', raising=False)
     context = Context()
     rclpy.init(context=context, domain_id=DOMAIN_ID)

@@ -37,6 +37,7 @@ from typing import Optional, Sequence, Union
 import numpy as np
 from scipy.special import logsumexp
 
+from ._common import per_task
 from ..core import DecisionProcess, Features, as_features
 
 
@@ -82,14 +83,6 @@ class MaxEntResult:
     fit_time: float = 0.0
 
 
-def _per_task(name: str, x, n: int) -> list:
-    if isinstance(x, (list, tuple)):
-        if len(x) != n:
-            raise ValueError(f'{name}: expected {n} entries, got {len(x)}')
-        return list(x)
-    return [x] * n
-
-
 def maxent_terms(weights: np.ndarray, process: DecisionProcess, features: Features,
                  counts: np.ndarray, start: int) -> tuple:
     """NLL ``w . c + V_0(s_0)`` and ``Phi(pi)`` of one demonstration."""
@@ -111,7 +104,7 @@ def fit_maxent(processes: Sequence[DecisionProcess], features: Union[Features, S
     N = len(procs)
     if N == 0:
         raise ValueError('processes: need at least one demonstration')
-    feats = [as_features(f) for f in _per_task('features', features, N)]
+    feats = [as_features(f) for f in per_task('features', features, N)]
     seqs = [np.asarray(s) for s in states]
     if len(seqs) != N:
         raise ValueError(f'states: expected {N} sequences, got {len(seqs)}')

@@ -28,6 +28,7 @@ from typing import Optional, Sequence, Union
 
 import numpy as np
 
+from ._common import per_task
 from ..core import BestResponse, DecisionProcess, Features, StateLoss, as_features, as_loss
 
 
@@ -43,14 +44,6 @@ class MMPResult:
     margin_violation: float    # mean hinge term at the best w (>= 0 means demos not yet optimal by the margin)
     history: dict = field(repr=False, default_factory=dict)
     fit_time: float = 0.0
-
-
-def _per_task(name: str, x, n: int) -> list:
-    if isinstance(x, (list, tuple)):
-        if len(x) != n:
-            raise ValueError(f'{name}: expected {n} entries (one per demonstration), got {len(x)}')
-        return list(x)
-    return [x] * n
 
 
 def augmented_loss(loss: StateLoss, states: np.ndarray, n_states: int) -> np.ndarray:
@@ -108,8 +101,8 @@ def fit_mmp(processes: Sequence[DecisionProcess], features: Union[Features, Sequ
     N = len(procs)
     if N == 0:
         raise ValueError('processes: need at least one demonstration')
-    feats = [as_features(f) for f in _per_task('features', features, N)]
-    loss_list = [as_loss(l) for l in _per_task('losses', losses, N)]
+    feats = [as_features(f) for f in per_task('features', features, N)]
+    loss_list = [as_loss(l) for l in per_task('losses', losses, N)]
     seqs = [np.asarray(s) for s in states]
     if len(seqs) != N:
         raise ValueError(f'states: expected {N} sequences, got {len(seqs)}')

@@ -25,27 +25,23 @@ loss over the test bag), and the learner's MCAP recording of the test phase.
 """
 from __future__ import annotations
 
-import os
+import argparse
+import csv
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Dict, List, Optional, Sequence
 
-for _var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
-    os.environ.setdefault(_var, '1')
+import numpy as np
 
-import argparse  # noqa: E402
-import csv  # noqa: E402
-import signal  # noqa: E402
-import subprocess  # noqa: E402
-import sys  # noqa: E402
-import threading  # noqa: E402
-import time  # noqa: E402
-from dataclasses import dataclass  # noqa: E402
-from pathlib import Path  # noqa: E402
-from typing import Dict, List, Optional, Sequence  # noqa: E402
-
-import numpy as np  # noqa: E402
-
-from ..baselines import regression as reg  # noqa: E402
-from ..data.bags import iter_raw, read_sequences  # noqa: E402
-from ..data.sequences import CameraSequence  # noqa: E402
+from ..baselines import regression as reg
+from ..data.bags import iter_raw, read_sequences
+from ..data.sequences import CameraSequence
+from ..nodes.background import BackgroundNode, local_dds_env
 
 ROOT = Path(__file__).resolve().parents[2]
 TRAIN_BAG = ROOT / 'bags' / 'basketball_train'
@@ -124,27 +120,17 @@ def baselines(train: Sequence[CameraSequence], test: Sequence[StampedSequence]) 
 
 # -- processes over DDS ------------------------------------------------------------------------
 
-class Monitor:
+class Monitor(BackgroundNode):
     """An rclpy node in this process: diagnostics, commands and plans of the learner."""
 
     def __init__(self, domain_id: int):
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
         from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState
         from trajectory_msgs.msg import JointTrajectory
         import msg_adapters as ma
         from ..nodes.learner import QOS_OUTPUT
-        # Read by the RMW when the context starts: the same localhost-only discovery as the
-        # processes (a LOCALHOST participant and a SUBNET one do not reliably find each other).
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-        os.environ.pop('ROS_LOCALHOST_ONLY', None)
-        for k, v in TRANSPORT_ENV.items():
-            os.environ.setdefault(k, v)
+        super().__init__('replay_monitor', domain_id)
         self._ma = ma
-        self.context = rclpy.context.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node('replay_monitor', context=self.context)
         self.diagnostics: dict = {}
         self.commands: List[tuple] = []      # (wall time, stamp, pan deg)
         self.plans: List[tuple] = []         # (stamp, offsets, pan)
@@ -153,16 +139,7 @@ class Monitor:
         self.node.create_subscription(JointState, '/camera/pan_command', self._on_cmd, QOS_OUTPUT)
         self.node.create_subscription(JointTrajectory, '/camera/planned_trajectory',
                                       self._on_plan, QOS_OUTPUT)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self):
-        try:
-            self.executor.spin()
-        except Exception:
-            pass
+        self.start()
 
     def _on_diag(self, msg):
         with self._lock:
@@ -186,46 +163,22 @@ class Monitor:
         with self._lock:
             self.commands, self.plans, self.diagnostics = [], [], {}
 
-    def close(self):
-        import rclpy
-        rclpy.try_shutdown(context=self.context)     # ends spin() in the thread
-        self._thread.join(timeout=5.0)
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
 
-
-# Loopback UDP only: on a shared machine, shared-memory segments left in /dev/shm by killed
-# Fast DDS processes made delivery between new processes fail silently (participants
-# discovered, no data); UDP over loopback does not depend on them and is fast enough here.
-TRANSPORT_ENV = {'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'}
-
-
-def dds_env(domain_id: int) -> dict:
-    """Environment of a process in this run's own localhost-only DDS domain."""
-    env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(domain_id)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env.pop('ROS_LOCALHOST_ONLY', None)
-    for k, v in TRANSPORT_ENV.items():
-        env.setdefault(k, v)
-    return env
-
-
-_env = dds_env
+dds_env = local_dds_env
 
 
 def start_learner(domain_id: int, params: dict, log: Path) -> subprocess.Popen:
     args = [sys.executable, '-m', 'aioc_ros.nodes.learner', '--ros-args']
     for k, v in params.items():
         args += ['-p', f'{k}:={str(v).lower() if isinstance(v, bool) else v}']
-    return subprocess.Popen(args, env=_env(domain_id), stdout=open(log, 'w'),
+    return subprocess.Popen(args, env=dds_env(domain_id), stdout=open(log, 'w'),
                             stderr=subprocess.STDOUT, cwd=str(ROOT))
 
 
 def start_player(domain_id: int, bag: Path, rate: float, log: Path) -> subprocess.Popen:
     args = [sys.executable, '-m', 'aioc_ros.nodes.player', str(bag), '--rate', str(rate),
             '--clock', '--wait-for-subscribers', '--delay', '1.0', '--qos-depth', '1000']
-    return subprocess.Popen(args, env=_env(domain_id), stdout=open(log, 'w'),
+    return subprocess.Popen(args, env=dds_env(domain_id), stdout=open(log, 'w'),
                             stderr=subprocess.STDOUT, cwd=str(ROOT))
 
 
