@@ -39,6 +39,7 @@ from scipy.special import logsumexp
 
 from ._common import per_task
 from ..core import DecisionProcess, Features, as_features
+from ..core.descent import adagrad_minimize
 
 
 @dataclass
@@ -121,41 +122,22 @@ def fit_maxent(processes: Sequence[DecisionProcess], features: Union[Features, S
         counts.append(f.counts(s))
         starts.append(int(s[0]))
     procs = [p.with_initial(s0) for p, s0 in zip(procs, starts)]
-    t0 = time.perf_counter()
-    w = np.zeros(K) if weights0 is None else np.array(weights0, dtype=float)
+    w0 = np.zeros(K) if weights0 is None else np.array(weights0, dtype=float)
     c_mean = np.mean(counts, axis=0)
-    accum = np.zeros(K)
-    best = (np.inf, w.copy(), np.zeros(K))
-    since_best = 0
-    hist = {'objective': [], 'gradient_norm': []}
-    converged, message = False, f'max_iter={max_iter} reached'
-    it = 0
-    for it in range(1, max_iter + 1):
+
+    def nll_and_gradient(w: np.ndarray):
         nll, phis = zip(*(maxent_terms(w, p, f, c, s0)
                           for p, f, c, s0 in zip(procs, feats, counts, starts)))
-        F = float(np.mean(nll) + 0.5 * l2 * w @ w)
         gap = np.mean(phis, axis=0) - c_mean
-        g = -gap + l2 * w                   # gradient of the NLL: c - Phi(pi)
-        gnorm = float(np.linalg.norm(g))
-        hist['objective'].append(F)
-        hist['gradient_norm'].append(gnorm)
-        if F < best[0] - ftol * max(1.0, abs(best[0]) if np.isfinite(best[0]) else 1.0):
-            best = (F, w.copy(), gap)
-            since_best = 0
-        else:
-            since_best += 1
-        if gnorm <= gtol:
-            converged, message = True, 'gradient norm below gtol'
-            break
-        if since_best >= patience:
-            converged, message = True, f'objective stalled for {patience} iterations'
-            break
-        accum += g * g
-        w = w - step_size * g / (np.sqrt(accum) + 1e-12)
-    return MaxEntResult(weights=best[1], objective=best[0], iterations=it, converged=converged,
-                        message=message, feature_gap=best[2],
-                        history={k: np.asarray(v) for k, v in hist.items()},
-                        fit_time=time.perf_counter() - t0)
+        # The gradient of the NLL is c - Phi(pi).
+        return float(np.mean(nll) + 0.5 * l2 * w @ w), -gap + l2 * w, {'feature_gap': gap}
+
+    res = adagrad_minimize(nll_and_gradient, w0, step_size=step_size, max_iter=max_iter,
+                           gtol=gtol, ftol=ftol, patience=patience)
+    return MaxEntResult(weights=res.x, objective=res.fun, iterations=res.iterations,
+                        converged=res.converged, message=res.message,
+                        feature_gap=res.info.get('feature_gap', np.zeros(K)),
+                        history=res.history, fit_time=res.time)
 
 
 def maxent_policy(weights: np.ndarray, process: DecisionProcess, features) -> SoftPolicy:

@@ -22,7 +22,6 @@ learner's.
 """
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from typing import Optional, Sequence, Union
 
@@ -30,6 +29,7 @@ import numpy as np
 
 from ._common import per_task
 from ..core import BestResponse, DecisionProcess, Features, StateLoss, as_features, as_loss
+from ..core.descent import adagrad_minimize
 
 
 @dataclass
@@ -123,57 +123,39 @@ def fit_mmp(processes: Sequence[DecisionProcess], features: Union[Features, Sequ
                              f'0..{p.n_states - 1}')
         counts.append(f.counts(s))
         augs.append(augmented_loss(L, s, p.n_states))
-    start = time.perf_counter()
-    w = np.zeros(K) if weights0 is None else np.array(weights0, dtype=float)
-    if w.shape != (K,):
-        raise ValueError(f'weights0: expected shape ({K},), got {w.shape}')
+    w0 = np.zeros(K) if weights0 is None else np.array(weights0, dtype=float)
+    if w0.shape != (K,):
+        raise ValueError(f'weights0: expected shape ({K},), got {w0.shape}')
     if nonnegative:
-        w = np.maximum(w, 0.0)
+        w0 = np.maximum(w0, 0.0)
     c_mean = np.mean(counts, axis=0)
-    accum = np.zeros(K)
-    best = (np.inf, w.copy(), np.nan)
-    since_best = 0
-    hist = {'objective': [], 'gradient_norm': []}
+
+    def hinge_and_subgradient(w: np.ndarray):
+        hinge, phis = zip(*(mmp_objective_terms(w, p, f, c, a)
+                            for p, f, c, a in zip(procs, feats, counts, augs)))
+        g = c_mean - np.mean(phis, axis=0) + l2 * w
+        # The projected subgradient: components pushing a zero weight below zero do not count.
+        g_proj = np.where(nonnegative & (w <= 0) & (g > 0), 0.0, g)
+        return (float(np.mean(hinge) + 0.5 * l2 * w @ w), g_proj,
+                {'margin_violation': float(np.mean(hinge))})
+
     bar = None
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=max_iter, desc='fit MMP', unit='step', leave=False)
-    converged, message = False, f'max_iter={max_iter} reached'
-    it = 0
-    for it in range(1, max_iter + 1):
-        hinge, phis = zip(*(mmp_objective_terms(w, p, f, c, a)
-                            for p, f, c, a in zip(procs, feats, counts, augs)))
-        F = float(np.mean(hinge) + 0.5 * l2 * w @ w)
-        g = c_mean - np.mean(phis, axis=0) + l2 * w
-        # The projected subgradient: components pushing a zero weight below zero do not count.
-        g_proj = np.where(nonnegative & (w <= 0) & (g > 0), 0.0, g)
-        gnorm = float(np.linalg.norm(g_proj))
-        hist['objective'].append(F)
-        hist['gradient_norm'].append(gnorm)
+    try:
+        res = adagrad_minimize(hinge_and_subgradient, w0, step_size=step_size,
+                               max_iter=max_iter, gtol=gtol, ftol=ftol, patience=patience,
+                               project=(lambda w: np.maximum(w, 0.0)) if nonnegative else None,
+                               progress=bar)
+    finally:
         if bar is not None:
-            bar.update(1)
-            bar.set_postfix(F=f'{F:.5g}', g=f'{gnorm:.3g}')
-        if F < best[0] - ftol * max(1.0, abs(best[0]) if np.isfinite(best[0]) else 1.0):
-            best = (F, w.copy(), float(np.mean(hinge)))
-            since_best = 0
-        else:
-            since_best += 1
-        if gnorm <= gtol:
-            converged, message = True, 'projected subgradient norm below gtol'
-            break
-        if since_best >= patience:
-            converged, message = True, f'objective stalled for {patience} iterations'
-            break
-        accum += g_proj * g_proj
-        w = w - step_size * g_proj / (np.sqrt(accum) + 1e-12)
-        if nonnegative:
-            w = np.maximum(w, 0.0)
-    if bar is not None:
-        bar.close()
-    return MMPResult(weights=best[1], objective=best[0], iterations=it, converged=converged,
-                     message=message, margin_violation=best[2],
-                     history={k: np.asarray(v) for k, v in hist.items()},
-                     fit_time=time.perf_counter() - start)
+            bar.close()
+    return MMPResult(weights=res.x, objective=res.fun, iterations=res.iterations,
+                     converged=res.converged, message=res.message,
+                     margin_violation=res.info.get('margin_violation', np.nan),
+                     history={k: v for k, v in res.history.items() if k != 'margin_violation'},
+                     fit_time=res.time)
 
 
 def mmp_policy(weights: np.ndarray, process: DecisionProcess, features) -> BestResponse:

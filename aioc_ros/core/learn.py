@@ -23,6 +23,7 @@ from typing import Callable, Optional, Sequence
 import numpy as np
 
 from ._blas import one_blas_thread
+from .descent import adagrad_minimize
 from .game import GameResult, StrategySets, solve_game
 from .process import DecisionProcess
 from .structures import Features, StateLoss, as_features, as_loss
@@ -124,62 +125,31 @@ def fit(demonstrations: Sequence[Demonstration], *, l2: float = 0.0, step_size: 
             raise ValueError(f'demonstrations[{i}]: {d.features.n_features} features, expected {K}')
     if l2 < 0 or not step_size > 0:
         raise ValueError('l2 must be >= 0 and step_size > 0')
-    start = time.perf_counter()
-    w = np.zeros(K) if weights0 is None else np.array(weights0, dtype=float)
-    if w.shape != (K,):
-        raise ValueError(f'weights0: expected shape ({K},), got {w.shape}')
+    w0 = np.zeros(K) if weights0 is None else np.array(weights0, dtype=float)
+    if w0.shape != (K,):
+        raise ValueError(f'weights0: expected shape ({K},), got {w0.shape}')
     c_mean = np.mean([d.feature_counts for d in demos], axis=0)
-    sets: list = [None] * len(demos)
-    accum = np.zeros(K)
-    best = (np.inf, w.copy(), np.inf, np.zeros(K))
-    since_best = 0
-    step = step_size
-    best_g = np.zeros(K)
-    hist = {'objective': [], 'gradient_norm': [], 'max_gap': [], 'iterations': [], 'time': []}
-    bar = _progress(max_iter, progress)
-    converged, message = False, f'max_iter={max_iter} reached'
-    it = 0
-    for it in range(1, max_iter + 1):
+    sets: list = [None] * len(demos)       # warm-start strategy sets, carried between steps
+
+    def objective_and_subgradient(w: np.ndarray):
         values, phis, gaps, iters = evaluate(demos, w, sets, solve_tol, max_strategies)
-        F = float(np.mean(values) - w @ c_mean + 0.5 * l2 * w @ w)
         gap_vec = np.mean(phis, axis=0) - c_mean
-        g = gap_vec + l2 * w
-        gnorm = float(np.linalg.norm(g))
-        hist['objective'].append(F)
-        hist['gradient_norm'].append(gnorm)
-        hist['max_gap'].append(max(gaps))
-        hist['iterations'].append(sum(iters))
-        hist['time'].append(time.perf_counter() - start)
-        if callback is not None:
-            callback(it, w.copy(), F, g)
+        F = float(np.mean(values) - w @ c_mean + 0.5 * l2 * w @ w)
+        return F, gap_vec + l2 * w, {'feature_gap': gap_vec, 'max_gap': max(gaps),
+                                     'iterations': sum(iters)}
+
+    bar = _progress(max_iter, progress)
+    try:
+        res = adagrad_minimize(objective_and_subgradient, w0, step_size=step_size,
+                               max_iter=max_iter, gtol=gtol, ftol=ftol, patience=patience,
+                               restart_min_step=min_step, progress=bar, callback=callback)
+    finally:
         if bar is not None:
-            bar.update(1)
-            bar.set_postfix(F=f'{F:.5g}', g=f'{gnorm:.3g}')
-        if F < best[0] - ftol * max(1.0, abs(best[0]) if np.isfinite(best[0]) else 1.0):
-            best = (F, w.copy(), gnorm, gap_vec)
-            best_g = g.copy()
-            since_best = 0
-        else:
-            since_best += 1
-        if gnorm <= gtol:
-            best = (F, w.copy(), gnorm, gap_vec) if F <= best[0] else best
-            converged, message = True, 'subgradient norm below gtol'
-            break
-        if since_best >= patience:
-            step /= 2.0
-            if step < min_step * step_size:
-                converged, message = True, 'step size below min_step after repeated stalls'
-                break
-            w, accum, since_best = best[1].copy(), np.zeros(K), 0
-            g = best_g.copy()
-        accum += g * g
-        w = w - step * g / (np.sqrt(accum) + 1e-12)
-    if bar is not None:
-        bar.close()
-    return FitResult(weights=best[1], objective=best[0], gradient_norm=best[2], iterations=it,
-                     converged=converged, message=message, feature_gap=best[3],
-                     history={k: np.asarray(v) for k, v in hist.items()},
-                     fit_time=time.perf_counter() - start)
+            bar.close()
+    return FitResult(weights=res.x, objective=res.fun, gradient_norm=res.grad_norm,
+                     iterations=res.iterations, converged=res.converged, message=res.message,
+                     feature_gap=res.info.get('feature_gap', np.zeros(K)), history=res.history,
+                     fit_time=res.time)
 
 
 @one_blas_thread
