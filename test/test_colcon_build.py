@@ -5,8 +5,10 @@ install/aioc_ros/lib/aioc_ros/<exe> found through the ament index.
 """
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -50,3 +52,22 @@ def test_colcon_build_installs_runnable_ros_executables(tmp_path):
     assert 'certified' in run.stdout or 'gap' in run.stdout
     assert str(tmp_path / 'install') in run.stdout          # installed module and share dir
     assert '--rate' in run.stdout                           # the player's options
+
+    # The learner as `ros2 run aioc_ros learner` starts it: it must find the installed
+    # share/aioc_ros/config/learner.yaml, come up, and exit 0 on SIGINT.
+    log = tmp_path / 'learner.log'
+    with open(log, 'w') as out:
+        proc = subprocess.Popen(['bash', '-c', f'. install/setup.sh && exec {lib}/learner'],
+                                cwd=tmp_path, env=env, stdout=out, stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and 'learner up' not in log.read_text(errors='replace'):
+            assert proc.poll() is None, log.read_text()
+            time.sleep(0.2)
+        text = log.read_text(errors='replace')
+        assert 'learner up' in text, text
+        assert str(tmp_path / 'install' / 'aioc_ros' / 'share' / 'aioc_ros' / 'config') in text, text
+    finally:
+        proc.send_signal(signal.SIGINT)
+        rc = proc.wait(timeout=30)
+    assert rc == 0, log.read_text()
