@@ -155,3 +155,26 @@ def test_warm_start_across_horizons_keeps_the_value(rng):
                           warm_start=long.strategies)
         assert warm.value == pytest.approx(cold.value, abs=1e-8)
         assert warm.learner_policy.shape == (T, 3, 2)
+
+
+def test_iteration_limit_with_pruning_returns_a_consistent_certificate(rng):
+    """Stopped by max_iter right after a pruning, the result still describes its own
+    strategies: marginals, expected loss and value all come from the returned mixtures."""
+    checked = 0
+    for _ in range(10):
+        T, Sd, Sl = 6, 8, 7
+        d, l = random_process(rng, Sd, 3, T), random_process(rng, Sl, 3, T)
+        L, phi, w = rng.random((Sd, Sl)), rng.normal(size=(T, Sd, 3)), rng.normal(size=3)
+        for max_iter in range(2, 9):
+            res = solve_game(d, l, L, phi, w, tol=1e-12, max_iter=max_iter, max_strategies=2)
+            if res.converged:
+                continue
+            checked += 1
+            assert res.lower <= res.upper + 1e-9
+            np.testing.assert_allclose(l.marginals(res.learner_policy), res.learner_marginals,
+                                       atol=1e-12)
+            loss = float(np.sum(res.adversary_marginals * (res.learner_marginals @ L.T)))
+            assert loss == pytest.approx(res.expected_loss, abs=1e-9)
+            psi = float(np.sum(res.adversary_marginals * (phi @ w)))
+            assert loss + psi == pytest.approx(res.value, abs=1e-7)
+    assert checked >= 10

@@ -362,21 +362,29 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
     psi = sets.adversary_features.view @ w
     sets.lp.set_psi(psi)
 
-    converged, message = False, ''
-    value = lower = upper = np.nan
-    q = r = None
-    it = 0
-    for it in range(1, max_iter + 1):
+    def certify():
+        """Solve the subgame; both best responses and the bounds they give."""
         out = sets.lp.solve()
         if out is None:
-            message = 'subgame LP failed'
-            break
+            return None
         value, q, r = out
         br_adv = demonstrator.best_response(sets.adversary_reward(q) + feature_reward, maximize=True)
         br_learner = learner.best_response(sets.learner_cost(r), maximize=False)
-        psi = sets.adversary_features.view @ w
-        upper = br_adv.value
-        lower = br_learner.value + float(r @ psi)
+        lower = br_learner.value + float(r @ (sets.adversary_features.view @ w))
+        return value, q, r, br_adv, br_learner, br_adv.value, lower
+
+    converged, message = False, ''
+    value = lower = upper = np.nan
+    q = r = None
+    pruned_since_solve = False
+    it = 0
+    for it in range(1, max_iter + 1):
+        out = certify()
+        pruned_since_solve = False
+        if out is None:
+            message = 'subgame LP failed'
+            break
+        value, q, r, br_adv, br_learner, upper, lower = out
         scale = max(1.0, abs(value))
         if callback is not None:
             callback(it, lower, value, upper)
@@ -396,10 +404,16 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         if max_strategies is not None and sets.prune(q_pad(q, sets.sizes[0]),
                                                      q_pad(r, sets.sizes[1]), max_strategies):
             sets.lp.set_psi(sets.adversary_features.view @ w)
+            pruned_since_solve = True
     else:
         message = f'max_iter={max_iter} reached'
+        if pruned_since_solve:
+            # q and r index the sets as they were before the last pruning: certify again.
+            out = certify()
+            if out is not None:
+                value, q, r, _, _, upper, lower = out
 
-    if q is None:
+    if q is None or pruned_since_solve and out is None:
         raise RuntimeError(f'solve_game: {message}')
     # The strategies the certificate speaks of are those of the last LP solve.
     J, K = q.size, r.size
