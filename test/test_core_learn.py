@@ -113,3 +113,19 @@ def test_fit_lp_stall_rule_stops_early_and_says_so(rng):
     res = fit_lp(demos, bound=50.0, ftol=1e9, patience=1)
     assert not res.converged and 'not proven optimal' in res.message
     assert res.iterations == 2
+
+
+def test_fit_lp_warm_start_reaches_the_same_optimum_in_fewer_rounds(rng):
+    demos = random_demos(rng, n=5)
+    cold = fit_lp(demos[:4], bound=50.0)
+    assert cold.converged and len(cold.strategies) == 4
+    # Refit after one more demonstration arrives, from the earlier support.
+    full = fit_lp(demos, bound=50.0)
+    warm = fit_lp(demos, bound=50.0, warm_start=list(cold.strategies) + [None])
+    assert warm.converged
+    assert warm.objective == pytest.approx(full.objective, abs=1e-8)
+    again = fit_lp(demos, bound=50.0, warm_start=warm.strategies)
+    assert again.objective == pytest.approx(full.objective, abs=1e-8)
+    assert again.iterations <= full.iterations
+    with pytest.raises(ValueError, match='warm_start'):
+        fit_lp(demos, warm_start=[None])

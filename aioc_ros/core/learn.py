@@ -80,6 +80,7 @@ class FitResult:
     feature_gap: np.ndarray      # (1/N) sum_n (E_adv[sum phi] - c_n) at the best w
     history: dict = field(repr=False, default_factory=dict)
     fit_time: float = 0.0
+    strategies: Optional[list] = field(repr=False, default=None)   # fit_lp: per-task support sets
 
 
 @one_blas_thread

@@ -24,7 +24,7 @@ import highspy
 import numpy as np
 
 from ._blas import one_blas_thread
-from .game import StrategySets, _check_game, new_highs
+from .game import StrategySets, _check_game, _fit_horizon, new_highs
 from .learn import Demonstration, FitResult, _progress
 
 _INF = highspy.kHighsInf
@@ -33,6 +33,7 @@ _INF = highspy.kHighsInf
 @one_blas_thread
 def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol: float = 1e-7,
            max_iter: int = 500, ftol: float = 0.0, patience: int = 10,
+           warm_start: Optional[Sequence[Optional[StrategySets]]] = None,
            progress: bool = False) -> FitResult:
     """Fit w by solving the constrained game of Definition 3 directly as one LP.
 
@@ -50,6 +51,11 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         ``ftol * max(1, |objective|)`` over the last ``patience`` rounds: on long horizons
         near-ties keep pricing in new policies that no longer change the objective. The result
         then says so (``converged`` stays False: optimality is not proven).
+    warm_start
+        ``result.strategies`` of an earlier fit, one entry per demonstration (None for a new
+        one): their policies are the first columns and rows, so a refit after adding a
+        demonstration starts where the last one ended. The returned strategies are each task's
+        support (the policies with weight in the optimal LP), so they do not grow without bound.
 
     Returns a :class:`FitResult` whose ``objective`` is the LP optimum, equal to ``min F(w)``
     over the box at convergence, and whose ``feature_gap`` is
@@ -106,7 +112,21 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         h.addRow(-_INF, 0.0, cols.size, cols, vals)
         q_rows[n].append(h.getNumRow() - 1)
 
+    if warm_start is not None and len(warm_start) != N:
+        raise ValueError(f'warm_start: expected {N} entries (None for new demonstrations), '
+                         f'got {len(warm_start)}')
     for n, d in enumerate(demos):
+        warm = None if warm_start is None else warm_start[n]
+        if warm is not None and min(warm.sizes) > 0:
+            if (warm.demonstrator.n_states, warm.learner.n_states) != \
+                    (d.demonstrator.n_states, d.learner.n_states):
+                raise ValueError(f'warm_start[{n}]: strategies of processes with other state sets')
+            T = d.demonstrator.horizon
+            for p in warm.adversary_policies.view:
+                add_column(n, _fit_horizon(p, T, d.demonstrator))
+            for p in warm.learner_policies.view:
+                add_row(n, _fit_horizon(p, T, d.learner))
+            continue
         add_column(n, d.demonstrator.best_response(d.features.reward(zero_w, d.demonstrator.horizon)).policy)
         add_row(n, d.learner.best_response(sets[n].learner_cost(np.array([1.0])),
                                            maximize=False).policy)
@@ -116,6 +136,7 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
     hist = {'objective': [], 'added': [], 'time': []}
     it = 0
     w = np.zeros(K)
+    x = y = None
     objective_value = np.nan
     for it in range(1, max_iter + 1):
         h.run()
@@ -164,10 +185,17 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
     if bar is not None:
         bar.close()
     slack = x[N:N + K] - x[N + K:N + 2 * K] if x is not None else np.zeros(K)
+    if x is not None:
+        # Keep each task's support (and its newest policies) for the next warm start.
+        for n, s in enumerate(sets):
+            # Policies priced in after the last solve have no weight yet; the newest stays.
+            q = np.array([-y[i] if i < y.size else 0.0 for i in q_rows[n]])
+            r = np.array([x[i] if i < x.size else 0.0 for i in r_cols[n]])
+            s.prune(q, r, max_strategies=0, keep_recent=1)
     return FitResult(weights=w, objective=objective_value, gradient_norm=float(np.linalg.norm(slack)),
                      iterations=it, converged=converged, message=message, feature_gap=slack,
                      history={k: np.asarray(v) for k, v in hist.items()},
-                     fit_time=time.perf_counter() - start)
+                     fit_time=time.perf_counter() - start, strategies=sets)
 
 
 def _normalise(x: np.ndarray) -> np.ndarray:
