@@ -262,6 +262,6 @@ def test_main_job_online_learner_against_ls_c_and_ls_mi(tmp_path):
     adv = summary['Adv_SL (online node)']['squared']
     assert summary['_run']['control_rate_hz'] > 8.0
     assert adv < summary['LS_C']['squared'], summary
-    # Against LS_MI one run is a near tie: eight runs gave 26.98..29.93 deg^2 against LS_MI's
+    # Against LS_MI one run is a near tie: nine runs gave 26.98..29.93 deg^2 against LS_MI's
     # 29.55 (below it in seven). A single run may lose by a little, not by more than 1 deg^2.
     assert adv < summary['LS_MI']['squared'] + 1.0, summary
