@@ -14,7 +14,10 @@ What the node does, in the paper's terms (section 5.2 and Algorithm 2):
   frames from its current state with the current w (:func:`aioc_ros.core.solve_game`). The
   future game state is predicted by holding the latest X_t over the horizon (the game is not
   influenced by the camera and moves slowly at 60 Hz; the receding horizon re-plans with fresh
-  X at every control tick). The executed path is the policy's mode rollout: at every step the
+  X at every control tick). With ``game_state_window`` K > 1 the features use the causal mean
+  of X over the last K frames, in the demonstrations and in the plans alike; over the horizon
+  those windows mix the known past with the held latest X
+  (:func:`aioc_ros.tasks.camera.forecast_window_mean`). The executed path is the policy's mode rollout: at every step the
   most likely action of pi[t, s] and its most likely successor, a feasible path of the learner's
   own dynamics.
 * :class:`CameraTracker` -- the learner camera's current state: the last
@@ -60,6 +63,7 @@ class LearnerConfig:
     frame_rate: float = 60.0          # Hz of the learner's decision steps (the data's frames)
     plan_tol: float = 1e-3            # relative certified gap of each plan
     stale_s: float = 0.5              # no plan from a game state older than this
+    game_state_window: int = 1        # frames of the causal mean of X the features use (1 = X_t)
     start_at_operator: bool = True    # Adv_SL: each sequence starts at the operator's first pan
     # learner camera dynamics (its embodiment)
     max_speed: int = 2                # velocity levels, deg per frame
@@ -88,6 +92,10 @@ class LearnerConfig:
     update_method: str = 'lp'           # or 'subgradient': online Algorithm 2 steps (see README)
     lp_bound: float = 10.0              # box |w_k| <= C of the one-LP fit
     lp_max_iter: int = 60               # its pricing rounds
+
+    def features_key(self) -> tuple:
+        """What a demonstration's features depend on besides its data."""
+        return (tuple(sorted(self.learner_options().items())), int(self.game_state_window))
 
     def learner_options(self) -> dict:
         return dict(max_speed=int(self.max_speed),
@@ -121,6 +129,8 @@ class LearnerConfig:
         if self.control_rate > self.frame_rate:
             return (f'control_rate ({self.control_rate} Hz) above frame_rate '
                     f'({self.frame_rate} Hz) plans more often than the camera can move')
+        if self.game_state_window < 1:
+            return 'game_state_window: at least 1 frame'
         if self.horizon < 2:
             return 'horizon: at least 2 frames'
         if self.marker_grace_s >= self.gap_s:
@@ -185,6 +195,7 @@ class DemonstrationSet:
         self.latest_frame: Optional[Tuple[float, float]] = None   # (stamp, recv) of last frame
         self.started: List[Tuple[float, float]] = []   # (stamp, pan) of sequence starts, to read
         self.frames_accepted = 0
+        self._stale_frames = 0     # newest frames paired with the previous sequence's game state
         self._finished: List[CameraSequence] = []
 
     # inputs
@@ -198,7 +209,30 @@ class DemonstrationSet:
             return False
         self.latest_game_state, self.latest_game_recv = x, recv
         self.latest_game_stamp = recv if stamp is None else stamp
+        if self._stale_frames and self._open is not None:
+            # The new sequence's first frames were paired with the previous sequence's game
+            # state (it arrived first); this is their own.
+            for k in range(1, self._stale_frames + 1):
+                self._open.game_state[-k] = x
+            self._stale_frames = 0
         return True
+
+    def recent_game_state(self, window: int) -> Optional[np.ndarray]:
+        """The last ``window`` game states of the open sequence, oldest first, ending with the
+        latest one (only the latest when no sequence is open); None before any."""
+        if self.latest_game_state is None:
+            return None
+        o = self._open
+        rows = o.game_state[-window:] if o is not None and o.game_state and window > 1 else []
+        if not rows or rows[-1] is not self.latest_game_state:
+            rows = rows[1 - window:] if window > 1 else []
+            rows = list(rows) + [self.latest_game_state]
+        return np.asarray(rows)
+
+    @property
+    def game_state_is_stale(self) -> bool:
+        """The held game state is the previous sequence's (the new one's has not come yet)."""
+        return self._stale_frames > 0
 
     def add_operator(self, stamp: float, pan_deg: float, recv: float) -> Optional[str]:
         """One operator frame. Returns ``'start'`` when it starts a sequence, ``'frame'`` when
@@ -225,8 +259,12 @@ class DemonstrationSet:
                 return None
             if stamp - self._last_stamp > c.gap_s:
                 self._close(finished)
-        if self.latest_game_state is None or self.latest_game_recv is None \
-                or recv - self.latest_game_recv > c.gap_s:
+        starting = self._open is None or not self._open.stamps
+        if self.latest_game_state is None or self.latest_game_recv is None or (
+                recv - self.latest_game_recv > c.gap_s
+                and not (starting and self._last_frame_recv is not None)):
+            # (A sequence's first frame may overtake its game state: it is paired with the
+            # next one, below.)
             self.rejections.add('operator', 'no_game_state')
             return None
         status = 'frame'
@@ -237,9 +275,17 @@ class DemonstrationSet:
             status = 'start'
             self._open.first_recv = recv
             self.started.append((stamp, pan_deg))
+            # After a silence, a game state that came nearer the previous frame than this one
+            # is the previous sequence's: pair these frames with the next one instead.
+            prev = self._last_frame_recv
+            stale_start = prev is not None and recv - self.latest_game_recv > 0.5 * (recv - prev)
         self._open.stamps.append(stamp)
         self._open.game_state.append(self.latest_game_state)
         self._open.pan_deg.append(float(np.clip(pan_deg, PAN_MIN_DEG, PAN_MAX_DEG)))
+        if status == 'start':
+            self._stale_frames = int(stale_start)
+        elif self._stale_frames:
+            self._stale_frames += 1
         self._last_stamp = stamp
         self._last_frame_recv = recv
         self.latest_frame = (stamp, recv)
@@ -282,6 +328,7 @@ class DemonstrationSet:
 
     def _close(self, finished: list) -> None:
         o, self._open = self._open, None
+        self._stale_frames = 0
         if o is None or not o.stamps:
             self._open = o          # a named sequence that has no frames yet stays open
             return
@@ -355,7 +402,7 @@ class OnlineLearner:
 
     def reconfigure(self, config: LearnerConfig) -> None:
         """New parameters; a new learner embodiment invalidates the built demonstrations."""
-        if config.learner_options() != self.config.learner_options():
+        if config.features_key() != self.config.features_key():
             self._demos = [None] * len(self.sequences)
             self._sets = [None] * len(self.sequences)
         self.config = config
@@ -372,8 +419,12 @@ class OnlineLearner:
         if self._demos[i] is None:
             # Adv_SL: the game of sequence i starts at its operator's first pan, as the
             # controller does at every sequence start.
+            seq = self.sequences[i]
+            K = self.config.game_state_window
+            if K > 1:        # the same causal window the planner applies
+                seq = replace(seq, game_state=camera.window_mean(seq.game_state, K))
             self._demos[i] = camera.demonstration_from_sequence(
-                self.sequences[i], self.config.learner_options(), with_start=True)
+                seq, self.config.learner_options(), with_start=True)
         return self._demos[i]
 
     def update(self, steps: Optional[int] = None) -> Optional[UpdateReport]:
@@ -481,12 +532,19 @@ class RecedingHorizonPlanner:
 
     def plan(self, stamp: float, state: int, game_state: np.ndarray,
              weights: np.ndarray) -> Plan:
+        """``game_state``: the predicted X over the horizon (H, 14), or one X (14,) held."""
         c = self.config
         H = c.horizon
         # A camera outside the learner's range is pulled into it by the dynamics anyway.
         demonstrator = self._demonstrator.with_initial(state)
         learner = self._learner.with_initial(state)
-        features = camera.camera_features(np.repeat(np.asarray(game_state, float)[None], H, 0))
+        X = np.asarray(game_state, float)
+        if X.ndim == 1:
+            X = np.repeat(X[None], H, 0)
+        if X.shape != (H, N_GAME_FEATURES):
+            raise ValueError(f'game_state: expected ({N_GAME_FEATURES},) or ({H}, '
+                             f'{N_GAME_FEATURES}), got {X.shape}')
+        features = camera.camera_features(X)
         res: GameResult = solve_game(demonstrator, learner, self._loss, features, weights,
                                      tol=c.plan_tol)
         pi = res.learner_policy
@@ -543,12 +601,16 @@ class CameraTracker:
             return None
         return float(np.clip((self.slipped + 1) / (n + 2), 0.0, 0.9))
 
+    def superseded(self, plan: Optional[Plan]) -> bool:
+        """True for a plan made before the latest reset (it steered the previous sequence)."""
+        return plan is not None and self.anchor is not None and plan.stamp < self.anchor[0]
+
     def current(self, now: float) -> int:
         """State now: a fresh reading (within two frames), else the plan's, else the reset's."""
         fr = self.config.frame_rate
         if self.reading is not None and now - self.reading[0] <= 2.0 / fr:
             return self.reading[1]
-        if self.plan is not None:
+        if self.plan is not None and not self.superseded(self.plan):
             return self.plan.state_at(now, fr)
         if self.anchor is not None:
             return self.anchor[1]
@@ -664,6 +726,7 @@ class OnlineAIOC:
         self.last_plan: Optional[Plan] = None
         self.last_report: Optional[UpdateReport] = None
         self.solver_failures = 0
+        self.superseded_plans = 0      # solved across a sequence start, not published
         self.plans = 0
         self._solve_times: deque = deque(maxlen=600)
         self._latencies: deque = deque(maxlen=600)
@@ -769,10 +832,13 @@ class OnlineAIOC:
         """
         c = self.config
         with self._lock:
-            x = self.demonstrations.latest_game_state
             recv = self.demonstrations.latest_game_recv
-            if x is None or recv is None or now - recv > c.stale_s:
+            history = self.demonstrations.recent_game_state(c.game_state_window)
+            if history is None or recv is None or now - recv > c.stale_s \
+                    or self.demonstrations.game_state_is_stale:
                 return None
+            # The predictor: the latest X held over the horizon, seen through the window.
+            x = camera.forecast_window_mean(history, c.game_state_window, c.horizon)
             frame = self.demonstrations.latest_frame
             # Answer the frame's own stamp when the operator stream is live (exact frame time),
             # else the game state's receive time.
@@ -791,6 +857,11 @@ class OnlineAIOC:
             if plan is None:
                 return None
         with self._lock:
+            if self.tracker.superseded(plan):
+                # A sequence started while this plan was being solved: it would steer the new
+                # sequence from where the previous one ended (and move the camera there).
+                self.superseded_plans += 1
+                return None
             if fresh:
                 self.tracker.plan = plan
                 self.last_plan = plan
@@ -819,6 +890,7 @@ class OnlineAIOC:
                 'plan_gap': float('nan') if p is None else p.gap,
                 'plan_iterations': 0 if p is None else p.iterations,
                 'solver_failures': self.solver_failures,
+                'superseded_plans': self.superseded_plans,
                 'frames_accepted': self.demonstrations.frames_accepted,
                 'open_sequence_frames': self.demonstrations.open_frames,
                 'demonstrations': len(self.learner.sequences),

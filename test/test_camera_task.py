@@ -188,3 +188,20 @@ def test_learner_can_start_at_a_home_position_without_the_start_location():
     d = cam.demonstration_from_sequence(seq, initial=p0, learner_initial=home)
     np.testing.assert_allclose(d.demonstrator.initial, p0)
     assert d.learner.initial[home] == 1.0 and d.learner is not d.demonstrator
+
+
+def test_window_mean_is_the_causal_mean_and_the_forecast_holds_the_latest_x():
+    rng = np.random.default_rng(3)
+    X = rng.random((40, 14))
+    M = cam.window_mean(X, 5)
+    np.testing.assert_allclose(M[0], X[0])
+    np.testing.assert_allclose(M[2], X[:3].mean(0))
+    np.testing.assert_allclose(M[20], X[16:21].mean(0))
+    np.testing.assert_array_equal(cam.window_mean(X, 1), X)
+    # Forecast from the last 5 frames with frame 20 held: window means of [.., X20, X20, ..].
+    F = cam.forecast_window_mean(X[16:21], 5, 4)
+    ext = np.vstack([X[:21], np.repeat(X[20:21], 3, 0)])
+    np.testing.assert_allclose(F, cam.window_mean(ext, 5)[20:24])
+    np.testing.assert_allclose(F[-1], (X[19] + 4 * X[20]) / 5)     # 3 frames ahead
+    with pytest.raises(ValueError, match='window'):
+        cam.window_mean(X, 0)

@@ -223,3 +223,78 @@ def test_lp_update_method_re_solves_w_over_the_set():
     w = on.learner.current_weights()
     assert np.all(np.abs(w) <= 10.0 + 1e-9) and np.any(w != 0)
     assert _config(update_method='newton').validate() is not None
+
+
+def test_a_plan_solved_across_a_sequence_start_is_not_used():
+    """The plan of a tick that was solving when a new sequence started must not steer it:
+    the camera starts the new sequence at its operator's first pan (Adv_SL)."""
+    on = OnlineAIOC(_config())
+    a, b = _sequence(30, 1, 'a'), _sequence(30, 2, 'b')
+    b.pan_deg[:] = np.clip(b.pan_deg - b.pan_deg[0] - 20.0, -30, 30)    # starts at -20 deg
+    t = _feed(on, a, 0.0)
+    old_solve = on.planner.plan
+    started = {}
+
+    def slow_plan(*args):
+        plan = old_solve(*args)
+        if not started:            # the next sequence's first frame arrives during the solve
+            started['t'] = t + 1.0
+            on.on_marker('begin b', t + 1.0)
+            on.on_game_state(b.game_state[0], t + 1.0)
+            on.on_operator(t + 1.0, b.pan_deg[0], t + 1.0)
+        return plan
+    on.planner.plan = slow_plan
+    assert on.control(t) is None and on.superseded_plans == 1
+    on.planner.plan = old_solve
+    state = on.tracker.current(t + 1.0)
+    assert camera.state_pan_deg(np.intp(state)) == np.rint(b.pan_deg[0])
+    cmd = on.control(t + 1.0)
+    assert cmd is not None and cmd.plan.states[0] == state
+    assert abs(cmd.pan_deg - b.pan_deg[0]) <= 2.5
+
+
+def test_first_frame_paired_with_the_previous_sequences_game_state_is_repaired():
+    on = OnlineAIOC(_config(learn=False))
+    a, b = _sequence(30, 1, 'a'), _sequence(30, 2, 'b')
+    b.game_state[:] = 0.9
+    t = _feed(on, a, 0.0)
+    t1 = t + 1.0
+    # The operator's first frame of b overtakes its game state.
+    on.on_operator(t1, b.pan_deg[0], t1)
+    assert on.demonstrations.game_state_is_stale and on.control(t1) is None
+    on.on_game_state(b.game_state[0], t1 + 0.001)
+    assert not on.demonstrations.game_state_is_stale
+    for k in range(1, len(b)):
+        tk = t1 + k / FR
+        on.on_game_state(b.game_state[k], tk)
+        on.on_operator(tk, b.pan_deg[k], tk)
+    seqs = on.finished_sequences(t1 + 10.0)
+    assert [len(s) for s in seqs] == [30, 30]
+    np.testing.assert_array_equal(seqs[1].game_state, b.game_state)
+
+
+def test_game_state_window_is_applied_to_demonstrations_and_to_plans():
+    from dataclasses import replace
+    on = OnlineAIOC(_config(game_state_window=8))
+    seq = _sequence(40, 4, 'w')
+    t = _feed(on, seq, 0.0, marker=False)
+    seen = {}
+    solve = on.planner.plan
+
+    def spy(stamp, state, game_state, w):
+        seen['X'] = game_state
+        return solve(stamp, state, game_state, w)
+    on.planner.plan = spy
+    assert on.control(t) is not None
+    np.testing.assert_allclose(seen['X'], camera.forecast_window_mean(seq.game_state[-8:], 8, 12))
+    on.learner.add(on.finished_sequences(t + 10.0)[0])
+    filtered = replace(seq, game_state=camera.window_mean(seq.game_state, 8))
+    want = camera.demonstration_from_sequence(filtered, on.config.learner_options(),
+                                              with_start=True).feature_counts
+    np.testing.assert_allclose(on.learner._demo(0).feature_counts, want)
+    # Another window rebuilds the demonstrations.
+    on.reconfigure(replace(on.config, game_state_window=1))
+    raw = camera.demonstration_from_sequence(seq, on.config.learner_options(),
+                                             with_start=True).feature_counts
+    np.testing.assert_allclose(on.learner._demo(0).feature_counts, raw)
+    assert not np.allclose(raw, want)

@@ -105,6 +105,8 @@ PARAMETERS = {
     'frame_rate': ('Hz of the learner decision steps (the data frames)', (1.0, 1000.0), True),
     'plan_tol': ('relative certified gap of each plan', (1e-9, 1.0), False),
     'stale_s': ('no plan from a game state older than this (s)', (0.01, 60.0), False),
+    'game_state_window': ('frames of the causal moving mean of X the features use (1 = X_t, '
+                          'the paper)', (1, 600), False),
     'start_at_operator': ('each sequence starts the camera at the operator pan (Adv_SL)', None, False),
     'max_speed': ('learner camera speed limit, deg per frame', (0, 2), False),
     'max_accel': ('learner camera acceleration limit, deg per frame^2 (0 = none)', (0, 4), False),

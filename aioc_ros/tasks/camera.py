@@ -254,6 +254,37 @@ def camera_time_features(game_state: np.ndarray) -> np.ndarray:
     return np.hstack([np.ones((X.shape[0], 1)), X])
 
 
+def window_mean(game_state: np.ndarray, window: int) -> np.ndarray:
+    """Causal moving mean of X over the last ``window`` frames (T, 14); fewer at the start.
+
+    The operator reacts to where play has been over the last fraction of a second (a lag,
+    a dead band, smoothing), and the detector's counts are noisy; ``window=1`` is X_t itself.
+    """
+    X = np.asarray(game_state, dtype=float)
+    if X.ndim != 2:
+        raise ValueError(f'game_state: expected (T, n), got {X.shape}')
+    if int(window) < 1:
+        raise ValueError(f'window: at least 1 frame, got {window}')
+    if window == 1:
+        return X
+    c = np.vstack([np.zeros((1, X.shape[1])), np.cumsum(X, axis=0)])
+    end = np.arange(1, X.shape[0] + 1)
+    begin = np.maximum(end - int(window), 0)
+    return (c[end] - c[begin]) / (end - begin)[:, None]
+
+
+def forecast_window_mean(history: np.ndarray, window: int, horizon: int) -> np.ndarray:
+    """Windowed X over the next ``horizon`` frames (H, 14), ``[0]`` = now, when the latest raw
+    X of ``history`` (its last ``window`` frames or all since the sequence start, oldest
+    first) is held: the windows then mix the known past with the held present."""
+    hist = np.asarray(history, dtype=float)
+    if hist.ndim != 2 or hist.shape[0] == 0:
+        raise ValueError(f'history: expected (n >= 1, 14), got {hist.shape}')
+    n = hist.shape[0]
+    ext = np.vstack([hist, np.repeat(hist[-1:], horizon - 1, axis=0)])
+    return window_mean(ext, window)[n - 1:]
+
+
 def feature_pairs() -> np.ndarray:
     """(32, 2) (time, state) index pairs in the order of :data:`FEATURE_NAMES`."""
     base = [(0, j) for j in range(4)]
