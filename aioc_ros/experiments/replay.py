@@ -32,7 +32,7 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence
 
@@ -41,6 +41,7 @@ import numpy as np
 from ..baselines import regression as reg
 from ..data.bags import iter_raw, read_sequences
 from ..data.sequences import CameraSequence
+from ..tasks import camera
 from ..nodes.background import BackgroundNode, local_dds_env
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -107,15 +108,44 @@ def executed_pan(seq: StampedSequence, plans: Sequence[tuple]) -> np.ndarray:
     return out
 
 
-def baselines(train: Sequence[CameraSequence], test: Sequence[StampedSequence]) -> Dict[str, list]:
-    """LS_C and LS_MI fitted on the training bag, run causally on each test sequence."""
-    ls = reg.fit_ls(train)
-    mi = reg.fit_ls_mi(train)
-    out = {'LS_C': [], 'LS_MI': []}
-    for s in test:
-        out['LS_C'].append(reg.predict_ls_c(ls, s.game_state, start_pan=s.pan_deg[0]))
-        out['LS_MI'].append(reg.predict_ls_mi(mi, s.game_state, s.pan_deg[0]))
+def baselines(train: Sequence[CameraSequence], test: Sequence[StampedSequence],
+              window: int = 1) -> Dict[str, list]:
+    """LS_C and LS_MI fitted on the training bag, run causally on each test sequence.
+
+    With ``window`` > 1 (the node's ``game_state_window``) also on the same causal window mean
+    of X the node's features use, so that the node is compared on equal input as well.
+    """
+    out = {}
+    for K in ([1] if window <= 1 else [1, window]):
+        def view(X, K=K):
+            return camera.window_mean(X, K)
+        tr = [replace(s, game_state=view(s.game_state)) for s in train]
+        ls, mi = reg.fit_ls(tr), reg.fit_ls_mi(tr)
+        tag = '' if K == 1 else f' (window {K})'
+        out[f'LS_C{tag}'] = [reg.predict_ls_c(ls, view(s.game_state), start_pan=s.pan_deg[0])
+                             for s in test]
+        out[f'LS_MI{tag}'] = [reg.predict_ls_mi(mi, view(s.game_state), s.pan_deg[0])
+                              for s in test]
     return out
+
+
+def learner_config(params: Optional[dict] = None):
+    """The :class:`aioc_ros.online.LearnerConfig` a learner started with ``params`` (``-p``
+    values, strings allowed) runs: config/learner.yaml, overridden by ``params``."""
+    from ..online import LearnerConfig
+    import yaml
+    values = {}
+    path = ROOT / 'config' / 'learner.yaml'
+    if path.is_file():
+        values = dict((yaml.safe_load(path.read_text()) or {}).get('/**', {})
+                      .get('ros__parameters', {}))
+    for k, v in (params or {}).items():
+        values[k] = yaml.safe_load(v) if isinstance(v, str) else v   # '60' -> 60, 'true' -> True
+    defaults = LearnerConfig()
+    for k, v in values.items():
+        if hasattr(defaults, k) and isinstance(getattr(defaults, k), float) and isinstance(v, int):
+            values[k] = float(v)
+    return LearnerConfig.from_dict(values)
 
 
 # -- processes over DDS ------------------------------------------------------------------------
@@ -282,21 +312,16 @@ def run(out: Path, *, train_rate: float = 4.0, test_rate: float = 2.0, domain_id
         if rc != 0:
             log(f'[replay] warning: learner exit status {rc} after the {name} phase')
 
-    # Evaluation.
-    adv = [executed_pan(s, plans) for s in test_seqs]
-    preds = {'Adv_SL (online node)': adv, **baselines(train_seqs, test_seqs)}
-    human = np.concatenate([s.pan_deg for s in test_seqs])
-    summary = {}
-    for name, p in preds.items():
-        e = np.concatenate(p) - human
-        summary[name] = {'squared': float(np.mean(e ** 2)), 'absolute': float(np.mean(np.abs(e)))}
+    summary, preds = evaluate(train_seqs, test_seqs, plans,
+                              learner_config(learner_params).game_state_window)
     # Achieved control rate in sim time: commands per second of bag time while frames flowed.
     stamps = np.asarray([c[1] for c in commands])
     gaps = np.diff(stamps) if stamps.size > 1 else np.zeros(0)
     gaps = gaps[(gaps > 0) & (gaps < 0.5)]          # within sequences, in frame (sim) time
     summary['_run'] = {'commands': len(commands), 'plans': len(plans),
                        'control_rate_hz': 1.0 / float(np.mean(gaps)) if gaps.size else 0.0,
-                       'test_frames': int(human.size), 'test_wall_s': test_wall,
+                       'test_frames': int(sum(s.stamps.size for s in test_seqs)),
+                       'test_wall_s': test_wall,
                        'total_wall_s': time.monotonic() - t0,
                        'solve_time_median_ms': float(d.get('solve_time_median_ms', 'nan')),
                        'solve_time_p99_ms': float(d.get('solve_time_p99_ms', 'nan')),
@@ -305,6 +330,86 @@ def run(out: Path, *, train_rate: float = 4.0, test_rate: float = 2.0, domain_id
     _write(out, summary, test_seqs, preds)
     _plot(out, test_seqs, preds)
     return summary
+
+
+def evaluate(train: Sequence[CameraSequence], test: Sequence[StampedSequence],
+             plans: Sequence[tuple], window: int = 1):
+    """Loss per frame of the camera that follows ``plans`` and of the causal baselines:
+    ``(summary, predictions)``, summary[method] = {'squared': deg^2, 'absolute': deg}."""
+    preds = {'Adv_SL (online node)': [executed_pan(s, plans) for s in test],
+             **baselines(train, test, window)}
+    human = np.concatenate([s.pan_deg for s in test])
+    summary = {}
+    for name, p in preds.items():
+        e = np.concatenate(p) - human
+        summary[name] = {'squared': float(np.mean(e ** 2)), 'absolute': float(np.mean(np.abs(e)))}
+    return summary, preds
+
+
+# -- the same maths without DDS ----------------------------------------------------------------
+
+def run_offline(out: Path, *, learner_params: Optional[dict] = None, tick_offset: int = 0,
+                train_bag: Path = TRAIN_BAG, test_bag: Path = TEST_BAG, log=print) -> dict:
+    """The node's mathematics (:class:`aioc_ros.online.OnlineAIOC`) fed the bags' frames in
+    this process: deterministic, no DDS, no timing.
+
+    Frames arrive at their header stamps (markers around each sequence); training learns w once
+    over the whole set (what the node's last update does); on the test bag a control tick
+    follows every ``frame_rate / control_rate``-th frame, from frame ``tick_offset`` of the
+    stream, and answers that frame. The evaluation is the DDS run's.
+    """
+    from ..online import OnlineAIOC
+    out.mkdir(parents=True, exist_ok=True)
+    config = learner_config({**(learner_params or {}), 'learn': True})
+    train_seqs = read_sequences(train_bag)
+    t0 = time.monotonic()
+    on = OnlineAIOC(config)
+    for s in stamped_sequences(train_bag):
+        _feed(on, s)
+    report = on.learn(on.finished_sequences(float('inf')))
+    log(f'[replay --offline] training: {len(on.learner.sequences)} demonstrations, one update '
+        f'in {report.seconds:.0f} s')
+    on.reconfigure(replace(config, learn=False))
+    every = max(1, int(round(config.frame_rate / config.control_rate)))
+    test_seqs = stamped_sequences(test_bag)
+    plans, commands, k = [], [], 0
+    for s in test_seqs:
+        def tick(stamp):
+            nonlocal k
+            if k >= tick_offset and (k - tick_offset) % every == 0:
+                cmd = on.control(stamp)
+                if cmd is not None:
+                    H = cmd.plan.pan_deg.size
+                    plans.append((cmd.stamp, np.arange(1, H) / config.frame_rate,
+                                  cmd.plan.pan_deg[1:]))
+                    commands.append(cmd)
+            k += 1
+        _feed(on, s, tick)
+    summary, preds = evaluate(train_seqs, test_seqs, plans, config.game_state_window)
+    solve = np.asarray([c.plan.solve_time for c in commands])
+    summary['_run'] = {'commands': len(commands), 'plans': len(plans),
+                       'control_rate_hz': config.frame_rate / every,
+                       'test_frames': int(sum(s.stamps.size for s in test_seqs)),
+                       'total_wall_s': time.monotonic() - t0,
+                       'solve_time_median_ms': 1e3 * float(np.median(solve)),
+                       'solve_time_p99_ms': 1e3 * float(np.percentile(solve, 99)),
+                       'rejected_total': on.rejections.total}
+    _write(out, summary, test_seqs, preds)
+    _plot(out, test_seqs, preds)
+    return summary
+
+
+def _feed(on, seq: StampedSequence, after_frame=None) -> None:
+    """One sequence into ``on`` as the player replays it: marker, then per frame the game state
+    and the operator's joint state, received at the frame's stamp."""
+    on.on_marker(f'begin {seq.name}', float(seq.stamps[0]))
+    for t, x, pan in zip(seq.stamps, seq.game_state, seq.pan_deg):
+        t = float(t)
+        on.on_game_state(x, t, t)
+        on.on_operator(t, float(pan), t)
+        if after_frame is not None:
+            after_frame(t)
+    on.on_marker(f'end {seq.name}', float(seq.stamps[-1]))
 
 
 def _write(out: Path, summary: dict, test: Sequence[StampedSequence], preds: dict) -> None:
@@ -329,6 +434,8 @@ def _plot(out: Path, test: Sequence[StampedSequence], preds: dict) -> None:
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     colors = {'Adv_SL (online node)': '#2ca02c', 'LS_C': '#888888', 'LS_MI': '#8c564b'}
+    colors.update({k: ('#1f77b4' if k.startswith('LS_C') else '#ff7f0e') for k in preds
+                   if k.startswith('LS_') and 'window' in k})
     show = [0, len(test) // 2, len(test) - 1]
     fig, axes = plt.subplots(len(show), 1, figsize=(10, 2.6 * len(show)), sharex=False)
     for ax, i in zip(np.atleast_1d(axes), show):
@@ -371,13 +478,20 @@ def main(argv=None) -> int:
     p.add_argument('--domain-id', type=int, default=57, help='ROS_DOMAIN_ID of this run')
     p.add_argument('-p', '--param', action='append', default=[], metavar='NAME:=VALUE',
                    help='extra learner parameter (repeatable)')
+    p.add_argument('--offline', action='store_true',
+                   help='the node\'s maths in this process, without DDS (deterministic)')
+    p.add_argument('--tick-offset', type=int, default=0,
+                   help='with --offline: the first test frame a control tick follows')
     a = p.parse_args(argv)
     params = {}
     for item in a.param:
         k, _, v = item.partition(':=')
         params[k] = v
-    summary = run(a.out, train_rate=a.train_rate, test_rate=a.test_rate,
-                  domain_id=a.domain_id, learner_params=params)
+    if a.offline:
+        summary = run_offline(a.out, learner_params=params, tick_offset=a.tick_offset)
+    else:
+        summary = run(a.out, train_rate=a.train_rate, test_rate=a.test_rate,
+                      domain_id=a.domain_id, learner_params=params)
     r = summary.pop('_run')
     print(f'\nTest bag ({r["test_frames"]} frames, 23 sequences), loss per frame against the '
           f'human pan:')
