@@ -63,7 +63,7 @@ class LearnerConfig:
     frame_rate: float = 60.0          # Hz of the learner's decision steps (the data's frames)
     plan_tol: float = 1e-3            # relative certified gap of each plan
     stale_s: float = 0.5              # no plan from a game state older than this
-    game_state_window: int = 1        # frames of the causal mean of X the features use (1 = X_t)
+    game_state_window: int = 60       # frames of the causal mean of X the features use (1 = X_t)
     start_at_operator: bool = True    # Adv_SL: each sequence starts at the operator's first pan
     # learner camera dynamics (its embodiment)
     max_speed: int = 2                # velocity levels, deg per frame

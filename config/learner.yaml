@@ -10,7 +10,7 @@
     frame_rate: 60.0              # Hz of the learner's decision steps (the data's frames), read-only
     plan_tol: 0.001               # relative certified gap of each plan
     stale_s: 0.5                  # no plan from a game state older than this (s)
-    game_state_window: 1          # frames of the causal mean of X the features use (1 = X_t)
+    game_state_window: 60         # frames (1 s) of the causal mean of X the features use; 1 = X_t as in the paper (README, main job)
     start_at_operator: true       # Adv_SL: each sequence starts the camera at the operator's first pan
     # the learner camera's embodiment (rebuilds the learner model when changed)
     max_speed: 2                  # deg per frame
