@@ -278,7 +278,8 @@ class DemonstrationSet:
             # After a silence, a game state that came nearer the previous frame than this one
             # is the previous sequence's: pair these frames with the next one instead.
             prev = self._last_frame_recv
-            stale_start = prev is not None and recv - self.latest_game_recv > 0.5 * (recv - prev)
+            stale_start = prev is not None and recv > prev \
+                and recv - self.latest_game_recv > 0.5 * (recv - prev)
         self._open.stamps.append(stamp)
         self._open.game_state.append(self.latest_game_state)
         self._open.pan_deg.append(float(np.clip(pan_deg, PAN_MIN_DEG, PAN_MAX_DEG)))

@@ -369,7 +369,10 @@ def run_offline(out: Path, *, learner_params: Optional[dict] = None, tick_offset
     report = on.learn(on.finished_sequences(float('inf')))
     log(f'[replay --offline] training: {len(on.learner.sequences)} demonstrations, one update '
         f'in {report.seconds:.0f} s')
-    on.reconfigure(replace(config, learn=False))
+    # A second node for the test phase, as in the DDS run: it starts from the learned state.
+    learned = on.learner
+    on = OnlineAIOC(replace(config, learn=False))
+    on.learner.set_state(learned.weights, learned.accumulator, learned.updates, learned.sequences)
     every = max(1, int(round(config.frame_rate / config.control_rate)))
     test_seqs = stamped_sequences(test_bag)
     plans, commands, k = [], [], 0

@@ -1,0 +1,59 @@
+"""The main job's maths without DDS (replay --offline): deterministic, so it can assert margins.
+
+The DDS run (test_learner_node.py, slow) measures the same node through the ROS path; here the
+same OnlineAIOC gets the bags' frames in-process, so the figures do not depend on timing.
+"""
+import numpy as np
+import pytest
+
+from aioc_ros.data.bags import write_sequences
+from aioc_ros.data.basketball import simulate_dataset
+from aioc_ros.experiments.replay import learner_config, run_offline, stamped_sequences
+
+NODE = 'Adv_SL (online node)'
+
+
+def test_offline_replay_on_small_bags_writes_everything_and_plans_every_sixth_frame(tmp_path):
+    seqs = simulate_dataset(4, seed=5, mean_length=200, min_length=150, max_length=250)
+    train = write_sequences(tmp_path / 'train', seqs[:3])
+    test = write_sequences(tmp_path / 'test', seqs[3:])
+    summary = run_offline(tmp_path / 'out', train_bag=train, test_bag=test,
+                          learner_params={'game_state_window': '30', 'lp_max_iter': '5'},
+                          log=lambda *a: None)
+    run = summary.pop('_run')
+    frames = len(seqs[3])
+    assert run['test_frames'] == frames and run['rejected_total'] == 0
+    assert run['plans'] == (frames + 5) // 6               # one tick per 6 frames, from frame 0
+    assert set(summary) == {NODE, 'LS_C', 'LS_MI', 'LS_C (window 30)', 'LS_MI (window 30)'}
+    for v in summary.values():
+        assert np.isfinite(v['squared']) and v['squared'] >= v['absolute'] ** 2 - 1e-9
+    for name in ('summary.csv', 'frames.csv', 'commands.png', 'losses.png'):
+        assert (tmp_path / 'out' / name).stat().st_size > 0
+    # The camera starts at the human's first pan, then follows the plans at <= 2 deg per frame.
+    rows = np.genfromtxt(tmp_path / 'out' / 'frames.csv', delimiter=',', skip_header=1,
+                         usecols=(2, 3))
+    assert rows[0, 1] == np.clip(np.rint(rows[0, 0]), -30, 30)
+    assert np.all(np.abs(np.diff(rows[:, 1])) <= 2 + 1e-9)
+    assert stamped_sequences(test)[0].stamps.size == frames
+
+
+def test_learner_config_reads_the_yaml_and_converts_command_line_values():
+    c = learner_config({'horizon': '20', 'learn': 'false', 'step_size': '1'})
+    assert c.horizon == 20 and c.learn is False and c.step_size == 1.0
+    assert c.game_state_window == learner_config().game_state_window >= 1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('window', [60, 1])
+def test_offline_main_job_beats_ls_c_and_ls_mi(tmp_path, window):
+    """Bundled bags (~1 min each). Measured: window 60 (the default) 15.97 deg^2, window 1
+    (X_t, the paper's features) 27.07, against LS_C 30.94 and LS_MI 29.55 on X_t; LS_C on the
+    same 60-frame window gets 15.75 (README, main job)."""
+    summary = run_offline(tmp_path, learner_params={'game_state_window': str(window)},
+                          log=lambda *a: None)
+    node = summary[NODE]['squared']
+    assert node < 0.95 * summary['LS_C']['squared'], summary
+    assert node < 0.95 * summary['LS_MI']['squared'], summary
+    if window > 1:
+        # On equal input the node is on par with LS_C, not better (README).
+        assert node < 1.05 * summary[f'LS_C (window {window})']['squared'], summary
