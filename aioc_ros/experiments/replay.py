@@ -21,7 +21,7 @@ Output (``--out``, default results/replay/): ``summary.csv``, ``frames.csv`` (pe
 ``commands.png`` (commands vs the human's pan on three test sequences), ``losses.png`` (per-frame
 loss over the test bag), and the learner's MCAP recording of the test phase.
 
-    python -m aioc_ros.experiments.replay [--train-rate 4] [--test-rate 2] [--out DIR]
+    python -m aioc_ros.experiments.replay [--train-rate 4] [--test-rate 1] [--out DIR]
 """
 from __future__ import annotations
 
@@ -238,7 +238,7 @@ def wait_until(pred, timeout: float, period: float = 0.2) -> bool:
     return pred()
 
 
-def run(out: Path, *, train_rate: float = 4.0, test_rate: float = 2.0, domain_id: int = 57,
+def run(out: Path, *, train_rate: float = 4.0, test_rate: float = 1.0, domain_id: int = 57,
         learner_params: Optional[dict] = None, train_bag: Path = TRAIN_BAG,
         test_bag: Path = TEST_BAG, log=print) -> dict:
     """Both phases and the evaluation; returns the summary (and writes the files)."""
@@ -477,7 +477,8 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog='replay', description=__doc__.split('\n\n')[0])
     p.add_argument('--out', type=Path, default=ROOT / 'results' / 'replay')
     p.add_argument('--train-rate', type=float, default=4.0, help='player rate, training bag')
-    p.add_argument('--test-rate', type=float, default=2.0, help='player rate, test bag')
+    p.add_argument("--test-rate", type=float, default=1.0,
+                   help="player rate, test bag (1 = real time: the 10 Hz control the node is for)")
     p.add_argument('--domain-id', type=int, default=57, help='ROS_DOMAIN_ID of this run')
     p.add_argument('-p', '--param', action='append', default=[], metavar='NAME:=VALUE',
                    help='extra learner parameter (repeatable)')
