@@ -34,7 +34,9 @@ What the node does, in the paper's terms (section 5.2 and Algorithm 2):
 from __future__ import annotations
 
 import math
+import multiprocessing
 import os
+import signal
 import tempfile
 import threading
 import time
@@ -61,7 +63,7 @@ class LearnerConfig:
     control_rate: float = 10.0        # Hz of the control timer (commands, plans)
     horizon: int = 30                 # H, frames planned ahead (0.5 s at 60 Hz)
     frame_rate: float = 60.0          # Hz of the learner's decision steps (the data's frames)
-    plan_tol: float = 1e-3            # relative certified gap of each plan
+    plan_tol: float = 1e-2            # relative certified gap of each plan
     stale_s: float = 0.5              # no plan from a game state older than this
     game_state_window: int = 60       # frames of the causal mean of X the features use (1 = X_t)
     start_at_operator: bool = True    # Adv_SL: each sequence starts at the operator's first pan
@@ -382,6 +384,7 @@ class OnlineLearner:
         self._sets: list = []
         self._rng = np.random.default_rng(seed)
         self._lock = threading.Lock()      # guards weights for readers on other threads
+        self._pool = None                  # the process of the one-LP updates, on first use
 
     @property
     def feature_names(self) -> list:
@@ -418,15 +421,16 @@ class OnlineLearner:
 
     def _demo(self, i: int) -> Demonstration:
         if self._demos[i] is None:
-            # Adv_SL: the game of sequence i starts at its operator's first pan, as the
-            # controller does at every sequence start.
-            seq = self.sequences[i]
-            K = self.config.game_state_window
-            if K > 1:        # the same causal window the planner applies
-                seq = replace(seq, game_state=camera.window_mean(seq.game_state, K))
-            self._demos[i] = camera.demonstration_from_sequence(
-                seq, self.config.learner_options(), with_start=True)
+            self._demos[i] = node_demonstration(self.sequences[i], self.config.learner_options(),
+                                                self.config.game_state_window)
         return self._demos[i]
+
+    def close(self) -> None:
+        """Stop the process of the one-LP updates (an update in progress is abandoned)."""
+        if self._pool is not None:
+            self._pool.terminate()
+            self._pool.join()
+            self._pool = None
 
     def update(self, steps: Optional[int] = None) -> Optional[UpdateReport]:
         """Subgradient steps with the newest demonstration in every batch (or, with
@@ -474,17 +478,51 @@ class OnlineLearner:
         Costs about one equilibrium per demonstration and pricing round, so it grows with the
         set; the subgradient steps cost the same however large the set is.
         """
-        from .core.learn_lp import fit_lp
         c = self.config
         start = time.perf_counter()
-        demos = [self._demo(i) for i in range(len(self.sequences))]
-        res = fit_lp(demos, bound=c.lp_bound, max_iter=c.lp_max_iter)
+        if self._pool is None:
+            # A process of its own: in a thread, the fit's Python work would hold the GIL
+            # against the planner (p99 command latency 85 ms instead of under 50). 'spawn',
+            # because forking a process that runs DDS threads is not safe.
+            self._pool = multiprocessing.get_context('spawn').Pool(1, initializer=_update_process_init)
+        n = len(self.sequences)
+        w, iterations, objective, gradient_norm = self._pool.apply_async(
+            fit_lp_job, (list(self.sequences), c.learner_options(), c.game_state_window,
+                         c.lp_bound, c.lp_max_iter)).get()
         with self._lock:
-            self.weights = np.asarray(res.weights, float).copy()
+            self.weights = np.asarray(w, float).copy()
         self.updates += 1
-        return UpdateReport(int(res.iterations), len(demos), len(demos), float(res.objective),
-                            float(res.gradient_norm), float('nan'), int(res.iterations),
+        return UpdateReport(iterations, n, n, objective, gradient_norm, float('nan'), iterations,
                             time.perf_counter() - start)
+
+
+def node_demonstration(seq: CameraSequence, learner_options: dict, window: int) -> Demonstration:
+    """The core demonstration of one sequence as the node learns it: Adv_SL (the game starts at
+    the operator's first pan, as the controller does at every sequence start), features on the
+    causal ``window`` mean of X that the planner applies too."""
+    if window > 1:
+        seq = replace(seq, game_state=camera.window_mean(seq.game_state, window))
+    return camera.demonstration_from_sequence(seq, learner_options, with_start=True)
+
+
+def fit_lp_job(sequences: Sequence[CameraSequence], learner_options: dict, window: int,
+               bound: float, max_iter: int) -> Tuple[np.ndarray, int, float, float]:
+    """One one-LP update (run in the update process): ``(w, rounds, objective, |g|)``."""
+    from .core.learn_lp import fit_lp
+    demos = [node_demonstration(s, learner_options, window) for s in sequences]
+    res = fit_lp(demos, bound=bound, max_iter=max_iter)
+    return (np.asarray(res.weights, float), int(res.iterations), float(res.objective),
+            float(res.gradient_norm))
+
+
+def _update_process_init() -> None:
+    # The update process shares the node's process group: Ctrl-C is the node's to handle.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # Below the node in priority: on a busy machine a plan is due every tick, an update is not.
+    try:
+        os.nice(10)
+    except OSError:
+        pass
 
 
 # -- receding-horizon planning -----------------------------------------------------------------
@@ -733,6 +771,10 @@ class OnlineAIOC:
         self._latencies: deque = deque(maxlen=600)
         if self.store is not None and os.path.exists(self.store.path):
             self._load()
+
+    def close(self) -> None:
+        """Release the update process (the node calls this on shutdown)."""
+        self.learner.close()
 
     # persistence
     def _load(self) -> None:

@@ -7,8 +7,8 @@ from this process with demonstration frames, as a bag player would:
   answers; latency = arrival of the command here - the moment that frame was published here
   (median, p99), at the configured control rate (default 10 Hz);
 * achieved control rate, plan solve time (the node's /diagnostics), CPU use of the node
-  (psutil, % of one core) while online learning runs in the background (each sequence's end
-  triggers an Algorithm 2 update);
+  and of its w-update process (psutil, % of one core) while online learning runs in the
+  background (each sequence's end triggers an update);
 * dropped demonstration messages at 60 Hz and at 1 kHz input (frames keep 60 Hz stamps, as a
   bag replayed 16.7x faster): frames sent vs frames the node received and accepted.
 
@@ -103,7 +103,8 @@ def run(args) -> None:
             for s in seqs]
     log = Path(args.log)
     proc = subprocess.Popen([sys.executable, '-m', 'aioc_ros.nodes.learner', '--ros-args',
-                             '-p', f'control_rate:={args.control_rate}'],
+                             '-p', f'control_rate:={args.control_rate}']
+                            + [a for kv in args.param for a in ('-p', kv)],
                             env=dds_env(args.domain_id), stdout=open(log, 'w'),
                             stderr=subprocess.STDOUT, cwd=str(ROOT))
     driver = None
@@ -114,12 +115,23 @@ def run(args) -> None:
             raise RuntimeError('no diagnostics from the learner')
         time.sleep(2.0)      # let every endpoint match before the first frame
         ps = psutil.Process(proc.pid)
-        ps.cpu_percent(None)
+
+        def cpu_seconds():
+            """(node, update process) CPU seconds so far."""
+            def used(p):
+                try:
+                    t = p.cpu_times()
+                    return t.user + t.system
+                except psutil.Error:
+                    return 0.0
+            return used(ps), sum(used(c) for c in ps.children(recursive=True))
+        cpu0 = cpu_seconds()
         # 60 Hz: latency, control rate, CPU, drops, with learning in the background.
         t_start = time.perf_counter()
         t = driver.play(seqs, 60.0, 1000.0)
         wall_60 = time.perf_counter() - t_start
-        cpu_60 = ps.cpu_percent(None)
+        cpu1 = cpu_seconds()
+        cpu_60 = [100 * (b - a) / wall_60 for a, b in zip(cpu0, cpu1)]
         n60 = sum(len(s) for s in seqs)
         with driver._lock:
             lat = np.asarray(driver.latencies)
@@ -130,7 +142,8 @@ def run(args) -> None:
         t_start = time.perf_counter()
         driver.play(seqs, 1000.0, t + 10.0)
         wall_1k = time.perf_counter() - t_start
-        cpu_1k = ps.cpu_percent(None)
+        cpu2 = cpu_seconds()
+        cpu_1k = [100 * (b - a) / wall_1k for a, b in zip(cpu1, cpu2)]
         wait_until(lambda: int(driver.diag.get('received/operator', 0)) >= 2 * n60, 20)
         time.sleep(1.5)
         d1k = dict(driver.diag)
@@ -153,8 +166,8 @@ def run(args) -> None:
           f'(overruns {d60.get("control_overruns")})')
     print(f'  plan solve time (node): median {float(d60.get("solve_time_median_ms")):.1f} ms, '
           f'p99 {float(d60.get("solve_time_p99_ms")):.1f} ms')
-    print(f'  node CPU: {cpu_60:.0f}% of one core at 60 Hz, {cpu_1k:.0f}% at 1 kHz '
-          f'(psutil; includes the background w updates)')
+    print(f'  CPU (psutil, % of one core): node {cpu_60[0]:.0f}% + its w-update process '
+          f'{cpu_60[1]:.0f}% at 60 Hz, {cpu_1k[0]:.0f}% + {cpu_1k[1]:.0f}% at 1 kHz')
     for label, d, sent, wall in (('60 Hz', d60, n60, wall_60), ('1 kHz', d1k, 2 * n60, wall_1k)):
         got = int(d.get('received/operator', 0))
         acc = int(d.get('frames_accepted', 0))
@@ -174,6 +187,8 @@ def main(argv=None) -> int:
     p.add_argument('--frames', type=int, default=376)
     p.add_argument('--control-rate', type=float, default=10.0)
     p.add_argument('--domain-id', type=int, default=60)
+    p.add_argument('-p', '--param', action='append', default=[], metavar='NAME:=VALUE',
+                   help='extra learner parameter (repeatable)')
     p.add_argument('--log', default='/tmp/bench_learner_node.log')
     run(p.parse_args(argv))
     return 0

@@ -8,7 +8,7 @@
     control_rate: 10.0            # Hz: commands on /camera/pan_command, plans on /camera/planned_trajectory
     horizon: 30                   # frames planned ahead (0.5 s at 60 Hz); X_t held over the horizon
     frame_rate: 60.0              # Hz of the learner's decision steps (the data's frames), read-only
-    plan_tol: 0.001               # relative certified gap of each plan
+    plan_tol: 0.01                # relative certified gap of each plan (1e-3: the same commands, 5x the solve time)
     stale_s: 0.5                  # no plan from a game state older than this (s)
     game_state_window: 60         # frames (1 s) of the causal mean of X the features use; 1 = X_t as in the paper (README, main job)
     start_at_operator: true       # Adv_SL: each sequence starts the camera at the operator's first pan

@@ -3,19 +3,22 @@
 Everything runs as separate processes over DDS on localhost, in a domain of its own:
 
 1. ``learner`` (learn on, state file in the output folder) + ``player bags/basketball_train
-   --clock``: the node cuts the 23 demonstrations at their markers and takes online Algorithm 2
-   steps after each; we wait (watching /diagnostics) until every demonstration is learned, then
+   --clock``: the node cuts the 23 demonstrations at their markers and updates w after each
+   (the one-LP fit of the set by default); we wait (watching /diagnostics) until every demonstration is learned, then
    stop it with SIGINT; it has saved w and the demonstration set.
 2. ``learner`` again (learn off: the same weights for every test sequence, as a fixed model) +
-   ``player bags/basketball_test --clock``: the node reloads its state and publishes a command
-   and a planned horizon at 10 Hz (sim time); this process records them.
+   ``player bags/basketball_test --clock`` (real time by default): the node reloads its state
+   and publishes a command and a planned horizon at 10 Hz (sim time); this process records
+   them.
 3. Evaluation per test frame: the learner camera's pan is the latest plan made before the
    frame in the same sequence, followed to the frame (the camera executes the plan between
    ticks); the first frames of a sequence, before its first plan, are the start pan (Adv_SL and
    LS_MI start from the human's first angle, LS_C too). Squared (deg^2) and absolute (deg) loss
    per frame against the human's recorded pan. LS_C and LS_MI are fitted on the training bag
    and run causally (frame by frame, each prediction from past inputs only) on the same test
-   stream.
+   stream, on X_t and, when the node's ``game_state_window`` is above 1, on the same window.
+
+``--offline`` runs the node's maths in this process without DDS (:func:`run_offline`).
 
 Output (``--out``, default results/replay/): ``summary.csv``, ``frames.csv`` (per test frame),
 ``commands.png`` (commands vs the human's pan on three test sequences), ``losses.png`` (per-frame
@@ -371,6 +374,7 @@ def run_offline(out: Path, *, learner_params: Optional[dict] = None, tick_offset
         f'in {report.seconds:.0f} s')
     # A second node for the test phase, as in the DDS run: it starts from the learned state.
     learned = on.learner
+    on.close()
     on = OnlineAIOC(replace(config, learn=False))
     on.learner.set_state(learned.weights, learned.accumulator, learned.updates, learned.sequences)
     every = max(1, int(round(config.frame_rate / config.control_rate)))

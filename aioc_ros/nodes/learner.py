@@ -445,6 +445,7 @@ class LearnerNode(Node):
         self._planner_thread.join(timeout=5.0)
         self._work.put(None)
         self._worker.join(timeout=10.0)
+        self.online.close()
         if self.recorder is not None:
             self.recorder.close()
         super().destroy_node()
