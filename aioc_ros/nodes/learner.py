@@ -291,26 +291,26 @@ class LearnerNode(Node):
         with self._counts_lock:
             self._received[topic] += 1
 
-    def _on_game_state(self, msg: Float64MultiArray) -> None:
-        self._count('game_state')
-        self._record('/game/state', msg)
+    def _received_as(self, key: str, topic: str, msg, convert):
+        """Count and record ``msg``, then convert it; None (counted as rejected) when it does
+        not convert."""
+        self._count(key)
+        self._record(topic, msg)
         try:
-            x = ma.game_state_from_msg(msg)
+            return convert(msg)
         except ma.AdapterError as e:
-            self.online.reject('game_state', e.reason)
-            return
-        if self.online.on_game_state(x, time.monotonic(), self._now()):
+            self.online.reject(key, e.reason)
+            return None
+
+    def _on_game_state(self, msg: Float64MultiArray) -> None:
+        x = self._received_as('game_state', '/game/state', msg, ma.game_state_from_msg)
+        if x is not None and self.online.on_game_state(x, time.monotonic(), self._now()):
             self._last_input_wall = time.perf_counter()
 
     def _on_operator(self, msg: JointState) -> None:
-        self._count('operator')
-        self._record('/operator/joint_states', msg)
-        try:
-            r = ma.pan_from_joint_state(msg, self._joint)
-        except ma.AdapterError as e:
-            self.online.reject('operator', e.reason)
-            return
-        self.online.on_operator(r.stamp, r.pan_deg, time.monotonic())
+        r = self._received_as('operator', '/operator/joint_states', msg, self._pan_reading)
+        if r is not None:
+            self.online.on_operator(r.stamp, r.pan_deg, time.monotonic())
 
     def _on_marker(self, msg: String) -> None:
         self._count('marker')
@@ -318,14 +318,12 @@ class LearnerNode(Node):
         self.online.on_marker(msg.data, time.monotonic())
 
     def _on_camera(self, msg: JointState) -> None:
-        self._count('camera')
-        self._record('/camera/joint_states', msg)
-        try:
-            r = ma.pan_from_joint_state(msg, self._joint)
-        except ma.AdapterError as e:
-            self.online.reject('camera', e.reason)
-            return
-        self.online.on_camera(r.pan_deg, r.velocity_deg_s, self._now())
+        r = self._received_as('camera', '/camera/joint_states', msg, self._pan_reading)
+        if r is not None:
+            self.online.on_camera(r.pan_deg, r.velocity_deg_s, self._now())
+
+    def _pan_reading(self, msg: JointState):
+        return ma.pan_from_joint_state(msg, self._joint)
 
     # -- control ---------------------------------------------------------------------------
 
