@@ -41,6 +41,8 @@ import tempfile
 import threading
 import time
 from collections import Counter, deque
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field, fields, replace
 from typing import List, Optional, Sequence, Tuple
 
@@ -384,7 +386,7 @@ class OnlineLearner:
         self._sets: list = []
         self._rng = np.random.default_rng(seed)
         self._lock = threading.Lock()      # guards weights for readers on other threads
-        self._pool = None                  # the process of the one-LP updates, on first use
+        self._pool = None       # (executor, pid) of the one-LP updates' process, on first use
 
     @property
     def feature_names(self) -> list:
@@ -427,10 +429,14 @@ class OnlineLearner:
 
     def close(self) -> None:
         """Stop the process of the one-LP updates (an update in progress is abandoned)."""
-        if self._pool is not None:
-            self._pool.terminate()
-            self._pool.join()
-            self._pool = None
+        pool, self._pool = self._pool, None
+        if pool is not None:
+            executor, pid = pool
+            executor.shutdown(wait=False, cancel_futures=True)
+            try:
+                os.kill(pid, signal.SIGTERM)
+            except OSError:         # already gone
+                pass
 
     def update(self, steps: Optional[int] = None) -> Optional[UpdateReport]:
         """Subgradient steps with the newest demonstration in every batch (or, with
@@ -480,15 +486,24 @@ class OnlineLearner:
         """
         c = self.config
         start = time.perf_counter()
-        if self._pool is None:
-            # A process of its own: in a thread, the fit's Python work would hold the GIL
-            # against the planner (p99 command latency 85 ms instead of under 50). 'spawn',
-            # because forking a process that runs DDS threads is not safe.
-            self._pool = multiprocessing.get_context('spawn').Pool(1, initializer=_update_process_init)
         n = len(self.sequences)
-        w, iterations, objective, gradient_norm = self._pool.apply_async(
-            fit_lp_job, (list(self.sequences), c.learner_options(), c.game_state_window,
-                         c.lp_bound, c.lp_max_iter)).get()
+        try:
+            if self._pool is None:
+                # A process of its own: in a thread, the fit's Python work would hold the GIL
+                # against the planner (p99 command latency 85 ms instead of under 50). 'spawn',
+                # because forking a process that runs DDS threads is not safe. Its pid, so
+                # that close() can stop an update in progress.
+                executor = ProcessPoolExecutor(
+                    1, mp_context=multiprocessing.get_context('spawn'),
+                    initializer=_update_process_init)
+                self._pool = (executor, executor.submit(os.getpid).result())
+            w, iterations, objective, gradient_norm = self._pool[0].submit(
+                fit_lp_job, list(self.sequences), c.learner_options(), c.game_state_window,
+                c.lp_bound, c.lp_max_iter).result()
+        except BrokenProcessPool:
+            # The process died (killed, out of memory): the next update starts a new one.
+            self.close()
+            raise RuntimeError('the w-update process died; w kept') from None
         with self._lock:
             self.weights = np.asarray(w, float).copy()
         self.updates += 1

@@ -1,5 +1,6 @@
 """aioc_ros.online without ROS: validation, sequence cutting, online steps, planning, persistence."""
 import os
+import signal
 
 import numpy as np
 import pytest
@@ -223,6 +224,18 @@ def test_lp_update_method_re_solves_w_over_the_set():
     w = on.learner.current_weights()
     assert np.all(np.abs(w) <= 10.0 + 1e-9) and np.any(w != 0)
     assert _config(update_method='newton').validate() is not None
+    # The update runs in a process of its own; if that dies, the update fails (w kept) and the
+    # next one starts a new process.
+    executor, pid = on.learner._pool
+    assert pid != os.getpid()
+    os.kill(pid, signal.SIGKILL)
+    with pytest.raises(RuntimeError, match='died'):
+        on.learn(_sequence(40, 3, 'c'))
+    np.testing.assert_array_equal(on.learner.current_weights(), w)
+    r3 = on.learn(_sequence(40, 4, 'd'))
+    assert r3.demonstrations_used == 4 and on.learner._pool[1] != pid
+    on.close()
+    assert on.learner._pool is None
 
 
 def test_a_plan_solved_across_a_sequence_start_is_not_used():
