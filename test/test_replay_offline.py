@@ -57,3 +57,20 @@ def test_offline_main_job_beats_ls_c_and_ls_mi(tmp_path, window):
     if window > 1:
         # On equal input the node is on par with LS_C, not better (README).
         assert node < 1.05 * summary[f'LS_C (window {window})']['squared'], summary
+
+
+@pytest.mark.parametrize('params, message', [
+    ({'horizn': '20'}, 'no such parameter'),
+    ({'horizon': 'abc'}, 'expected int'),
+    ({'pan_min': '10', 'pan_max': '5'}, 'pan_min'),
+])
+def test_learner_config_refuses_bad_parameters_with_the_reason(params, message):
+    with pytest.raises(ValueError, match=message):
+        learner_config(params)
+
+
+def test_replay_command_line_reports_a_bad_parameter(capsys):
+    from aioc_ros.experiments.replay import main
+    with pytest.raises(SystemExit) as e:
+        main(['--offline', '-p', 'game_state_window:=0'])
+    assert e.value.code == 2 and 'game_state_window' in capsys.readouterr().err

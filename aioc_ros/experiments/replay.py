@@ -120,15 +120,14 @@ def baselines(train: Sequence[CameraSequence], test: Sequence[StampedSequence],
     """
     out = {}
     for K in ([1] if window <= 1 else [1, window]):
-        def view(X, K=K):
-            return camera.window_mean(X, K)
-        tr = [replace(s, game_state=view(s.game_state)) for s in train]
+        tr = [replace(s, game_state=camera.window_mean(s.game_state, K)) for s in train]
         ls, mi = reg.fit_ls(tr), reg.fit_ls_mi(tr)
         tag = '' if K == 1 else f' (window {K})'
-        out[f'LS_C{tag}'] = [reg.predict_ls_c(ls, view(s.game_state), start_pan=s.pan_deg[0])
-                             for s in test]
-        out[f'LS_MI{tag}'] = [reg.predict_ls_mi(mi, view(s.game_state), s.pan_deg[0])
-                              for s in test]
+        out[f'LS_C{tag}'], out[f'LS_MI{tag}'] = [], []
+        for s in test:
+            X = camera.window_mean(s.game_state, K)
+            out[f'LS_C{tag}'].append(reg.predict_ls_c(ls, X, start_pan=s.pan_deg[0]))
+            out[f'LS_MI{tag}'].append(reg.predict_ls_mi(mi, X, s.pan_deg[0]))
     return out
 
 
@@ -142,13 +141,29 @@ def learner_config(params: Optional[dict] = None):
     if path.is_file():
         values = dict((yaml.safe_load(path.read_text()) or {}).get('/**', {})
                       .get('ros__parameters', {}))
-    for k, v in (params or {}).items():
-        values[k] = yaml.safe_load(v) if isinstance(v, str) else v   # '60' -> 60, 'true' -> True
     defaults = LearnerConfig()
+    for k, v in (params or {}).items():
+        # (state_file, record, ... are the node's own: not part of the maths)
+        if not hasattr(defaults, k) and k not in _NODE_ONLY_PARAMETERS:
+            raise ValueError(f'learner parameter {k!r}: no such parameter')
+        values[k] = yaml.safe_load(v) if isinstance(v, str) else v   # '60' -> 60, 'true' -> True
     for k, v in values.items():
-        if hasattr(defaults, k) and isinstance(getattr(defaults, k), float) and isinstance(v, int):
-            values[k] = float(v)
-    return LearnerConfig.from_dict(values)
+        if not hasattr(defaults, k):
+            continue
+        want = type(getattr(defaults, k))
+        if want is float and isinstance(v, int) and not isinstance(v, bool):
+            values[k] = v = float(v)
+        if not isinstance(v, want) or (want is int and isinstance(v, bool)):
+            raise ValueError(f'learner parameter {k!r}: expected {want.__name__}, got {v!r}')
+    config = LearnerConfig.from_dict(values)
+    reason = config.validate()
+    if reason:
+        raise ValueError(f'learner parameters: {reason}')
+    return config
+
+
+_NODE_ONLY_PARAMETERS = {'use_sim_time', 'state_file', 'record', 'policy_period',
+                         'diagnostics_period'}
 
 
 # -- processes over DDS ------------------------------------------------------------------------
@@ -493,8 +508,14 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     params = {}
     for item in a.param:
-        k, _, v = item.partition(':=')
+        k, sep, v = item.partition(':=')
+        if not sep:
+            p.error(f'-p {item}: expected NAME:=VALUE')
         params[k] = v
+    try:
+        learner_config(params)
+    except ValueError as e:
+        p.error(str(e))
     if a.offline:
         summary = run_offline(a.out, learner_params=params, tick_offset=a.tick_offset)
     else:
