@@ -17,9 +17,9 @@ What the node does, in the paper's terms (section 5.2 and Algorithm 2):
   X at every control tick). With ``game_state_window`` K > 1 the features use the causal mean
   of X over the last K frames, in the demonstrations and in the plans alike; over the horizon
   those windows mix the known past with the held latest X
-  (:func:`aioc_ros.tasks.camera.forecast_window_mean`). The executed path is the policy's mode rollout: at every step the
-  most likely action of pi[t, s] and its most likely successor, a feasible path of the learner's
-  own dynamics.
+  (:func:`aioc_ros.tasks.camera.forecast_window_mean`). The executed path is the policy's mode
+  rollout: at every step the most likely action of pi[t, s] and its most likely successor, a
+  feasible path of the learner's own dynamics.
 * :class:`CameraTracker` -- the learner camera's current state: the last
   ``/camera/joint_states`` reading when one is fresh, else where the last plan has taken it
   (the node then is the camera's model). It also counts observed transitions against the plan,
@@ -226,12 +226,10 @@ class DemonstrationSet:
         latest one (only the latest when no sequence is open); None before any."""
         if self.latest_game_state is None:
             return None
-        o = self._open
-        rows = o.game_state[-window:] if o is not None and o.game_state and window > 1 else []
+        rows = self._open.game_state[-window:] if self._open is not None else []
         if not rows or rows[-1] is not self.latest_game_state:
-            rows = rows[1 - window:] if window > 1 else []
-            rows = list(rows) + [self.latest_game_state]
-        return np.asarray(rows)
+            rows = rows + [self.latest_game_state]       # it came after the last frame
+        return np.asarray(rows[-window:])
 
     @property
     def game_state_is_stale(self) -> bool:
