@@ -3,7 +3,7 @@
 rclpy glue only; the mathematics is :mod:`aioc_ros.online` and the message conversions are
 :mod:`msg_adapters`.
 
-Topics (QoS chosen per topic; README "The learner node" has the table):
+Topics (QoS chosen per topic; docs/learner-node.md has the table):
 
 =============================== ================================ =====================================
 subscribed                      type                             QoS

@@ -1,0 +1,49 @@
+"""The learner node's mathematics as plain Python (no rclpy): docs/CONVENTIONS.md, layer online.
+
+One module each: ``config`` (LearnerConfig), ``rejections``, ``demonstrations``, ``learner``,
+``update_process``, ``planner``, ``tracker``, ``store``, and ``facade`` (OnlineAIOC).
+
+What the node does, in the paper's terms (section 5.2 and Algorithm 2):
+
+* :class:`DemonstrationSet` -- collects the human operator's frames (game state X_t, pan
+  theta_t) into demonstrated sequences, cut at ``begin``/``end`` markers or after a silence of
+  ``gap_s``; validates every input and counts rejections per reason.
+* :class:`OnlineLearner` -- online Algorithm 2: after each new demonstration, a few subgradient
+  steps on the Lagrange weights w over a batch of demonstrations (the new one and a sample of
+  earlier ones), each solved by the warm-started double oracle of the core
+  (:func:`aioc_ros.core.evaluate`), with the diagonal AdaGrad step of :func:`aioc_ros.core.fit`
+  whose accumulator persists across updates.
+* :class:`RecedingHorizonPlanner` -- the learner camera's equilibrium policy over the next H
+  frames from its current state with the current w (:func:`aioc_ros.core.solve_game`). The
+  future game state is predicted by holding the latest X_t over the horizon (the game is not
+  influenced by the camera and moves slowly at 60 Hz; the receding horizon re-plans with fresh
+  X at every control tick). With ``game_state_window`` K > 1 the features use the causal mean
+  of X over the last K frames, in the demonstrations and in the plans alike; over the horizon
+  those windows mix the known past with the held latest X
+  (:func:`aioc_ros.tasks.camera.forecast_window_mean`). The executed path is the policy's mode
+  rollout: at every step the most likely action of pi[t, s] and its most likely successor, a
+  feasible path of the learner's own dynamics.
+* :class:`CameraTracker` -- the learner camera's current state: the last
+  ``/camera/joint_states`` reading when one is fresh, else where the last plan has taken it
+  (the node then is the camera's model). It also counts observed transitions against the plan,
+  from which the slip probability of the learner's dynamics can be estimated.
+* :class:`StateStore` -- weights, AdaGrad accumulator and the demonstration set in one ``.npz``,
+  written atomically (temporary file, then rename) and reloaded on start; a file that does not
+  load is moved aside and reported.
+
+:class:`OnlineAIOC` puts them together behind the few calls the node makes; it is thread-safe
+(callbacks and the control timer may run on different executor threads, w updates on a worker).
+"""
+from .config import LearnerConfig
+from .demonstrations import DemonstrationSet, node_demonstration
+from .facade import Command, OnlineAIOC
+from .learner import OnlineLearner, UpdateReport
+from .planner import Plan, RecedingHorizonPlanner
+from .rejections import Rejections
+from .store import STATE_FORMAT, StateStore
+from .tracker import CameraTracker
+from .update_process import fit_lp_job
+
+__all__ = ['CameraTracker', 'Command', 'DemonstrationSet', 'LearnerConfig', 'OnlineAIOC',
+           'OnlineLearner', 'Plan', 'RecedingHorizonPlanner', 'Rejections', 'STATE_FORMAT',
+           'StateStore', 'UpdateReport', 'fit_lp_job', 'node_demonstration']

@@ -1,0 +1,240 @@
+"""OnlineAIOC: demonstration set, learner, planner, tracker and store behind the few calls the
+node makes."""
+from __future__ import annotations
+
+import math
+import os
+import threading
+from collections import deque
+from dataclasses import dataclass
+from typing import List, Optional
+
+import numpy as np
+
+from ..data.sequences import CameraSequence, PAN_MAX_DEG, PAN_MIN_DEG
+from ..tasks import camera
+from .config import LearnerConfig
+from .demonstrations import DemonstrationSet
+from .learner import OnlineLearner, UpdateReport
+from .planner import Plan, RecedingHorizonPlanner
+from .rejections import Rejections
+from .store import StateStore
+from .tracker import CameraTracker
+
+
+@dataclass(frozen=True)
+class Command:
+    """What the control timer publishes: the pan set-point for the next frame and the plan."""
+
+    stamp: float               # the input it answers
+    pan_deg: float             # set-point for stamp + 1 frame
+    velocity_deg_s: float
+    plan: Plan
+    fresh: bool                # False when the solver failed and the last good plan is reused
+
+
+class OnlineAIOC:
+    """Demonstration set + online learner + planner + tracker + persistence, thread-safe."""
+
+    def __init__(self, config: LearnerConfig, state_file: str = '', seed: int = 0):
+        reason = config.validate()
+        if reason:
+            raise ValueError(reason)
+        self.config = config
+        self.rejections = Rejections()
+        self._lock = threading.RLock()
+        self.demonstrations = DemonstrationSet(config, self.rejections)
+        self.learner = OnlineLearner(config, seed)
+        self.tracker = CameraTracker(config)
+        self.planner = RecedingHorizonPlanner(config)
+        self.store = StateStore(state_file) if state_file else None
+        self.persistence = {'status': 'off' if not state_file else 'new', 'detail': ''}
+        self.last_plan: Optional[Plan] = None
+        self.last_report: Optional[UpdateReport] = None
+        self.solver_failures = 0
+        self.superseded_plans = 0      # solved across a sequence start, not published
+        self.plans = 0
+        self._solve_times: deque = deque(maxlen=600)
+        self._latencies: deque = deque(maxlen=600)
+        if self.store is not None and os.path.exists(self.store.path):
+            self._load()
+
+    def close(self) -> None:
+        """Release the update process (the node calls this on shutdown)."""
+        self.learner.close()
+
+    # persistence
+    def _load(self) -> None:
+        try:
+            w, acc, updates, seqs = self.store.load(self.learner.feature_names)
+        except ValueError as e:
+            moved = self.store.move_aside()
+            self.persistence = {'status': 'corrupt', 'detail': f'{e}; moved to {moved}'}
+            return
+        self.learner.set_state(w, acc, updates, seqs)
+        self.persistence = {'status': 'loaded',
+                            'detail': f'{len(seqs)} demonstrations, {updates} updates'}
+
+    def save(self) -> None:
+        if self.store is not None:
+            self.store.save(self.learner)
+            self.persistence = {'status': 'saved',
+                                'detail': f'{len(self.learner.sequences)} demonstrations, '
+                                          f'{self.learner.updates} updates'}
+
+    # configuration
+    def reconfigure(self, config: LearnerConfig) -> None:
+        """Rebuild the learner model from new parameters (the post-set-parameters hook)."""
+        reason = config.validate()
+        if reason:
+            raise ValueError(reason)
+        with self._lock:
+            self.config = config
+            self.demonstrations.config = config
+            self.tracker.config = config
+            self.learner.reconfigure(config)
+            self.planner = RecedingHorizonPlanner(config, self._observed_slip(config))
+
+    def _observed_slip(self, config: LearnerConfig) -> Optional[float]:
+        return self.tracker.slip_estimate() if config.learner_model == 'observed' else None
+
+    # inputs (each returns False when the input was dropped; reasons are counted)
+    def on_game_state(self, x: np.ndarray, recv: float, stamp: Optional[float] = None) -> bool:
+        """``recv``: arrival on the steady clock (freshness, silences); ``stamp``: arrival on
+        the node clock (what a command answers when no operator frame carries a stamp)."""
+        with self._lock:
+            return self.demonstrations.add_game_state(x, recv, stamp)
+
+    def on_operator(self, stamp: float, pan_deg: float, recv: float) -> bool:
+        with self._lock:
+            status = self.demonstrations.add_operator(stamp, pan_deg, recv)
+            if status == 'start' and self.config.start_at_operator:
+                self.tracker.reset(stamp, pan_deg)
+            return status is not None
+
+    def on_marker(self, text: str, recv: float) -> bool:
+        with self._lock:
+            return self.demonstrations.add_marker(text, recv)
+
+    def on_camera(self, pan_deg: float, velocity_deg_s: Optional[float], recv: float) -> bool:
+        c = self.config
+        if not (math.isfinite(pan_deg) and
+                PAN_MIN_DEG - c.pan_tolerance_deg <= pan_deg <= PAN_MAX_DEG + c.pan_tolerance_deg):
+            self.rejections.add('camera', 'angle_out_of_range')
+            return False
+        with self._lock:
+            before = self.tracker.slip_estimate()
+            self.tracker.observe(recv, pan_deg, velocity_deg_s)
+            after = self.tracker.slip_estimate()
+            if c.learner_model == 'observed' and after is not None and (
+                    before is None or abs(after - before) > 0.02):
+                self.planner = RecedingHorizonPlanner(c, after)
+        return True
+
+    def reject(self, topic: str, reason: str) -> None:
+        self.rejections.add(topic, reason)
+
+    def finished_sequences(self, now: float) -> List[CameraSequence]:
+        """Sequences completed up to ``now``, for the worker's queue."""
+        with self._lock:
+            return self.demonstrations.poll(now)
+
+    # learning (worker thread)
+    def learn(self, seq) -> Optional[UpdateReport]:
+        """Add one demonstration (or a list of them) and update w once; saves after it."""
+        if not self.config.learn:
+            return None
+        for s in (seq if isinstance(seq, (list, tuple)) else [seq]):
+            self.learner.add(s)
+        report = self.learner.update()
+        self.last_report = report
+        self.save()
+        return report
+
+    # control (timer)
+    def control(self, now: float) -> Optional[Command]:
+        """The command for the latest input, or None when there is no fresh input.
+
+        ``now`` is on the clock of the inputs' ``recv`` (the node uses the steady clock, so that
+        silences and freshness are judged in real time whether or not sim time runs).
+
+        The plan is solved outside the lock so that inputs keep flowing during a solve.
+        """
+        c = self.config
+        with self._lock:
+            recv = self.demonstrations.latest_game_recv
+            history = self.demonstrations.recent_game_state(c.game_state_window)
+            if history is None or recv is None or now - recv > c.stale_s \
+                    or self.demonstrations.game_state_is_stale:
+                return None
+            # The predictor: the latest X held over the horizon, seen through the window.
+            x = camera.forecast_window_mean(history, c.game_state_window, c.horizon)
+            frame = self.demonstrations.latest_frame
+            # Answer the frame's own stamp when the operator stream is live (exact frame time),
+            # else the game state's receive time.
+            stamp = frame[0] if frame is not None and abs(frame[1] - recv) <= c.stale_s \
+                else self.demonstrations.latest_game_stamp
+            state = self.tracker.current(stamp)
+            planner = self.planner
+        w = self.learner.current_weights()
+        try:
+            plan = planner.plan(stamp, state, x, w)
+            fresh = True
+        except Exception:          # keep the last good policy; the failure is counted
+            self.solver_failures += 1
+            plan = self.last_plan
+            fresh = False
+            if plan is None:
+                return None
+        with self._lock:
+            if self.tracker.superseded(plan):
+                # A sequence started while this plan was being solved: it would steer the new
+                # sequence from where the previous one ended (and move the camera there).
+                self.superseded_plans += 1
+                return None
+            if fresh:
+                self.tracker.plan = plan
+                self.last_plan = plan
+                self.plans += 1
+                self._solve_times.append(plan.solve_time)
+        k = 1 if fresh else int(np.clip(round((stamp - plan.stamp) * c.frame_rate) + 1, 1,
+                                        plan.states.size - 1))
+        return Command(stamp, float(plan.pan_deg[k]), float(plan.velocity_deg_s[k]), plan, fresh)
+
+    def note_latency(self, seconds: float) -> None:
+        self._latencies.append(seconds)
+
+    def status(self) -> dict:
+        """Figures for /diagnostics."""
+        with self._lock:
+            st = np.asarray(self._solve_times) if self._solve_times else np.zeros(1)
+            lat = np.asarray(self._latencies) if self._latencies else np.zeros(1)
+            r = self.last_report
+            p = self.last_plan
+            return {
+                'plans': self.plans,
+                'solve_time_median_ms': 1e3 * float(np.median(st)),
+                'solve_time_p99_ms': 1e3 * float(np.percentile(st, 99)),
+                'command_latency_median_ms': 1e3 * float(np.median(lat)),
+                'command_latency_p99_ms': 1e3 * float(np.percentile(lat, 99)),
+                'plan_gap': float('nan') if p is None else p.gap,
+                'plan_iterations': 0 if p is None else p.iterations,
+                'solver_failures': self.solver_failures,
+                'superseded_plans': self.superseded_plans,
+                'frames_accepted': self.demonstrations.frames_accepted,
+                'open_sequence_frames': self.demonstrations.open_frames,
+                'demonstrations': len(self.learner.sequences),
+                'updates': self.learner.updates,
+                'demonstrations_used': 0 if r is None else r.demonstrations_used,
+                'update_seconds': 0.0 if r is None else r.seconds,
+                'update_objective': float('nan') if r is None else r.objective,
+                'update_gradient_norm': float('nan') if r is None else r.gradient_norm,
+                'update_max_gap': float('nan') if r is None else r.max_gap,
+                'update_iterations': 0 if r is None else r.iterations,
+                'learner_slip': self.planner.learner_options['slip'],
+                'observed_transitions': self.tracker.executed + self.tracker.slipped,
+                'persistence': self.persistence['status'],
+                'persistence_detail': self.persistence['detail'],
+                'rejected_total': self.rejections.total,
+                **{f'rejected/{k}': v for k, v in sorted(self.rejections.snapshot().items())},
+            }

@@ -1,0 +1,182 @@
+"""Online Algorithm 2: the Lagrange weights w learned from a growing demonstration set."""
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+import threading
+import time
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from typing import List, Optional, Sequence
+
+import numpy as np
+
+from ..core import Demonstration, evaluate
+from ..data.sequences import CameraSequence
+from ..tasks import camera
+from .config import LearnerConfig
+from .demonstrations import node_demonstration
+from .update_process import update_process_init, fit_lp_job
+
+
+@dataclass(frozen=True)
+class UpdateReport:
+    """What one online update did (published on /diagnostics)."""
+
+    steps: int
+    demonstrations_used: int          # distinct demonstrations in this update's batches
+    demonstrations_total: int
+    objective: float                  # batch F(w) at the last step (before it)
+    gradient_norm: float
+    max_gap: float                    # largest certified gap of the batch's equilibria
+    iterations: int                   # double-oracle iterations, summed
+    seconds: float
+
+
+class OnlineLearner:
+    """Lagrange weights w learned online from a growing demonstration set.
+
+    Each update takes ``steps_per_demonstration`` AdaGrad subgradient steps. A step's batch is
+    the newest demonstration and up to ``batch_size - 1`` earlier ones drawn at random, so an
+    update costs the same however many demonstrations the set holds (the stochastic subgradient
+    of the mean objective; AdaGrad's accumulator keeps steps shrinking across updates). Each
+    demonstration keeps its warm-start strategy sets between steps, pruned beyond
+    ``max_strategies`` (solver-math.md: warm starts grow).
+    """
+
+    def __init__(self, config: LearnerConfig, seed: int = 0):
+        self.config = config
+        K = len(camera.FEATURE_NAMES)
+        self.weights = np.zeros(K)
+        self.accumulator = np.zeros(K)
+        self.updates = 0
+        self.sequences: List[CameraSequence] = []
+        self._demos: List[Optional[Demonstration]] = []
+        self._sets: list = []
+        self._rng = np.random.default_rng(seed)
+        self._lock = threading.Lock()      # guards weights for readers on other threads
+        self._pool = None       # (executor, pid) of the one-LP updates' process, on first use
+
+    @property
+    def feature_names(self) -> list:
+        return list(camera.FEATURE_NAMES)
+
+    def current_weights(self) -> np.ndarray:
+        with self._lock:
+            return self.weights.copy()
+
+    def set_state(self, weights: np.ndarray, accumulator: np.ndarray, updates: int,
+                  sequences: Sequence[CameraSequence]) -> None:
+        with self._lock:
+            self.weights = np.asarray(weights, float).copy()
+            self.accumulator = np.asarray(accumulator, float).copy()
+            self.updates = int(updates)
+        self.sequences = list(sequences)
+        self._demos = [None] * len(self.sequences)
+        self._sets = [None] * len(self.sequences)
+
+    def reconfigure(self, config: LearnerConfig) -> None:
+        """New parameters; a new learner embodiment invalidates the built demonstrations."""
+        if config.features_key() != self.config.features_key():
+            self._demos = [None] * len(self.sequences)
+            self._sets = [None] * len(self.sequences)
+        self.config = config
+
+    def add(self, seq: CameraSequence) -> None:
+        self.sequences.append(seq)
+        self._demos.append(None)
+        self._sets.append(None)
+        excess = len(self.sequences) - self.config.max_demonstrations
+        if excess > 0:
+            del self.sequences[:excess], self._demos[:excess], self._sets[:excess]
+
+    def _demo(self, i: int) -> Demonstration:
+        if self._demos[i] is None:
+            self._demos[i] = node_demonstration(self.sequences[i], self.config.learner_options(),
+                                                self.config.game_state_window)
+        return self._demos[i]
+
+    def close(self) -> None:
+        """Stop the process of the one-LP updates (an update in progress is abandoned)."""
+        pool, self._pool = self._pool, None
+        if pool is not None:
+            executor, pid = pool
+            executor.shutdown(wait=False, cancel_futures=True)
+            try:
+                os.kill(pid, signal.SIGTERM)
+            except OSError:         # already gone
+                pass
+
+    def update(self, steps: Optional[int] = None) -> Optional[UpdateReport]:
+        """Subgradient steps with the newest demonstration in every batch (or, with
+        ``update_method='lp'``, w re-solved over the whole set by the core's one-LP fit)."""
+        c = self.config
+        n = len(self.sequences)
+        if n and c.update_method == 'lp':
+            return self._update_lp()
+        steps = c.steps_per_demonstration if steps is None else steps
+        if n == 0 or steps <= 0:
+            return None
+        start = time.perf_counter()
+        used = set()
+        F = gnorm = max_gap = 0.0
+        iterations = 0
+        w = self.current_weights()
+        for _ in range(steps):
+            others = np.arange(n - 1)
+            k = min(c.batch_size - 1, others.size)
+            batch = [n - 1] + (list(self._rng.choice(others, size=k, replace=False)) if k else [])
+            used.update(batch)
+            demos = [self._demo(i) for i in batch]
+            sets = [self._sets[i] for i in batch]
+            values, phis, gaps, iters = evaluate(demos, w, sets, c.solve_tol, c.max_strategies)
+            for i, s in zip(batch, sets):
+                self._sets[i] = s
+            counts = np.mean([d.feature_counts for d in demos], axis=0)
+            g = np.mean(phis, axis=0) - counts + c.l2 * w
+            F = float(np.mean(values) - w @ counts + 0.5 * c.l2 * w @ w)
+            gnorm = float(np.linalg.norm(g))
+            max_gap = max(max_gap, float(max(gaps)))
+            iterations += int(sum(iters))
+            self.accumulator += g * g
+            w = w - c.step_size * g / (np.sqrt(self.accumulator) + 1e-12)
+            with self._lock:
+                self.weights = w.copy()
+        self.updates += 1
+        return UpdateReport(steps, len(used), n, F, gnorm, max_gap, iterations,
+                            time.perf_counter() - start)
+
+
+    def _update_lp(self) -> UpdateReport:
+        """w = argmin F over the box |w| <= lp_bound, by column/row generation (learn_lp).
+
+        Costs about one equilibrium per demonstration and pricing round, so it grows with the
+        set; the subgradient steps cost the same however large the set is.
+        """
+        c = self.config
+        start = time.perf_counter()
+        n = len(self.sequences)
+        try:
+            if self._pool is None:
+                # A process of its own: in a thread, the fit's Python work would hold the GIL
+                # against the planner (p99 command latency 85 ms instead of under 50). 'spawn',
+                # because forking a process that runs DDS threads is not safe. Its pid, so
+                # that close() can stop an update in progress.
+                executor = ProcessPoolExecutor(
+                    1, mp_context=multiprocessing.get_context('spawn'),
+                    initializer=update_process_init)
+                self._pool = (executor, executor.submit(os.getpid).result())
+            w, iterations, objective, gradient_norm = self._pool[0].submit(
+                fit_lp_job, list(self.sequences), c.learner_options(), c.game_state_window,
+                c.lp_bound, c.lp_max_iter).result()
+        except BrokenProcessPool:
+            # The process died (killed, out of memory): the next update starts a new one.
+            self.close()
+            raise RuntimeError('the w-update process died; w kept') from None
+        with self._lock:
+            self.weights = np.asarray(w, float).copy()
+        self.updates += 1
+        return UpdateReport(iterations, n, n, objective, gradient_norm, float('nan'), iterations,
+                            time.perf_counter() - start)

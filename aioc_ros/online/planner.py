@@ -1,0 +1,86 @@
+"""Receding-horizon planning: the learner camera's equilibrium over the next H frames."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from ..core import GameResult, solve_game
+from ..data.sequences import N_GAME_FEATURES
+from ..tasks import camera
+from .config import LearnerConfig
+
+
+@dataclass(frozen=True)
+class Plan:
+    """One receding-horizon plan, made at ``stamp`` from the camera state ``states[0]``."""
+
+    stamp: float                 # the input it answers (frame stamp, s)
+    states: np.ndarray           # (H,) mode rollout of the learner's policy, states[0] = now
+    pan_deg: np.ndarray          # (H,)
+    velocity_deg_s: np.ndarray   # (H,)
+    expected_pan_deg: np.ndarray  # (H,) under the equilibrium marginals
+    policy: np.ndarray           # (H, 305, 5) the learner's equilibrium Markov policy
+    gap: float
+    iterations: int
+    solve_time: float
+    value: float
+
+    def state_at(self, t: float, frame_rate: float) -> int:
+        k = int(np.clip(round((t - self.stamp) * frame_rate), 0, self.states.size - 1))
+        return int(self.states[k])
+
+
+class RecedingHorizonPlanner:
+    """The learner camera's equilibrium over the next H frames with the current w.
+
+    Demonstrator (the adversary's process): the human's camera, starting where the learner
+    camera is (the operator's current pan is what is being predicted, so it is not used).
+    Learner: its own dynamics from the parameters. Features: the predicted X over the horizon
+    (the caller's forecast; :meth:`OnlineAIOC.control` holds the latest X and applies the
+    window). Loss: the normalised squared pan loss of the fit.
+    """
+
+    def __init__(self, config: LearnerConfig, slip: Optional[float] = None):
+        self.config = config
+        H = config.horizon
+        opts = config.learner_options()
+        if slip is not None:
+            opts['slip'] = float(slip)
+        self.learner_options = opts
+        s0 = int(camera.state_index(0, 0))
+        self._demonstrator = camera.camera_process(H, s0, **camera.HUMAN_OPTIONS)
+        self._learner = camera.camera_process(H, s0, **opts)
+        self._loss = camera.camera_loss()
+        self._likely = np.argmax(self._learner.probabilities, axis=-1)   # (A, S)
+
+    def plan(self, stamp: float, state: int, game_state: np.ndarray,
+             weights: np.ndarray) -> Plan:
+        """``game_state``: the predicted X over the horizon (H, 14), or one X (14,) held."""
+        c = self.config
+        H = c.horizon
+        # A camera outside the learner's range is pulled into it by the dynamics anyway.
+        demonstrator = self._demonstrator.with_initial(state)
+        learner = self._learner.with_initial(state)
+        X = np.asarray(game_state, float)
+        if X.ndim == 1:
+            X = np.repeat(X[None], H, 0)
+        if X.shape != (H, N_GAME_FEATURES):
+            raise ValueError(f'game_state: expected ({N_GAME_FEATURES},) or ({H}, '
+                             f'{N_GAME_FEATURES}), got {X.shape}')
+        features = camera.camera_features(X)
+        res: GameResult = solve_game(demonstrator, learner, self._loss, features, weights,
+                                     tol=c.plan_tol)
+        pi = res.learner_policy
+        states = np.empty(H, dtype=np.intp)
+        states[0] = state
+        s = int(state)
+        for t in range(H - 1):
+            a = int(np.argmax(pi[t, s]))
+            s = int(learner.successors[a, s, self._likely[a, s]])
+            states[t + 1] = s
+        pan = camera.state_pan_deg(states)
+        vel = camera.state_velocity(states) * c.frame_rate
+        return Plan(stamp, states, pan, vel, camera.expected_pan(res.learner_marginals), pi,
+                    float(res.gap), int(res.iterations), float(res.solve_time), float(res.value))
