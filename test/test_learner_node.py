@@ -261,7 +261,7 @@ def test_main_job_online_learner_against_ls_c_and_ls_mi(tmp_path):
     summary = run(tmp_path / 'replay', domain_id=54)
     adv = summary['Adv_SL (online node)']['squared']
     assert summary['_run']['control_rate_hz'] > 8.0
-    # README, main job: about 16 deg^2 against LS_C's 30.94 and LS_MI's 29.55 on X_t, and on
+    # docs/main-job.md: about 16 deg^2 against LS_C's 30.94 and LS_MI's 29.55 on X_t, and on
     # par with LS_C on the same 60-frame window of X (15.75); the offline replay asserts the
     # same without DDS timing (test_replay_offline.py).
     assert adv < 0.95 * summary['LS_C']['squared'], summary

@@ -48,14 +48,14 @@ def test_learner_config_reads_the_yaml_and_converts_command_line_values():
 def test_offline_main_job_beats_ls_c_and_ls_mi(tmp_path, window):
     """Bundled bags (~1 min each). Measured: window 60 (the default) 15.97 deg^2, window 1
     (X_t, the paper's features) 27.07, against LS_C 30.94 and LS_MI 29.55 on X_t; LS_C on the
-    same 60-frame window gets 15.75 (README, main job)."""
+    same 60-frame window gets 15.75 (docs/main-job.md)."""
     summary = run_offline(tmp_path, learner_params={'game_state_window': str(window)},
                           log=lambda *a: None)
     node = summary[NODE]['squared']
     assert node < 0.95 * summary['LS_C']['squared'], summary
     assert node < 0.95 * summary['LS_MI']['squared'], summary
     if window > 1:
-        # On equal input the node is on par with LS_C, not better (README).
+        # On equal input the node is on par with LS_C, not better (docs/main-job.md).
         assert node < 1.05 * summary[f'LS_C (window {window})']['squared'], summary
 
 

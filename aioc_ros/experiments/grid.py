@@ -67,7 +67,7 @@ class Settings:
     n_obstacles: int = 0
     n_train: int = 100
     n_test: int = 100
-    # Method settings (tuned once on the base setting; see README).
+    # Method settings (tuned once on the base setting; see docs/grid.md).
     adv_l2: float = 0.0
     adv_step: float = 0.5
     adv_iter: int = 30

@@ -267,7 +267,7 @@ def run(out: Path, *, train_rate: float = 4.0, test_rate: float = 1.0, domain_id
     train_seqs = read_sequences(train_bag)
     test_seqs = stamped_sequences(test_bag)
     # The one-LP fit for the w updates: at this data size (23 sequences) it finds a much better
-    # w than the same time of subgradient steps (README, main job); -p update_method:=subgradient
+    # w than the same time of subgradient steps (docs/main-job.md); -p update_method:=subgradient
     # runs the online Algorithm 2 steps instead.
     base = {'use_sim_time': True, 'state_file': str(state), 'update_method': 'lp',
             **(learner_params or {})}
