@@ -23,7 +23,7 @@ def test_colcon_build_installs_runnable_ros_executables(tmp_path):
     src = tmp_path / 'src' / 'aioc_ros'
     src.mkdir(parents=True)
     for name in ('package.xml', 'setup.py', 'setup.cfg', 'resource', 'aioc_ros', 'msg_adapters',
-                 'config', 'bags'):
+                 'config', 'launch', 'bags'):
         p = REPO / name
         if p.is_dir():
             shutil.copytree(p, src / name, ignore=shutil.ignore_patterns('__pycache__'))
@@ -39,6 +39,8 @@ def test_colcon_build_installs_runnable_ros_executables(tmp_path):
     index = tmp_path / 'install' / 'aioc_ros' / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'aioc_ros'
     assert index.is_file()
     assert (tmp_path / 'install' / 'aioc_ros' / 'share' / 'aioc_ros' / 'package.xml').is_file()
+    # ros2 launch aioc_ros learner.launch.py finds the launch file here.
+    assert (tmp_path / 'install' / 'aioc_ros' / 'share' / 'aioc_ros' / 'launch' / 'learner.launch.py').is_file()
 
     # Run the installed executable the way `ros2 run` does after sourcing the workspace, and
     # check it imports the installed copy, not the source tree.
