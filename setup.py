@@ -75,5 +75,11 @@ setup(
             'aioc-camera = aioc_ros.experiments.camera:main',
             'aioc-bags = aioc_ros.data.cli:main',
         ],
+        # Tasks the learner node can drive (aioc_ros.tasks.base.get_task); third-party
+        # packages add theirs to the same group.
+        'aioc_ros.tasks': [
+            'camera = aioc_ros.tasks.camera_task:CameraTask',
+            'navigation = aioc_ros.tasks.navigation:NavigationTask',
+        ],
     },
 )

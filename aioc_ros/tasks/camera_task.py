@@ -1,0 +1,146 @@
+"""The pan camera behind the task protocol: a thin adapter over :mod:`aioc_ros.tasks.camera`.
+
+Everything here delegates to the camera functions; it adds only the protocol's shape. The node's
+current behaviour (``aioc_ros.online``) is what it reproduces: demonstrations as Adv_SL from the
+operator's first pan with features on the causal window mean of X, plans from the learner
+camera's state with X held over the horizon (test/test_tasks_protocol.py checks both against
+``online``).
+
+Frames: observation ``[pan_deg]`` of ``/operator/joint_states``, context X_t (14,) of the latest
+``/game/state``. No setting (``setting_inputs == ()``).
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping, Optional
+
+import numpy as np
+
+from ..core import DecisionProcess, Demonstration, Features, StateLoss
+from ..data.sequences import N_GAME_FEATURES, PAN_MAX_DEG, PAN_MIN_DEG, CameraSequence
+from . import camera
+from .base import (DemonstrationFrame, DemonstrationSequence, Game, PlanOutput, TaskInputError,
+                   mode_rollout, resolve_parameters)
+
+# The learner camera's parameters, named and defaulted as the node's (config/learner.yaml).
+CAMERA_DEFAULTS = dict(max_speed=2, max_accel=0, slip=0.0, pan_min=-30, pan_max=30,
+                       game_state_window=60, start_at_operator=True, frame_rate=60.0,
+                       pan_tolerance_deg=0.5)
+
+
+class CameraTask:
+    """The camera task (see the module docstring); ``CameraTask(parameters)``."""
+
+    name = 'camera'
+    feature_names = tuple(camera.FEATURE_NAMES)
+    setting_inputs = ()
+
+    def __init__(self, parameters: Optional[Mapping[str, Any]] = None):
+        p = resolve_parameters(self.name, CAMERA_DEFAULTS, parameters)
+        self.parameters = p
+        self.learner_options = dict(
+            max_speed=int(p['max_speed']),
+            max_accel=None if int(p['max_accel']) <= 0 else int(p['max_accel']),
+            slip=float(p['slip']), pan_limits=(int(p['pan_min']), int(p['pan_max'])))
+        # Validates every option once, here, instead of at the first demonstration.
+        camera.camera_dynamics(**self.learner_options)
+        if int(p['game_state_window']) < 1 or not float(p['frame_rate']) > 0:
+            raise ValueError('camera task: game_state_window >= 1 and frame_rate > 0')
+        self._processes: dict = {}
+
+    # processes, features, loss
+    def _cached(self, horizon: int, options: Mapping[str, Any]) -> DecisionProcess:
+        key = (horizon, tuple(sorted(options.items())))
+        if key not in self._processes:
+            self._processes[key] = camera.camera_process(horizon, 0, **options)
+        return self._processes[key]
+
+    def demonstrator_process(self, setting: Any, initial: Any, horizon: int) -> DecisionProcess:
+        return self._cached(horizon, camera.HUMAN_OPTIONS).with_initial(initial)
+
+    def learner_process(self, setting: Any, initial: Any, horizon: int) -> DecisionProcess:
+        return self._cached(horizon, self.learner_options).with_initial(initial)
+
+    def features(self, setting: Any, context: np.ndarray, horizon: int) -> Features:
+        X = np.asarray(context, float)
+        if X.shape != (horizon, N_GAME_FEATURES):
+            raise TaskInputError('wrong_size', f'context: expected ({horizon}, '
+                                 f'{N_GAME_FEATURES}), got {X.shape}')
+        return camera.camera_features(X)
+
+    def loss(self) -> StateLoss:
+        return camera.camera_loss()
+
+    # inputs
+    def update_setting(self, setting: Any, name: str, value: Any) -> Any:
+        raise TaskInputError('unknown_input', f'the camera task has no setting input {name!r}')
+
+    def state(self, setting: Any, observation: np.ndarray) -> int:
+        """``[pan_deg]`` or ``[pan_deg, velocity_deg_s]`` of the learner camera."""
+        obs = np.atleast_1d(np.asarray(observation, float))
+        if obs.size not in (1, 2) or not np.all(np.isfinite(obs)):
+            raise TaskInputError('non_finite' if obs.size in (1, 2) else 'wrong_size',
+                                 f'camera reading: expected [pan_deg(, velocity_deg_s)], got {obs}')
+        lo, hi = self.learner_options['pan_limits']
+        v = obs[1] / float(self.parameters['frame_rate']) if obs.size == 2 else 0.0
+        v = float(np.clip(np.rint(v), -camera.MAX_VELOCITY, camera.MAX_VELOCITY))
+        return int(camera.state_index(np.clip(obs[0], lo, hi), v))
+
+    def frame(self, stamp: float, observation: np.ndarray, context: Optional[np.ndarray],
+              setting: Any = None) -> DemonstrationFrame:
+        obs = np.atleast_1d(np.asarray(observation, float))
+        if obs.shape != (1,):
+            raise TaskInputError('wrong_size', f'operator reading: expected [pan_deg], got {obs}')
+        pan = float(obs[0])
+        if not (math.isfinite(stamp) and math.isfinite(pan)):
+            raise TaskInputError('non_finite', f'stamp {stamp}, pan {pan}')
+        tol = float(self.parameters['pan_tolerance_deg'])
+        if not PAN_MIN_DEG - tol <= pan <= PAN_MAX_DEG + tol:
+            raise TaskInputError('angle_out_of_range', f'pan {pan} deg')
+        if context is None:
+            raise TaskInputError('no_game_state', 'a camera frame needs the game state X_t')
+        x = np.asarray(context, float)
+        if x.shape != (N_GAME_FEATURES,):
+            raise TaskInputError('wrong_size', f'game state: expected ({N_GAME_FEATURES},), '
+                                 f'got {x.shape}')
+        if not np.all(np.isfinite(x)):
+            raise TaskInputError('non_finite', 'game state contains NaN or inf')
+        return DemonstrationFrame(float(stamp), np.array([np.clip(pan, PAN_MIN_DEG, PAN_MAX_DEG)]),
+                                  x)
+
+    def camera_sequence(self, sequence: DemonstrationSequence) -> CameraSequence:
+        """The :class:`CameraSequence` of a protocol sequence (what bags and baselines use)."""
+        rate = sequence.rate_hz or float(self.parameters['frame_rate'])
+        return CameraSequence(sequence.context, sequence.observations[:, 0], rate_hz=rate,
+                              name=sequence.name)
+
+    def demonstration(self, sequence: DemonstrationSequence) -> Demonstration:
+        seq = self.camera_sequence(sequence)
+        window = int(self.parameters['game_state_window'])
+        if window > 1:
+            seq = CameraSequence(camera.window_mean(seq.game_state, window), seq.pan_deg,
+                                 seq.rate_hz, seq.name)
+        return camera.demonstration_from_sequence(
+            seq, self.learner_options, with_start=bool(self.parameters['start_at_operator']))
+
+    # planning
+    def game(self, setting: Any, state: int, context: Optional[np.ndarray],
+             horizon: int) -> Game:
+        """X is forecast by holding the latest one over the horizon, seen through the window
+        (:func:`camera.forecast_window_mean`); ``context`` is the recent X, oldest first."""
+        if context is None or np.asarray(context).size == 0:
+            raise TaskInputError('no_game_state', 'planning needs the recent game state')
+        X = camera.forecast_window_mean(np.atleast_2d(np.asarray(context, float)),
+                                        int(self.parameters['game_state_window']), horizon)
+        return Game(self.demonstrator_process(None, state, horizon),
+                    self.learner_process(None, state, horizon), self.loss(),
+                    self.features(None, X, horizon))
+
+    def plan_output(self, policy: np.ndarray, marginals: np.ndarray, state: int,
+                    setting: Any = None) -> PlanOutput:
+        H = int(np.asarray(policy).shape[0])
+        states = mode_rollout(policy, self.learner_process(None, state, H), state)
+        velocity = camera.state_velocity(states) * float(self.parameters['frame_rate'])
+        return PlanOutput(states, camera.state_pan_deg(states)[:, None],
+                          camera.expected_pan(marginals)[:, None], np.asarray(marginals),
+                          np.asarray(policy), {'velocity_deg_s': velocity})

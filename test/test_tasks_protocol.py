@@ -1,0 +1,137 @@
+"""The task protocol and registry (aioc_ros.tasks.base), and the camera behind it.
+
+The camera adapter must reproduce what the node does today (aioc_ros.online), so the
+equivalence tests below compare against online's own functions.
+"""
+from importlib.metadata import EntryPoint
+
+import numpy as np
+import pytest
+
+from aioc_ros.core import solve_game
+from aioc_ros.data.sequences import CameraSequence
+from aioc_ros.tasks import base
+from aioc_ros.tasks.base import (DemonstrationSequence, Task, TaskInputError, available_tasks,
+                                 get_task, make_task, mode_rollout)
+from aioc_ros.tasks.camera_task import CameraTask
+from aioc_ros.tasks.navigation import NavigationTask
+
+
+def test_builtins_resolve_and_implement_the_protocol():
+    assert get_task('camera') is CameraTask and get_task('navigation') is NavigationTask
+    for name in ('camera', 'navigation'):
+        task = make_task(name)
+        assert isinstance(task, Task) and task.name == name
+        assert len(task.feature_names) > 0
+
+
+def test_unknown_task_lists_the_available_ones():
+    with pytest.raises(ValueError, match=r"unknown task 'nope'; available: camera, navigation"):
+        get_task('nope')
+
+
+def test_setup_py_registers_both_builtins_as_entry_points():
+    from importlib.metadata import entry_points
+    names = {ep.name: ep.value for ep in entry_points(group=base.ENTRY_POINT_GROUP)}
+    assert names.get('camera') == base.BUILTIN_TASKS['camera']
+    assert names.get('navigation') == base.BUILTIN_TASKS['navigation']
+
+
+def test_third_party_task_through_an_entry_point(monkeypatch):
+    ep = EntryPoint(name='maze', value='aioc_ros.tasks.navigation:NavigationTask',
+                    group=base.ENTRY_POINT_GROUP)
+    monkeypatch.setattr(base, 'entry_points', lambda group: [ep] if group == ep.group else [])
+    assert 'maze' in available_tasks()
+    task = make_task('maze', {'size': 4})
+    assert isinstance(task, NavigationTask) and task.size == 4
+    # A third party cannot shadow a built-in.
+    shadow = EntryPoint(name='camera', value='aioc_ros.tasks.navigation:NavigationTask',
+                        group=base.ENTRY_POINT_GROUP)
+    monkeypatch.setattr(base, 'entry_points', lambda group: [shadow])
+    assert get_task('camera') is CameraTask
+
+
+def test_unknown_parameters_are_refused_with_the_known_ones():
+    with pytest.raises(ValueError, match=r"unknown parameters \['slipp'\]; known: .*'slip'"):
+        make_task('camera', {'slipp': 0.1})
+    with pytest.raises(ValueError, match='p_learner'):
+        make_task('navigation', {'p_learner': 0.0})
+    with pytest.raises(ValueError):
+        make_task('camera', {'max_speed': 5})
+
+
+def _camera_frames(task, T=50, seed=0):
+    rng = np.random.default_rng(seed)
+    pan = np.clip(4.0 + np.cumsum(rng.normal(0, 0.8, T)), -30, 30)
+    X = rng.dirichlet(np.ones(14), T)
+    return [task.frame(k / 60.0, [pan[k]], X[k], None) for k in range(T)], pan, X
+
+
+def test_camera_frames_are_validated_by_reason():
+    task = CameraTask()
+    for obs, ctx, reason in (([float('nan')], np.zeros(14), 'non_finite'),
+                             ([31.0], np.zeros(14), 'angle_out_of_range'),
+                             ([0.0], np.zeros(13), 'wrong_size'),
+                             ([0.0], None, 'no_game_state'),
+                             ([0.0], np.full(14, np.inf), 'non_finite')):
+        with pytest.raises(TaskInputError) as e:
+            task.frame(1.0, obs, ctx, None)
+        assert e.value.reason == reason
+    # Within the tolerance: accepted and clipped, as the node does.
+    assert task.frame(1.0, [30.4], np.zeros(14), None).observation[0] == 30.0
+
+
+@pytest.mark.parametrize('params', [dict(), dict(slip=0.2, max_speed=1, game_state_window=5)])
+def test_camera_demonstration_is_the_nodes(params):
+    from aioc_ros.online import LearnerConfig, node_demonstration
+    task = CameraTask(params)
+    frames, pan, X = _camera_frames(task)
+    seq = DemonstrationSequence.from_frames(frames, name='s0')
+    assert abs(seq.rate_hz - 60.0) < 1e-9
+    ours = task.demonstration(seq)
+    cfg = LearnerConfig.from_dict(params)
+    theirs = node_demonstration(CameraSequence(X, pan, name='s0'), cfg.learner_options(),
+                                cfg.game_state_window)
+    np.testing.assert_allclose(ours.feature_counts, theirs.feature_counts)
+    np.testing.assert_array_equal(ours.learner.mask, theirs.learner.mask)
+    np.testing.assert_array_equal(ours.learner.initial, theirs.learner.initial)
+    np.testing.assert_array_equal(ours.demonstrator.initial, theirs.demonstrator.initial)
+
+
+@pytest.mark.parametrize('params', [dict(game_state_window=1), dict(slip=0.3, max_speed=1)])
+def test_camera_plan_is_the_nodes_receding_horizon_plan(params):
+    from aioc_ros.online import LearnerConfig, RecedingHorizonPlanner
+    H = 12
+    cfg = LearnerConfig.from_dict({**params, 'horizon': H})
+    task = CameraTask(params)
+    rng = np.random.default_rng(3)
+    history = rng.dirichlet(np.ones(14), 8)
+    w = rng.normal(0, 0.5, len(task.feature_names))
+    state = task.state(None, [7.2, 60.0])           # 7 deg, 1 deg per frame
+    assert state == 37 * 5 + 3
+    game = task.game(None, state, history, H)
+    res = solve_game(*game, w, tol=cfg.plan_tol)
+    out = task.plan_output(res.learner_policy, res.learner_marginals, state)
+    from aioc_ros.tasks import camera
+    x = camera.forecast_window_mean(history, cfg.game_state_window, H)
+    ref = RecedingHorizonPlanner(cfg).plan(0.0, state, x, w)
+    np.testing.assert_array_equal(out.states, ref.states)
+    np.testing.assert_allclose(out.positions[:, 0], ref.pan_deg)
+    np.testing.assert_allclose(out.extras['velocity_deg_s'], ref.velocity_deg_s)
+    np.testing.assert_allclose(out.expected_positions[:, 0], ref.expected_pan_deg, atol=1e-9)
+    assert out.next_waypoint.shape == (1,)
+
+
+def test_mode_rollout_follows_the_most_likely_action_and_successor():
+    from aioc_ros.tasks import gridworld as gw
+    p = gw.grid_process(3, 0.8, 0, 8)
+    pi = np.zeros((5, 9, 4))
+    pi[:, :, 2] = 1.0                          # always east
+    pi[2:, :, 0], pi[2:, :, 2] = 1.0, 0.0      # then north
+    np.testing.assert_array_equal(mode_rollout(pi, p, 0), [0, 1, 2, 5, 8])
+
+
+def test_sequence_needs_frames():
+    with pytest.raises(TaskInputError) as e:
+        DemonstrationSequence.from_frames([])
+    assert e.value.reason == 'empty_sequence'
