@@ -2,7 +2,8 @@
 
 A MultiArray says what it holds through ``layout.dim`` (label, size, stride, outermost first)
 and ``layout.data_offset``; we write row-major layouts with meaningful labels
-(``presence``; ``feature``; ``time``/``state``/``action``) and read any consistent row-major one.
+(``presence``; ``feature``; ``time``/``state``/``action``; terrain ``feature``/``row``/``column``)
+and read any consistent row-major one.
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from .errors import AdapterError
 
 N_PRESENCE = 14
 PRESENCE_LABEL = 'presence'
+TERRAIN_LABELS = ('feature', 'row', 'column')
 
 
 def multiarray_from_array(values: np.ndarray, labels: Sequence[str]) -> Float64MultiArray:
@@ -101,3 +103,33 @@ def policy_to_msg(policy: np.ndarray) -> Float64MultiArray:
     if p.ndim != 3:
         raise ValueError(f'policy: expected (T, S, A), got {p.shape}')
     return multiarray_from_array(p, ['time', 'state', 'action'])
+
+
+def terrain_to_msg(terrain: np.ndarray) -> Float64MultiArray:
+    """``/navigation/terrain`` of a (K, rows, columns) array of cell features."""
+    a = np.asarray(terrain, dtype=np.float64)
+    if a.ndim != 3:
+        raise ValueError(f'terrain: expected (feature, row, column), got shape {a.shape}')
+    return multiarray_from_array(a, TERRAIN_LABELS)
+
+
+def terrain_from_msg(msg: Float64MultiArray, n_features: Optional[int] = None,
+                     size: Optional[int] = None) -> np.ndarray:
+    """The (K, rows, columns) terrain of ``/navigation/terrain``, validated.
+
+    The layout must say what it holds: three dimensions labelled feature, row, column
+    (``bad_layout`` otherwise: a transposed map is refused rather than guessed at); with
+    ``n_features`` or ``size`` given, other shapes are ``wrong_size``.
+    """
+    dims = list(msg.layout.dim)
+    if tuple(d.label for d in dims) != TERRAIN_LABELS:
+        raise AdapterError('bad_layout', f'expected dimensions {TERRAIN_LABELS}, got '
+                           f'{[(d.label, d.size) for d in dims]}')
+    a = array_from_multiarray(msg)
+    if (n_features is not None and a.shape[0] != n_features) or \
+            (size is not None and a.shape[1:] != (size, size)):
+        raise AdapterError('wrong_size', f'expected ({n_features}, {size}, {size}), '
+                           f'got {a.shape}')
+    if not np.all(np.isfinite(a)):
+        raise AdapterError('non_finite', 'terrain contains NaN or inf')
+    return a
