@@ -85,8 +85,12 @@ def test_bad_maps_terrain_and_goals_are_refused_by_reason(grid_task):
     assert _reason(task.update_setting, good, 'map', (bad, 1.0, (0, 0, 0))) == 'bad_value'
     blocked_goal = occ.copy()
     blocked_goal.ravel()[t.target] = 100
-    assert _reason(task.update_setting, good, 'map', (blocked_goal, 1.0, (0, 0, 0))) \
-        == 'goal_in_obstacle'
+    # A map that blocks the goal is newer than it: the goal is dropped, not the map.
+    dropped = task.update_setting(good, 'map', (blocked_goal, 1.0, (0, 0, 0)))
+    assert dropped.target is None and dropped.obstacles[t.target]
+    moved = task.update_setting(good, 'map', (occ, 1.0, (0.5, 0, 0)))
+    assert moved.target is None
+    assert task.update_setting(good, 'map', (occ, 1.0, (0, 0, 0))).target == t.target
     terrain = nav.terrain_from_cell_features(t.cell_features, t.size)
     assert _reason(task.update_setting, good, 'terrain', terrain[:, :-1]) == 'wrong_size'
     assert _reason(task.update_setting, good, 'terrain', terrain[:6]) == 'wrong_size'

@@ -2,6 +2,7 @@
 
     aioc-bags generate [--out bags/] [--seed 0]   bags/basketball_train/ and basketball_test/
     aioc-bags import FILE.txt OUT_BAG [--rate 60] [--force]
+    aioc-bags navigation OUT --tasks N --obstacles K --seed S   OUT/navigation_train/, _test/
     aioc-bags info BAG
 
 Errors (missing or malformed input) print one line and exit with status 2.
@@ -40,6 +41,23 @@ def _import(args) -> int:
     return 0
 
 
+def _navigation(args) -> int:
+    from aioc_ros.data.navigation_bags import generate_navigation_bags, read_navigation_bag
+    from aioc_ros.tasks.navigation import map_geometry
+
+    geometry = map_geometry(args.size, args.resolution, (args.origin_x, args.origin_y))
+    paths = generate_navigation_bags(args.out, args.tasks, args.obstacles, args.seed,
+                                     size=args.size, p_demonstrator=args.p_demonstrator,
+                                     p_learner=args.p_learner, epsilon=args.epsilon,
+                                     rate_hz=args.rate, geometry=geometry)
+    for path in paths:
+        bag = read_navigation_bag(path)       # what was written reads back, sidecar and all
+        placed = sum(int(t.obstacles.sum()) for t in bag.tasks) / len(bag.tasks)
+        print(f'{path}: {len(bag.sequences)} tasks, {sum(len(s) for s in bag.sequences)} poses, '
+              f'{placed:.1f} learner-only obstacles per task')
+    return 0
+
+
 def _info(args) -> int:
     from aioc_ros.data.bags import bag_info, read_sequences
 
@@ -50,6 +68,14 @@ def _info(args) -> int:
     print(f'messages:  {info.message_count}')
     for t in info.topics:
         print(f'  {t.topic:<28} {t.msgtype:<34} {t.count}')
+    if any(t.topic == '/demonstrator/pose' for t in info.topics):
+        from aioc_ros.data.navigation_bags import read_navigation_bag
+        bag = read_navigation_bag(args.bag)
+        lengths = [len(s) for s in bag.sequences]
+        print(f'tasks:     {len(lengths)}, poses {sum(lengths)}, {bag.task.size} x '
+              f'{bag.task.size} grid, {bag.sequences[0].rate_hz:g} steps/s, sidecar '
+              f'{"yes" if bag.tasks is not None else "no"}')
+        return 0
     try:
         sequences = read_sequences(args.bag)
     except ValueError:
@@ -77,6 +103,24 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument('--rate', type=float, default=60.0, help='frame rate in Hz (default: 60)')
     i.add_argument('--force', action='store_true', help='replace an existing output bag')
     i.set_defaults(func=_import)
+    v = sub.add_parser('navigation', help='draw grid navigation tasks (Figure 4) and write '
+                                          'the navigation train/test bags')
+    v.add_argument('out', help='output directory (navigation_train/ and navigation_test/)')
+    v.add_argument('--tasks', type=int, default=100, help='tasks per bag (default: 100)')
+    v.add_argument('--obstacles', type=int, default=40,
+                   help='learner-only obstacles per task (default: 40)')
+    v.add_argument('--seed', type=int, default=0)
+    v.add_argument('--size', type=int, default=9, help='N of the N x N grid (default: 9)')
+    v.add_argument('--p-demonstrator', type=float, default=1.0,
+                   help="demonstrator's matching probability p_m (default: 1)")
+    v.add_argument('--p-learner', type=float, default=1.0,
+                   help="learner's matching probability p_m (default: 1)")
+    v.add_argument('--epsilon', type=float, default=1.0, help='cost noise (default: 1)')
+    v.add_argument('--rate', type=float, default=10.0, help='steps per second (default: 10)')
+    v.add_argument('--resolution', type=float, default=1.0, help='m per cell (default: 1)')
+    v.add_argument('--origin-x', type=float, default=0.0)
+    v.add_argument('--origin-y', type=float, default=0.0)
+    v.set_defaults(func=_navigation)
     n = sub.add_parser('info', help='summarise a bag')
     n.add_argument('bag')
     n.set_defaults(func=_info)

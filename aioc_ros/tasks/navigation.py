@@ -19,7 +19,9 @@ Inputs (already converted by msg_adapters):
 * setting ``terrain``: (7, N, N) array, dims feature x row x column -> the cell features;
 * setting ``map``: ``(grid (N, N) int 0..100 or -1, resolution, (ox, oy, yaw))`` -> the learner's
   obstacles (``>= occupied_threshold``; unknown cells are free unless ``unknown_is_obstacle``);
-* setting ``goal``: ``(x, y)`` metres -> the target cell;
+* setting ``goal``: ``(x, y)`` metres -> the target cell (a goal inside an obstacle of the
+  current map is refused; a new map that blocks the goal, or moves the grid, drops it, so a
+  task's goal is sent after its map);
 * frames: the demonstrator's ``(x, y)`` in metres; the learner's own pose via :meth:`state`.
 
 Refused input raises :class:`TaskInputError` (a ValueError) with one of the reasons
@@ -264,9 +266,11 @@ class NavigationTask:
             obstacles = obstacles_from_occupancy(grid, self.size,
                                                  int(self.parameters['occupied_threshold']),
                                                  bool(self.parameters['unknown_is_obstacle']))
-            if s.target is not None and obstacles[s.target]:
-                raise TaskInputError('goal_in_obstacle', 'the map blocks the current goal cell')
-            return replace(s, geometry=geometry, obstacles=obstacles)
+            # A new map is newer news than the goal: a goal it blocks (or that the new
+            # geometry moves) is dropped and must be sent again, as a new task's goal is.
+            target = s.target if s.target is not None and not obstacles[s.target] \
+                and geometry == s.geometry else None
+            return replace(s, geometry=geometry, obstacles=obstacles, target=target)
         if name == 'goal':
             xy = np.asarray(value, dtype=float).ravel()
             if xy.size != 2:
