@@ -57,6 +57,7 @@ TERRAIN_LABELS = ('feature', 'row', 'column')
 SIDECAR = 'tasks.npz'
 SIDECAR_FORMAT = 'aioc_ros.navigation_tasks/1'
 DEFAULT_RATE_HZ = 10.0
+GRID_OBSTACLES_SWEEP = 5        # aioc_ros.experiments.grid.SWEEPS.index('obstacles')
 
 
 # -- writing ---------------------------------------------------------------------------------
@@ -192,12 +193,17 @@ def generate_navigation_bags(out: os.PathLike | str, n_tasks: int, n_obstacles: 
                              geometry: Optional[nav.MapGeometry] = None) -> tuple:
     """``out/navigation_train`` and ``out/navigation_test``, ``n_tasks`` each, drawn as one run
     of the grid experiment draws them: theta ~ U(0, 1)^7 once, then 2 n_tasks tasks sharing it
-    (the defaults are its ``obstacles`` sweep: p_m = 1 for both, epsilon = 1, 9 x 9).
+    (the defaults are its ``obstacles`` sweep: p_m = 1 for both, epsilon = 1, 9 x 9, and the
+    same seeding, so ``--tasks 100 --obstacles 40 --seed 0`` holds that run's tasks).
     Returns the two paths (replaced if they existed: the bags are deterministic in the seed).
     """
     if n_tasks < 1:
         raise ValueError(f'n_tasks: at least 1, got {n_tasks}')
-    rng = np.random.default_rng(seed)
+    # Seeded as aioc-grid seeds its run (sweep 'obstacles', value n_obstacles, seed): with the
+    # default settings and 100 tasks these are exactly the tasks of that run, so the offline
+    # reference on the bags reproduces aioc-grid's figures (test_offline_reference_is_aioc_grid).
+    rng = np.random.default_rng(np.random.SeedSequence(
+        [int(seed), GRID_OBSTACLES_SWEEP, int(round(float(n_obstacles) * 1000))]))
     theta = rng.uniform(0.0, 1.0, gw.N_COST_FEATURES)
     tasks = gw.make_tasks(rng, 2 * n_tasks, theta, size=size, p_demonstrator=p_demonstrator,
                           p_learner=p_learner, epsilon=epsilon, n_obstacles=n_obstacles)
