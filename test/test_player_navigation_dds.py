@@ -1,0 +1,59 @@
+"""The player plays a navigation bag over DDS: every pose, map, terrain, goal and marker arrives,
+and what arrives goes through msg_adapters into the navigation task as the recorded tasks."""
+import numpy as np
+import pytest
+
+pytest.importorskip('rclpy')
+pytestmark = pytest.mark.ros
+
+# The player tests' node fixture and helpers (their domain, loopback discovery).
+from test_player_dds import ros_node, spin_until_exit, start_player, subscribe_raw  # noqa: E402,F401
+
+from aioc_ros.data import navigation_bags as nb  # noqa: E402
+from aioc_ros.data.bags import iter_raw  # noqa: E402
+from aioc_ros.tasks import gridworld as gw  # noqa: E402
+
+
+@pytest.fixture(scope='module')
+def nav_bag(tmp_path_factory):
+    rng = np.random.default_rng(3)
+    tasks = gw.make_tasks(rng, 2, rng.uniform(0, 1, 7), size=4, p_demonstrator=1.0,
+                          p_learner=1.0, n_obstacles=2)
+    return nb.write_navigation_bag(tmp_path_factory.mktemp('navdds') / 'nav', tasks,
+                                   p_demonstrator=1.0, p_learner=1.0, rate_hz=20.0), tasks
+
+
+def test_player_plays_a_navigation_bag_into_the_task(ros_node, nav_bag):  # noqa: F811
+    from rclpy.serialization import deserialize_message
+
+    import msg_adapters as ma
+    from aioc_ros.nodes.player import message_class
+    from aioc_ros.tasks.navigation import NavigationTask
+    bag, tasks = nav_bag
+    node, executor = ros_node
+    recorded = list(iter_raw(bag))
+    topics = {m.topic: m.msgtype for m in recorded}
+    received = {t: subscribe_raw(node, t, ty) for t, ty in topics.items()}
+    proc = start_player(bag, '--wait-for-subscribers', '--delay', 1.0, '--rate', 4.0)
+    rc, _out, err = spin_until_exit(executor, proc, timeout_s=30)
+    assert rc == 0, err
+    for topic, msgtype in topics.items():
+        assert len(received[topic]) == sum(m.topic == topic for m in recorded), topic
+    # What a subscriber got, through the adapters, is the recorded tasks.
+    task = NavigationTask({'size': 4})
+    decode = {t: [deserialize_message(b, message_class(topics[t])) for b in received[t]]
+              for t in topics}
+    poses = iter(decode['/demonstrator/pose'])
+    T = gw.grid_horizon(4)
+    for k, t in enumerate(tasks):
+        terrain = ma.terrain_from_msg(decode['/navigation/terrain'][k])
+        s = task.update_setting(None, 'terrain', terrain)
+        grid = ma.map_from_occupancy_grid(decode['/learner/map'][k])
+        s = task.update_setting(s, 'map', (grid.grid, grid.resolution, grid.origin))
+        goal = ma.pose_from_msg(decode['/navigation/goal'][k], 'map')
+        s = task.update_setting(s, 'goal', (goal.x, goal.y))
+        assert s.target == t.target and np.array_equal(s.obstacles, t.obstacles)
+        cells = [task.state(s, ma.pose_from_msg(next(poses))[1:3]) for _ in range(T)]
+        np.testing.assert_array_equal(cells, t.states)
+    assert [m.data for m in decode['/demonstration/marker']] == \
+        ['begin task_000', 'end task_000', 'begin task_001', 'end task_001']
