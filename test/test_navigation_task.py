@@ -185,3 +185,23 @@ def test_headings_point_along_the_path():
     # east, north, stay, west
     yaw = nav.headings(g, [0, 1, 4, 4, 3])
     np.testing.assert_allclose(yaw, [0.0, math.pi / 2, math.pi / 2, math.pi, math.pi])
+
+
+def test_setting_persists_as_plain_arrays(grid_task):
+    t = grid_task
+    task = nav.NavigationTask({'size': t.size})
+    s = _setting(task, t, nav.map_geometry(t.size, 0.5, (1.0, -2.0, 0.3)))
+    arrays = task.setting_arrays(s)
+    assert all(isinstance(v, np.ndarray) for v in arrays.values())
+    back = task.setting_from_arrays(arrays)
+    assert back.geometry == s.geometry and back.target == s.target
+    np.testing.assert_array_equal(back.obstacles, s.obstacles)
+    np.testing.assert_array_equal(back.cell_features, s.cell_features)
+    assert task.setting_from_arrays(task.setting_arrays(None)) is None
+    partial = task.setting_arrays(task.empty_setting())
+    assert set(partial) == {'geometry', 'obstacles'}
+    assert not task.setting_from_arrays(partial).ready
+    bad = dict(arrays, target=np.asarray(int(np.flatnonzero(t.obstacles)[0])))
+    assert _reason(task.setting_from_arrays, bad) == 'goal_in_obstacle'
+    assert _reason(task.setting_from_arrays, dict(arrays, geometry=np.array([0.0, 0, 0, 0]))) \
+        == 'bad_resolution'

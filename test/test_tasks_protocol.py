@@ -135,3 +135,37 @@ def test_sequence_needs_frames():
     with pytest.raises(TaskInputError) as e:
         DemonstrationSequence.from_frames([])
     assert e.value.reason == 'empty_sequence'
+
+
+@pytest.mark.parametrize('name', ['camera', 'navigation'])
+def test_a_sequence_persists_through_npz_without_knowing_the_task(tmp_path, name):
+    """What a task-independent journal does: sequence arrays + setting_arrays in, and the same
+    core demonstration out."""
+    from aioc_ros.tasks import gridworld as gw
+    from aioc_ros.tasks import navigation as nav
+    task = make_task(name, {'size': 5} if name == 'navigation' else {})
+    if name == 'camera':
+        frames, _, _ = _camera_frames(task, T=40)
+        setting = None
+    else:
+        rng = np.random.default_rng(2)
+        t = gw.make_task(rng, rng.uniform(0, 1, 7), size=5, p_demonstrator=1.0, n_obstacles=3)
+        setting = task.update_setting(None, 'terrain',
+                                      nav.terrain_from_cell_features(t.cell_features, 5))
+        setting = task.update_setting(setting, 'map', (nav.occupancy_from_obstacles(
+            t.obstacles, 5), 1.0, (0.0, 0.0, 0.0)))
+        setting = task.update_setting(setting, 'goal', nav.cell_to_world(setting.geometry,
+                                                                          [t.target])[0])
+        xy = nav.cell_to_world(setting.geometry, t.states)
+        frames = [task.frame(0.1 * k, p, None, setting) for k, p in enumerate(xy)]
+    seq = DemonstrationSequence.from_frames(frames, setting, 'one')
+    np.savez(tmp_path / 'j.npz', stamps=seq.stamps, observations=seq.observations,
+             context=seq.context, **{f'setting.{k}': v
+                                     for k, v in task.setting_arrays(seq.setting).items()})
+    with np.load(tmp_path / 'j.npz') as z:
+        arrays = {k[len('setting.'):]: z[k] for k in z.files if k.startswith('setting.')}
+        back = DemonstrationSequence('one', z['stamps'], z['observations'], z['context'],
+                                     task.setting_from_arrays(arrays), seq.rate_hz)
+    a, b = task.demonstration(seq), task.demonstration(back)
+    np.testing.assert_array_equal(a.feature_counts, b.feature_counts)
+    np.testing.assert_array_equal(a.learner.mask, b.learner.mask)

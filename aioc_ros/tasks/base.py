@@ -174,6 +174,13 @@ class Task(Protocol):
     def update_setting(self, setting: Any, name: str, value: Any) -> Any:
         """A new setting with one latched input replaced (validated; raises TaskInputError)."""
 
+    def setting_arrays(self, setting: Any) -> Dict[str, np.ndarray]:
+        """The setting as named plain arrays, so that the journal can persist sequences
+        without knowing the task (``{}`` for no setting)."""
+
+    def setting_from_arrays(self, arrays: Mapping[str, np.ndarray]) -> Any:
+        """The inverse of :meth:`setting_arrays` (raises TaskInputError when invalid)."""
+
     def state(self, setting: Any, observation: np.ndarray) -> int:
         """The learner state of one observed pose (its own, or the demonstrator's at a start)."""
 

@@ -75,6 +75,12 @@ class CameraTask:
     def update_setting(self, setting: Any, name: str, value: Any) -> Any:
         raise TaskInputError('unknown_input', f'the camera task has no setting input {name!r}')
 
+    def setting_arrays(self, setting: Any) -> dict:
+        return {}
+
+    def setting_from_arrays(self, arrays: Mapping[str, np.ndarray]) -> Any:
+        return None
+
     def state(self, setting: Any, observation: np.ndarray) -> int:
         """``[pan_deg]`` or ``[pan_deg, velocity_deg_s]`` of the learner camera."""
         obs = np.atleast_1d(np.asarray(observation, float))

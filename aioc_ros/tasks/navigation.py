@@ -283,6 +283,44 @@ class NavigationTask:
         raise TaskInputError('unknown_input', f'navigation setting inputs are '
                              f'{self.setting_inputs}, got {name!r}')
 
+    def setting_arrays(self, setting: Optional[NavigationSetting]) -> dict:
+        """``geometry`` [resolution, ox, oy, yaw], ``obstacles`` (S,), and ``cell_features``
+        (S, 7) / ``target`` () when known."""
+        if setting is None:
+            return {}
+        g = setting.geometry
+        out = {'geometry': np.array([g.resolution, g.origin_x, g.origin_y, g.origin_yaw]),
+               'obstacles': np.asarray(setting.obstacles, bool)}
+        if setting.cell_features is not None:
+            out['cell_features'] = np.asarray(setting.cell_features, float)
+        if setting.target is not None:
+            out['target'] = np.asarray(setting.target, np.int64)
+        return out
+
+    def setting_from_arrays(self, arrays: Mapping[str, np.ndarray]) -> Optional[NavigationSetting]:
+        """The inverse of :meth:`setting_arrays`, through the same checks as the inputs."""
+        if not arrays:
+            return None
+        geo = np.asarray(arrays['geometry'], float)
+        if geo.shape != (4,):
+            raise TaskInputError('wrong_size', f'geometry: expected 4 values, got {geo.shape}')
+        obstacles = np.asarray(arrays['obstacles'], bool)
+        if obstacles.shape != (self.size ** 2,):
+            raise TaskInputError('wrong_size', f'obstacles: expected ({self.size ** 2},), got '
+                                 f'{obstacles.shape}')
+        s = NavigationSetting(map_geometry(self.size, geo[0], geo[1:]), obstacles)
+        if 'cell_features' in arrays:
+            phi = np.asarray(arrays['cell_features'], float)
+            s = self.update_setting(s, 'terrain', terrain_from_cell_features(phi, self.size)
+                                    if phi.ndim == 2 else phi)
+        if 'target' in arrays:
+            target = int(arrays['target'])
+            if not 0 <= target < self.size ** 2 or obstacles[target]:
+                raise TaskInputError('goal_in_obstacle' if 0 <= target < self.size ** 2
+                                     else 'goal_off_map', f'stored target {target}')
+            s = replace(s, target=target)
+        return s
+
     def state(self, setting: NavigationSetting, observation: np.ndarray) -> int:
         """The cell of a pose ``(x, y[, yaw])`` in metres."""
         xy = np.atleast_1d(np.asarray(observation, float))
