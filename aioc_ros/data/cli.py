@@ -1,6 +1,8 @@
 """`aioc-bags`: generate the bundled basketball bags, import text demonstrations, inspect bags.
 
     aioc-bags generate [--out bags/] [--seed 0]   bags/basketball_train/ and basketball_test/
+    aioc-bags simulate OUT [--operator NAME] [--seed 0] [--n-sequences 46]
+                                                  another operator model's train/test bags
     aioc-bags import FILE.txt OUT_BAG [--rate 60] [--force]
     aioc-bags info BAG
 
@@ -15,19 +17,37 @@ from pathlib import Path
 N_TRAIN = 23  # the paper: first 23 sequences train, the remaining 23 test
 
 
-def _generate(args) -> int:
+def _write_split(out: Path, sequences, n_train: int) -> None:
+    """OUT/basketball_train (first n_train sequences) and OUT/basketball_test (the rest): the
+    layout `aioc-camera --bag-dir OUT` and the bundled bags use."""
     from aioc_ros.data.bags import write_sequences
-    from aioc_ros.data.basketball import simulate_dataset
 
-    sequences = simulate_dataset(n_sequences=args.n_sequences, seed=args.seed)
-    n_train = args.n_sequences // 2
-    out = Path(args.out)
     # Regenerating replaces the bags (deterministic given the seed), atomically.
     for name, part in (('basketball_train', sequences[:n_train]),
                        ('basketball_test', sequences[n_train:])):
         path = write_sequences(out / name, part, overwrite=True)
         frames = sum(len(s) for s in part)
         print(f'{path}: {len(part)} sequences, {frames} frames')
+
+
+def _generate(args) -> int:
+    from aioc_ros.data.basketball import simulate_dataset
+
+    sequences = simulate_dataset(n_sequences=args.n_sequences, seed=args.seed)
+    _write_split(Path(args.out), sequences, args.n_sequences // 2)
+    return 0
+
+
+def _simulate(args) -> int:
+    from aioc_ros.data.operators import get_operator
+
+    model = get_operator(args.operator)   # ValueError listing the names
+    if args.n_sequences < 2:
+        raise ValueError(f'--n-sequences: at least 2 (one to train, one to test), '
+                         f'got {args.n_sequences}')
+    print(f'operator {model.name}: {model.description}')
+    _write_split(Path(args.out), model.simulate(args.n_sequences, args.seed),
+                 args.n_sequences // 2)
     return 0
 
 
@@ -71,6 +91,16 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument('--n-sequences', type=int, default=2 * N_TRAIN,
                    help='first half train, second half test (default: 46)')
     g.set_defaults(func=_generate)
+    from aioc_ros.data.operators import operator_names
+    m = sub.add_parser('simulate', help='simulate another operator/game model (docs/bags.md) '
+                                        'and write OUT/basketball_train and OUT/basketball_test')
+    m.add_argument('out', help='output directory')
+    m.add_argument('--operator', default='bundled',
+                   help=f'operator model: {", ".join(operator_names())} (default: bundled)')
+    m.add_argument('--seed', type=int, default=0)
+    m.add_argument('--n-sequences', type=int, default=2 * N_TRAIN,
+                   help='first half train, second half test (default: 46)')
+    m.set_defaults(func=_simulate)
     i = sub.add_parser('import', help='convert a text demonstration file to a bag')
     i.add_argument('file', help='text file: header row, then frame, pan_deg, features...')
     i.add_argument('bag', help='output bag directory (must not exist unless --force)')

@@ -1,0 +1,86 @@
+"""Named operator/game models: the bundled one and others that differ from it.
+
+The bundled bags come from one simulated operator filming one simulated game
+(:mod:`aioc_ros.data.basketball`). Settings that only suit that operator would look good here
+and fail on a user's data, so these presets exist to test generalisation. They differ in what
+the operator follows, reaction lag, dead band, pan speed, framing noise, the game's pace and
+the detector's error rates. Defaults must not be tuned to any of them (docs/bags.md).
+
+    get_operator('ball_watcher').simulate(n_sequences=46, seed=0)
+
+``bundled`` is exactly ``GameParams()`` / ``OperatorParams()``: the bundled bags stay
+reproducible from it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from aioc_ros.data.basketball import GameParams, OperatorParams, simulate_dataset
+from aioc_ros.data.sequences import CameraSequence
+
+
+@dataclass(frozen=True)
+class OperatorModel:
+    """One simulated operator filming one simulated game."""
+
+    name: str
+    description: str
+    game: GameParams
+    operator: OperatorParams
+
+    def simulate(self, n_sequences: int = 46, seed: int = 0) -> list[CameraSequence]:
+        """The model's sequences seq_000... (deterministic given `seed`)."""
+        return simulate_dataset(n_sequences=n_sequences, seed=seed, game=self.game,
+                                operator=self.operator)
+
+
+OPERATORS: dict[str, OperatorModel] = {m.name: m for m in (
+    OperatorModel(
+        'bundled',
+        'the bundled bags: frames between ball and players (ball weight 0.55, 0.4 s lead), '
+        '0.2-0.35 s lag, 4-8 deg dead band, up to 2 deg/frame',
+        GameParams(), OperatorParams()),
+    OperatorModel(
+        # Follows the ball alone and reacts quickly with a narrow dead band: many small, fast
+        # corrections, jerky framing. Fast-paced game (more passes, fast breaks), a poor
+        # detector (frequent occlusions, many false positives), so X_t says less about the ball.
+        'ball_watcher',
+        'follows the ball only (no lead), 0.08-0.15 s lag, 1.5-3 deg dead band, up to '
+        '2.6 deg/frame with quick acceleration, more jitter; fast game, noisy detector',
+        GameParams(pass_rate=1.5, shot_rate=0.45, fast_break_prob=0.75, steal_rate=0.09,
+                   sprint_speed=7.6, miss_start_prob=0.05, miss_end_prob=0.15,
+                   false_positive_rate=0.7, position_noise_m=0.6),
+        OperatorParams(ball_weight=1.0, lead_s=0.0, lag_s=(0.08, 0.15),
+                       dead_band_deg=(1.5, 3.0), settle_deg=0.5, gain_per_s=36.0,
+                       max_speed_deg=2.6, max_accel_deg=0.6, hold_decay=0.3,
+                       offset_sd_deg=0.6, jitter_sd_deg=0.15)),
+    OperatorModel(
+        # Frames the players' centroid and anticipates play strongly, but reacts late and lets
+        # the error grow large before a slow, smooth pan; a strong, drifting framing
+        # preference. Slow, deliberate game; a clean detector.
+        'anticipator',
+        'follows the players\' centroid (ball weight 0.1) with a 1.2 s lead, 0.45-0.7 s lag, '
+        '8-12 deg dead band, slow pans (1.4 deg/frame, gentle acceleration), large drifting '
+        'offset; slow game, clean detector',
+        GameParams(pass_rate=0.6, shot_rate=0.25, min_set_s=3.0, steal_rate=0.03,
+                   fast_break_prob=0.25, set_speed=2.4, jog_speed=4.0,
+                   miss_start_prob=0.008, miss_end_prob=0.35, false_positive_rate=0.08,
+                   position_noise_m=0.15),
+        OperatorParams(ball_weight=0.1, lead_s=1.2, lag_s=(0.45, 0.7),
+                       dead_band_deg=(8.0, 12.0), settle_deg=1.5, gain_per_s=14.0,
+                       max_speed_deg=1.4, max_accel_deg=0.12, hold_decay=0.7,
+                       offset_sd_deg=2.5, offset_tau_s=6.0, jitter_sd_deg=0.04)),
+)}
+
+
+def operator_names() -> list[str]:
+    return list(OPERATORS)
+
+
+def get_operator(name: str) -> OperatorModel:
+    """The named model; ValueError listing the names for an unknown one."""
+    try:
+        return OPERATORS[name]
+    except KeyError:
+        raise ValueError(f'unknown operator model {name!r}; known: '
+                         f'{", ".join(OPERATORS)}') from None

@@ -1,0 +1,61 @@
+"""The operator/game models: the bundled one reproduces the bundled data, the others differ."""
+import numpy as np
+import pytest
+
+from aioc_ros.data.basketball import GameParams, OperatorParams, simulate_dataset
+from aioc_ros.data.bags import read_sequences
+from aioc_ros.data.cli import main as cli_main
+from aioc_ros.data.operators import OPERATORS, get_operator, operator_names
+
+
+def test_bundled_is_the_default_simulator():
+    m = get_operator('bundled')
+    assert m.game == GameParams() and m.operator == OperatorParams()
+    a, b = m.simulate(2, seed=3), simulate_dataset(2, seed=3)
+    assert all(np.array_equal(x.pan_deg, y.pan_deg) for x, y in zip(a, b))
+
+
+def test_unknown_name_lists_the_known_ones():
+    with pytest.raises(ValueError, match='known: bundled, ball_watcher, anticipator'):
+        get_operator('nobody')
+    assert operator_names()[0] == 'bundled' and len(operator_names()) >= 3
+
+
+@pytest.mark.parametrize('name', [n for n in OPERATORS if n != 'bundled'])
+def test_other_models_differ_in_operator_and_game(name):
+    m = get_operator(name)
+    base = get_operator('bundled')
+    assert m.operator.lag_s != base.operator.lag_s
+    assert m.operator.dead_band_deg != base.operator.dead_band_deg
+    assert m.operator.ball_weight != base.operator.ball_weight      # what it follows
+    assert m.game.false_positive_rate != base.game.false_positive_rate
+    assert m.game.miss_start_prob != base.game.miss_start_prob
+    seqs = m.simulate(3, seed=0)
+    ref = base.simulate(3, seed=0)
+    for s, r in zip(seqs, ref):
+        assert len(s) == len(r) and s.game_state.shape == (len(s), 14)
+        assert np.all(np.abs(s.pan_deg) <= 30) and np.all(np.isfinite(s.game_state))
+        assert not np.allclose(s.pan_deg, r.pan_deg)
+
+
+def test_models_move_differently():
+    # The ball watcher corrects often (fewer still frames), the anticipator rarely.
+    still = {}
+    for name in ('bundled', 'ball_watcher', 'anticipator'):
+        v = np.concatenate([s.pan_velocity_deg[1:] for s in get_operator(name).simulate(6)])
+        still[name] = np.mean(np.abs(v) < 0.5)
+    assert still['ball_watcher'] < still['bundled'] < still['anticipator']
+
+
+def test_cli_simulate(tmp_path, capsys):
+    assert cli_main(['simulate', str(tmp_path), '--operator', 'anticipator',
+                     '--n-sequences', '4', '--seed', '2']) == 0
+    train = read_sequences(tmp_path / 'basketball_train')
+    test = read_sequences(tmp_path / 'basketball_test')
+    want = get_operator('anticipator').simulate(4, seed=2)
+    assert [s.name for s in train + test] == [s.name for s in want]
+    assert np.allclose(test[0].pan_deg, want[2].pan_deg)
+    assert cli_main(['simulate', str(tmp_path / 'x'), '--operator', 'nobody']) == 2
+    err = capsys.readouterr().err
+    assert 'unknown operator model' in err and 'ball_watcher' in err
+    assert not (tmp_path / 'x').exists()
