@@ -76,6 +76,66 @@ def test_missing_bags_is_a_clear_error(tmp_path, capsys):
 @pytest.mark.slow
 def test_full_run_adv_sl_beats_ls(tmp_path):
     res = exp.run(exp.ExperimentConfig(simulate=True, out=str(tmp_path), progress=False,
-                                       embodiment=False))
+                                       variants=("same",)))
     s = {x.method: x for x in res['summaries']}
     assert s['Adv_SL'].squared < s['LS'].squared
+
+
+def _short(n=4, frames=90, seed=0):
+    from aioc_ros.data.basketball import simulate_dataset
+    from aioc_ros.data.sequences import CameraSequence
+    return [CameraSequence(s.game_state[:frames], s.pan_deg[:frames], s.rate_hz, s.name)
+            for s in simulate_dataset(n, seed=seed, min_length=300, mean_length=300)]
+
+
+def test_prepare_and_hold_give_the_learner_its_rate_and_delay():
+    seq = _short(1)[0]
+    low = exp.prepare([seq], exp.EMBODIMENTS['lowrate'], 1)[0]
+    assert len(low) == 23 and low.rate_hz == 15.0
+    np.testing.assert_array_equal(low.pan_deg, seq.pan_deg[::4])
+    held = exp.hold(low.pan_deg, 4, len(seq))
+    assert held.shape == (90,) and np.all(held[4:8] == seq.pan_deg[4])
+    late = exp.prepare([seq], exp.EMBODIMENTS['delay'], 1)[0]
+    np.testing.assert_array_equal(late.game_state[15:], seq.game_state[:-15])
+    np.testing.assert_array_equal(late.game_state[:15], np.repeat(seq.game_state[:1], 15, 0))
+    win = exp.prepare([seq], exp.EMBODIMENTS['same'], 5)[0]
+    np.testing.assert_allclose(win.game_state[10], seq.game_state[6:11].mean(axis=0))
+    with pytest.raises(ValueError, match='known: embodiment'):
+        exp.get_embodiment('fast', exp.ExperimentConfig())
+
+
+@pytest.mark.parametrize('variant', ['slow', 'narrow', 'lowrate'])
+def test_every_method_respects_the_learner_camera(variant):
+    train, test = _short(3), _short(2, seed=1)
+    cfg = exp.ExperimentConfig(progress=False, adv_iter=5, mmp_iter=3)
+    emb = exp.EMBODIMENTS[variant]
+    for m in ('LS_C', 'LS_MI', 'MMP_SL', 'Adv_SL'):
+        r, _ = exp.run_method(m, train, test, emb, exp.default_params(m, cfg), cfg)
+        for pan, s in zip(r.pan, test):
+            assert pan.shape == (len(s),)
+            lo, hi = emb.pan_limits
+            assert pan.min() >= lo - 1e-9 and pan.max() <= hi + 1e-9
+            if variant == 'slow' and m.startswith('LS'):
+                assert np.abs(np.diff(pan)).max() <= 1 + 1e-9
+            if variant == 'lowrate':        # holds between its 15 Hz commands
+                assert np.all(pan[1:4] == pan[0]) and np.all(pan[5:8] == pan[4])
+
+
+def test_selection_reports_the_chosen_settings(tmp_path):
+    cfg = exp.ExperimentConfig(simulate=True, out=str(tmp_path), progress=False, n_train=4,
+                               n_test=2, max_frames=80, adv_iter=4, mmp_iter=3, bootstrap=50,
+                               variants=('same',), windows=(1, 5), ridges=(0.0, 1.0),
+                               mmp_l2s=(0.01,), adv_bounds=(10.0,), log=lambda m: None)
+    res = exp.run(cfg)
+    sel = res['selections'][('same', 'LS_C')]
+    assert len(sel.candidates) == 4 and sel.chosen in sel.candidates
+    assert sel.loss == min(sel.losses)
+    assert [len(f) for f, _ in sel.splits] == [3]          # fit 3 earlier, score the last
+    s = {x.method: x for x in res['summaries']}
+    assert s['LS_C'].params == sel.chosen and s['LS_C'].validation_loss == sel.loss
+    assert set(s['Adv'].params) == {'window', 'bound'}
+    with open(tmp_path / 'selection.csv') as fh:
+        rows = list(csv.DictReader(fh))
+    assert {r['method'] for r in rows} == set(exp.METHODS)
+    assert sum(int(r['chosen']) for r in rows if r['method'] == 'LS_C') == 1
+    assert 'validation (deg^2)' in (tmp_path / 'table.md').read_text()

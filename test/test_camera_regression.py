@@ -94,3 +94,18 @@ def test_ls_c_and_projected_ls_mi_are_feasible_for_a_slower_camera():
         reg.fit_ls([])
     with pytest.raises(ValueError):
         reg.predict_ls(ls, np.zeros((3, 13)))
+
+
+def test_ridge_shrinks_the_coefficients_and_zero_is_least_squares():
+    seqs, _ = _linear_sequences(noise=3.0)
+    plain, zero = reg.fit_ls(seqs), reg.fit_ls(seqs, ridge=0.0)
+    np.testing.assert_allclose(plain.coef, zero.coef)
+    small, big = reg.fit_ls(seqs, ridge=1e-3), reg.fit_ls(seqs, ridge=10.0)
+    assert np.linalg.norm(big.coef) < np.linalg.norm(small.coef) <= np.linalg.norm(plain.coef)
+    # Heavy ridge leaves the intercept (not penalised) near the mean pan.
+    y = np.concatenate([s.pan_deg for s in seqs])
+    assert abs(reg.fit_ls(seqs, ridge=1e6).intercept - y.mean()) < 0.05 * (np.abs(y).max() + 1)
+    mseqs, _ = _markov_sequences()
+    assert reg.fit_ls_mi(mseqs, ridge=1e-2).markov
+    with pytest.raises(ValueError, match='ridge'):
+        reg.fit_ls(seqs, ridge=-1.0)

@@ -67,30 +67,39 @@ def _stack(sequences: Sequence[CameraSequence]):
     return seqs
 
 
-def _lstsq(A: np.ndarray, y: np.ndarray):
+def _lstsq(A: np.ndarray, y: np.ndarray, ridge: float = 0.0):
+    """Least squares with an intercept; ``ridge`` > 0 adds ``ridge * n * |coef|^2`` (per frame,
+    so a value means the same for any amount of data; the intercept is not penalised)."""
+    if not (np.isfinite(ridge) and ridge >= 0):
+        raise ValueError(f'ridge: a finite value >= 0, got {ridge!r}')
     A1 = np.hstack([A, np.ones((A.shape[0], 1))])
-    sol, *_ = np.linalg.lstsq(A1, y, rcond=None)
+    if ridge > 0:
+        penalty = np.full(A1.shape[1], ridge * A1.shape[0])
+        penalty[-1] = 0.0
+        sol = np.linalg.solve(A1.T @ A1 + np.diag(penalty), A1.T @ y)
+    else:
+        sol, *_ = np.linalg.lstsq(A1, y, rcond=None)
     rms = float(np.sqrt(np.mean((A1 @ sol - y) ** 2)))
     return sol[:-1], float(sol[-1]), rms
 
 
-def fit_ls(sequences: Sequence[CameraSequence]) -> LinearRegression:
-    """LS: regress the pan angle on X_t over all training frames."""
+def fit_ls(sequences: Sequence[CameraSequence], ridge: float = 0.0) -> LinearRegression:
+    """LS: regress the pan angle on X_t over all training frames (``ridge``: see _lstsq)."""
     seqs = _stack(sequences)
     X = np.vstack([s.game_state for s in seqs])
     y = np.concatenate([s.pan_deg for s in seqs])
-    coef, b, rms = _lstsq(X, y)
+    coef, b, rms = _lstsq(X, y, ridge)
     return LinearRegression(coef, b, markov=False, residual_rms=rms)
 
 
-def fit_ls_mi(sequences: Sequence[CameraSequence]) -> LinearRegression:
+def fit_ls_mi(sequences: Sequence[CameraSequence], ridge: float = 0.0) -> LinearRegression:
     """LS_MI: regress theta_t on [X_t, theta_{t-1}] (frames 1..T-1 of every sequence)."""
     seqs = _stack(sequences)
     if any(len(s) < 2 for s in seqs):
         raise ValueError('sequences: LS_MI needs at least 2 frames per sequence')
     A = np.vstack([np.hstack([s.game_state[1:], s.pan_deg[:-1, None]]) for s in seqs])
     y = np.concatenate([s.pan_deg[1:] for s in seqs])
-    coef, b, rms = _lstsq(A, y)
+    coef, b, rms = _lstsq(A, y, ridge)
     return LinearRegression(coef, b, markov=True, residual_rms=rms)
 
 

@@ -12,12 +12,22 @@ test *sequences* (frames within a sequence are strongly correlated, so a per-fra
 would be far too narrow). For the planners the losses are exact expectations under their state
 marginals, ``sum_pan m_t(pan) (pan - human_t)^2``, against the human's recorded (continuous) pan.
 
-The embodiment variant gives the learner a slower camera (``--emb-max-speed``, default 1 deg per
-frame): Adv and MMP plan under the learner's dynamics; the regressions can only be projected
-onto them (LS is then LS_C).
+Settings are chosen by validation on the training sequences only (:mod:`.selection`: fit on
+the first two thirds, score the executed pan's squared loss on the last third; ``--folds`` for
+more forward folds): ridge for LS/LS_C/LS_MI, l2 for MMP, the box bound of ``fit_lp`` (or l2 of
+Algorithm 2) for Adv, and ``window`` (the causal mean of X over that many frames, a grid that
+includes 1) for all; then each method is fitted on all training sequences with its choice.
+``--no-select`` keeps fixed settings.
+
+Learner cameras (``--variants``, :data:`EMBODIMENTS`): ``same``; ``slow`` (1 deg per frame,
+acceleration 1 level per frame), ``narrow`` (pan range -15..15), ``lowrate`` (commanded at 15
+Hz, holds in between), ``delay`` (commands act 15 frames late), and ``embodiment`` (the
+``--emb-*`` options). Adv plans under the learner's dynamics, MMP re-plans its learned cost
+under them, the regressions are projected onto them (LS is then LS_C).
 
 Outputs (``--out``, default results/camera/): ``losses.csv`` (one row per method, variant and
-test sequence), ``summary.csv``, ``table.md``, ``fit_history.csv``, ``trajectory.png`` (one test
+test sequence), ``summary.csv`` (with the chosen settings), ``selection.csv`` (every candidate and
+its validation loss), ``table.md``, ``fit_history.csv``, ``trajectory.png`` (one test
 sequence, human vs each method's expected pan), ``losses.png`` (the two loss panels).
 """
 from __future__ import annotations
@@ -26,9 +36,9 @@ import argparse
 import csv
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Callable, Dict, List, Optional, Sequence
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -36,6 +46,7 @@ from ..baselines import regression as reg
 from ..core import fit, fit_lp, predict
 from ..data.sequences import CameraSequence
 from ..tasks import camera as cam
+from .selection import Selection, choose, choose_coordinatewise, format_params, grid
 
 METHODS = ['LS', 'LS_C', 'LS_MI', 'MMP', 'MMP_SL', 'Adv', 'Adv_SL']
 COLORS = {'Human': 'black', 'LS': '#bbbbbb', 'LS_C': '#888888', 'LS_MI': '#8c564b',
@@ -54,6 +65,8 @@ class MethodResult:
     fit_time: float = 0.0                     # seconds to train
     predict_time: float = 0.0                 # seconds for all test sequences
     note: str = ''
+    params: dict = field(default_factory=dict)   # the settings it ran with
+    validation_loss: float = float('nan')     # deg^2 per frame of those settings (nan: fixed)
 
 
 @dataclass
@@ -67,6 +80,8 @@ class Summary:
     fit_time: float
     predict_time: float
     note: str = ''
+    params: dict = field(default_factory=dict)
+    validation_loss: float = float('nan')
 
 
 @dataclass
@@ -88,7 +103,15 @@ class ExperimentConfig:
     mmp_iter: int = 60
     mmp_l2: float = 1e-2
     start_smoothing_deg: float = 3.0
-    embodiment: bool = True
+    variants: Tuple[str, ...] = ('same', 'embodiment')   # EMBODIMENTS names or 'embodiment'
+    select: bool = True                       # choose settings by validation on train
+    folds: int = 1                            # forward validation folds (selection.py)
+    windows: Tuple[int, ...] = (1, 15, 60)    # game_state_window grid (frames)
+    ridges: Tuple[float, ...] = (0.0, 1e-3, 1e-2, 1e-1)   # LS* ridge per frame
+    mmp_l2s: Tuple[float, ...] = (1e-3, 1e-2, 1e-1)
+    adv_bounds: Tuple[float, ...] = (3.0, 10.0, 30.0)   # fit_lp box
+    adv_l2s: Tuple[float, ...] = (0.0, 1e-3, 1e-2)      # subgradient fit
+    jobs: int = 1                             # variants in parallel (joblib)
     emb_max_speed: int = 1
     emb_max_accel: Optional[int] = None
     emb_slip: float = 0.0
@@ -167,42 +190,215 @@ def summarise(results: Sequence[MethodResult], n_boot: int = 2000) -> List[Summa
         sq, sq_ci = ratio_ci(r.squared, n_boot)
         ab, ab_ci = ratio_ci(r.absolute, n_boot)
         out.append(Summary(r.method, r.variant, sq, sq_ci, ab, ab_ci, r.fit_time, r.predict_time,
-                           r.note))
+                           r.note, dict(r.params), r.validation_loss))
     return out
+
+
+# -- embodiments -----------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Embodiment:
+    """The learner's camera. Speed, acceleration, slip and range restrict its decision process
+    (:func:`aioc_ros.tasks.camera.camera_process`); ``control_every`` = k: it is commanded on
+    every k-th frame only and holds its pan in between (every method then works on the
+    sequences at the lower rate and is scored on every frame); ``delay_frames`` = d: its
+    commands act d frames late, so every method's input at frame t is X_{t-d}."""
+
+    name: str
+    max_speed: int = 2
+    max_accel: Optional[int] = None
+    slip: float = 0.0
+    pan_limits: Tuple[int, int] = (-30, 30)
+    control_every: int = 1
+    delay_frames: int = 0
+    description: str = ''
+
+    @property
+    def options(self) -> dict:
+        """Keywords of camera_process for the learner ({}: the human's camera)."""
+        opts = dict(max_speed=self.max_speed, max_accel=self.max_accel, slip=self.slip,
+                    pan_limits=tuple(self.pan_limits))
+        return {} if opts == {**cam.HUMAN_OPTIONS, 'pan_limits': (-30, 30)} else opts
+
+    @property
+    def limits(self) -> reg.CameraLimits:
+        """The same limits for the regressions' projection (per control step)."""
+        return reg.CameraLimits(max_speed=float(self.max_speed),
+                                max_accel=None if self.max_accel is None else float(self.max_accel),
+                                pan_limits=tuple(float(p) for p in self.pan_limits))
+
+
+EMBODIMENTS: Dict[str, Embodiment] = {e.name: e for e in (
+    Embodiment('same', description='learner camera = human camera'),
+    Embodiment('slow', max_speed=1, max_accel=1,
+               description='at most 1 deg/frame, speed changes by at most 1 level per frame'),
+    Embodiment('narrow', pan_limits=(-15, 15), description='pan range -15..15 deg'),
+    Embodiment('lowrate', control_every=4,
+               description='commanded at 15 Hz (every 4th frame), holds in between: at most '
+                           '2 deg per 1/15 s'),
+    Embodiment('delay', delay_frames=15, description='commands act 15 frames (0.25 s) late'),
+)}
+
+
+def custom_embodiment(cfg: 'ExperimentConfig') -> Embodiment:
+    """The ``embodiment`` variant of the --emb-* options."""
+    return Embodiment('embodiment', max_speed=cfg.emb_max_speed, max_accel=cfg.emb_max_accel,
+                      slip=cfg.emb_slip,
+                      description=f'max speed {cfg.emb_max_speed}, accel {cfg.emb_max_accel}, '
+                                  f'slip {cfg.emb_slip:g}')
+
+
+def get_embodiment(name: str, cfg: 'ExperimentConfig') -> Embodiment:
+    if name == 'embodiment':
+        return custom_embodiment(cfg)
+    try:
+        return EMBODIMENTS[name]
+    except KeyError:
+        raise ValueError(f'unknown embodiment variant {name!r}; known: embodiment (the '
+                         f'--emb-* options), {", ".join(EMBODIMENTS)}') from None
+
+
+def prepare(seqs: Sequence[CameraSequence], emb: Embodiment, window: int) -> List[CameraSequence]:
+    """What a method works on: X averaged over ``window`` frames, delayed by the learner's
+    delay, both X and the human's pan at the learner's control rate."""
+    out = []
+    for s in seqs:
+        X = cam.window_mean(s.game_state, int(window))
+        d = emb.delay_frames
+        if d:
+            X = np.vstack([np.repeat(X[:1], min(d, len(X)), axis=0), X[:-d]])[:len(X)]
+        k = emb.control_every
+        out.append(CameraSequence(X[::k], s.pan_deg[::k], s.rate_hz / k, s.name))
+    return out
+
+
+def hold(per_step: np.ndarray, k: int, n_frames: int) -> np.ndarray:
+    """Per control step values -> per frame, each held for k frames."""
+    return np.repeat(np.asarray(per_step), k, axis=0)[:n_frames]
+
+
+def _home(train: Sequence[CameraSequence], emb: Embodiment, smoothing_deg: float = 3.0):
+    """Without the start location (Adv, MMP) the adversary starts from the training starts'
+    smoothed histogram and the learner's camera from a home position: the training starts'
+    mean angle at rest, inside its range (an independent random learner start would charge it
+    for not knowing its own position)."""
+    starts = np.array([s.pan_deg[0] for s in train])
+    home_deg = float(np.clip(np.rint(starts.mean()), *emb.pan_limits))
+    return home_deg, (cam.start_distribution(starts, smoothing_deg=smoothing_deg),
+                      int(cam.state_index(home_deg, 0)))
 
 
 # -- methods ---------------------------------------------------------------------------------
 
-def run_regressions(train, test, limits: reg.CameraLimits, variant: str) -> List[MethodResult]:
+PLANNERS = ('MMP', 'MMP_SL', 'Adv', 'Adv_SL')
+REGRESSIONS = ('LS', 'LS_C', 'LS_MI')
+
+
+def default_params(method: str, cfg: 'ExperimentConfig') -> dict:
+    """Each method's settings when they are not chosen by validation."""
+    if method in REGRESSIONS:
+        return dict(window=1, ridge=0.0)
+    if method.startswith('MMP'):
+        return dict(window=1, l2=cfg.mmp_l2)
+    if cfg.fitter == 'lp':
+        return dict(window=1, bound=cfg.adv_bound)
+    return dict(window=1, l2=cfg.adv_l2)
+
+
+def search_axes(method: str, cfg: 'ExperimentConfig') -> dict:
+    """The validation grid of each method (``window`` in frames, always including 1)."""
+    windows = tuple(cfg.windows)
+    if method in REGRESSIONS:
+        return dict(window=windows, ridge=tuple(cfg.ridges))
+    if method.startswith('MMP'):
+        return dict(window=windows, l2=tuple(cfg.mmp_l2s))
+    if cfg.fitter == 'lp':
+        return dict(window=windows, bound=tuple(cfg.adv_bounds))
+    return dict(window=windows, l2=tuple(cfg.adv_l2s))
+
+
+def run_method(method: str, train: Sequence[CameraSequence], test: Sequence[CameraSequence],
+               emb: Embodiment, params: dict, cfg: 'ExperimentConfig'):
+    """Fit ``method`` with ``params`` on ``train`` and evaluate it on every frame of ``test``
+    under the learner camera ``emb``; returns (MethodResult, info or None)."""
+    tr, te = prepare(train, emb, params['window']), prepare(test, emb, params['window'])
+    k = emb.control_every
+    out = MethodResult(method, emb.name, [], [], [])
+    info = None
     t0 = time.perf_counter()
-    ls = reg.fit_ls(train)
-    ls_mi = reg.fit_ls_mi(train)
-    fit_time = time.perf_counter() - t0
-    rows: Dict[str, MethodResult] = {}
-    methods = ['LS', 'LS_C', 'LS_MI'] if variant == 'same' else ['LS_C', 'LS_MI']
-    for m in methods:
-        rows[m] = MethodResult(m, variant, [], [], [], fit_time=fit_time)
-    t0 = time.perf_counter()
-    for s in test:
-        preds = {}
-        if 'LS' in rows:
-            preds['LS'] = reg.predict_ls(ls, s.game_state)
-        preds['LS_C'] = reg.predict_ls_c(ls, s.game_state, limits)
-        # LS_MI starts from the human's first angle (it is a Markov model: it needs one).
-        preds['LS_MI'] = reg.predict_ls_mi(ls_mi, s.game_state, s.pan_deg[0],
-                                           limits if variant != 'same' else None)
-        for m, p in preds.items():
-            sq, ab = point_losses(p, s.pan_deg)
-            rows[m].squared.append(sq)
-            rows[m].absolute.append(ab)
-            rows[m].pan.append(p)
-    dt = time.perf_counter() - t0
-    for r in rows.values():
-        r.predict_time = dt
-    if variant != 'same':
-        rows['LS_C'].note = 'projected (= LS projected)'
-        rows['LS_MI'].note = 'projected'
-    return list(rows.values())
+    if method in REGRESSIONS:
+        model = (reg.fit_ls_mi if method == 'LS_MI' else reg.fit_ls)(tr, ridge=params['ridge'])
+        out.fit_time = time.perf_counter() - t0
+        projected = emb.name != 'same'
+        t0 = time.perf_counter()
+        per_step = []
+        for s in te:
+            if method == 'LS':
+                per_step.append(reg.predict_ls(model, s.game_state))
+            elif method == 'LS_C':
+                per_step.append(reg.predict_ls_c(model, s.game_state, emb.limits))
+            else:
+                # LS_MI starts from the human's first angle (a Markov model needs one).
+                per_step.append(reg.predict_ls_mi(model, s.game_state, s.pan_deg[0],
+                                                  emb.limits if projected else None))
+        marginals = None
+        if projected and method != 'LS':
+            out.note = 'projected'
+    else:
+        with_start = method.endswith('_SL')
+        home_deg, initial = _home(tr, emb, cfg.start_smoothing_deg)
+        init = None if with_start else initial
+        if method.startswith('MMP'):
+            from ..baselines.mmp import fit_mmp, mmp_policy
+            demos = _demos(tr, None, with_start, init)
+            # Signed features (theta, thetadot): w >= 0 would force the cost's sign; with a
+            # fixed horizon every policy visits T states, so negative costs are not degenerate.
+            res = fit_mmp([d.demonstrator for d in demos], [d.features for d in demos],
+                          [cam.sequence_states(s.pan_deg) for s in tr], demos[0].loss,
+                          l2=params['l2'], max_iter=cfg.mmp_iter, nonnegative=False,
+                          progress=cfg.progress)
+            out.fit_time = time.perf_counter() - t0
+            out.note = f'{res.iterations} steps, {res.message}'
+            t0 = time.perf_counter()
+            # MMP learns under the human's dynamics and re-plans its cost under the learner's
+            # (the two cameras share the 305 states, so the features carry over).
+            marginals = [d.learner.marginals(mmp_policy(res.weights, d.learner, d.features).policy)
+                         for d in _demos(te, emb.options, with_start, init)]
+        else:
+            demos = _demos(tr, emb.options, with_start, init)
+            if cfg.fitter == 'lp':
+                res = fit_lp(demos, bound=params['bound'], tol=cfg.solve_tol,
+                             max_iter=cfg.adv_iter, progress=cfg.progress)
+            elif cfg.fitter == 'subgradient':
+                res = fit(demos, l2=params['l2'], step_size=cfg.adv_step, max_iter=cfg.adv_iter,
+                          solve_tol=cfg.solve_tol, max_strategies=cfg.max_strategies,
+                          progress=cfg.progress)
+            else:
+                raise ValueError(f"fitter: 'lp' or 'subgradient', got {cfg.fitter!r}")
+            out.fit_time = time.perf_counter() - t0
+            out.note = f'{res.iterations} steps, {res.message}'
+            t0 = time.perf_counter()
+            marginals, solve_times, gaps = [], [], []
+            for d in _demos(te, emb.options, with_start, init):
+                g = predict(res.weights, d.demonstrator, d.learner, d.loss, d.features,
+                            tol=cfg.solve_tol)
+                solve_times.append(g.solve_time)
+                gaps.append(g.gap)
+                marginals.append(g.learner_marginals)
+            info = dict(fit=res, solve_times=np.asarray(solve_times), test_gaps=np.asarray(gaps))
+    for j, s in enumerate(test):
+        if marginals is None:
+            pan = hold(per_step[j], k, len(s))
+            sq, ab = point_losses(pan, s.pan_deg)
+        else:
+            m = hold(marginals[j], k, len(s))
+            sq, ab = cam.expected_losses(m, s.pan_deg)
+            pan = cam.expected_pan(m)
+        out.squared.append(sq)
+        out.absolute.append(ab)
+        out.pan.append(pan)
+    out.predict_time = time.perf_counter() - t0
+    return out, info
 
 
 def _demos(seqs, learner_options, with_start, initial):
@@ -212,70 +408,51 @@ def _demos(seqs, learner_options, with_start, initial):
                                             initial=demo0, learner_initial=home) for s in seqs]
 
 
-def run_adv(train, test, learner_options: dict, with_start: bool, initial, cfg: ExperimentConfig,
-            variant: str):
-    """Fit w on the training demonstrations, then the learner's equilibrium on each test one."""
-    name = 'Adv_SL' if with_start else 'Adv'
-    demos = _demos(train, learner_options, with_start, initial)
-    t0 = time.perf_counter()
-    if cfg.fitter == 'lp':
-        res = fit_lp(demos, bound=cfg.adv_bound, tol=cfg.solve_tol, max_iter=cfg.adv_iter,
-                     progress=cfg.progress)
-    elif cfg.fitter == 'subgradient':
-        res = fit(demos, l2=cfg.adv_l2, step_size=cfg.adv_step, max_iter=cfg.adv_iter,
-                  solve_tol=cfg.solve_tol, max_strategies=cfg.max_strategies, progress=cfg.progress)
-    else:
-        raise ValueError(f"fitter: 'lp' or 'subgradient', got {cfg.fitter!r}")
-    fit_time = time.perf_counter() - t0
-    out = MethodResult(name, variant, [], [], [], fit_time=fit_time,
-                       note=f'{res.iterations} steps, {res.message}')
-    t0 = time.perf_counter()
-    solve_times, gaps = [], []
-    for s, d in zip(test, _demos(test, learner_options, with_start, initial)):
-        g = predict(res.weights, d.demonstrator, d.learner, d.loss, d.features, tol=cfg.solve_tol)
-        solve_times.append(g.solve_time)
-        gaps.append(g.gap)
-        sq, ab = cam.expected_losses(g.learner_marginals, s.pan_deg)
-        out.squared.append(sq)
-        out.absolute.append(ab)
-        out.pan.append(cam.expected_pan(g.learner_marginals))
-    out.predict_time = time.perf_counter() - t0
-    info = dict(fit=res, solve_times=np.asarray(solve_times), test_gaps=np.asarray(gaps))
-    return out, info
+def select_params(method: str, train: Sequence[CameraSequence], emb: Embodiment,
+                  cfg: 'ExperimentConfig') -> Selection:
+    """The method's settings chosen on the training sequences only: fit on the earlier ones,
+    score the executed pan's squared loss on the later ones (:mod:`.selection`)."""
+    def score(params, fit_seqs, val_seqs):
+        quiet = replace(cfg, progress=False)
+        r, _ = run_method(method, fit_seqs, val_seqs, emb, params, quiet)
+        return sum(float(np.sum(x)) for x in r.squared), sum(x.size for x in r.squared)
+
+    axes, start = search_axes(method, cfg), default_params(method, cfg)
+    if method in REGRESSIONS:          # cheap: every combination
+        return choose(grid(**axes), train, score, n_folds=cfg.folds)
+    # Planner fits take seconds to minutes: one axis at a time, from the defaults.
+    return choose_coordinatewise(axes, start, train, score, n_folds=cfg.folds)
 
 
-def run_mmp(train, test, learner_options: dict, with_start: bool, initial, cfg: ExperimentConfig,
-            variant: str, weights: Optional[np.ndarray] = None):
-    """MMP learns under the human's dynamics and plans under the learner's (``weights`` reuses
-    a fit: MMP's w does not depend on the learner)."""
-    from ..baselines.mmp import fit_mmp, mmp_policy
-    name = 'MMP_SL' if with_start else 'MMP'
-    fit_time = 0.0
-    note = ''
-    if weights is None:
-        demos = _demos(train, None, with_start, initial)
+def run_variant(variant: str, train: Sequence[CameraSequence], test: Sequence[CameraSequence],
+                cfg: 'ExperimentConfig') -> dict:
+    """Every method under one learner camera: settings chosen by validation on ``train``
+    (unless ``cfg.select`` is off), then fitted on all of ``train`` and scored on ``test``."""
+    log = cfg.log
+    emb = get_embodiment(variant, cfg)
+    methods = [m for m in METHODS if not (m == 'LS' and variant != 'same')]  # LS projected is LS_C
+    results, infos, selections = [], {}, {}
+    home_deg, _ = _home(train, emb)
+    log(f'[camera] variant {variant}: {emb.description}; learner home position without '
+        f'start location {home_deg:+.0f} deg')
+    for m in methods:
         t0 = time.perf_counter()
-        # Signed features (theta, thetadot): w >= 0 would force the cost's sign; with a fixed
-        # horizon every policy visits T states, so negative costs are not degenerate here.
-        res = fit_mmp([d.demonstrator for d in demos], [d.features for d in demos],
-                      [cam.sequence_states(s.pan_deg) for s in train], demos[0].loss,
-                      l2=cfg.mmp_l2, max_iter=cfg.mmp_iter, nonnegative=False,
-                      progress=cfg.progress)
-        fit_time = time.perf_counter() - t0
-        weights = res.weights
-        note = f'{res.iterations} steps, {res.message}'
-    out = MethodResult(name, variant, [], [], [], fit_time=fit_time, note=note)
-    t0 = time.perf_counter()
-    for s, d in zip(test, _demos(test, learner_options, with_start, initial)):
-        # Learner and human cameras share the 305 states, so the features carry over.
-        br = mmp_policy(weights, d.learner, d.features)
-        m = d.learner.marginals(br.policy)
-        sq, ab = cam.expected_losses(m, s.pan_deg)
-        out.squared.append(sq)
-        out.absolute.append(ab)
-        out.pan.append(cam.expected_pan(m))
-    out.predict_time = time.perf_counter() - t0
-    return out, weights
+        if cfg.select:
+            sel = select_params(m, train, emb, cfg)
+            selections[m] = sel
+            params = sel.chosen
+        else:
+            params = default_params(m, cfg)
+        r, info = run_method(m, train, test, emb, params, cfg)
+        r.params = params
+        r.validation_loss = selections[m].loss if m in selections else float('nan')
+        results.append(r)
+        if info is not None:
+            infos[f'{variant}/{m}'] = info
+        log(f'[camera]   {variant}/{m}: {format_params(params)}'
+            + (f' (validation {r.validation_loss:.2f} deg^2)' if m in selections else '')
+            + f', test {ratio_ci(r.squared, 0)[0]:.2f} deg^2, {time.perf_counter() - t0:.0f} s')
+    return dict(results=results, infos=infos, selections=selections)
 
 
 # -- the experiment --------------------------------------------------------------------------
@@ -285,53 +462,56 @@ def run(cfg: ExperimentConfig) -> dict:
     train, test = load_sequences(cfg)
     log(f'[camera] {len(train)} training, {len(test)} test sequences '
         f'({"simulator" if cfg.simulate else "bags"}); mean length '
-        f'{np.mean([len(s) for s in train + test]):.0f} frames')
-    # Without the start location (Adv, MMP) the adversary starts from the training starts'
-    # smoothed histogram and the learner's camera from a home position: the training starts'
-    # mean angle at rest (an independent random learner start would charge it for not knowing
-    # its own position).
-    starts = np.array([s.pan_deg[0] for s in train])
-    home_deg = float(np.rint(starts.mean()))
-    initial = (cam.start_distribution(starts, smoothing_deg=cfg.start_smoothing_deg),
-               int(cam.state_index(home_deg, 0)))
-    log(f'[camera] learner home position without start location: {home_deg:+.0f} deg')
-    variants = [('same', {}, reg.CameraLimits(max_speed=2.0))]
-    if cfg.embodiment:
-        emb = dict(max_speed=cfg.emb_max_speed, max_accel=cfg.emb_max_accel, slip=cfg.emb_slip)
-        variants.append(('embodiment', emb,
-                         reg.CameraLimits(max_speed=float(cfg.emb_max_speed),
-                                          max_accel=cfg.emb_max_accel)))
-    results: List[MethodResult] = []
-    infos: Dict[str, dict] = {}
-    mmp_weights: Dict[bool, np.ndarray] = {}
-    for variant, opts, limits in variants:
-        log(f'[camera] variant {variant}: learner {opts or "= human camera"}')
-        results += run_regressions(train, test, limits, variant)
-        for with_start in (False, True):
-            r, w = run_mmp(train, test, opts, with_start, None if with_start else initial, cfg,
-                           variant, mmp_weights.get(with_start))
-            mmp_weights[with_start] = w
-            results.append(r)
-            log(f'[camera]   {r.method}: fit {r.fit_time:.1f} s')
-        for with_start in (False, True):
-            r, info = run_adv(train, test, opts, with_start, None if with_start else initial,
-                              cfg, variant)
-            results.append(r)
-            infos[f'{variant}/{r.method}'] = info
-            st = info['solve_times']
-            log(f'[camera]   {r.method}: fit {r.fit_time:.1f} s ({r.note}); test solve '
-                f'{st.mean():.3f} s per sequence (max {st.max():.3f})')
+        f'{np.mean([len(s) for s in train + test]):.0f} frames; settings '
+        + ('chosen by validation on the training sequences' if cfg.select else 'fixed'))
+    variants = list(dict.fromkeys(cfg.variants))
+    for v in variants:
+        get_embodiment(v, cfg)          # unknown names fail before any fit
+    jobs = [dict(variant=v, train=train, test=test, cfg=cfg) for v in variants]
+    if cfg.jobs > 1 and len(jobs) > 1:
+        from .parallel import run_jobs
+        # Workers print nothing of their own (their log would interleave); the table says all.
+        quiet = replace(cfg, progress=False, log=_no_log)
+        for j in jobs:
+            j['cfg'] = quiet
+        parts = run_jobs(run_variant, jobs, n_jobs=cfg.jobs, progress=cfg.progress,
+                         desc='variants')
+    else:
+        parts = [run_variant(**j) for j in jobs]
+    results: List[MethodResult] = [r for p in parts for r in p['results']]
+    infos: Dict[str, dict] = {k: v for p in parts for k, v in p['infos'].items()}
+    selections = {(v, m): sel for v, p in zip(variants, parts) for m, sel in p['selections'].items()}
     summaries = summarise(results, cfg.bootstrap)
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     write_csv(out, results, summaries, infos, test)
+    write_selection_csv(out / 'selection.csv', selections)
     table = markdown_table(summaries, infos, len(train))
     (out / 'table.md').write_text(table)
     plot_trajectory(out / 'trajectory.png', results, test, cfg.plot_index)
     plot_losses(out / 'losses.png', summaries)
     log(table)
     log(f'[camera] wrote {out}/')
-    return dict(results=results, summaries=summaries, infos=infos, train=train, test=test)
+    return dict(results=results, summaries=summaries, infos=infos, selections=selections,
+                train=train, test=test)
+
+
+def _no_log(_msg: str) -> None:
+    pass
+
+
+def write_selection_csv(path: Path, selections: dict) -> None:
+    """Every candidate setting tried by validation, its loss and whether it was chosen."""
+    with open(path, 'w', newline='') as fh:
+        w = csv.writer(fh)
+        w.writerow(['variant', 'method', 'params', 'validation_squared_deg2', 'chosen',
+                    'fit_sequences', 'validation_sequences'])
+        for (variant, method), sel in selections.items():
+            n_fit = '+'.join(str(len(f)) for f, _ in sel.splits)
+            n_val = '+'.join(str(len(v)) for _, v in sel.splits)
+            for c, loss in zip(sel.candidates, sel.losses):
+                w.writerow([variant, method, format_params(c), f'{loss:.6g}',
+                            int(c == sel.chosen), n_fit, n_val])
 
 
 def write_csv(out: Path, results, summaries, infos, test) -> None:
@@ -344,11 +524,13 @@ def write_csv(out: Path, results, summaries, infos, test) -> None:
     with open(out / 'summary.csv', 'w', newline='') as fh:
         w = csv.writer(fh)
         w.writerow(['variant', 'method', 'squared_deg2', 'squared_lo', 'squared_hi', 'absolute_deg',
-                    'absolute_lo', 'absolute_hi', 'fit_time_s', 'predict_time_s', 'note'])
+                    'absolute_lo', 'absolute_hi', 'fit_time_s', 'predict_time_s', 'note',
+                    'params', 'validation_squared_deg2'])
         for s in summaries:
             w.writerow([s.variant, s.method, f'{s.squared:.6g}', f'{s.squared_ci[0]:.6g}',
                         f'{s.squared_ci[1]:.6g}', f'{s.absolute:.6g}', f'{s.absolute_ci[0]:.6g}',
-                        f'{s.absolute_ci[1]:.6g}', f'{s.fit_time:.3f}', f'{s.predict_time:.3f}', s.note])
+                        f'{s.absolute_ci[1]:.6g}', f'{s.fit_time:.3f}', f'{s.predict_time:.3f}', s.note,
+                        format_params(s.params), f'{s.validation_loss:.6g}'])
     with open(out / 'fit_history.csv', 'w', newline='') as fh:
         # LP fit: objective of the restricted master LP and how many policies priced out per
         # round (0 = optimal). Subgradient fit: F(w), |feature gap| and the equilibrium gaps.
@@ -367,17 +549,19 @@ def write_csv(out: Path, results, summaries, infos, test) -> None:
 def markdown_table(summaries: Sequence[Summary], infos: dict, n_train: int) -> str:
     lines = []
     for variant in dict.fromkeys(s.variant for s in summaries):
-        title = ('Same camera (learner = human camera)' if variant == 'same'
-                 else 'Embodiment transfer (slower learner camera)')
+        emb = EMBODIMENTS.get(variant)
+        title = f'Learner camera `{variant}`' + (f': {emb.description}' if emb else '')
         lines += [f'**{title}**', '',
-                  '| method | squared loss (deg^2) [95% CI] | absolute loss (deg) [95% CI] | fit time (s) | note |',
-                  '|---|---|---|---|---|']
+                  '| method | squared loss (deg^2) [95% CI] | absolute loss (deg) [95% CI] '
+                  '| settings | validation (deg^2) | fit time (s) | note |',
+                  '|---|---|---|---|---|---|---|']
         for s in summaries:
             if s.variant != variant:
                 continue
+            val = '' if np.isnan(s.validation_loss) else f'{s.validation_loss:.2f}'
             lines.append(f'| {s.method} | {s.squared:.2f} [{s.squared_ci[0]:.2f}, {s.squared_ci[1]:.2f}] '
                          f'| {s.absolute:.2f} [{s.absolute_ci[0]:.2f}, {s.absolute_ci[1]:.2f}] '
-                         f'| {s.fit_time:.1f} | {s.note} |')
+                         f'| {format_params(s.params)} | {val} | {s.fit_time:.1f} | {s.note} |')
         lines.append('')
     if infos:
         lines += ['**AIOC fits**', '',
@@ -485,7 +669,32 @@ def build_parser() -> argparse.ArgumentParser:
                    help='prune warm-started strategy sets beyond this size')
     p.add_argument('--mmp-iter', type=int, default=d.mmp_iter)
     p.add_argument('--mmp-l2', type=float, default=d.mmp_l2)
-    p.add_argument('--no-embodiment', action='store_true', help='skip the embodiment variant')
+    p.add_argument('--n-train', type=int, default=d.n_train,
+                   help='use the first N training sequences (default 23)')
+    p.add_argument('--n-test', type=int, default=d.n_test,
+                   help='use the first N test sequences (default 23)')
+    p.add_argument('--max-frames', type=int, default=None, help='truncate every sequence')
+    p.add_argument('--variants', default=','.join(d.variants),
+                   help='comma-separated learner cameras: ' + ', '.join(EMBODIMENTS)
+                        + ', embodiment (the --emb-* options); default: same,embodiment')
+    p.add_argument('--no-select', action='store_true',
+                   help='fixed settings (window 1, --adv-bound, --mmp-l2, no ridge) instead of '
+                        'choosing them by validation on the training sequences')
+    p.add_argument('--folds', type=int, default=d.folds,
+                   help='forward validation folds over the training sequences (default 1: fit '
+                        'on the first two thirds, score the last third)')
+    p.add_argument('--windows', default=','.join(map(str, d.windows)),
+                   help='game_state_window grid in frames (default 1,15,60)')
+    p.add_argument('--ridges', default=','.join(f'{x:g}' for x in d.ridges),
+                   help='LS/LS_C/LS_MI ridge grid (per frame)')
+    p.add_argument('--mmp-l2s', default=','.join(f'{x:g}' for x in d.mmp_l2s))
+    p.add_argument('--adv-bounds', default=','.join(f'{x:g}' for x in d.adv_bounds),
+                   help='fit_lp box bound grid')
+    p.add_argument('--adv-l2s', default=','.join(f'{x:g}' for x in d.adv_l2s),
+                   help='Algorithm 2 l2 grid (--fitter subgradient)')
+    p.add_argument('--jobs', type=int, default=d.jobs, help='variants run in parallel (joblib)')
+    p.add_argument('--no-embodiment', action='store_true',
+                   help='only the same camera (= --variants same)')
     p.add_argument('--emb-max-speed', type=int, default=d.emb_max_speed,
                    help='learner camera speed limit (velocity level) in the embodiment variant')
     p.add_argument('--emb-max-accel', type=int, default=None)
@@ -501,10 +710,22 @@ def config_from_args(args) -> ExperimentConfig:
                            adv_bound=args.adv_bound, adv_step=args.adv_step,
                            adv_l2=args.adv_l2, solve_tol=args.solve_tol,
                            max_strategies=args.max_strategies, mmp_iter=args.mmp_iter,
-                           mmp_l2=args.mmp_l2, embodiment=not args.no_embodiment,
+                           mmp_l2=args.mmp_l2, n_train=args.n_train, n_test=args.n_test,
+                           max_frames=args.max_frames,
+                           variants=('same',) if args.no_embodiment else _names(args.variants),
+                           select=not args.no_select, folds=args.folds,
+                           windows=_numbers(args.windows, int, '--windows'),
+                           ridges=_numbers(args.ridges, float, '--ridges'),
+                           mmp_l2s=_numbers(args.mmp_l2s, float, '--mmp-l2s'),
+                           adv_bounds=_numbers(args.adv_bounds, float, '--adv-bounds'),
+                           adv_l2s=_numbers(args.adv_l2s, float, '--adv-l2s'), jobs=args.jobs,
                            emb_max_speed=args.emb_max_speed, emb_max_accel=args.emb_max_accel,
                            emb_slip=args.emb_slip, plot_index=args.plot_index,
                            progress=not args.no_progress)
+    for v in cfg.variants:
+        get_embodiment(v, cfg)
+    if 1 not in cfg.windows:
+        raise ValueError('--windows: the grid must include 1 (X_t itself)')
     if args.quick:
         cfg.n_train, cfg.n_test, cfg.max_frames = 4, 3, 120
         cfg.adv_iter, cfg.mmp_iter, cfg.bootstrap = min(cfg.adv_iter, 20), min(cfg.mmp_iter, 10), 200
@@ -512,6 +733,23 @@ def config_from_args(args) -> ExperimentConfig:
         cfg.log('[camera] note: the regression baselines are projected open loop; slip is not '
                 'modelled for them')
     return cfg
+
+
+def _names(text: str) -> Tuple[str, ...]:
+    names = tuple(t.strip() for t in text.split(',') if t.strip())
+    if not names:
+        raise ValueError('--variants: at least one name')
+    return names
+
+
+def _numbers(text: str, kind, option: str) -> tuple:
+    try:
+        values = tuple(kind(t) for t in text.split(',') if t.strip())
+    except ValueError:
+        raise ValueError(f'{option}: comma-separated numbers, got {text!r}') from None
+    if not values:
+        raise ValueError(f'{option}: at least one value')
+    return values
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
