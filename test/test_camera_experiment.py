@@ -139,3 +139,21 @@ def test_selection_reports_the_chosen_settings(tmp_path):
     assert {r['method'] for r in rows} == set(exp.METHODS)
     assert sum(int(r['chosen']) for r in rows if r['method'] == 'LS_C') == 1
     assert 'validation (deg^2)' in (tmp_path / 'table.md').read_text()
+
+
+def test_bag_dir_errors_say_what_is_wrong(tmp_path, capsys):
+    from aioc_ros.data.bags import write_sequences
+    from aioc_ros.data.sequences import CameraSequence
+    seqs = _short(3)
+    write_sequences(tmp_path / 'basketball_train', seqs[:1])
+    write_sequences(tmp_path / 'basketball_test', seqs[2:])
+    args = ['--bag-dir', str(tmp_path), '--out', str(tmp_path / 'o'), '--no-progress']
+    assert exp.main(args) == 2
+    assert '1 sequence(s); the camera experiment (fit and validate) training bag needs at ' \
+           'least 2' in capsys.readouterr().err
+    write_sequences(tmp_path / 'basketball_train', seqs[:2], overwrite=True)
+    write_sequences(tmp_path / 'basketball_test',
+                    [CameraSequence(s.game_state[:, :10], s.pan_deg, name=s.name)
+                     for s in seqs[2:]], overwrite=True)
+    assert exp.main(args) == 2
+    assert '10 values per message; the camera task needs 14' in capsys.readouterr().err

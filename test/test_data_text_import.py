@@ -108,3 +108,25 @@ def test_cli_generate(tmp_path, capsys):
     test = read_sequences(tmp_path / 'basketball_test')
     assert [s.name for s in train + test] == ['seq_000', 'seq_001', 'seq_002', 'seq_003']
     assert sorted(p.name for p in tmp_path.iterdir()) == ['basketball_test', 'basketball_train']
+
+
+def test_cli_import_split_writes_train_and_test_bags(tmp_path, capsys):
+    from aioc_ros.data.basketball import simulate_dataset
+    from aioc_ros.data.text_import import write_text
+    seqs = simulate_dataset(5, seed=4, mean_length=60, min_length=50, max_length=70)
+    src = write_text(tmp_path / 'games.txt', seqs)
+    out = tmp_path / 'mine'
+    assert cli_main(['import', str(src), str(out), '--split', '3']) == 0
+    train = read_sequences(out / 'basketball_train')
+    test = read_sequences(out / 'basketball_test')
+    assert [s.name for s in train] == ['games_000', 'games_001', 'games_002']
+    assert [s.name for s in test] == ['games_003', 'games_004']
+    np.testing.assert_allclose(test[1].pan_deg, seqs[4].pan_deg, atol=1e-12)
+    assert cli_main(['import', str(src), str(out), '--split', '3']) == 2     # exists
+    assert 'exists already' in capsys.readouterr().err
+    for bad in ('0', '5'):
+        assert cli_main(['import', str(src), str(tmp_path / 'x'), '--split', bad]) == 2
+        assert 'needs 1 <= N < 5 (the file has 5 sequences' in capsys.readouterr().err
+    assert not (tmp_path / 'x').exists()
+    assert cli_main(['import', str(src), str(out), '--split', '4', '--force']) == 0
+    assert len(read_sequences(out / 'basketball_test')) == 1

@@ -74,3 +74,22 @@ def test_replay_command_line_reports_a_bad_parameter(capsys):
     with pytest.raises(SystemExit) as e:
         main(['--offline', '-p', 'game_state_window:=0'])
     assert e.value.code == 2 and 'game_state_window' in capsys.readouterr().err
+
+
+def test_main_takes_users_bags_and_says_what_is_wrong_with_one(tmp_path, capsys):
+    from aioc_ros.experiments.replay import main
+    seqs = simulate_dataset(3, seed=6, mean_length=160, min_length=150, max_length=170)
+    train = write_sequences(tmp_path / 'train', seqs[:2])
+    test = write_sequences(tmp_path / 'test', seqs[2:])
+    rc = main(['--offline', '--train-bag', str(train), '--test-bag', str(test), '--out',
+               str(tmp_path / 'out'), '-p', 'lp_max_iter:=3'])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert f'Test bag {test} ({len(seqs[2])} frames, 1 sequences)' in out
+    narrow = write_sequences(tmp_path / 'narrow', [type(seqs[0])(s.game_state[:, :13],
+                                                                 s.pan_deg, name=s.name)
+                                                   for s in seqs[:2]])
+    assert main(['--offline', '--train-bag', str(narrow), '--test-bag', str(test)]) == 2
+    assert '13 values per message; the camera task needs 14' in capsys.readouterr().err
+    assert main(['--train-bag', str(tmp_path / 'nowhere'), '--test-bag', str(test)]) == 2
+    assert 'no such bag' in capsys.readouterr().err

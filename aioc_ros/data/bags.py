@@ -19,7 +19,8 @@ from typing import Iterable, Iterator, NamedTuple, Sequence
 
 import numpy as np
 
-from aioc_ros.data.sequences import FRAME_RATE_HZ, PAN_MAX_DEG, PAN_MIN_DEG, CameraSequence
+from aioc_ros.data.sequences import (FRAME_RATE_HZ, N_GAME_FEATURES, PAN_MAX_DEG, PAN_MIN_DEG,
+                                     CameraSequence)
 
 GAME_STATE_TOPIC = '/game/state'
 OPERATOR_TOPIC = '/operator/joint_states'
@@ -381,3 +382,47 @@ def _segments_from_markers(frame_t: np.ndarray, markers: list) -> list:
         segments.append((open_name, open_t, int(frame_t[-1]), 'right'))
     return [(name, int(np.searchsorted(frame_t, t0, 'left')),
              int(np.searchsorted(frame_t, t1, side))) for name, t0, t1, side in segments]
+
+
+def read_demonstrations(path: os.PathLike | str, *, min_sequences: int = 1,
+                        n_features: int = N_GAME_FEATURES, role: str = 'this use'
+                        ) -> list[CameraSequence]:
+    """:func:`read_sequences` for a bag someone wants to learn from or test on, with a
+    BagError that says what is wrong with a bag that cannot be used: missing, empty, missing
+    topics, one unbroken stream (no markers and no gaps), X_t of the wrong size, non-finite
+    values, sequences shorter than 2 frames, fewer than ``min_sequences`` sequences
+    (``role`` names the use in that message, e.g. 'training')."""
+    path = Path(path)
+    info = bag_info(path)                    # missing or corrupt: BagError
+    if info.message_count == 0:
+        raise BagError(path, 'empty bag (no messages)')
+    counts = {t.topic: t.count for t in info.topics}
+    missing = [t for t in (GAME_STATE_TOPIC, OPERATOR_TOPIC) if not counts.get(t)]
+    if missing:
+        has = ', '.join(f'{t} ({n})' for t, n in counts.items()) or 'none'
+        raise BagError(path, f'missing topic(s) {", ".join(missing)}: a camera-demonstration '
+                             f'bag needs {GAME_STATE_TOPIC} ({GAME_STATE_TYPE}) and '
+                             f'{OPERATOR_TOPIC} ({JOINT_STATE_TYPE}, joint {PAN_JOINT!r}); '
+                             f'it has {has} (docs/bags.md)')
+    sequences = read_sequences(path)
+    if not counts.get(MARKER_TOPIC) and len(sequences) == 1 and info.duration_s > 0:
+        raise BagError(path, f'cannot cut into demonstrations: no {MARKER_TOPIC} messages and '
+                             f'no silence longer than {SPLIT_GAP_S:g} s in '
+                             f'{info.duration_s:.1f} s of frames; add begin/end markers or '
+                             f'gaps between sequences (docs/bags.md)')
+    width = sequences[0].game_state.shape[1]
+    if width != n_features:
+        raise BagError(path, f'{GAME_STATE_TOPIC} has {width} values per message; the camera '
+                             f'task needs {n_features} (X_t, one per court zone)')
+    for s in sequences:
+        for what, values in (('game state', s.game_state), ('pan', s.pan_deg)):
+            bad = np.flatnonzero(~np.isfinite(values.reshape(len(s), -1)).all(axis=1))
+            if bad.size:
+                raise BagError(path, f'{s.name}: non-finite {what} (NaN or inf) at frame '
+                                     f'{int(bad[0])} of {len(s)}')
+        if len(s) < 2:
+            raise BagError(path, f'{s.name}: {len(s)} frame; a demonstration needs at least 2')
+    if len(sequences) < min_sequences:
+        raise BagError(path, f'{len(sequences)} sequence(s); {role} needs at least '
+                             f'{min_sequences}')
+    return sequences

@@ -4,6 +4,8 @@
     aioc-bags simulate OUT [--operator NAME] [--seed 0] [--n-sequences 46]
                                                   another operator model's train/test bags
     aioc-bags import FILE.txt OUT_BAG [--rate 60] [--force]
+    aioc-bags import FILE.txt OUT --split N         OUT/basketball_train (first N sequences)
+                                                  and OUT/basketball_test (the rest)
     aioc-bags info BAG
 
 Errors (missing or malformed input) print one line and exit with status 2.
@@ -52,8 +54,23 @@ def _simulate(args) -> int:
 
 
 def _import(args) -> int:
-    from aioc_ros.data.text_import import text_to_bag
+    from aioc_ros.data.text_import import read_text, text_to_bag
 
+    if args.split is not None:
+        # One text file of a user's demonstrations -> the train/test pair every command reads.
+        out = Path(args.bag)
+        targets = [out / 'basketball_train', out / 'basketball_test']
+        existing = [str(t) for t in targets if t.exists()]
+        if existing and not args.force:
+            raise FileExistsError(f'{", ".join(existing)}: exists already (use --force)')
+        sequences = read_text(args.file, rate_hz=args.rate)
+        n = args.split
+        if not 1 <= n < len(sequences):
+            raise ValueError(f'{args.file}: --split {n} needs 1 <= N < {len(sequences)} (the '
+                             f'file has {len(sequences)} sequences; at least one must be left '
+                             f'to test)')
+        _write_split(out, sequences, n)
+        return 0
     sequences = text_to_bag(args.file, args.bag, rate_hz=args.rate, overwrite=args.force)
     frames = sum(len(s) for s in sequences)
     print(f'{args.bag}: {len(sequences)} sequences, {frames} frames from {args.file}')
@@ -103,7 +120,11 @@ def build_parser() -> argparse.ArgumentParser:
     m.set_defaults(func=_simulate)
     i = sub.add_parser('import', help='convert a text demonstration file to a bag')
     i.add_argument('file', help='text file: header row, then frame, pan_deg, features...')
-    i.add_argument('bag', help='output bag directory (must not exist unless --force)')
+    i.add_argument('bag', help='output bag directory (must not exist unless --force); with '
+                               '--split, the folder of basketball_train/ and basketball_test/')
+    i.add_argument('--split', type=int, default=None, metavar='N',
+                   help='the first N sequences of the file train, the rest test (in file '
+                        'order: the later sequences judge what was learned on the earlier)')
     i.add_argument('--rate', type=float, default=60.0, help='frame rate in Hz (default: 60)')
     i.add_argument('--force', action='store_true', help='replace an existing output bag')
     i.set_defaults(func=_import)

@@ -139,22 +139,28 @@ def default_bag_root() -> Path:
 
 
 def load_sequences(cfg: ExperimentConfig):
-    """(train, test) CameraSequences: the bundled bags, or the simulator with ``simulate``."""
+    """(train, test) CameraSequences: the bags under ``bag_dir`` (default: the bundled ones),
+    or the simulator with ``simulate``. Uses the first ``n_train`` / ``n_test`` sequences, or
+    all there are when a bag has fewer (at least 2 to train, for validation, and 1 to test)."""
     if cfg.simulate:
         from ..data.basketball import simulate_dataset
         data = simulate_dataset(n_sequences=46, seed=cfg.seed)
         train, test = data[:23], data[23:]
     else:
-        from ..data.bags import read_sequences
+        from ..data.bags import read_demonstrations
         root = Path(cfg.bag_dir) if cfg.bag_dir else default_bag_root()
         tr, te = root / 'basketball_train', root / 'basketball_test'
         if not tr.exists() or not te.exists():
             raise FileNotFoundError(f'bags not found under {root} (basketball_train/, '
                                     f'basketball_test/); pass --bag-dir or use --simulate')
-        train, test = list(read_sequences(str(tr))), list(read_sequences(str(te)))
+        # BagError (a ValueError) says what is wrong with a bag that cannot be used.
+        train = read_demonstrations(tr, min_sequences=2, role='the camera experiment (fit '
+                                                          'and validate) training bag')
+        test = read_demonstrations(te, min_sequences=1, role='the test bag')
     if len(train) < cfg.n_train or len(test) < cfg.n_test:
-        raise ValueError(f'need {cfg.n_train} training and {cfg.n_test} test sequences, got '
-                         f'{len(train)} and {len(test)}')
+        cfg.log(f'[camera] note: using all {min(len(train), cfg.n_train)} training and '
+                f'{min(len(test), cfg.n_test)} test sequences (asked for {cfg.n_train} and '
+                f'{cfg.n_test})')
     train, test = train[: cfg.n_train], test[: cfg.n_test]
     if cfg.max_frames:
         cut = lambda s: CameraSequence(s.game_state[: cfg.max_frames], s.pan_deg[: cfg.max_frames],

@@ -42,7 +42,7 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 
 from ..baselines import regression as reg
-from ..data.bags import iter_raw, read_sequences
+from ..data.bags import iter_raw, read_demonstrations, read_sequences
 from ..data.sequences import CameraSequence
 from ..tasks import camera
 from ..nodes.background import BackgroundNode, local_dds_env
@@ -256,6 +256,13 @@ def wait_until(pred, timeout: float, period: float = 0.2) -> bool:
     return pred()
 
 
+def check_bags(train_bag: Path, test_bag: Path) -> tuple:
+    """Both bags' sequences, or a BagError that says what is wrong with one (before any
+    process starts)."""
+    return (read_demonstrations(train_bag, min_sequences=1, role='the training bag'),
+            read_demonstrations(test_bag, min_sequences=1, role='the test bag'))
+
+
 def run(out: Path, *, train_rate: float = 4.0, test_rate: float = 1.0, domain_id: int = 57,
         learner_params: Optional[dict] = None, train_bag: Path = TRAIN_BAG,
         test_bag: Path = TEST_BAG, log=print) -> dict:
@@ -264,7 +271,7 @@ def run(out: Path, *, train_rate: float = 4.0, test_rate: float = 1.0, domain_id
     state = out / 'learner_state.npz'
     if state.exists():
         state.unlink()
-    train_seqs = read_sequences(train_bag)
+    train_seqs, _ = check_bags(train_bag, test_bag)
     test_seqs = stamped_sequences(test_bag)
     # The one-LP fit for the w updates: at this data size (23 sequences) it finds a much better
     # w than the same time of subgradient steps (docs/main-job.md); -p update_method:=subgradient
@@ -339,6 +346,7 @@ def run(out: Path, *, train_rate: float = 4.0, test_rate: float = 1.0, domain_id
     summary['_run'] = {'commands': len(commands), 'plans': len(plans),
                        'control_rate_hz': 1.0 / float(np.mean(gaps)) if gaps.size else 0.0,
                        'test_frames': int(sum(s.stamps.size for s in test_seqs)),
+                       'test_sequences': len(test_seqs),
                        'test_wall_s': test_wall,
                        'total_wall_s': time.monotonic() - t0,
                        'solve_time_median_ms': float(d.get('solve_time_median_ms', 'nan')),
@@ -379,7 +387,7 @@ def run_offline(out: Path, *, learner_params: Optional[dict] = None, tick_offset
     from ..online import OnlineAIOC
     out.mkdir(parents=True, exist_ok=True)
     config = learner_config({**(learner_params or {}), 'learn': True})
-    train_seqs = read_sequences(train_bag)
+    train_seqs, _ = check_bags(train_bag, test_bag)
     t0 = time.monotonic()
     on = OnlineAIOC(config)
     for s in stamped_sequences(train_bag):
@@ -412,6 +420,7 @@ def run_offline(out: Path, *, learner_params: Optional[dict] = None, tick_offset
     summary['_run'] = {'commands': len(commands), 'plans': len(plans),
                        'control_rate_hz': config.frame_rate / every,
                        'test_frames': int(sum(s.stamps.size for s in test_seqs)),
+                       'test_sequences': len(test_seqs),
                        'total_wall_s': time.monotonic() - t0,
                        'solve_time_median_ms': 1e3 * float(np.median(solve)),
                        'solve_time_p99_ms': 1e3 * float(np.percentile(solve, 99)),
@@ -505,6 +514,10 @@ def main(argv=None) -> int:
                    help='the node\'s maths in this process, without DDS (deterministic)')
     p.add_argument('--tick-offset', type=int, default=0,
                    help='with --offline: the first test frame a control tick follows')
+    p.add_argument('--train-bag', type=Path, default=TRAIN_BAG,
+                   help='bag the node learns from (default: the bundled basketball_train)')
+    p.add_argument('--test-bag', type=Path, default=TEST_BAG,
+                   help='bag the node steers on (default: the bundled basketball_test)')
     a = p.parse_args(argv)
     params = {}
     for item in a.param:
@@ -516,14 +529,21 @@ def main(argv=None) -> int:
         learner_config(params)
     except ValueError as e:
         p.error(str(e))
+    try:
+        # Users' own bags: say what is wrong with one before starting anything.
+        check_bags(a.train_bag, a.test_bag)
+    except ValueError as e:             # BagError
+        print(f'replay: error: {e}', file=sys.stderr)
+        return 2
+    bags = dict(train_bag=a.train_bag, test_bag=a.test_bag)
     if a.offline:
-        summary = run_offline(a.out, learner_params=params, tick_offset=a.tick_offset)
+        summary = run_offline(a.out, learner_params=params, tick_offset=a.tick_offset, **bags)
     else:
         summary = run(a.out, train_rate=a.train_rate, test_rate=a.test_rate,
-                      domain_id=a.domain_id, learner_params=params)
+                      domain_id=a.domain_id, learner_params=params, **bags)
     r = summary.pop('_run')
-    print(f'\nTest bag ({r["test_frames"]} frames, 23 sequences), loss per frame against the '
-          f'human pan:')
+    print(f'\nTest bag {a.test_bag} ({r["test_frames"]} frames, {r["test_sequences"]} '
+          f'sequences), loss per frame against the human pan:')
     print(f'  {"method":24s} {"squared (deg^2)":>16s} {"absolute (deg)":>15s}')
     for k, v in summary.items():
         print(f'  {k:24s} {v["squared"]:16.2f} {v["absolute"]:15.3f}')
