@@ -1,6 +1,7 @@
 """The Figure 5 experiment end to end (aioc_ros.experiments.camera)."""
 import csv
 import os
+from dataclasses import replace
 import subprocess
 import sys
 
@@ -127,6 +128,12 @@ def test_selection_reports_the_chosen_settings(tmp_path):
                                variants=('same',), windows=(1, 5), ridges=(0.0, 1.0),
                                mmp_l2s=(0.01,), adv_bounds=(10.0,), log=lambda m: None)
     res = exp.run(cfg)
+    # The same with the two variants in two worker processes (results cross the boundary).
+    par = exp.run(replace(cfg, variants=('same', 'slow'), jobs=2, out=str(tmp_path / 'par')))
+    assert {(r.variant, r.method) for r in par['results']} >= {('slow', 'Adv'), ('same', 'LS')}
+    same_par = {r.method: r for r in par['results'] if r.variant == 'same'}
+    for r in res['results']:
+        np.testing.assert_allclose(same_par[r.method].pan[0], r.pan[0], atol=1e-6)
     sel = res['selections'][('same', 'LS_C')]
     assert len(sel.candidates) == 4 and sel.chosen in sel.candidates
     assert sel.loss == min(sel.losses)

@@ -391,7 +391,10 @@ def run_method(method: str, train: Sequence[CameraSequence], test: Sequence[Came
                 solve_times.append(g.solve_time)
                 gaps.append(g.gap)
                 marginals.append(g.learner_marginals)
-            info = dict(fit=res, solve_times=np.asarray(solve_times), test_gaps=np.asarray(gaps))
+            # Without the support sets (they hold HiGHS models): the report needs none, and
+            # the result must cross process boundaries with --jobs.
+            info = dict(fit=replace(res, strategies=None), solve_times=np.asarray(solve_times),
+                        test_gaps=np.asarray(gaps))
     for j, s in enumerate(test):
         if marginals is None:
             pan = hold(per_step[j], k, len(s))
