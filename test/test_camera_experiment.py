@@ -134,6 +134,13 @@ def test_selection_reports_the_chosen_settings(tmp_path):
     same_par = {r.method: r for r in par['results'] if r.variant == 'same'}
     for r in res['results']:
         np.testing.assert_allclose(same_par[r.method].pan[0], r.pan[0], atol=1e-6)
+    # Planner settings chosen once on `same` and reused: no planner selection under `slow`.
+    once = exp.run(replace(cfg, variants=('same', 'slow'), planners_select_on_same=True,
+                           out=str(tmp_path / 'once')))
+    assert ('slow', 'Adv') not in once['selections'] and ('slow', 'LS_C') in once['selections']
+    slow = {r.method: r for r in once['results'] if r.variant == 'slow'}
+    assert slow['Adv'].params == once['selections'][('same', 'Adv')].chosen
+    assert 'settings chosen on same' in slow['Adv'].note
     sel = res['selections'][('same', 'LS_C')]
     assert len(sel.candidates) == 4 and sel.chosen in sel.candidates
     assert sel.loss == min(sel.losses)

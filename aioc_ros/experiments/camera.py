@@ -112,6 +112,7 @@ class ExperimentConfig:
     adv_bounds: Tuple[float, ...] = (3.0, 10.0, 30.0)   # fit_lp box
     adv_l2s: Tuple[float, ...] = (0.0, 1e-3, 1e-2)      # subgradient fit
     jobs: int = 1                             # variants in parallel (joblib)
+    planners_select_on_same: bool = False     # MMP/Adv settings chosen on `same`, reused
     emb_max_speed: int = 1
     emb_max_accel: Optional[int] = None
     emb_slip: float = 0.0
@@ -434,9 +435,11 @@ def select_params(method: str, train: Sequence[CameraSequence], emb: Embodiment,
 
 
 def run_variant(variant: str, train: Sequence[CameraSequence], test: Sequence[CameraSequence],
-                cfg: 'ExperimentConfig') -> dict:
+                cfg: 'ExperimentConfig', fixed: Optional[Dict[str, dict]] = None) -> dict:
     """Every method under one learner camera: settings chosen by validation on ``train``
-    (unless ``cfg.select`` is off), then fitted on all of ``train`` and scored on ``test``."""
+    (unless ``cfg.select`` is off, or ``fixed`` gives a method's settings), then fitted on all
+    of ``train`` and scored on ``test``."""
+    fixed = fixed or {}
     log = cfg.log
     emb = get_embodiment(variant, cfg)
     methods = [m for m in METHODS if not (m == 'LS' and variant != 'same')]  # LS projected is LS_C
@@ -446,7 +449,9 @@ def run_variant(variant: str, train: Sequence[CameraSequence], test: Sequence[Ca
         f'start location {home_deg:+.0f} deg')
     for m in methods:
         t0 = time.perf_counter()
-        if cfg.select:
+        if m in fixed:
+            params = fixed[m]
+        elif cfg.select:
             sel = select_params(m, train, emb, cfg)
             selections[m] = sel
             params = sel.chosen
@@ -455,6 +460,8 @@ def run_variant(variant: str, train: Sequence[CameraSequence], test: Sequence[Ca
         r, info = run_method(m, train, test, emb, params, cfg)
         r.params = params
         r.validation_loss = selections[m].loss if m in selections else float('nan')
+        if m in fixed:
+            r.note = (r.note + '; ' if r.note else '') + 'settings chosen on same'
         results.append(r)
         if info is not None:
             infos[f'{variant}/{m}'] = info
@@ -476,7 +483,17 @@ def run(cfg: ExperimentConfig) -> dict:
     variants = list(dict.fromkeys(cfg.variants))
     for v in variants:
         get_embodiment(v, cfg)          # unknown names fail before any fit
-    jobs = [dict(variant=v, train=train, test=test, cfg=cfg) for v in variants]
+    first = []
+    if cfg.select and cfg.planners_select_on_same and 'same' in variants and len(variants) > 1:
+        # The planners' validation (many fits) once, on the human's camera; the other learner
+        # cameras reuse those settings (the regressions, cheap, still choose per camera).
+        first = [run_variant('same', train, test, cfg)]
+        variants = ['same'] + [v for v in variants if v != 'same']
+        chosen = {r.method: r.params for r in first[0]['results'] if r.method in PLANNERS}
+        jobs = [dict(variant=v, train=train, test=test, cfg=cfg, fixed=chosen)
+                for v in variants[1:]]
+    else:
+        jobs = [dict(variant=v, train=train, test=test, cfg=cfg) for v in variants]
     if cfg.jobs > 1 and len(jobs) > 1:
         from .parallel import run_jobs
         # Workers print nothing of their own (their log would interleave); the table says all.
@@ -487,6 +504,7 @@ def run(cfg: ExperimentConfig) -> dict:
                          desc='variants')
     else:
         parts = [run_variant(**j) for j in jobs]
+    parts = first + parts
     results: List[MethodResult] = [r for p in parts for r in p['results']]
     infos: Dict[str, dict] = {k: v for p in parts for k, v in p['infos'].items()}
     selections = {(v, m): sel for v, p in zip(variants, parts) for m, sel in p['selections'].items()}
@@ -702,6 +720,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--adv-l2s', default=','.join(f'{x:g}' for x in d.adv_l2s),
                    help='Algorithm 2 l2 grid (--fitter subgradient)')
     p.add_argument('--jobs', type=int, default=d.jobs, help='variants run in parallel (joblib)')
+    p.add_argument('--planners-select-on-same', action='store_true',
+                   help='choose MMP/Adv settings once, on the same camera, and reuse them for '
+                        'the other learner cameras (saves most of the fits)')
     p.add_argument('--no-embodiment', action='store_true',
                    help='only the same camera (= --variants same)')
     p.add_argument('--emb-max-speed', type=int, default=d.emb_max_speed,
@@ -728,6 +749,7 @@ def config_from_args(args) -> ExperimentConfig:
                            mmp_l2s=_numbers(args.mmp_l2s, float, '--mmp-l2s'),
                            adv_bounds=_numbers(args.adv_bounds, float, '--adv-bounds'),
                            adv_l2s=_numbers(args.adv_l2s, float, '--adv-l2s'), jobs=args.jobs,
+                           planners_select_on_same=args.planners_select_on_same,
                            emb_max_speed=args.emb_max_speed, emb_max_accel=args.emb_max_accel,
                            emb_slip=args.emb_slip, plot_index=args.plot_index,
                            progress=not args.no_progress)
