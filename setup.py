@@ -35,6 +35,7 @@ setup(
         'numpy>=1.24',
         'scipy>=1.10',
         'highspy>=1.7',
+        'numba>=0.60',
         'threadpoolctl>=3',
         'rosbags>=0.10',
         'mcap>=1.1',

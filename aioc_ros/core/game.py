@@ -21,12 +21,15 @@ from typing import Callable, Optional
 import highspy
 import numpy as np
 
+from . import kernels as _k
 from ._blas import one_blas_thread
+from .kernels import check_kernels
 from .policy import mixture_policy
 from .process import DecisionProcess
 from .structures import Features, StateLoss, as_features, as_loss
 
 _INF = highspy.kHighsInf
+_NO_BASE = np.zeros((1, 1))
 
 
 class _Stack:
@@ -165,8 +168,9 @@ class StrategySets:
     """
 
     def __init__(self, demonstrator: DecisionProcess, learner: DecisionProcess, loss: StateLoss,
-                 features: Features):
+                 features: Features, kernels: str = 'numba'):
         self.demonstrator, self.learner, self.loss, self.features = demonstrator, learner, loss, features
+        self.kernels = check_kernels(kernels)
         T = demonstrator.horizon
         Gd, Gl = loss.matrix.shape
         # Only what the payoffs need is kept per strategy: the policy (compact integers) and
@@ -188,21 +192,41 @@ class StrategySets:
     def sizes(self) -> tuple:
         return self.learner_policies.n, self.adversary_policies.n
 
-    def adversary_reward(self, learner_mixture: np.ndarray) -> np.ndarray:
-        """Expected loss of each demonstrator state against a learner mixture: (T, S_d)."""
+    def adversary_reward(self, learner_mixture: np.ndarray,
+                         plus: Optional[np.ndarray] = None) -> np.ndarray:
+        """Expected loss of each demonstrator state against a learner mixture: (T, S_d).
+
+        ``plus`` (T, S_d) is added (the feature reward), fused with the expansion to states.
+        """
         T, (Gd, Gl) = self.demonstrator.horizon, self.loss.matrix.shape
         mlg = (learner_mixture @ self.learner_reduced.view).reshape(T, Gl)
-        return self.loss.expand_demonstrator(mlg @ self.loss.matrix.T)
+        return self._expand(mlg @ self.loss.matrix.T, self.loss.demonstrator_groups, plus)
 
     def learner_cost(self, adversary_mixture: np.ndarray) -> np.ndarray:
         """Expected loss of each learner state against an adversary mixture: (T, S_l)."""
         T, (Gd, Gl) = self.demonstrator.horizon, self.loss.matrix.shape
         mdg = (adversary_mixture @ self.adversary_reduced.view).reshape(T, Gd)
-        return self.loss.expand_learner(mdg @ self.loss.matrix)
+        return self._expand(mdg @ self.loss.matrix, self.loss.learner_groups, None)
+
+    def _expand(self, x: np.ndarray, groups: Optional[np.ndarray],
+                plus: Optional[np.ndarray]) -> np.ndarray:
+        """(T, G) per-group values -> (T, S) per-state values (+ plus)."""
+        if groups is not None and self.kernels == 'numba':
+            return _k.expand_add(x, groups, _NO_BASE if plus is None else plus, plus is not None)
+        x = x if groups is None else x[:, groups]
+        return x if plus is None else x + plus
+
+    def _reduce(self, m: np.ndarray, learner_side: bool) -> np.ndarray:
+        """(T, S) marginals of one side -> (T, G) loss-group marginals."""
+        loss = self.loss
+        groups = loss.learner_groups if learner_side else loss.demonstrator_groups
+        if groups is not None and self.kernels == 'numba':
+            return _k.group_sum(m, groups, loss.matrix.shape[1 if learner_side else 0])
+        return loss.reduce_learner(m) if learner_side else loss.reduce_demonstrator(m)
 
     def add_learner(self, policy: np.ndarray) -> None:
-        m = self.learner.marginals(policy)
-        mlg = self.loss.reduce_learner(m)
+        m = self.learner.marginals(policy, kernels=self.kernels)
+        mlg = self._reduce(m, True)
         # l[j, k] for the new row: <Lg^T mdg_k, mlg_j> over all columns at once.
         row = self.adversary_reduced.view @ (mlg @ self.loss.matrix.T).ravel()
         self.learner_policies.append(policy)
@@ -212,8 +236,8 @@ class StrategySets:
         self.age_learner.append(self._tick())
 
     def add_adversary(self, policy: np.ndarray, weights: np.ndarray) -> None:
-        m = self.demonstrator.marginals(policy)
-        mdg = self.loss.reduce_demonstrator(m)
+        m = self.demonstrator.marginals(policy, kernels=self.kernels)
+        mdg = self._reduce(m, False)
         col = self.learner_reduced.view @ (mdg @ self.loss.matrix).ravel()
         phi = self.features.expectation(m)
         self.adversary_policies.append(policy)
@@ -269,6 +293,9 @@ def _keep(weights: np.ndarray, ages: list, keep_recent: int) -> np.ndarray:
     return np.flatnonzero(mask)
 
 
+METHODS = ('double_oracle', 'multi_oracle')
+
+
 @dataclass
 class GameResult:
     """The certified equilibrium of one AIOC game (see :func:`solve_game`)."""
@@ -298,7 +325,9 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
                weights, *, tol: float = 1e-6, max_iter: int = 1000,
                warm_start: Optional[StrategySets] = None, max_strategies: Optional[int] = None,
                markov_policy: bool = True,
-               callback: Optional[Callable[[int, float, float, float], None]] = None) -> GameResult:
+               callback: Optional[Callable[[int, float, float, float], None]] = None,
+               method: str = 'double_oracle', kernels: str = 'numba',
+               responses: int = 3) -> GameResult:
     """Equilibrium of the AIOC game for fixed Lagrange weights, by double oracle (Algorithm 1).
 
     The learner (rows) minimises and the adversary (columns) maximises
@@ -332,8 +361,24 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         Compute ``learner_policy`` (T, S_l, A_l); switch off when only values are needed.
     callback
         Called as ``callback(iteration, lower, value, upper)`` after each iteration.
+    method
+        ``'double_oracle'``: one best response per side and iteration (above).
+        ``'multi_oracle'``: also the best responses to the mixtures of the ``responses - 1``
+        previous subgame solutions (each one compiled backward and forward pass), which adds
+        several strategies per LP solve when the subgame support keeps moving (small w).
+        Every method certifies with the same bounds.
+    kernels
+        ``'numba'``: the compiled passes of :mod:`aioc_ros.core.kernels`; ``'numpy'``: the
+        reference implementation (same values to rounding; kept to test and benchmark against).
+    responses
+        ``'multi_oracle'`` only: best responses per side and iteration (>= 1).
     """
     start = time.perf_counter()
+    if method not in METHODS:
+        raise ValueError(f'method: expected one of {METHODS}, got {method!r}')
+    check_kernels(kernels)
+    if int(responses) != responses or responses < 1:
+        raise ValueError(f'responses: must be a positive integer, got {responses!r}')
     loss = as_loss(loss)
     features = as_features(features)
     _check_game(demonstrator, learner, loss, features)
@@ -350,17 +395,25 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
     sets = warm_start
     if sets is not None and not (sets.demonstrator is demonstrator and sets.learner is learner
                                  and sets.loss is loss and sets.features is features):
-        sets = _transfer(sets, demonstrator, learner, loss, features, w)
+        sets = _transfer(sets, demonstrator, learner, loss, features, w, kernels)
     if sets is None:
-        sets = StrategySets(demonstrator, learner, loss, features)
+        sets = StrategySets(demonstrator, learner, loss, features, kernels)
+    sets.kernels = kernels
     if sets.adversary_policies.n == 0:
         # Seed: the adversary that ignores the loss, then the learner's answer to it.
-        sets.add_adversary(demonstrator.best_response(feature_reward).policy, w)
+        sets.add_adversary(demonstrator.best_response(feature_reward, kernels=kernels).policy, w)
     if sets.learner_policies.n == 0:
         sets.add_learner(learner.best_response(sets.learner_cost(np.array([1.0])),
-                                               maximize=False).policy)
+                                               maximize=False, kernels=kernels).policy)
     psi = sets.adversary_features.view @ w
     sets.lp.set_psi(psi)
+
+    def adversary_response(q):
+        return demonstrator.best_response(sets.adversary_reward(q, plus=feature_reward),
+                                          maximize=True, kernels=kernels)
+
+    def learner_response(r):
+        return learner.best_response(sets.learner_cost(r), maximize=False, kernels=kernels)
 
     def certify():
         """Solve the subgame; both best responses and the bounds they give."""
@@ -368,10 +421,12 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         if out is None:
             return None
         value, q, r = out
-        br_adv = demonstrator.best_response(sets.adversary_reward(q) + feature_reward, maximize=True)
-        br_learner = learner.best_response(sets.learner_cost(r), maximize=False)
+        br_adv = adversary_response(q)
+        br_learner = learner_response(r)
         lower = br_learner.value + float(r @ (sets.adversary_features.view @ w))
         return value, q, r, br_adv, br_learner, br_adv.value, lower
+
+    recent: list = []          # multi_oracle: earlier subgame mixtures (q, r)
 
     converged, message = False, ''
     value = lower = upper = np.nan
@@ -401,10 +456,23 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         if not added:
             message = 'no best response improves the subgame (LP accuracy limit)'
             break
+        if method == 'multi_oracle':
+            # Responses to the averages of this and the i most recent subgame mixtures: when the
+            # support keeps moving (small w), the strategies the subgame needs next, found now
+            # instead of one LP solve each. A duplicate costs a column, never correctness.
+            J, K = sets.sizes
+            sum_q, sum_r = q_pad(q, J), q_pad(r, K)
+            for i, (q_old, r_old) in enumerate(recent, start=2):
+                sum_q += q_pad(q_old, J)
+                sum_r += q_pad(r_old, K)
+                sets.add_adversary(adversary_response(q_pad(sum_q / i, sets.sizes[0])).policy, w)
+                sets.add_learner(learner_response(q_pad(sum_r / i, sets.sizes[1])).policy)
+            recent = ([(q, r)] + recent)[: responses - 1]
         if max_strategies is not None and sets.prune(q_pad(q, sets.sizes[0]),
                                                      q_pad(r, sets.sizes[1]), max_strategies):
             sets.lp.set_psi(sets.adversary_features.view @ w)
             pruned_since_solve = True
+            recent = []                # their indices no longer match the sets
     else:
         message = f'max_iter={max_iter} reached'
         if pruned_since_solve:
@@ -418,19 +486,29 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
     # The strategies the certificate speaks of are those of the last LP solve.
     J, K = q.size, r.size
     lp_ = sets.learner_policies.view[:J]
-    support_j, support_k = np.flatnonzero(q > 0), np.flatnonzero(r > 0)
-    lm = np.array([learner.marginals(lp_[j]) for j in support_j])
-    am = np.array([demonstrator.marginals(sets.adversary_policies.view[k]) for k in support_k])
-    learner_marginals = np.tensordot(q[support_j], lm, axes=1)
-    adversary_marginals = np.tensordot(r[support_k], am, axes=1)
+    if kernels == 'numba':
+        # One (T, S, A) accumulator instead of the support's stacked (J, T, S) marginals.
+        learner_marginals, learner_policy = _k.mixture(
+            *learner._kernel_args, learner.initial, lp_, q, learner.n_actions, markov_policy)
+        adversary_marginals, _ = _k.mixture(
+            *demonstrator._kernel_args, demonstrator.initial, sets.adversary_policies.view[:K], r,
+            demonstrator.n_actions, False)
+    else:
+        support_j, support_k = np.flatnonzero(q > 0), np.flatnonzero(r > 0)
+        lm = np.array([learner.marginals(lp_[j], kernels=kernels) for j in support_j])
+        am = np.array([demonstrator.marginals(sets.adversary_policies.view[k], kernels=kernels)
+                       for k in support_k])
+        learner_marginals = np.tensordot(q[support_j], lm, axes=1)
+        adversary_marginals = np.tensordot(r[support_k], am, axes=1)
+        learner_policy = (mixture_policy(lp_[support_j], lm, q[support_j], learner.n_actions)
+                          if markov_policy else None)
     result = GameResult(
         value=float(value), lower=float(lower), upper=float(upper),
         gap=float(max(upper - lower, 0.0)), iterations=it, converged=converged,
         learner_mixture=q, adversary_mixture=r,
         learner_policies=lp_.copy(), adversary_policies=sets.adversary_policies.view[:K].copy(),
         learner_marginals=learner_marginals, adversary_marginals=adversary_marginals,
-        learner_policy=(mixture_policy(lp_[support_j], lm, q[support_j], learner.n_actions)
-                        if markov_policy else None),
+        learner_policy=learner_policy,
         feature_expectation=r @ sets.adversary_features.view[:K],
         expected_loss=float(q @ sets.losses[:J, :K] @ r),
         strategies=sets, solve_time=time.perf_counter() - start, message=message)
@@ -459,7 +537,8 @@ def _check_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss: S
     features.check(demonstrator.horizon, demonstrator.n_states)
 
 
-def _transfer(old: StrategySets, demonstrator, learner, loss, features, w) -> StrategySets:
+def _transfer(old: StrategySets, demonstrator, learner, loss, features, w,
+              kernels: str = 'numba') -> StrategySets:
     """Re-evaluate an earlier task's policies on new processes (same state sets).
 
     Policies from a task of another horizon are cut to the new horizon, or extended by
@@ -468,7 +547,7 @@ def _transfer(old: StrategySets, demonstrator, learner, loss, features, w) -> St
     if (old.demonstrator.n_states, old.learner.n_states) != (demonstrator.n_states, learner.n_states):
         raise ValueError('warm_start: strategy sets come from processes with other state sets')
     T = demonstrator.horizon
-    new = StrategySets(demonstrator, learner, loss, features)
+    new = StrategySets(demonstrator, learner, loss, features, kernels)
     for p in old.adversary_policies.view:
         new.add_adversary(_fit_horizon(p, T, demonstrator), w)
     for p in old.learner_policies.view:

@@ -23,6 +23,8 @@ from typing import Optional, Union
 import numpy as np
 from scipy import sparse
 
+from . import kernels as _k
+
 ArrayLike = Union[np.ndarray, list, tuple]
 
 _PROB_ATOL = 1e-8
@@ -135,6 +137,11 @@ class DecisionProcess:
             self._stacked_csr(self.successors, self.probabilities)
         self.initial = _initial_distribution(initial, S)
         self._rows = np.arange(S)
+        # The compiled passes take every process as time-varying; a stationary one is a
+        # (1, A, S, K) view with tv=False.
+        tv = self.successors.ndim == 4
+        self._kernel_args = (self.successors if tv else self.successors[None],
+                             self.probabilities if tv else self.probabilities[None], tv)
 
     @staticmethod
     def _stacked_csr(succ: np.ndarray, prob: np.ndarray) -> sparse.csr_matrix:
@@ -191,17 +198,22 @@ class DecisionProcess:
         _csr_matvec(csr, values, out.reshape(-1))
         return out
 
-    def best_response(self, reward: np.ndarray, maximize: bool = True) -> BestResponse:
+    def best_response(self, reward: np.ndarray, maximize: bool = True, *,
+                      kernels: str = 'numba') -> BestResponse:
         """Best deterministic time-varying policy for a state reward (T, S), by value iteration.
 
         ``maximize=False`` minimises (the reward is then a cost). The value counts the reward of
         every visited state, t = 0 .. T-1, from the initial distribution. Ties go to the lowest
-        action index, so the result is reproducible.
+        action index, so the result is reproducible. ``kernels='numpy'`` runs the reference
+        implementation instead of the compiled loop (same result to rounding).
         """
         T, S = self.horizon, self.n_states
         reward = np.asarray(reward, dtype=float)
         if reward.shape != (T, S):
             raise ValueError(f'reward: expected shape (T, S) = {(T, S)}, got {reward.shape}')
+        if _k.check_kernels(kernels) == 'numba':
+            policy, values = _k.best_response(*self._kernel_args, reward, maximize, self.mask)
+            return BestResponse(policy, float(self.initial @ values), values)
         sign = 1.0 if maximize else -1.0
         r = reward if maximize else -reward
         # Q-values and their maxima of every step are kept and the argmax found once at the
@@ -225,10 +237,17 @@ class DecisionProcess:
             policy[q_all[:, a, :] >= best] = a
         return BestResponse(policy, sign * float(self.initial @ value), sign * value)
 
-    def marginals(self, policy: np.ndarray) -> np.ndarray:
-        """State marginals (T, S) of a deterministic (T, S) or stochastic (T, S, A) policy."""
+    def marginals(self, policy: np.ndarray, *, kernels: str = 'numba') -> np.ndarray:
+        """State marginals (T, S) of a deterministic (T, S) or stochastic (T, S, A) policy.
+
+        ``kernels='numpy'`` runs the reference implementation instead of the compiled loop.
+        """
         T, S, A = self.horizon, self.n_states, self.n_actions
         policy = np.asarray(policy)
+        if _k.check_kernels(kernels) == 'numba' and policy.shape in ((T, S), (T, S, A)):
+            if policy.ndim == 2 and not np.issubdtype(policy.dtype, np.integer):
+                raise ValueError('policy: a deterministic policy must hold integer actions')
+            return _k.marginals(*self._kernel_args, self.initial, policy)
         m = np.empty((T, S))
         m[0] = self.initial
         rows = self._rows

@@ -1,0 +1,222 @@
+"""Compiled per-step loops of the solver (numba), in one place.
+
+A backward or forward pass is T sequential steps of O(A S K) work each. Written with numpy,
+every step pays several microseconds of dispatch for a few microseconds of arithmetic (the
+camera game: 305 states, T = 376); compiled, a pass costs what its arithmetic costs. The numpy
+versions in :mod:`aioc_ros.core.process` stay as the reference (``kernels='numpy'``) that the
+tests compare these against: the loops below add in the same order as numpy's bincount and
+scipy's CSR product, so both give the same values to rounding.
+
+Stationary successor lists (A, S, K) are passed as a (1, A, S, K) view with ``tv=False``.
+
+``cache=True`` writes the compiled code next to this file (or, when the package is installed
+read-only, to numba's user cache / ``NUMBA_CACHE_DIR``), so only the first process compiles.
+When no cache location is writable at all, numba refuses ``cache=True``; the kernels then
+compile per process instead of failing the import.
+"""
+from __future__ import annotations
+
+import warnings
+
+import numba
+import numpy as np
+
+KERNELS = ('numba', 'numpy')
+
+
+def check_kernels(kernels: str) -> str:
+    if kernels not in KERNELS:
+        raise ValueError(f"kernels: expected one of {KERNELS}, got {kernels!r}")
+    return kernels
+
+
+def _jit(func):
+    try:
+        return numba.njit(cache=True, nogil=True)(func)
+    except RuntimeError as e:             # "cannot cache function ...: no locator available"
+        warnings.warn(f'aioc_ros.core.kernels: numba cache unavailable ({e}); compiling per process',
+                      RuntimeWarning, stacklevel=2)
+        return numba.njit(cache=False, nogil=True)(func)
+
+
+@_jit
+def _backward(succ, prob, tv, reward, sign, mask, policy, value_out):
+    """Value iteration for ``sign * reward`` (maximised); fills policy (T, S), value_out (S,).
+
+    Ties go to the lowest feasible action (strict ``>``), as in the numpy reference.
+    """
+    T, S = reward.shape
+    A, K = succ.shape[1], succ.shape[3]
+    value = np.empty(S)
+    nxt = np.empty(S)
+    for s in range(S):
+        value[s] = sign * reward[T - 1, s]
+        a0 = 0
+        while not mask[s, a0]:
+            a0 += 1
+        policy[T - 1, s] = a0
+    for t in range(T - 2, -1, -1):
+        st = t if tv else 0
+        for s in range(S):
+            best = -np.inf
+            arg = 0
+            for a in range(A):
+                if not mask[s, a]:
+                    continue
+                q = 0.0
+                for k in range(K):
+                    q += prob[st, a, s, k] * value[succ[st, a, s, k]]
+                if q > best:
+                    best = q
+                    arg = a
+            policy[t, s] = arg
+            nxt[s] = best + sign * reward[t, s]
+        value[:] = nxt
+    value_out[:] = value
+
+
+@_jit
+def _backward_deterministic(succ, tv, reward, sign, mask, policy, value_out):
+    """:func:`_backward` for one successor per action (K = 1): the probability is 1 and is
+    not multiplied in, as the numpy reference's gather does not either (2x faster)."""
+    T, S = reward.shape
+    A = succ.shape[1]
+    value = np.empty(S)
+    nxt = np.empty(S)
+    for s in range(S):
+        value[s] = sign * reward[T - 1, s]
+        a0 = 0
+        while not mask[s, a0]:
+            a0 += 1
+        policy[T - 1, s] = a0
+    for t in range(T - 2, -1, -1):
+        st = t if tv else 0
+        for s in range(S):
+            best = -np.inf
+            arg = 0
+            for a in range(A):
+                if mask[s, a]:
+                    q = value[succ[st, a, s, 0]]
+                    if q > best:
+                        best = q
+                        arg = a
+            policy[t, s] = arg
+            nxt[s] = best + sign * reward[t, s]
+        value[:] = nxt
+    value_out[:] = value
+
+
+def best_response(succ: np.ndarray, prob: np.ndarray, tv: bool, reward: np.ndarray,
+                  maximize: bool, mask: np.ndarray, policy_dtype=np.intp):
+    """Compiled backward pass: ``(policy (T, S), values at t = 0 (S,))`` in the reward's sign."""
+    T, S = reward.shape
+    policy = np.empty((T, S), dtype=policy_dtype)
+    values = np.empty(S)
+    sign = 1.0 if maximize else -1.0
+    reward = np.ascontiguousarray(reward, dtype=np.float64)
+    if succ.shape[3] == 1:
+        _backward_deterministic(succ, tv, reward, sign, mask, policy, values)
+    else:
+        _backward(succ, prob, tv, reward, sign, mask, policy, values)
+    return policy, sign * values
+
+
+@_jit
+def _forward_deterministic(succ, prob, tv, policy, m):
+    T, S = m.shape
+    K = succ.shape[3]
+    for t in range(T - 1):
+        st = t if tv else 0
+        row = m[t + 1]
+        row[:] = 0.0
+        for s in range(S):
+            a = policy[t, s]
+            ms = m[t, s]
+            if K == 1:                  # as the reference: the probability is 1
+                row[succ[st, a, s, 0]] += ms
+            else:
+                for k in range(K):
+                    row[succ[st, a, s, k]] += ms * prob[st, a, s, k]
+
+
+@_jit
+def _forward_stochastic(succ, prob, tv, policy, m):
+    T, S = m.shape
+    A, K = succ.shape[1], succ.shape[3]
+    for t in range(T - 1):
+        st = t if tv else 0
+        row = m[t + 1]
+        row[:] = 0.0
+        for a in range(A):
+            for s in range(S):
+                w = m[t, s] * policy[t, s, a]
+                for k in range(K):
+                    row[succ[st, a, s, k]] += w * prob[st, a, s, k]
+
+
+def marginals(succ: np.ndarray, prob: np.ndarray, tv: bool, initial: np.ndarray,
+              policy: np.ndarray) -> np.ndarray:
+    """Compiled forward pass of a deterministic (T, S) or stochastic (T, S, A) policy."""
+    T, S = policy.shape[:2]
+    m = np.empty((T, S))
+    m[0] = initial
+    if policy.ndim == 2:
+        _forward_deterministic(succ, prob, tv, policy, m)
+    else:
+        _forward_stochastic(succ, prob, tv, np.ascontiguousarray(policy, dtype=np.float64), m)
+    return m
+
+
+@_jit
+def group_sum(x, groups, n_groups):
+    """(T, S) per-state values -> (T, G) sums over each state's group (the loss reduction)."""
+    T, S = x.shape
+    out = np.zeros((T, n_groups))
+    for t in range(T):
+        for s in range(S):
+            out[t, groups[s]] += x[t, s]
+    return out
+
+
+@_jit
+def expand_add(x, groups, base, has_base):
+    """``x[:, groups] (+ base)``: (T, G) per-group values spread to (T, S) states, plus a reward."""
+    T, S = x.shape[0], groups.shape[0]
+    out = np.empty((T, S))
+    for t in range(T):
+        for s in range(S):
+            out[t, s] = x[t, groups[s]] + base[t, s] if has_base else x[t, groups[s]]
+    return out
+
+
+@_jit
+def _accumulate(policy, m, weight, total, numerator, fallback, markov):
+    """Add one deterministic policy of a mixture: marginals to ``total``, and for the Markov
+    policy its state-action mass to ``numerator`` and its weight to ``fallback``."""
+    T, S = m.shape
+    for t in range(T):
+        for s in range(S):
+            wm = weight * m[t, s]
+            total[t, s] += wm
+            if markov:
+                a = policy[t, s]
+                numerator[t, s, a] += wm
+                fallback[t, s, a] += weight
+
+
+def mixture(succ, prob, tv, initial, policies, weights, n_actions: int, markov: bool):
+    """Marginals (T, S) of a mixture of deterministic policies and, with ``markov``, the Markov
+    policy (T, S, A) with the same marginals (see :func:`aioc_ros.core.mixture_policy`)."""
+    T, S = policies.shape[1:]
+    total = np.zeros((T, S))
+    shape = (T, S, n_actions) if markov else (1, 1, 1)
+    numerator, fallback = np.zeros(shape), np.zeros(shape)
+    for j in np.flatnonzero(weights > 0):
+        m = marginals(succ, prob, tv, initial, policies[j])
+        _accumulate(policies[j], m, float(weights[j]), total, numerator, fallback, markov)
+    if not markov:
+        return total, None
+    reached = total[:, :, None] > 1e-300
+    norm = numerator.sum(axis=2, keepdims=True)
+    pi = np.where(reached, numerator / np.where(norm > 0, norm, 1.0), fallback)
+    return total, pi / pi.sum(axis=2, keepdims=True)

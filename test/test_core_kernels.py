@@ -1,0 +1,133 @@
+"""Compiled kernels against the numpy reference, and every solve_game method against the exact
+value (random processes with masks, time-varying transitions, stochastic policies)."""
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from aioc_ros.core import DecisionProcess, ProductFeatures, StateLoss, solve_game
+from aioc_ros.core.game import METHODS
+
+from conftest import random_process
+from test_core_game import full_game_value, random_game
+
+
+def random_masked_process(rng, S, A, T, K, time_varying):
+    shape = ((T - 1,) if time_varying else ()) + (A, S, K)
+    succ = rng.integers(0, S, shape)
+    prob = rng.random(shape)
+    prob /= prob.sum(axis=-1, keepdims=True)
+    mask = rng.random((S, A)) < 0.6
+    mask[np.arange(S), rng.integers(0, A, S)] = True
+    return DecisionProcess.from_successors(succ, prob, rng.dirichlet(np.ones(S)), T, mask=mask)
+
+
+@pytest.mark.parametrize('time_varying', [False, True])
+@pytest.mark.parametrize('K', [1, 3])
+def test_compiled_passes_equal_the_numpy_reference(rng, time_varying, K):
+    for _ in range(5):
+        S, A, T = int(rng.integers(5, 40)), int(rng.integers(2, 6)), int(rng.integers(2, 30))
+        p = random_masked_process(rng, S, A, T, K, time_varying)
+        reward = rng.normal(size=(T, S))
+        # Ties must break the same way: a reward on a coarse grid makes them common.
+        tied = np.round(rng.normal(size=(T, S)))
+        for r in (reward, tied):
+            for maximize in (True, False):
+                a = p.best_response(r, maximize, kernels='numba')
+                b = p.best_response(r, maximize, kernels='numpy')
+                np.testing.assert_array_equal(a.policy, b.policy)
+                np.testing.assert_allclose(a.values, b.values, rtol=0, atol=1e-9)
+                assert a.value == pytest.approx(b.value, abs=1e-9)
+                for policy in (a.policy, a.policy.astype(np.int8)):
+                    np.testing.assert_allclose(p.marginals(policy, kernels='numba'),
+                                               p.marginals(policy, kernels='numpy'), atol=1e-9)
+        stochastic = rng.dirichlet(np.ones(A), size=(T, S))
+        np.testing.assert_allclose(p.marginals(stochastic, kernels='numba'),
+                                   p.marginals(stochastic, kernels='numpy'), atol=1e-9)
+
+
+def test_compiled_game_equals_the_numpy_game(rng):
+    """Grouped loss, product features, masks: the whole solve agrees with the reference."""
+    for _ in range(6):
+        T, S, A = int(rng.integers(3, 12)), 12, 3
+        d = random_masked_process(rng, S, A, T, int(rng.integers(1, 3)), rng.random() < 0.5)
+        groups = rng.integers(0, 4, S)
+        loss = StateLoss(rng.random((4, 4)), groups, groups)
+        feats = ProductFeatures(rng.normal(size=(T, 2)), rng.normal(size=(S, 3)))
+        w = rng.normal(size=feats.n_features)
+        a = solve_game(d, d, loss, feats, w, tol=1e-10, kernels='numba')
+        b = solve_game(d, d, loss, feats, w, tol=1e-10, kernels='numpy')
+        assert a.value == pytest.approx(b.value, abs=1e-9)
+        assert a.iterations == b.iterations
+        np.testing.assert_allclose(a.learner_marginals, b.learner_marginals, atol=1e-9)
+        np.testing.assert_allclose(a.adversary_marginals, b.adversary_marginals, atol=1e-9)
+        np.testing.assert_allclose(a.learner_policy, b.learner_policy, atol=1e-9)
+        np.testing.assert_allclose(a.feature_expectation, b.feature_expectation, atol=1e-9)
+
+
+@pytest.mark.parametrize('method', METHODS)
+def test_every_method_certifies_the_exact_value(rng, method):
+    for _ in range(15):
+        d, l, L, phi, w = random_game(rng)
+        exact = full_game_value(d, l, L, phi, w)
+        res = solve_game(d, l, L, phi, w, tol=1e-10, method=method)
+        assert res.converged, res.message
+        assert res.lower - 1e-9 <= exact <= res.upper + 1e-9
+        assert res.value == pytest.approx(exact, abs=1e-8)
+        np.testing.assert_allclose(l.marginals(res.learner_policy), res.learner_marginals,
+                                   atol=1e-12)
+
+
+def test_methods_agree_on_larger_games_with_small_weights(rng):
+    """Weakly constrained games (small w) are where the methods differ in work, not value."""
+    for _ in range(3):
+        T, S = 8, 15
+        d, l = random_process(rng, S, 3, T), random_process(rng, S, 3, T)
+        L, phi = rng.random((S, S)), rng.normal(size=(T, S, 3))
+        w = 0.03 * rng.normal(size=3)
+        values = [solve_game(d, l, L, phi, w, tol=1e-9, method=m).value for m in METHODS]
+        np.testing.assert_allclose(values, values[0], atol=1e-7)
+
+
+@pytest.mark.parametrize('kwargs, match', [
+    (dict(method='simplex'), 'method'),
+    (dict(kernels='fortran'), 'kernels'),
+    (dict(responses=0), 'responses'),
+])
+def test_bad_solver_options_name_the_argument(rng, kwargs, match):
+    d, l, L, phi, w = random_game(rng)
+    with pytest.raises(ValueError, match=match):
+        solve_game(d, l, L, phi, w, **kwargs)
+    with pytest.raises(ValueError, match='kernels'):
+        d.best_response(np.zeros((d.horizon, d.n_states)), kernels='C')
+
+
+_SOLVE = ('import numpy as np\n'
+          'from aioc_ros.core import DecisionProcess\n'
+          'p = DecisionProcess.from_successors(np.array([[[1], [0]]]), np.ones((1, 2, 1)), 0, 3)\n'
+          'print(p.best_response(np.ones((3, 2))).value)\n')
+
+
+def _run(env_extra):
+    import os
+    env = dict(os.environ, **env_extra)
+    out = subprocess.run([sys.executable, '-W', 'always', '-c', _SOLVE], capture_output=True,
+                         text=True, env=env, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert float(out.stdout.strip().splitlines()[-1]) == pytest.approx(3.0)
+    return out
+
+
+def test_kernels_work_without_any_writable_cache():
+    """Installed read-only with no usable cache location at all (simulated: no locator
+    applies), the package still imports and solves; numba compiles per process."""
+    out = _run({'NUMBA_CACHE_LOCATOR_CLASSES': 'IPythonCacheLocator'})
+    assert 'numba cache unavailable' in out.stderr
+
+
+def test_kernels_cache_in_numba_cache_dir_when_the_tree_is_not_used(tmp_path):
+    """A read-only install caches where NUMBA_CACHE_DIR points (the in-tree locator excluded)."""
+    _run({'NUMBA_CACHE_LOCATOR_CLASSES': 'UserProvidedCacheLocator',
+          'NUMBA_CACHE_DIR': str(tmp_path)})
+    assert list(tmp_path.rglob('kernels._backward_deterministic*.nbi'))
