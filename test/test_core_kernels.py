@@ -131,3 +131,29 @@ def test_kernels_cache_in_numba_cache_dir_when_the_tree_is_not_used(tmp_path):
     _run({'NUMBA_CACHE_LOCATOR_CLASSES': 'UserProvidedCacheLocator',
           'NUMBA_CACHE_DIR': str(tmp_path)})
     assert list(tmp_path.rglob('kernels._backward_deterministic*.nbi'))
+
+
+def test_fit_lp_with_column_deletion_reaches_the_same_optimum(rng):
+    """Dropping weightless columns and rows (max_strategies) and the compiled kernels leave
+    the one-LP fit's optimum where the reference (numpy, nothing dropped) finds it."""
+    from aioc_ros.core import fit_lp, objective
+    from test_core_learn import random_demos
+    dropped = 0
+    for _ in range(4):
+        demos = random_demos(rng, n=5, T=7, Sd=8, Sl=7)
+        ref = fit_lp(demos, bound=5.0, tol=1e-9, kernels='numpy', max_strategies=None)
+        new = fit_lp(demos, bound=5.0, tol=1e-9, max_strategies=4)
+        assert ref.converged and new.converged, (ref.message, new.message)
+        assert new.objective == pytest.approx(ref.objective, abs=1e-7)
+        assert objective(demos, new.weights) == pytest.approx(new.objective, abs=1e-6)
+        dropped += sum(new.history['dropped'])
+    assert dropped > 0          # the deletion path ran
+
+
+def test_fit_lp_bad_max_strategies_names_the_argument(rng):
+    from aioc_ros.core import fit_lp
+    from test_core_learn import random_demos
+    with pytest.raises(ValueError, match='max_strategies'):
+        fit_lp(random_demos(rng, n=1), max_strategies=3)
+    with pytest.raises(ValueError, match='kernels'):
+        fit_lp(random_demos(rng, n=1), kernels='gpu')

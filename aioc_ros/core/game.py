@@ -137,7 +137,7 @@ class _SubgameLP:
 
 
 def _distribution(x: np.ndarray) -> np.ndarray:
-    x = np.clip(x, 0.0, None)
+    x = np.maximum(x, 0.0)              # np.clip costs 10x more on these small arrays
     s = x.sum()
     return x / s if s > 0 else np.full(x.size, 1.0 / x.size)
 
@@ -199,13 +199,13 @@ class StrategySets:
         ``plus`` (T, S_d) is added (the feature reward), fused with the expansion to states.
         """
         T, (Gd, Gl) = self.demonstrator.horizon, self.loss.matrix.shape
-        mlg = (learner_mixture @ self.learner_reduced.view).reshape(T, Gl)
+        mlg = _mix(learner_mixture, self.learner_reduced.view).reshape(T, Gl)
         return self._expand(mlg @ self.loss.matrix.T, self.loss.demonstrator_groups, plus)
 
     def learner_cost(self, adversary_mixture: np.ndarray) -> np.ndarray:
         """Expected loss of each learner state against an adversary mixture: (T, S_l)."""
         T, (Gd, Gl) = self.demonstrator.horizon, self.loss.matrix.shape
-        mdg = (adversary_mixture @ self.adversary_reduced.view).reshape(T, Gd)
+        mdg = _mix(adversary_mixture, self.adversary_reduced.view).reshape(T, Gd)
         return self._expand(mdg @ self.loss.matrix, self.loss.learner_groups, None)
 
     def _expand(self, x: np.ndarray, groups: Optional[np.ndarray],
@@ -252,12 +252,13 @@ class StrategySets:
         return self._clock
 
     def prune(self, learner_weights: np.ndarray, adversary_weights: np.ndarray,
-              max_strategies: int, keep_recent: int = 2) -> bool:
+              max_strategies: int, keep_recent: int = 2, rebuild_lp: bool = True) -> bool:
         """Drop zero-weight strategies when a set is larger than ``max_strategies``.
 
         The newest ``keep_recent`` of each set always stay (they are the freshest best
         responses and likely to matter at the next w). Returns True when anything was dropped;
-        the LP is then rebuilt (cheap: the payoff entries are kept).
+        the LP is then rebuilt (cheap: the payoff entries are kept) unless ``rebuild_lp`` is
+        False (the one-LP fit keeps its own LP). ``kept`` then holds the indices that stayed.
         """
         J, K = self.sizes
         if J <= max_strategies and K <= max_strategies:
@@ -266,6 +267,7 @@ class StrategySets:
         keep_k = _keep(adversary_weights, self.age_adversary, keep_recent)
         if keep_j.size == J and keep_k.size == K:
             return False
+        self.kept = (keep_j, keep_k)
         for s in (self.learner_policies, self.learner_reduced):
             s.keep(keep_j)
         for s in (self.adversary_policies, self.adversary_reduced, self.adversary_features):
@@ -273,12 +275,23 @@ class StrategySets:
         self.losses = self.losses[np.ix_(keep_j, keep_k)]
         self.age_learner = [self.age_learner[i] for i in keep_j]
         self.age_adversary = [self.age_adversary[i] for i in keep_k]
+        if not rebuild_lp:
+            return True
         self.lp = _SubgameLP()
         for k in range(keep_k.size):
             self.lp.add_adversary(np.empty(0), 0.0)
         for j in range(keep_j.size):
             self.lp.add_learner(self.losses[j])
         return True
+
+
+def _mix(weights: np.ndarray, stack: np.ndarray) -> np.ndarray:
+    """``weights @ stack`` over the support only: a mixture has a few strategies with weight,
+    and reading every stored row (tens of MB in a camera fit) dominated the product."""
+    support = np.flatnonzero(weights)
+    if 2 * support.size > weights.size:
+        return weights @ stack
+    return weights[support] @ stack[support]
 
 
 def _action_dtype(n_actions: int):

@@ -204,6 +204,21 @@ def _accumulate(policy, m, weight, total, numerator, fallback, markov):
                 fallback[t, s, a] += weight
 
 
+@_jit
+def _normalise_mixture(total, numerator, fallback):
+    """In place: numerator (T, S, A) -> the Markov policy, per (t, s) the state-action mass over
+    the state mass where the mixture reaches s, the weights (``fallback``) elsewhere."""
+    T, S, A = numerator.shape
+    for t in range(T):
+        for s in range(S):
+            src = numerator if total[t, s] > 1e-300 else fallback
+            z = 0.0
+            for a in range(A):
+                z += src[t, s, a]
+            for a in range(A):
+                numerator[t, s, a] = src[t, s, a] / z
+
+
 def mixture(succ, prob, tv, initial, policies, weights, n_actions: int, markov: bool):
     """Marginals (T, S) of a mixture of deterministic policies and, with ``markov``, the Markov
     policy (T, S, A) with the same marginals (see :func:`aioc_ros.core.mixture_policy`)."""
@@ -216,7 +231,5 @@ def mixture(succ, prob, tv, initial, policies, weights, n_actions: int, markov: 
         _accumulate(policies[j], m, float(weights[j]), total, numerator, fallback, markov)
     if not markov:
         return total, None
-    reached = total[:, :, None] > 1e-300
-    norm = numerator.sum(axis=2, keepdims=True)
-    pi = np.where(reached, numerator / np.where(norm > 0, norm, 1.0), fallback)
-    return total, pi / pi.sum(axis=2, keepdims=True)
+    _normalise_mixture(total, numerator, fallback)
+    return total, numerator

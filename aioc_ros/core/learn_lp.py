@@ -17,6 +17,7 @@ prices out on either side.
 """
 from __future__ import annotations
 
+import hashlib
 import time
 from typing import Optional, Sequence
 
@@ -25,6 +26,7 @@ import numpy as np
 
 from ._blas import one_blas_thread
 from .game import StrategySets, _check_game, _fit_horizon, new_highs
+from .kernels import check_kernels
 from .learn import Demonstration, FitResult, _progress
 
 _INF = highspy.kHighsInf
@@ -34,7 +36,8 @@ _INF = highspy.kHighsInf
 def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol: float = 1e-7,
            max_iter: int = 500, ftol: float = 0.0, patience: int = 10,
            warm_start: Optional[Sequence[Optional[StrategySets]]] = None,
-           progress: bool = False) -> FitResult:
+           progress: bool = False, kernels: str = 'numba',
+           max_strategies: Optional[int] = 16) -> FitResult:
     """Fit w by solving the constrained game of Definition 3 directly as one LP.
 
     Parameters
@@ -56,6 +59,16 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         one): their policies are the first columns and rows, so a refit after adding a
         demonstration starts where the last one ended. The returned strategies are each task's
         support (the policies with weight in the optimal LP), so they do not grow without bound.
+    kernels
+        ``'numba'`` (compiled passes) or ``'numpy'`` (the reference, for benchmarks and tests).
+    max_strategies
+        After each LP solve, a task with more adversary columns or learner rows than this drops
+        those without weight (zero primal value, zero dual: the current optimum stays optimal)
+        except its newest ``max_strategies // 2``, from the LP and from its strategy sets. Column generation keeps
+        adding policies every round when w moves (the camera fit: two per task and round);
+        without deletion the LP and the stored marginals grow without bound (about 1 GB over
+        60 rounds of 23 camera tasks). Exact pricing re-finds a dropped policy if it is needed
+        again, so the optimum is unchanged. None: never drop (the behaviour before issue 10).
 
     Returns a :class:`FitResult` whose ``objective`` is the LP optimum, equal to ``min F(w)``
     over the box at convergence, and whose ``feature_gap`` is
@@ -66,6 +79,9 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         raise ValueError('demonstrations: need at least one')
     if not bound > 0:
         raise ValueError(f'bound: must be positive, got {bound}')
+    check_kernels(kernels)
+    if max_strategies is not None and (int(max_strategies) != max_strategies or max_strategies < 4):
+        raise ValueError(f'max_strategies: None or an integer >= 4, got {max_strategies!r}')
     start = time.perf_counter()
     N = len(demos)
     K = demos[0].features.n_features
@@ -88,13 +104,25 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
     for n in range(N):
         h.addRow(1.0, 1.0, 0, none_i, none_v)
 
-    sets = [StrategySets(d.demonstrator, d.learner, d.loss, d.features) for d in demos]
+    sets = [StrategySets(d.demonstrator, d.learner, d.loss, d.features, kernels) for d in demos]
     r_cols: list = [[] for _ in range(N)]      # HiGHS column index of each adversary policy
     q_rows: list = [[] for _ in range(N)]      # HiGHS row index of each learner policy
     zero_w = np.zeros(K)
 
+    limits = [max_strategies] * N          # per task; doubled when a dropped policy returns
+    dropped_keys: list = [set() for _ in range(N)]
+
+    def returned(n: int, policy: np.ndarray, side: str) -> None:
+        # A policy priced in again after its deletion: this task's LP would cycle through the
+        # same few policies. Keep twice as many for it from now on (so deletion terminates).
+        if (side, _key(policy)) in dropped_keys[n]:
+            limits[n] *= 2
+            dropped_keys[n].clear()
+
     def add_column(n: int, policy: np.ndarray) -> None:
         s = sets[n]
+        if max_strategies is not None:
+            returned(n, policy, 'adversary')
         s.add_adversary(policy, zero_w)
         l_col = s.losses[:, -1]
         phi = s.adversary_features.view[-1]
@@ -105,6 +133,8 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
 
     def add_row(n: int, policy: np.ndarray) -> None:
         s = sets[n]
+        if max_strategies is not None:
+            returned(n, policy, 'learner')
         s.add_learner(policy)
         l_row = s.losses[-1]
         cols = np.concatenate([[n], r_cols[n]]).astype(np.int32)
@@ -127,19 +157,22 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
             for p in warm.learner_policies.view:
                 add_row(n, _fit_horizon(p, T, d.learner))
             continue
-        add_column(n, d.demonstrator.best_response(d.features.reward(zero_w, d.demonstrator.horizon)).policy)
+        add_column(n, d.demonstrator.best_response(d.features.reward(zero_w, d.demonstrator.horizon),
+                                                   kernels=kernels).policy)
         add_row(n, d.learner.best_response(sets[n].learner_cost(np.array([1.0])),
-                                           maximize=False).policy)
+                                           maximize=False, kernels=kernels).policy)
 
     bar = _progress(max_iter, progress)
     converged, message = False, f'max_iter={max_iter} reached'
-    hist = {'objective': [], 'added': [], 'time': []}
+    hist = {'objective': [], 'added': [], 'time': [], 'lp_time': [], 'dropped': []}
     it = 0
     w = np.zeros(K)
     x = y = None
     objective_value = np.nan
     for it in range(1, max_iter + 1):
+        t_lp = time.perf_counter()
         h.run()
+        hist['lp_time'].append(time.perf_counter() - t_lp)
         if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
             message = f'LP not optimal: {h.modelStatusToString(h.getModelStatus())}'
             break
@@ -151,18 +184,23 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         # side mean(c); min F(w) has -w.c, so d(-objective)/dc = -w and w = y as is.
         w = y[:K].copy()
         scale = max(1.0, abs(objective_value))
+        mixtures = [(_normalise(-y[q_rows[n]]), _normalise(x[r_cols[n]])) for n in range(N)]
+        n_cols = h.getNumCol() + h.getNumRow()
+        if max_strategies is not None:
+            mixtures, x, y = _drop_unused(h, sets, r_cols, q_rows, mixtures, x, y, limits,
+                                          dropped_keys)
+        hist['dropped'].append(n_cols - h.getNumCol() - h.getNumRow())
         added = 0
         for n, d in enumerate(demos):
             s = sets[n]
-            r = _normalise(x[r_cols[n]])
-            q = _normalise(-y[q_rows[n]])
+            q, r = mixtures[n]
             T = d.demonstrator.horizon
             # Column: the adversary's best response to q_n, priced with w.
-            br = d.demonstrator.best_response(s.adversary_reward(q) + d.features.reward(w, T),
-                                              maximize=True)
+            br = d.demonstrator.best_response(s.adversary_reward(q, plus=d.features.reward(w, T)),
+                                              maximize=True, kernels=kernels)
             in_set = float(np.max(q @ s.losses + s.adversary_features.view @ w))
             # Row: the learner's best response to r_n (both priced before either set grows).
-            brl = d.learner.best_response(s.learner_cost(r), maximize=False)
+            brl = d.learner.best_response(s.learner_cost(r), maximize=False, kernels=kernels)
             if br.value > in_set + tol * scale:
                 add_column(n, br.policy)
                 added += 1
@@ -196,6 +234,57 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
                      iterations=it, converged=converged, message=message, feature_gap=slack,
                      history={k: np.asarray(v) for k, v in hist.items()},
                      fit_time=time.perf_counter() - start, strategies=sets)
+
+
+def _key(policy: np.ndarray) -> bytes:
+    # A 16-byte digest: the policies themselves are 100 kB each in the camera fit.
+    return hashlib.blake2b(np.ascontiguousarray(policy, dtype=np.int32).tobytes(),
+                           digest_size=16).digest()
+
+
+def _drop_unused(h: highspy.Highs, sets: list, r_cols: list, q_rows: list, mixtures: list,
+                 x: np.ndarray, y: np.ndarray, limits: list, dropped_keys: list):
+    """Delete weightless columns and rows of oversized tasks from the LP and their sets.
+
+    Returns the tasks' mixtures over what stays and the solution ``x``, ``y`` without the
+    deleted entries; ``r_cols``/``q_rows`` are renumbered in place.
+    """
+    dead_cols, dead_rows = [], []
+    out = list(mixtures)
+    for n, s in enumerate(sets):
+        if max(s.sizes) <= limits[n]:
+            continue
+        q_raw, r_raw = -y[q_rows[n]], x[r_cols[n]]
+        learners, adversaries = s.learner_policies.view.copy(), s.adversary_policies.view.copy()
+        # The newest half always stays: deleting a policy right after it was priced in makes
+        # cycling likelier.
+        if not s.prune(q_raw, r_raw, limits[n], keep_recent=max(2, limits[n] // 2),
+                       rebuild_lp=False):
+            continue
+        keep_j, keep_k = s.kept
+        dropped_keys[n].update(('learner', _key(p)) for p in np.delete(learners, keep_j, axis=0))
+        dropped_keys[n].update(('adversary', _key(p))
+                               for p in np.delete(adversaries, keep_k, axis=0))
+        dead_rows.extend(np.delete(np.asarray(q_rows[n]), keep_j))
+        dead_cols.extend(np.delete(np.asarray(r_cols[n]), keep_k))
+        q_rows[n] = [q_rows[n][i] for i in keep_j]
+        r_cols[n] = [r_cols[n][i] for i in keep_k]
+        out[n] = (_normalise(q_raw[keep_j]), _normalise(r_raw[keep_k]))
+    if not dead_cols and not dead_rows:
+        return out, x, y
+    dead_cols = np.sort(np.asarray(dead_cols, dtype=np.int32))
+    dead_rows = np.sort(np.asarray(dead_rows, dtype=np.int32))
+    if dead_cols.size:
+        h.deleteCols(dead_cols.size, dead_cols)
+    if dead_rows.size:
+        h.deleteRows(dead_rows.size, dead_rows)
+    # HiGHS closes the gaps: every later index moves down by the deletions before it.
+    for n in range(len(sets)):
+        c = np.asarray(r_cols[n], dtype=np.int64)
+        r = np.asarray(q_rows[n], dtype=np.int64)
+        r_cols[n] = list(c - np.searchsorted(dead_cols, c))
+        q_rows[n] = list(r - np.searchsorted(dead_rows, r))
+    return out, np.delete(x, dead_cols), np.delete(y, dead_rows)
 
 
 def _normalise(x: np.ndarray) -> np.ndarray:

@@ -1,0 +1,218 @@
+"""Solver speed suite (issue 10): prints figures, asserts nothing (speed targets are not tests).
+
+    python benchmarks/bench_speed.py [--sections camera,grid,fit,online] [--quick]
+
+Every figure is measured against the previous implementation IN THE SAME RUN (the machine's
+speed varies by 50% with load; only same-run ratios mean anything): each case is solved by
+every variant back to back, so load changes hit all of them alike.
+
+* camera: 305-state camera games (the bundled training bags' game state and start pans, full
+  sequence length) at w scales 0, 0.01, 0.03, 0.1, 0.3, 1 (w = scale * N(0, 1), 32 features),
+  from several start states; tol 1e-6.
+* grid: ten 9x9 and ten 15x15 grid games (the grid experiment's processes, loss and features)
+  with w ~ N(0, 1); tol 1e-6.
+* fit: the camera fit (``fit_lp``, the camera experiment's settings) on the 23 training
+  sequences.
+* online: the node's one-LP update (``fit_lp`` as ``fit_lp_job`` calls it) over 23, 100 and
+  400 demonstrations (the training bags, then simulated sequences).
+
+Variants: ``reference`` is the code before issue 10 (``method='double_oracle',
+kernels='numpy'``); the others are the methods of :func:`aioc_ros.core.solve_game`.
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from aioc_ros.core import fit_lp, solve_game  # noqa: E402
+from aioc_ros.tasks import camera, gridworld  # noqa: E402
+
+GAME_VARIANTS = {
+    'reference': dict(method='double_oracle', kernels='numpy'),
+    'double_oracle': dict(method='double_oracle'),
+    'multi_oracle': dict(method='multi_oracle'),
+}
+
+
+def _p95(x):
+    return float(np.percentile(x, 95))
+
+
+def _table(title: str, rows: dict, reference: str = 'reference') -> None:
+    """rows: variant -> list of (seconds, iterations, value)."""
+    print(f'\n## {title}')
+    print('| variant | n | median ms | p95 ms | max ms | total s | median it | max it | '
+          'ratio median | ratio total | max |dvalue| |')
+    print('|---|---|---|---|---|---|---|---|---|---|---|')
+    ref = rows.get(reference)
+    for name, r in rows.items():
+        t = [x[0] for x in r]
+        it = [x[1] for x in r]
+        v = np.array([x[2] for x in r])
+        if ref is not None:
+            tr = [x[0] for x in ref]
+            ratio_med = statistics.median(tr) / statistics.median(t)
+            ratio_tot = sum(tr) / sum(t)
+            dv = float(np.max(np.abs(v - np.array([x[2] for x in ref]))
+                              / np.maximum(1.0, np.abs(v))))
+            extra = f'{ratio_med:.1f}x | {ratio_tot:.1f}x | {dv:.1e}'
+        else:
+            extra = '- | - | -'
+        print(f'| {name} | {len(t)} | {statistics.median(t) * 1e3:.1f} | {_p95(t) * 1e3:.1f} | '
+              f'{max(t) * 1e3:.1f} | {sum(t):.2f} | {statistics.median(it):.0f} | {max(it)} | '
+              f'{extra} |', flush=True)
+
+
+def _solve_all(games, variants, tol=1e-6, detail=None):
+    rows = {name: [] for name in variants}
+    for g, w, label in games:
+        for name, kw in variants.items():
+            res = solve_game(*g, w, tol=tol, **kw)
+            rows[name].append((res.solve_time, res.iterations, res.value))
+            if detail is not None:
+                detail.setdefault(label, {})[name] = (res.solve_time, res.iterations)
+    return rows
+
+
+def _training_sequences(n: int = 23):
+    from aioc_ros.experiments.camera import ExperimentConfig, load_sequences
+    train, _ = load_sequences(ExperimentConfig(n_train=n, n_test=1, progress=False))
+    return train
+
+
+def bench_camera(args) -> None:
+    seqs = _training_sequences()
+    rng = np.random.default_rng(10)
+    n_seq = 2 if args.quick else 3
+    starts = [None, -20.0, 15.0]          # None: the sequence's own first pan (Adv_SL)
+    scales = [0.0, 0.01, 0.03, 0.1, 0.3, 1.0]
+    games = []
+    for s in seqs[:n_seq]:
+        for start in starts[: 2 if args.quick else 3]:
+            if start is not None:
+                s = type(s)(s.game_state, np.concatenate([[start], s.pan_deg[1:]]), s.rate_hz,
+                            s.name)
+            dm = camera.demonstration_from_sequence(s, with_start=True)
+            g = (dm.demonstrator, dm.learner, dm.loss, dm.features)
+            for scale in scales:
+                w = scale * rng.normal(size=dm.features.n_features)
+                games.append((g, w, (s.name, start, scale)))
+    # The first call of each variant pays compilation / cache loading: not part of a solve.
+    for kw in GAME_VARIANTS.values():
+        solve_game(*games[0][0], games[0][1], **kw)
+    print(f'camera games: {len(games)} (S=305, A=5, T={games[0][0][0].horizon}..), '
+          f'scales {scales}')
+    detail: dict = {}
+    rows = _solve_all(games, GAME_VARIANTS, detail=detail)
+    _table(f'camera games ({len(games)}: {n_seq} sequences x starts x 6 w scales), tol 1e-6', rows)
+    print('\nper w scale, median ms / max iterations:')
+    for scale in scales:
+        keys = [k for k in detail if k[2] == scale]
+        cells = []
+        for name in GAME_VARIANTS:
+            t = [detail[k][name][0] for k in keys]
+            it = [detail[k][name][1] for k in keys]
+            cells.append(f'{name} {statistics.median(t) * 1e3:.0f} ms / {max(it)} it')
+        print(f'  scale {scale}: ' + ', '.join(cells))
+
+
+def bench_grid(args) -> None:
+    rng = np.random.default_rng(11)
+    for size in (9, 15):
+        theta = rng.uniform(0, 1, gridworld.N_COST_FEATURES)
+        tasks = gridworld.make_tasks(rng, 10, theta, size=size, p_demonstrator=0.7,
+                                     p_learner=0.7)
+        games = [((t.demonstrator, t.learner, t.loss, t.features),
+                  rng.normal(size=t.features.n_features), i) for i, t in enumerate(tasks)]
+        for kw in GAME_VARIANTS.values():
+            solve_game(*games[0][0], games[0][1], **kw)
+        rows = _solve_all(games, GAME_VARIANTS)
+        _table(f'{size}x{size} grid games, w ~ N(0, 1), T={games[0][0][0].horizon}, tol 1e-6',
+               rows)
+
+
+def _camera_fit_demos(seqs, window: int = 1, learner_options=None):
+    out = []
+    for s in seqs:
+        if window > 1:
+            s = type(s)(camera.window_mean(s.game_state, window), s.pan_deg, s.rate_hz, s.name)
+        out.append(camera.demonstration_from_sequence(s, learner_options, with_start=True))
+    return out
+
+
+FIT_VARIANTS = {
+    'reference': dict(kernels='numpy', max_strategies=None),   # before issue 10
+    'compiled': dict(max_strategies=None),                     # kernels only
+    'default': dict(),                                         # kernels + column deletion
+}
+
+
+def _fit_table(title, rows):
+    print(f'\n## {title}')
+    print('| variant | time s | LP s | rounds | objective | converged | ratio to reference |')
+    print('|---|---|---|---|---|---|---|')
+    ref = rows.get('reference')
+    for name, res in rows.items():
+        ratio = f'{ref.fit_time / res.fit_time:.1f}x' if ref is not None else '-'
+        print(f'| {name} | {res.fit_time:.2f} | {sum(res.history["lp_time"]):.2f} | '
+              f'{res.iterations} | {res.objective:.6f} | '
+              f'{res.converged} | {ratio} |', flush=True)
+
+
+def bench_fit(args) -> None:
+    seqs = _training_sequences()
+    demos = _camera_fit_demos(seqs)
+    rows = {}
+    for name, kw in FIT_VARIANTS.items():
+        # The camera experiment's settings (experiments/camera.py run_adv, fitter 'lp').
+        rows[name] = fit_lp(demos, bound=10.0, tol=1e-4, max_iter=60, **kw)
+    _fit_table(f'camera fit_lp, {len(demos)} training sequences (bound 10, tol 1e-4, '
+               f'max_iter 60)', rows)
+
+
+def bench_online(args) -> None:
+    from aioc_ros.data.basketball import simulate_dataset
+    seqs = _training_sequences()
+    counts = [23, 100] if args.quick else [23, 100, 400]
+    extra = simulate_dataset(n_sequences=max(counts) - len(seqs), seed=3)
+    pool = list(seqs) + list(extra)
+    # The node's defaults (online.LearnerConfig): learner = the operator's camera with
+    # max_speed 2, no acceleration limit, no slip, window 60; one-LP bound 10, 60 rounds.
+    options = dict(max_speed=2, max_accel=None, slip=0.0, pan_limits=(-30, 30))
+    variants = dict(FIT_VARIANTS)
+    for n in counts:
+        demos = _camera_fit_demos(pool[:n], window=60, learner_options=options)
+        rows = {}
+        for name, kw in variants.items():
+            if kw.get('max_strategies', 16) is None and n > args.reference_max_demos:
+                continue
+            rows[name] = fit_lp(demos, bound=10.0, max_iter=60, **kw)
+        _fit_table(f'online update (fit_lp_job), {n} demonstrations (bound 10, max_iter 60)',
+                   rows)
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    ap.add_argument('--sections', default='camera,grid,fit,online')
+    ap.add_argument('--quick', action='store_true', help='fewer cases (a smoke run)')
+    ap.add_argument('--reference-max-demos', type=int, default=23,
+                    help='run the variants without column deletion only up to this many '
+                         'demonstrations (their memory grows with rounds x demonstrations: '
+                         'about 4 GB at 100, 16 GB at 400)')
+    args = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    for section in args.sections.split(','):
+        {'camera': bench_camera, 'grid': bench_grid, 'fit': bench_fit,
+         'online': bench_online}[section](args)
+    print(f'\nsuite time {time.perf_counter() - t0:.0f} s')
+
+
+if __name__ == '__main__':
+    main()
