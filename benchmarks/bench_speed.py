@@ -151,6 +151,7 @@ FIT_VARIANTS = {
     'reference': dict(kernels='numpy', max_strategies=None),   # before issue 10
     'compiled': dict(max_strategies=None),                     # kernels only
     'default': dict(),                                         # kernels + column deletion
+    'default_2_threads': dict(workers=2),                      # + pricing on 2 threads
 }
 
 
@@ -193,6 +194,8 @@ def bench_online(args) -> None:
         for name, kw in variants.items():
             if kw.get('max_strategies', 16) is None and n > args.reference_max_demos:
                 continue
+            if name == 'default_2_threads' and n > 100:
+                continue        # the node calls fit_lp with the defaults (one thread)
             rows[name] = fit_lp(demos, bound=10.0, max_iter=60, **kw)
         _fit_table(f'online update (fit_lp_job), {n} demonstrations (bound 10, max_iter 60)',
                    rows)

@@ -147,6 +147,8 @@ def test_fit_lp_with_column_deletion_reaches_the_same_optimum(rng):
         assert new.objective == pytest.approx(ref.objective, abs=1e-7)
         assert objective(demos, new.weights) == pytest.approx(new.objective, abs=1e-6)
         dropped += sum(new.history['dropped'])
+        threaded = fit_lp(demos, bound=5.0, tol=1e-9, max_strategies=4, workers=2)
+        assert threaded.objective == new.objective and threaded.iterations == new.iterations
     assert dropped > 0          # the deletion path ran
 
 
@@ -157,3 +159,5 @@ def test_fit_lp_bad_max_strategies_names_the_argument(rng):
         fit_lp(random_demos(rng, n=1), max_strategies=3)
     with pytest.raises(ValueError, match='kernels'):
         fit_lp(random_demos(rng, n=1), kernels='gpu')
+    with pytest.raises(ValueError, match='workers'):
+        fit_lp(random_demos(rng, n=1), workers=0)

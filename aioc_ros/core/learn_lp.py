@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import hashlib
 import time
+from concurrent.futures import ThreadPoolExecutor
 from typing import Optional, Sequence
 
 import highspy
@@ -37,7 +38,7 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
            max_iter: int = 500, ftol: float = 0.0, patience: int = 10,
            warm_start: Optional[Sequence[Optional[StrategySets]]] = None,
            progress: bool = False, kernels: str = 'numba',
-           max_strategies: Optional[int] = 16) -> FitResult:
+           max_strategies: Optional[int] = 16, workers: int = 1) -> FitResult:
     """Fit w by solving the constrained game of Definition 3 directly as one LP.
 
     Parameters
@@ -69,6 +70,9 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         without deletion the LP and the stored marginals grow without bound (about 1 GB over
         60 rounds of 23 camera tasks). Exact pricing re-finds a dropped policy if it is needed
         again, so the optimum is unchanged. None: never drop (the behaviour before issue 10).
+    workers
+        Threads that price the tasks of a round in parallel (the compiled passes release the
+        GIL). The LP itself stays sequential. 1: no threads.
 
     Returns a :class:`FitResult` whose ``objective`` is the LP optimum, equal to ``min F(w)``
     over the box at convergence, and whose ``feature_gap`` is
@@ -80,6 +84,8 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
     if not bound > 0:
         raise ValueError(f'bound: must be positive, got {bound}')
     check_kernels(kernels)
+    if int(workers) != workers or workers < 1:
+        raise ValueError(f'workers: a positive integer, got {workers!r}')
     if max_strategies is not None and (int(max_strategies) != max_strategies or max_strategies < 4):
         raise ValueError(f'max_strategies: None or an integer >= 4, got {max_strategies!r}')
     start = time.perf_counter()
@@ -163,6 +169,7 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
                                            maximize=False, kernels=kernels).policy)
 
     bar = _progress(max_iter, progress)
+    pool = ThreadPoolExecutor(workers) if workers > 1 else None
     converged, message = False, f'max_iter={max_iter} reached'
     hist = {'objective': [], 'added': [], 'time': [], 'lp_time': [], 'dropped': []}
     it = 0
@@ -191,9 +198,9 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
                                           dropped_keys)
         hist['dropped'].append(n_cols - h.getNumCol() - h.getNumRow())
         added = 0
-        for n, d in enumerate(demos):
-            s = sets[n]
-            q, r = mixtures[n]
+
+        def price(n: int):
+            d, s, (q, r) = demos[n], sets[n], mixtures[n]
             T = d.demonstrator.horizon
             # Column: the adversary's best response to q_n, priced with w.
             br = d.demonstrator.best_response(s.adversary_reward(q, plus=d.features.reward(w, T)),
@@ -201,6 +208,11 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
             in_set = float(np.max(q @ s.losses + s.adversary_features.view @ w))
             # Row: the learner's best response to r_n (both priced before either set grows).
             brl = d.learner.best_response(s.learner_cost(r), maximize=False, kernels=kernels)
+            return br, in_set, brl
+
+        # Tasks price independently (each its own sets); the LP is changed after all of them.
+        priced = list(pool.map(price, range(N))) if pool is not None else map(price, range(N))
+        for n, (br, in_set, brl) in enumerate(priced):
             if br.value > in_set + tol * scale:
                 add_column(n, br.policy)
                 added += 1
@@ -222,6 +234,8 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
             break
     if bar is not None:
         bar.close()
+    if pool is not None:
+        pool.shutdown()
     slack = x[N:N + K] - x[N + K:N + 2 * K] if x is not None else np.zeros(K)
     if x is not None:
         # Keep each task's support (and its newest policies) for the next warm start.
