@@ -130,7 +130,7 @@ def test_kernels_cache_in_numba_cache_dir_when_the_tree_is_not_used(tmp_path):
     """A read-only install caches where NUMBA_CACHE_DIR points (the in-tree locator excluded)."""
     _run({'NUMBA_CACHE_LOCATOR_CLASSES': 'UserProvidedCacheLocator',
           'NUMBA_CACHE_DIR': str(tmp_path)})
-    assert list(tmp_path.rglob('kernels._backward_deterministic*.nbi'))
+    assert list(tmp_path.rglob('kernels._backward*.nbi'))
 
 
 def test_fit_lp_with_column_deletion_reaches_the_same_optimum(rng):

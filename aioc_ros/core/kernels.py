@@ -43,7 +43,9 @@ def _jit(func):
 def _backward(succ, prob, tv, reward, sign, mask, policy, value_out):
     """Value iteration for ``sign * reward`` (maximised); fills policy (T, S), value_out (S,).
 
-    Ties go to the lowest feasible action (strict ``>``), as in the numpy reference.
+    Ties go to the lowest feasible action (strict ``>``), as in the numpy reference. With one
+    successor per action (K = 1) the probability is 1 and is not multiplied in, as the
+    reference's gather does not either (2x faster on the camera).
     """
     T, S = reward.shape
     A, K = succ.shape[1], succ.shape[3]
@@ -63,43 +65,15 @@ def _backward(succ, prob, tv, reward, sign, mask, policy, value_out):
             for a in range(A):
                 if not mask[s, a]:
                     continue
-                q = 0.0
-                for k in range(K):
-                    q += prob[st, a, s, k] * value[succ[st, a, s, k]]
+                if K == 1:
+                    q = value[succ[st, a, s, 0]]
+                else:
+                    q = 0.0
+                    for k in range(K):
+                        q += prob[st, a, s, k] * value[succ[st, a, s, k]]
                 if q > best:
                     best = q
                     arg = a
-            policy[t, s] = arg
-            nxt[s] = best + sign * reward[t, s]
-        value[:] = nxt
-    value_out[:] = value
-
-
-@_jit
-def _backward_deterministic(succ, tv, reward, sign, mask, policy, value_out):
-    """:func:`_backward` for one successor per action (K = 1): the probability is 1 and is
-    not multiplied in, as the numpy reference's gather does not either (2x faster)."""
-    T, S = reward.shape
-    A = succ.shape[1]
-    value = np.empty(S)
-    nxt = np.empty(S)
-    for s in range(S):
-        value[s] = sign * reward[T - 1, s]
-        a0 = 0
-        while not mask[s, a0]:
-            a0 += 1
-        policy[T - 1, s] = a0
-    for t in range(T - 2, -1, -1):
-        st = t if tv else 0
-        for s in range(S):
-            best = -np.inf
-            arg = 0
-            for a in range(A):
-                if mask[s, a]:
-                    q = value[succ[st, a, s, 0]]
-                    if q > best:
-                        best = q
-                        arg = a
             policy[t, s] = arg
             nxt[s] = best + sign * reward[t, s]
         value[:] = nxt
@@ -114,10 +88,7 @@ def best_response(succ: np.ndarray, prob: np.ndarray, tv: bool, reward: np.ndarr
     values = np.empty(S)
     sign = 1.0 if maximize else -1.0
     reward = np.ascontiguousarray(reward, dtype=np.float64)
-    if succ.shape[3] == 1:
-        _backward_deterministic(succ, tv, reward, sign, mask, policy, values)
-    else:
-        _backward(succ, prob, tv, reward, sign, mask, policy, values)
+    _backward(succ, prob, tv, reward, sign, mask, policy, values)
     return policy, sign * values
 
 
