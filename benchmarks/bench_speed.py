@@ -174,6 +174,7 @@ def bench_fit(args) -> None:
     for name, kw in FIT_VARIANTS.items():
         # The camera experiment's settings (experiments/camera.py run_adv, fitter 'lp').
         rows[name] = fit_lp(demos, bound=10.0, tol=1e-4, max_iter=60, **kw)
+        rows[name].strategies = None
     _fit_table(f'camera fit_lp, {len(demos)} training sequences (bound 10, tol 1e-4, '
                f'max_iter 60)', rows)
 
@@ -181,7 +182,7 @@ def bench_fit(args) -> None:
 def bench_online(args) -> None:
     from aioc_ros.data.basketball import simulate_dataset
     seqs = _training_sequences()
-    counts = [23, 100] if args.quick else [23, 100, 400]
+    counts = [int(c) for c in args.online_counts.split(',')]
     extra = simulate_dataset(n_sequences=max(counts) - len(seqs), seed=3)
     pool = list(seqs) + list(extra)
     # The node's defaults (online.LearnerConfig): learner = the operator's camera with
@@ -194,9 +195,10 @@ def bench_online(args) -> None:
         for name, kw in variants.items():
             if kw.get('max_strategies', 16) is None and n > args.reference_max_demos:
                 continue
-            if name == 'default_2_threads' and n > 100:
+            if name == 'default_2_threads' and n > 23:
                 continue        # the node calls fit_lp with the defaults (one thread)
             rows[name] = fit_lp(demos, bound=10.0, max_iter=60, **kw)
+            rows[name].strategies = None      # hundreds of MB at 100+ demonstrations
         _fit_table(f'online update (fit_lp_job), {n} demonstrations (bound 10, max_iter 60)',
                    rows)
 
@@ -205,6 +207,8 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--sections', default='camera,grid,fit,online')
     ap.add_argument('--quick', action='store_true', help='fewer cases (a smoke run)')
+    ap.add_argument('--online-counts', default='23,100,400',
+                    help='demonstration counts of the online section')
     ap.add_argument('--reference-max-demos', type=int, default=23,
                     help='run the variants without column deletion only up to this many '
                          'demonstrations (their memory grows with rounds x demonstrations: '

@@ -1,4 +1,4 @@
-"""Pure numpy/scipy/HiGHS core of aioc_ros: no ROS imports here or below.
+"""Pure numpy/scipy/HiGHS/numba core of aioc_ros: no ROS imports here or below.
 
 Decision processes (forward and backward passes), the AIOC game for fixed weights (double
 oracle with a certified gap), learning of the weights (Algorithm 2), and prediction.

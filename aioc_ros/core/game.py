@@ -41,7 +41,10 @@ class _Stack:
 
     def append(self, x: np.ndarray) -> None:
         if self.n == self._data.shape[0]:
-            grown = np.empty((2 * self.n,) + self._data.shape[1:], dtype=self._data.dtype)
+            # 1.5x, not 2x: a camera fit holds hundreds of these stacks of 100-300 kB rows,
+            # and the unused half of doubled capacity was most of its memory.
+            grown = np.empty((self.n + max(4, self.n // 2),) + self._data.shape[1:],
+                             dtype=self._data.dtype)
             grown[: self.n] = self._data[: self.n]
             self._data = grown
         self._data[self.n] = x
@@ -52,10 +55,11 @@ class _Stack:
         return self._data[: self.n]
 
     def keep(self, idx: np.ndarray) -> None:
-        kept = self._data[idx].copy()
-        self._data = np.empty((max(4, 2 * kept.shape[0]),) + kept.shape[1:], dtype=kept.dtype)
-        self._data[: kept.shape[0]] = kept
-        self.n = kept.shape[0]
+        k = len(idx)
+        data = np.empty((k + max(4, k // 2),) + self._data.shape[1:], dtype=self._data.dtype)
+        data[:k] = self._data[idx]
+        self._data = data
+        self.n = k
 
 
 _banner_shown = False

@@ -171,7 +171,8 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
     bar = _progress(max_iter, progress)
     pool = ThreadPoolExecutor(workers) if workers > 1 else None
     converged, message = False, f'max_iter={max_iter} reached'
-    hist = {'objective': [], 'added': [], 'time': [], 'lp_time': [], 'dropped': []}
+    hist = {'objective': [], 'added': [], 'time': [], 'lp_time': [], 'dropped': [],
+            'largest_set': []}
     it = 0
     w = np.zeros(K)
     x = y = None
@@ -197,6 +198,7 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
             mixtures, x, y = _drop_unused(h, sets, r_cols, q_rows, mixtures, x, y, limits,
                                           dropped_keys)
         hist['dropped'].append(n_cols - h.getNumCol() - h.getNumRow())
+        hist['largest_set'].append(max(max(st.sizes) for st in sets))
         added = 0
 
         def price(n: int):
