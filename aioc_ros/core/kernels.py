@@ -204,3 +204,23 @@ def mixture(succ, prob, tv, initial, policies, weights, n_actions: int, markov: 
         return total, None
     _normalise_mixture(total, numerator, fallback)
     return total, numerator
+
+
+def warm_up() -> None:
+    """Load the kernels for the argument types the solver uses (compile them if the cache is
+    empty), so that the first solve of a process does not pay it: loading takes 0.3-1.6 s on
+    this machine, and in the learner node it delayed the first plan by that much."""
+    succ = np.zeros((1, 1, 1, 1), dtype=np.intp)
+    prob = np.ones((1, 1, 1, 1))
+    mask = np.ones((1, 1), dtype=bool)
+    best_response(succ, prob, False, np.zeros((2, 1)), True, mask)
+    for dtype in (np.intp, np.int8):           # best responses, and the strategy stacks
+        marginals(succ, prob, False, np.ones(1), np.zeros((2, 1), dtype=dtype))
+        mixture(succ, prob, False, np.ones(1), np.zeros((1, 2, 1), dtype=dtype), np.ones(1), 1,
+                True)
+    marginals(succ, prob, False, np.ones(1), np.ones((2, 1, 1)))
+    group_sum(np.zeros((1, 1)), np.zeros(1, dtype=np.intp), 1)
+    expand_add(np.zeros((1, 1)), np.zeros(1, dtype=np.intp), np.zeros((1, 1)), True)
+
+
+warm_up()
