@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import shutil
 import signal
 import subprocess
 import sys
@@ -44,6 +45,7 @@ import numpy as np
 from ..baselines import regression as reg
 from ..data.bags import iter_raw, read_sequences
 from ..data.sequences import CameraSequence
+from ..online.journal import journal_folder
 from ..tasks import camera
 from ..nodes.background import BackgroundNode, local_dds_env
 
@@ -264,6 +266,8 @@ def run(out: Path, *, train_rate: float = 4.0, test_rate: float = 1.0, domain_id
     state = out / 'learner_state.npz'
     if state.exists():
         state.unlink()
+    # ... and its journal of demonstrations: each run learns from this run's training bag only.
+    shutil.rmtree(journal_folder(str(state)), ignore_errors=True)
     train_seqs = read_sequences(train_bag)
     test_seqs = stamped_sequences(test_bag)
     # The one-LP fit for the w updates: at this data size (23 sequences) it finds a much better

@@ -1,7 +1,7 @@
 """The learner node's mathematics as plain Python (no rclpy): docs/CONVENTIONS.md, layer online.
 
 One module each: ``config`` (LearnerConfig), ``rejections``, ``demonstrations``, ``learner``,
-``update_process``, ``planner``, ``tracker``, ``store``, and ``facade`` (OnlineAIOC).
+``update_process``, ``planner``, ``tracker``, ``journal``, ``store``, and ``facade`` (OnlineAIOC).
 
 What the node does, in the paper's terms (section 5.2 and Algorithm 2):
 
@@ -27,9 +27,12 @@ What the node does, in the paper's terms (section 5.2 and Algorithm 2):
   ``/camera/joint_states`` reading when one is fresh, else where the last plan has taken it
   (the node then is the camera's model). It also counts observed transitions against the plan,
   from which the slip probability of the learner's dynamics can be estimated.
-* :class:`StateStore` -- weights, AdaGrad accumulator and the demonstration set in one ``.npz``,
-  written atomically (temporary file, then rename) and reloaded on start; a file that does not
-  load is moved aside and reported.
+* :class:`Journal` -- every accepted demonstration in a file of its own, written atomically
+  (temporary file, fsync, rename, fsync of the folder) as soon as the sequence closes and before
+  any update uses it; reloaded on start, an entry that does not load is set aside.
+* :class:`ModelStore` -- w, the AdaGrad accumulator, the update count, the journal entries
+  learned and the learner's settings in one small ``.npz``, saved after each update;
+  :class:`StateStore` reads the old single-file state once, to migrate it into the journal.
 
 :class:`OnlineAIOC` puts them together behind the few calls the node makes; it is thread-safe
 (callbacks and the control timer may run on different executor threads, w updates on a worker).
@@ -37,13 +40,16 @@ What the node does, in the paper's terms (section 5.2 and Algorithm 2):
 from .config import LearnerConfig
 from .demonstrations import DemonstrationSet, node_demonstration
 from .facade import Command, OnlineAIOC
-from .learner import OnlineLearner, UpdateReport
+from .learner import OnlineLearner, UpdateAbandoned, UpdateReport
 from .planner import Plan, RecedingHorizonPlanner
 from .rejections import Rejections
-from .store import STATE_FORMAT, StateStore
+from .journal import JOURNAL_FORMAT, Journal, journal_folder
+from .store import MODEL_FORMAT, STATE_FORMAT, Model, ModelStore, StateStore
 from .tracker import CameraTracker
 from .update_process import fit_lp_job
 
-__all__ = ['CameraTracker', 'Command', 'DemonstrationSet', 'LearnerConfig', 'OnlineAIOC',
-           'OnlineLearner', 'Plan', 'RecedingHorizonPlanner', 'Rejections', 'STATE_FORMAT',
-           'StateStore', 'UpdateReport', 'fit_lp_job', 'node_demonstration']
+__all__ = ['CameraTracker', 'Command', 'DemonstrationSet', 'JOURNAL_FORMAT', 'Journal',
+           'LearnerConfig', 'MODEL_FORMAT', 'Model', 'ModelStore', 'OnlineAIOC', 'OnlineLearner',
+           'Plan', 'RecedingHorizonPlanner', 'Rejections', 'STATE_FORMAT', 'StateStore',
+           'UpdateAbandoned', 'UpdateReport', 'fit_lp_job', 'journal_folder',
+           'node_demonstration']

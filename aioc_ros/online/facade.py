@@ -5,9 +5,10 @@ from __future__ import annotations
 import math
 import os
 import threading
+import time
 from collections import deque
 from dataclasses import dataclass
-from typing import List, Optional
+from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -15,10 +16,11 @@ from ..data.sequences import CameraSequence, PAN_MAX_DEG, PAN_MIN_DEG
 from ..tasks import camera
 from .config import LearnerConfig
 from .demonstrations import DemonstrationSet
+from .journal import Journal, journal_folder
 from .learner import OnlineLearner, UpdateReport
 from .planner import Plan, RecedingHorizonPlanner
 from .rejections import Rejections
-from .store import StateStore
+from .store import STATE_FORMAT, Model, ModelStore, StateStore, file_format, set_aside
 from .tracker import CameraTracker
 
 
@@ -47,8 +49,19 @@ class OnlineAIOC:
         self.learner = OnlineLearner(config, seed)
         self.tracker = CameraTracker(config)
         self.planner = RecedingHorizonPlanner(config)
-        self.store = StateStore(state_file) if state_file else None
+        # The model file (small, rewritten after each update) and the journal next to it (one
+        # file per accepted demonstration, written when the demonstration closes).
+        self.store = ModelStore(state_file) if state_file else None
+        self.journal = Journal(journal_folder(state_file)) if state_file else None
         self.persistence = {'status': 'off' if not state_file else 'new', 'detail': ''}
+        self.load_messages: List[str] = []    # what was set aside or migrated at start, to log
+        self.journal_counts = {'loaded': 0, 'relearned': 0, 'set_aside': 0}
+        self.relearn_pending = 0        # loaded demonstrations the saved model had not learned
+        self.learned_through = 0        # journal entries up to this id have been learned
+        self._journaled: Dict[int, Tuple[CameraSequence, int]] = {}   # id(seq) -> (seq, entry)
+        self._journal_lock = threading.Lock()
+        self._journal_times: deque = deque(maxlen=600)
+        self.model_save_seconds = 0.0
         self.last_plan: Optional[Plan] = None
         self.last_report: Optional[UpdateReport] = None
         self.solver_failures = 0
@@ -56,31 +69,110 @@ class OnlineAIOC:
         self.plans = 0
         self._solve_times: deque = deque(maxlen=600)
         self._latencies: deque = deque(maxlen=600)
-        if self.store is not None and os.path.exists(self.store.path):
+        if self.store is not None:
             self._load()
 
     def close(self) -> None:
-        """Release the update process (the node calls this on shutdown)."""
+        """Release the update process and abandon an update in progress (the node calls this
+        on shutdown)."""
         self.learner.close()
 
     # persistence
     def _load(self) -> None:
-        try:
-            w, acc, updates, seqs = self.store.load(self.learner.feature_names)
-        except ValueError as e:
-            moved = self.store.move_aside()
-            self.persistence = {'status': 'corrupt', 'detail': f'{e}; moved to {moved}'}
-            return
-        self.learner.set_state(w, acc, updates, seqs)
-        self.persistence = {'status': 'loaded',
-                            'detail': f'{len(seqs)} demonstrations, {updates} updates'}
+        """The saved model, then every journaled demonstration (the newest
+        ``max_demonstrations`` form the learning set); what does not load is set aside."""
+        names = self.learner.feature_names
+        model, status = None, 'new'
+        if os.path.exists(self.store.path):
+            try:
+                if file_format(self.store.path) == STATE_FORMAT:
+                    model, status = self._migrate(), 'migrated'
+                else:
+                    model, status = self.store.load(names), 'loaded'
+            except ValueError as e:
+                moved = set_aside(self.store.path)
+                self.load_messages.append(f'model {self.store.path}: {e}; moved to {moved}')
+                status = 'corrupt'
+        keep: deque = deque(maxlen=self.config.max_demonstrations)
+        loaded = set_aside_count = 0
+        for kind, item in self.journal.load():
+            if kind == 'entry':
+                loaded += 1
+                keep.append(item)
+            else:
+                set_aside_count += 1
+                self.load_messages.append(f'journal entry set aside: {item}')
+        if model is None:
+            K = len(names)
+            model = Model(np.zeros(K), np.zeros(K))
+        self.learner.set_state(model.weights, model.accumulator, model.updates,
+                               [e.sequence for e in keep], [e.id for e in keep])
+        self.learner.settings = dict(model.settings)
+        self.learner.dropped = loaded - len(keep)
+        self.learned_through = model.learned_through
+        self.relearn_pending = sum(1 for e in keep if e.id > model.learned_through)
+        self.journal_counts = {'loaded': loaded, 'relearned': 0, 'set_aside': set_aside_count}
+        if status == 'new' and loaded:
+            status = 'loaded'
+        detail = self._journal_detail()
+        if status == 'corrupt':
+            detail = f'{self.load_messages[0]}; {detail}'
+        self.persistence = {'status': status, 'detail': detail}
+
+    def _journal_summary(self) -> str:
+        n = self.journal_counts
+        pending = f', {self.relearn_pending} to relearn' if self.relearn_pending else ''
+        return (f'{n["loaded"]} loaded, {n["relearned"]} relearned, {n["set_aside"]} set '
+                f'aside{pending}')
+
+    def _journal_detail(self) -> str:
+        return (f'journal: {self._journal_summary()}; {len(self.learner.sequences)} '
+                f'demonstrations, {self.learner.updates} updates')
+
+    def _migrate(self) -> Model:
+        """The old single file (``aioc_ros.online/1``) into the journal and a model file, once.
+        Resumable: the entries of a migration a crash interrupted are found by their source."""
+        w, acc, updates, seqs = StateStore(self.store.path).load(self.learner.feature_names)
+        done = self.journal.migrated_sources()
+        last = 0
+        for k, seq in enumerate(seqs):
+            source = f'migrated:{k}'
+            last = done[source] if source in done else self.journal.append(seq, source=source)
+        model = Model(w, acc, updates, learned_through=last)
+        # Replaces the old file: from here on it is a model file.
+        self.store.save(model, self.learner.feature_names)
+        self.load_messages.append(f'{self.store.path}: {len(seqs)} demonstrations of the old '
+                                  f'state format migrated into {self.journal.folder}')
+        return model
+
+    def journal_sequence(self, seq: CameraSequence) -> Optional[int]:
+        """Make one accepted demonstration durable (once; later calls return the same entry
+        id); None without persistence."""
+        return self._journal(seq, learned=False)
+
+    def _journal(self, seq: CameraSequence, learned: bool) -> Optional[int]:
+        if self.journal is None:
+            return None
+        with self._journal_lock:
+            hit = self._journaled.pop(id(seq), None) if learned else self._journaled.get(id(seq))
+            if hit is not None and hit[0] is seq:
+                return hit[1]
+            start = time.perf_counter()
+            entry = self.journal.append(seq)
+            self._journal_times.append(time.perf_counter() - start)
+            if not learned:       # until the learner takes it (bounded by the work queue)
+                self._journaled[id(seq)] = (seq, entry)
+            return entry
 
     def save(self) -> None:
+        """The model file (the demonstrations are already in the journal)."""
         if self.store is not None:
-            self.store.save(self.learner)
-            self.persistence = {'status': 'saved',
-                                'detail': f'{len(self.learner.sequences)} demonstrations, '
-                                          f'{self.learner.updates} updates'}
+            start = time.perf_counter()
+            self.store.save(Model(self.learner.current_weights(), self.learner.accumulator,
+                                  self.learner.updates, self.learned_through,
+                                  self.learner.settings), self.learner.feature_names)
+            self.model_save_seconds = time.perf_counter() - start
+            self.persistence = {'status': 'saved', 'detail': self._journal_detail()}
 
     # configuration
     def reconfigure(self, config: LearnerConfig) -> None:
@@ -135,19 +227,42 @@ class OnlineAIOC:
         self.rejections.add(topic, reason)
 
     def finished_sequences(self, now: float) -> List[CameraSequence]:
-        """Sequences completed up to ``now``, for the worker's queue."""
+        """Sequences completed up to ``now``, for the worker's queue; while learning, each is
+        journaled first (durable before any update uses it)."""
         with self._lock:
-            return self.demonstrations.poll(now)
+            done = self.demonstrations.poll(now)
+        if self.config.learn:
+            for seq in done:
+                self.journal_sequence(seq)
+        return done
 
     # learning (worker thread)
     def learn(self, seq) -> Optional[UpdateReport]:
-        """Add one demonstration (or a list of them) and update w once; saves after it."""
+        """Add one demonstration (or a list of them; each journaled first if it is not yet)
+        and update w once; saves the model after it."""
         if not self.config.learn:
             return None
         for s in (seq if isinstance(seq, (list, tuple)) else [seq]):
-            self.learner.add(s)
+            self.learner.add(s, self._journal(s, learned=True))
+        return self._update()
+
+    def relearn(self) -> Optional[UpdateReport]:
+        """One update for the journaled demonstrations the saved model had not learned (the
+        node's learning thread calls it first); None when there are none."""
+        if not (self.relearn_pending and self.config.learn):
+            return None
+        report = self._update()
+        self.journal_counts['relearned'] += self.relearn_pending
+        self.relearn_pending = 0
+        self.persistence['detail'] = self._journal_detail()
+        return report
+
+    def _update(self) -> Optional[UpdateReport]:
         report = self.learner.update()
         self.last_report = report
+        ids = [e for e in self.learner.entry_ids if e is not None]
+        if ids:      # the learning set is learned; older entries had been, or left it unlearned
+            self.learned_through = max(self.learned_through, max(ids))
         self.save()
         return report
 
@@ -211,6 +326,8 @@ class OnlineAIOC:
             lat = np.asarray(self._latencies) if self._latencies else np.zeros(1)
             r = self.last_report
             p = self.last_plan
+            c = self.config
+            jt = np.asarray(self._journal_times) if self._journal_times else np.zeros(1)
             return {
                 'plans': self.plans,
                 'solve_time_median_ms': 1e3 * float(np.median(st)),
@@ -224,6 +341,17 @@ class OnlineAIOC:
                 'frames_accepted': self.demonstrations.frames_accepted,
                 'open_sequence_frames': self.demonstrations.open_frames,
                 'demonstrations': len(self.learner.sequences),
+                'max_demonstrations': c.max_demonstrations,
+                'demonstrations_dropped': self.learner.dropped,
+                'journal': self._journal_summary(),
+                'journal_entries': 0 if self.journal is None else self.journal.entries,
+                'journal_loaded': self.journal_counts['loaded'],
+                'journal_relearned': self.journal_counts['relearned'],
+                'journal_set_aside': self.journal_counts['set_aside'],
+                'journal_to_relearn': self.relearn_pending,
+                'learned_through_entry': self.learned_through,
+                'journal_write_ms': 1e3 * float(np.median(jt)),
+                'model_save_ms': 1e3 * self.model_save_seconds,
                 'updates': self.learner.updates,
                 'demonstrations_used': 0 if r is None else r.demonstrations_used,
                 'update_seconds': 0.0 if r is None else r.seconds,

@@ -9,7 +9,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
-from typing import List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
@@ -19,6 +19,10 @@ from ..tasks import camera
 from .config import LearnerConfig
 from .demonstrations import node_demonstration
 from .update_process import update_process_init, fit_lp_job
+
+
+class UpdateAbandoned(RuntimeError):
+    """The learner was closed (the node shuts down) during an update: w is kept as it was."""
 
 
 @dataclass(frozen=True)
@@ -53,11 +57,17 @@ class OnlineLearner:
         self.accumulator = np.zeros(K)
         self.updates = 0
         self.sequences: List[CameraSequence] = []
+        # The journal entry of each sequence (None without a journal), to record what is learned.
+        self.entry_ids: List[Optional[int]] = []
+        # Settings chosen for this learner (e.g. by validation): saved with the model verbatim.
+        self.settings: Dict = {}
+        self.dropped = 0        # demonstrations that left the learning set (max_demonstrations)
         self._demos: List[Optional[Demonstration]] = []
         self._sets: list = []
         self._rng = np.random.default_rng(seed)
         self._lock = threading.Lock()      # guards weights for readers on other threads
         self._pool = None       # (executor, pid) of the one-LP updates' process, on first use
+        self._closed = threading.Event()
 
     @property
     def feature_names(self) -> list:
@@ -68,12 +78,14 @@ class OnlineLearner:
             return self.weights.copy()
 
     def set_state(self, weights: np.ndarray, accumulator: np.ndarray, updates: int,
-                  sequences: Sequence[CameraSequence]) -> None:
+                  sequences: Sequence[CameraSequence],
+                  entry_ids: Optional[Sequence[Optional[int]]] = None) -> None:
         with self._lock:
             self.weights = np.asarray(weights, float).copy()
             self.accumulator = np.asarray(accumulator, float).copy()
             self.updates = int(updates)
         self.sequences = list(sequences)
+        self.entry_ids = list(entry_ids) if entry_ids is not None else [None] * len(sequences)
         self._demos = [None] * len(self.sequences)
         self._sets = [None] * len(self.sequences)
 
@@ -84,13 +96,18 @@ class OnlineLearner:
             self._sets = [None] * len(self.sequences)
         self.config = config
 
-    def add(self, seq: CameraSequence) -> None:
+    def add(self, seq: CameraSequence, entry_id: Optional[int] = None) -> None:
+        """One more demonstration; beyond ``max_demonstrations`` the oldest leave the learning
+        set (they stay in the journal)."""
         self.sequences.append(seq)
+        self.entry_ids.append(entry_id)
         self._demos.append(None)
         self._sets.append(None)
         excess = len(self.sequences) - self.config.max_demonstrations
         if excess > 0:
             del self.sequences[:excess], self._demos[:excess], self._sets[:excess]
+            del self.entry_ids[:excess]
+            self.dropped += excess
 
     def _demo(self, i: int) -> Demonstration:
         if self._demos[i] is None:
@@ -99,7 +116,12 @@ class OnlineLearner:
         return self._demos[i]
 
     def close(self) -> None:
-        """Stop the process of the one-LP updates (an update in progress is abandoned)."""
+        """Stop the process of the one-LP updates; an update in progress is abandoned (raises
+        :class:`UpdateAbandoned`) and no new one starts."""
+        self._closed.set()
+        self._stop_pool()
+
+    def _stop_pool(self) -> None:
         pool, self._pool = self._pool, None
         if pool is not None:
             executor, pid = pool
@@ -125,6 +147,8 @@ class OnlineLearner:
         iterations = 0
         w = self.current_weights()
         for _ in range(steps):
+            if self._closed.is_set():
+                raise UpdateAbandoned('the learner was closed during an update; w kept')
             others = np.arange(n - 1)
             k = min(c.batch_size - 1, others.size)
             batch = [n - 1] + (list(self._rng.choice(others, size=k, replace=False)) if k else [])
@@ -159,21 +183,26 @@ class OnlineLearner:
         start = time.perf_counter()
         n = len(self.sequences)
         try:
+            if self._closed.is_set():
+                raise UpdateAbandoned('the learner is closed; w kept')
             if self._pool is None:
                 # A process of its own: in a thread, the fit's Python work would hold the GIL
                 # against the planner (p99 command latency 85 ms instead of under 50). 'spawn',
                 # because forking a process that runs DDS threads is not safe. Its pid, so
-                # that close() can stop an update in progress.
+                # that close() can stop an update in progress. It ends with the node however
+                # the node ends (update_process_init).
                 executor = ProcessPoolExecutor(
                     1, mp_context=multiprocessing.get_context('spawn'),
-                    initializer=update_process_init)
+                    initializer=update_process_init, initargs=(os.getpid(),))
                 self._pool = (executor, executor.submit(os.getpid).result())
             w, iterations, objective, gradient_norm = self._pool[0].submit(
                 fit_lp_job, list(self.sequences), c.learner_options(), c.game_state_window,
                 c.lp_bound, c.lp_max_iter).result()
         except BrokenProcessPool:
+            if self._closed.is_set():
+                raise UpdateAbandoned('the learner was closed during an update; w kept') from None
             # The process died (killed, out of memory): the next update starts a new one.
-            self.close()
+            self._stop_pool()
             raise RuntimeError('the w-update process died; w kept') from None
         with self._lock:
             self.weights = np.asarray(w, float).copy()

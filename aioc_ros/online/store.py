@@ -1,90 +1,164 @@
-"""The learner's state (w, AdaGrad accumulator, demonstration set) in one .npz, written
-atomically."""
+"""The learner's model (w, AdaGrad accumulator, update count, the journal entries it has
+learned, settings) in one small .npz written atomically; and the reader of the old single-file
+state (``aioc_ros.online/1``), kept to migrate it into the journal once."""
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 import time
+from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
 
 from ..data.sequences import CameraSequence, N_GAME_FEATURES
-from .learner import OnlineLearner
 
-STATE_FORMAT = 'aioc_ros.online/1'
+STATE_FORMAT = 'aioc_ros.online/1'      # the old single file: model and demonstration set
+MODEL_FORMAT = 'aioc_ros.model/1'
 
 
-class StateStore:
-    """Weights, AdaGrad accumulator and the demonstration set in one ``.npz`` (no pickle)."""
+def fsync_folder(folder: str) -> None:
+    """Make a rename in ``folder`` durable (the directory entry itself is data too)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:          # a platform without directory descriptors (Windows)
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def atomic_savez(path: str, **arrays) -> None:
+    """``np.savez`` to ``path`` so that a reader (or a restart after a crash) sees the old file
+    or the whole new one: a temporary file in the same folder, fsync, rename, fsync of the
+    folder."""
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix='.' + os.path.basename(path) + '.',
+                               suffix='.tmp')
+    try:
+        with os.fdopen(fd, 'wb') as fh:
+            np.savez(fh, **arrays)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    fsync_folder(folder)
+
+
+def set_aside(path: str) -> str:
+    """Rename an unreadable file to ``<path>.corrupt-<time>`` (kept for inspection)."""
+    stamp = time.strftime('%Y%m%dT%H%M%S')
+    dest, n = f'{path}.corrupt-{stamp}', 1
+    while os.path.exists(dest):
+        dest, n = f'{path}.corrupt-{stamp}-{n}', n + 1
+    os.replace(path, dest)
+    return dest
+
+
+def read_npz(path: str, keys: Sequence[str]) -> dict:
+    """The arrays ``keys`` of an .npz (no pickle); any failure to read is a ValueError."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: np.asarray(z[k]) for k in keys}
+    except Exception as e:     # zipfile.BadZipFile, KeyError, OSError, EOFError, ValueError
+        raise ValueError(f'{type(e).__name__}: {e}') from e
+
+
+def file_format(path: str) -> str:
+    """The ``format`` string of one of our .npz files; ValueError when it has none."""
+    return str(read_npz(path, ['format'])['format'])
+
+
+@dataclass
+class Model:
+    """What the learner has learned, without the demonstrations (those are the journal's)."""
+
+    weights: np.ndarray
+    accumulator: np.ndarray
+    updates: int = 0
+    learned_through: int = 0     # every journal entry with an id up to this one was learned
+    settings: dict = field(default_factory=dict)
+
+
+class ModelStore:
+    """The model in one small ``.npz`` (no pickle): its save costs the same however many
+    demonstrations there are."""
 
     def __init__(self, path: str):
         self.path = os.fspath(path)
 
-    def save(self, learner: OnlineLearner) -> None:
-        seqs = learner.sequences
-        lengths = np.asarray([len(s) for s in seqs], dtype=np.int64)
-        X = np.concatenate([s.game_state for s in seqs]) if seqs else np.zeros((0, N_GAME_FEATURES))
-        pan = np.concatenate([s.pan_deg for s in seqs]) if seqs else np.zeros(0)
-        folder = os.path.dirname(os.path.abspath(self.path))
-        os.makedirs(folder, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix='.learner-', suffix='.tmp.npz')
+    def save(self, model: Model, feature_names: Sequence[str]) -> None:
+        atomic_savez(self.path, format=np.asarray(MODEL_FORMAT),
+                     feature_names=np.asarray(list(feature_names)),
+                     weights=np.asarray(model.weights, float),
+                     accumulator=np.asarray(model.accumulator, float),
+                     updates=np.asarray(int(model.updates)),
+                     learned_through=np.asarray(int(model.learned_through)),
+                     settings=np.asarray(json.dumps(model.settings, sort_keys=True)))
+
+    def load(self, feature_names: Sequence[str]) -> Model:
+        """The saved model; raises ValueError when the file is not a valid model."""
+        z = read_npz(self.path, ['format', 'feature_names', 'weights', 'accumulator', 'updates',
+                                 'learned_through', 'settings'])
+        if str(z['format']) != MODEL_FORMAT:
+            raise ValueError(f'format {str(z["format"])!r}, expected {MODEL_FORMAT!r}')
+        _check_features(z['feature_names'], feature_names)
+        w, acc = _check_weights(z['weights'], z['accumulator'], len(feature_names))
         try:
-            with os.fdopen(fd, 'wb') as fh:
-                np.savez(fh, format=np.asarray(STATE_FORMAT),
-                         feature_names=np.asarray(learner.feature_names),
-                         weights=learner.current_weights(), accumulator=learner.accumulator,
-                         updates=np.asarray(learner.updates), lengths=lengths, game_state=X,
-                         pan_deg=pan, names=np.asarray([s.name for s in seqs], dtype=str),
-                         rates=np.asarray([s.rate_hz for s in seqs], dtype=float))
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, self.path)     # atomic: a reader sees the old file or the new one
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+            settings = json.loads(str(z['settings']))
+        except json.JSONDecodeError as e:
+            raise ValueError(f'settings: {e}') from e
+        if not isinstance(settings, dict):
+            raise ValueError('settings: not a JSON object')
+        return Model(w, acc, int(z['updates']), int(z['learned_through']), settings)
+
+
+def _check_features(names: np.ndarray, feature_names: Sequence[str]) -> None:
+    if [str(n) for n in names] != list(feature_names):
+        raise ValueError('feature names differ from this version\'s features')
+
+
+def _check_weights(w: np.ndarray, acc: np.ndarray, K: int):
+    w, acc = np.asarray(w, float), np.asarray(acc, float)
+    if w.shape != (K,) or acc.shape != (K,) or not (np.all(np.isfinite(w))
+                                                     and np.all(np.isfinite(acc))):
+        raise ValueError('weights/accumulator: wrong shape or not finite')
+    return w, acc
+
+
+class StateStore:
+    """Reader of the old single-file state (``aioc_ros.online/1``: weights, accumulator and the
+    whole demonstration set), which the node migrates into the journal once."""
+
+    def __init__(self, path: str):
+        self.path = os.fspath(path)
 
     def load(self, feature_names: Sequence[str]):
         """``(weights, accumulator, updates, sequences)``; raises ValueError when invalid."""
-        try:
-            with np.load(self.path, allow_pickle=False) as z:
-                if str(z['format']) != STATE_FORMAT:
-                    raise ValueError(f'format {str(z["format"])!r}, expected {STATE_FORMAT!r}')
-                names = [str(n) for n in z['feature_names']]
-                w = np.asarray(z['weights'], float)
-                acc = np.asarray(z['accumulator'], float)
-                updates = int(z['updates'])
-                lengths = np.asarray(z['lengths'], np.int64)
-                X = np.asarray(z['game_state'], float)
-                pan = np.asarray(z['pan_deg'], float)
-                seq_names = [str(n) for n in z['names']]
-                rates = np.asarray(z['rates'], float)
-        except ValueError:
-            raise
-        except Exception as e:     # zipfile.BadZipFile, KeyError, OSError, EOFError, ...
-            raise ValueError(f'{type(e).__name__}: {e}') from e
-        K = len(feature_names)
-        if names != list(feature_names):
-            raise ValueError('feature names differ from this version\'s features')
-        if w.shape != (K,) or acc.shape != (K,) or not (np.all(np.isfinite(w))
-                                                         and np.all(np.isfinite(acc))):
-            raise ValueError('weights/accumulator: wrong shape or not finite')
-        if lengths.sum() != X.shape[0] or X.shape[1:] != (N_GAME_FEATURES,) \
+        z = read_npz(self.path, ['format', 'feature_names', 'weights', 'accumulator', 'updates',
+                                 'lengths', 'game_state', 'pan_deg', 'names', 'rates'])
+        if str(z['format']) != STATE_FORMAT:
+            raise ValueError(f'format {str(z["format"])!r}, expected {STATE_FORMAT!r}')
+        _check_features(z['feature_names'], feature_names)
+        w, acc = _check_weights(z['weights'], z['accumulator'], len(feature_names))
+        lengths = np.asarray(z['lengths'], np.int64)
+        X = np.asarray(z['game_state'], float)
+        pan = np.asarray(z['pan_deg'], float)
+        seq_names = [str(n) for n in z['names']]
+        rates = np.asarray(z['rates'], float)
+        if X.ndim != 2 or lengths.sum() != X.shape[0] or X.shape[1:] != (N_GAME_FEATURES,) \
                 or pan.shape != (X.shape[0],) or len(seq_names) != lengths.size \
                 or rates.shape != lengths.shape:
             raise ValueError('demonstration set: sizes disagree')
         bounds = np.concatenate([[0], np.cumsum(lengths)])
         seqs = [CameraSequence(X[a:b], pan[a:b], rate_hz=r, name=nm)
                 for a, b, r, nm in zip(bounds[:-1], bounds[1:], rates, seq_names)]
-        return w, acc, updates, seqs
-
-    def move_aside(self) -> str:
-        """Rename an unreadable file out of the way (kept for inspection); returns the new path."""
-        dest = f'{self.path}.corrupt-{time.strftime("%Y%m%dT%H%M%S")}'
-        n = 1
-        while os.path.exists(dest):
-            dest = f'{self.path}.corrupt-{time.strftime("%Y%m%dT%H%M%S")}-{n}'
-            n += 1
-        os.replace(self.path, dest)
-        return dest
+        return w, acc, int(z['updates']), seqs
