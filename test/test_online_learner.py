@@ -226,16 +226,16 @@ def test_lp_update_method_re_solves_w_over_the_set():
     assert _config(update_method='newton').validate() is not None
     # The update runs in a process of its own; if that dies, the update fails (w kept) and the
     # next one starts a new process.
-    executor, pid = on.learner._pool
+    pid = on.learner.update_process_pid()
     assert pid != os.getpid()
     os.kill(pid, signal.SIGKILL)
     with pytest.raises(RuntimeError, match='died'):
         on.learn(_sequence(40, 3, 'c'))
     np.testing.assert_array_equal(on.learner.current_weights(), w)
     r3 = on.learn(_sequence(40, 4, 'd'))
-    assert r3.demonstrations_used == 4 and on.learner._pool[1] != pid
+    assert r3.demonstrations_used == 4 and on.learner.update_process_pid() != pid
     on.close()
-    assert on.learner._pool is None
+    assert on.learner.update_process_pid() is None
 
 
 def test_a_plan_solved_across_a_sequence_start_is_not_used():

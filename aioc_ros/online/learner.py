@@ -66,7 +66,10 @@ class OnlineLearner:
         self._sets: list = []
         self._rng = np.random.default_rng(seed)
         self._lock = threading.Lock()      # guards weights for readers on other threads
-        self._pool = None       # (executor, pid) of the one-LP updates' process, on first use
+        # (executor, future of its process's pid) of the one-LP updates, made on first use;
+        # made and stopped under _pool_lock, so that close() never misses one being started.
+        self._pool = None
+        self._pool_lock = threading.Lock()
         self._closed = threading.Event()
 
     @property
@@ -121,15 +124,41 @@ class OnlineLearner:
         self._closed.set()
         self._stop_pool()
 
+    def update_process_pid(self) -> Optional[int]:
+        """The pid of the one-LP updates' process; None before the first such update."""
+        pool = self._pool
+        return None if pool is None else pool[1].result()
+
+    def _executor(self) -> ProcessPoolExecutor:
+        with self._pool_lock:
+            if self._closed.is_set():
+                raise UpdateAbandoned('the learner is closed; w kept')
+            if self._pool is None:
+                # A process of its own: in a thread, the fit's Python work would hold the GIL
+                # against the planner (p99 command latency 85 ms instead of under 50). 'spawn',
+                # because forking a process that runs DDS threads is not safe. Its pid, so
+                # that close() can stop an update in progress. It ends with the node however
+                # the node ends (update_process_init).
+                executor = ProcessPoolExecutor(
+                    1, mp_context=multiprocessing.get_context('spawn'),
+                    initializer=update_process_init, initargs=(os.getpid(),))
+                self._pool = (executor, executor.submit(os.getpid))
+            return self._pool[0]
+
     def _stop_pool(self) -> None:
-        pool, self._pool = self._pool, None
+        with self._pool_lock:
+            pool, self._pool = self._pool, None
         if pool is not None:
             executor, pid = pool
-            executor.shutdown(wait=False, cancel_futures=True)
             try:
-                os.kill(pid, signal.SIGTERM)
-            except OSError:         # already gone
+                # (A process still starting is waited for: it would run the next job queued.)
+                os.kill(pid.result(timeout=60), signal.SIGTERM)
+            except Exception:       # already gone, or it never started
                 pass
+            # Then wait for the executor's manager thread (quick: the process is gone). Left
+            # running, it races Python 3.11's exit hook, which then writes to the wake-up pipe
+            # the thread has just closed ('OSError: Bad file descriptor' at exit).
+            executor.shutdown(wait=True, cancel_futures=True)
 
     def update(self, steps: Optional[int] = None) -> Optional[UpdateReport]:
         """Subgradient steps with the newest demonstration in every batch (or, with
@@ -183,24 +212,14 @@ class OnlineLearner:
         start = time.perf_counter()
         n = len(self.sequences)
         try:
-            if self._closed.is_set():
-                raise UpdateAbandoned('the learner is closed; w kept')
-            if self._pool is None:
-                # A process of its own: in a thread, the fit's Python work would hold the GIL
-                # against the planner (p99 command latency 85 ms instead of under 50). 'spawn',
-                # because forking a process that runs DDS threads is not safe. Its pid, so
-                # that close() can stop an update in progress. It ends with the node however
-                # the node ends (update_process_init).
-                executor = ProcessPoolExecutor(
-                    1, mp_context=multiprocessing.get_context('spawn'),
-                    initializer=update_process_init, initargs=(os.getpid(),))
-                self._pool = (executor, executor.submit(os.getpid).result())
-            w, iterations, objective, gradient_norm = self._pool[0].submit(
+            w, iterations, objective, gradient_norm = self._executor().submit(
                 fit_lp_job, list(self.sequences), c.learner_options(), c.game_state_window,
                 c.lp_bound, c.lp_max_iter).result()
-        except BrokenProcessPool:
+        except (BrokenProcessPool, RuntimeError) as e:   # (submit after shutdown: RuntimeError)
             if self._closed.is_set():
                 raise UpdateAbandoned('the learner was closed during an update; w kept') from None
+            if not isinstance(e, BrokenProcessPool):
+                raise
             # The process died (killed, out of memory): the next update starts a new one.
             self._stop_pool()
             raise RuntimeError('the w-update process died; w kept') from None
