@@ -65,7 +65,7 @@ from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
 
 import msg_adapters as ma
-from aioc_ros.online import LearnerConfig, OnlineAIOC
+from aioc_ros.online import LearnerConfig, OnlineAIOC, UpdateAbandoned
 
 PACKAGE = 'aioc_ros'
 CONFIG_NAME = 'learner.yaml'
@@ -136,8 +136,9 @@ PARAMETERS = {
 }
 EXTRA_PARAMETERS = {
     # name: (default, description, range, read_only)
-    'state_file': ('', "weights + demonstration set (.npz), saved after each update, reloaded on "
-                   "start; '' = no persistence", None, True),
+    'state_file': ('', "model file (.npz: w, accumulator, settings), saved after each update; "
+                   "the demonstrations are journaled in <state_file minus .npz>.journal/ as "
+                   "they close; both reloaded on start; '' = no persistence", None, True),
     'record': ('', "MCAP file recording what the node receives and publishes; '' = off", None, True),
     'policy_period': (1.0, 'seconds between /learner/policy messages (a policy is H*305*5 values)',
                       (0.0, 3600.0), False),
@@ -173,10 +174,14 @@ class LearnerNode(Node):
         if reason:
             raise ValueError(f'learner parameters: {reason}')
         self.online = OnlineAIOC(config, state_file=self._param('state_file'))
-        if self.online.persistence['status'] == 'corrupt':
-            self.get_logger().error(f'state file unreadable: {self.online.persistence["detail"]}')
-        elif self.online.persistence['status'] == 'loaded':
-            self.get_logger().info(f'state loaded: {self.online.persistence["detail"]}')
+        for message in self.online.load_messages:
+            if 'migrated' in message:
+                self.get_logger().info(message)
+            else:
+                self.get_logger().error(f'state file unreadable, set aside: {message}')
+        if self.online.persistence['status'] != 'off':
+            self.get_logger().info(f'state {self.online.persistence["status"]}: '
+                                   f'{self.online.persistence["detail"]}')
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
@@ -363,8 +368,9 @@ class LearnerNode(Node):
                                              plan.velocity_deg_s[1:], 1.0 / fr, self._joint,
                                              first_offset=1.0 / fr)
         trajectory.header.stamp = ma.seconds_to_stamp(plan.stamp)
-        self.command_pub.publish(command)
-        self.plan_pub.publish(trajectory)
+        if not (self._publish(self.command_pub, command)
+                and self._publish(self.plan_pub, trajectory)):
+            return
         if input_wall is not None:
             self.online.note_latency(time.perf_counter() - input_wall)
         self._record('/camera/pan_command', command)
@@ -373,11 +379,28 @@ class LearnerNode(Node):
         if cmd.fresh and period > 0 and now - self._last_policy_time >= period:
             self._last_policy_time = now
             policy = ma.policy_to_msg(plan.policy)
-            self.policy_pub.publish(policy)
-            self._record('/learner/policy', policy)
+            if self._publish(self.policy_pub, policy):
+                self._record('/learner/policy', policy)
+
+    def _publish(self, publisher, msg) -> bool:
+        """Publish unless the context has ended (shutdown may come at any moment on another
+        thread: the signal handler ends the context before destroy_node stops the threads)."""
+        if not self.context.ok():
+            return False
+        try:
+            publisher.publish(msg)
+        except Exception:
+            if self.context.ok():
+                raise
+            return False       # the context ended between the check and the publish
+        return True
 
     def _queue_finished(self, now: float) -> None:
-        for seq in self.online.finished_sequences(now):
+        for seq in self.online.finished_sequences(now):   # journaled (durable) when learning
+            entry = self.online.journal_sequence(seq) if self.online.config.learn else None
+            if entry is not None:
+                self.get_logger().info(f'accepted {seq.name} ({len(seq)} frames): journal '
+                                       f'entry {entry}')
             self._work.put(seq)
 
     def _on_diagnostics(self) -> None:
@@ -390,6 +413,9 @@ class LearnerNode(Node):
         level, message = 'ok', 'learning' if self.online.config.learn else 'learning paused'
         if self.online.persistence['status'] == 'corrupt':
             level, message = 'warn', 'state file was unreadable and moved aside'
+        elif status['journal_set_aside']:
+            level, message = 'warn', f'journal: {status["journal_set_aside"]} entries did not ' \
+                                     f'load and were set aside'
         elif status['solver_failures']:
             level, message = 'warn', f'{status["solver_failures"]} solver failures (last good ' \
                                      f'policy kept)'
@@ -398,12 +424,16 @@ class LearnerNode(Node):
                   **status}
         msg = ma.diagnostic_array(self._now(), [
             ma.diagnostic_status('learner: aioc', level, message, values, hardware_id='camera')])
-        self.diagnostics_pub.publish(msg)
-        self._record('/diagnostics', msg)
+        if self._publish(self.diagnostics_pub, msg):
+            self._record('/diagnostics', msg)
 
     # -- learning --------------------------------------------------------------------------
 
     def _work_loop(self) -> None:
+        # First what the saved model had not learned of the journal (a crash during an update).
+        pending = self.online.relearn_pending
+        if pending:
+            self._update(self.online.relearn, f'{pending} journaled demonstrations to relearn')
         while True:
             batch = [self._work.get()]
             # Sequences that queued up during the last update are learned in one update.
@@ -415,35 +445,45 @@ class LearnerNode(Node):
             stop_after = batch[-1] is None
             batch = [b for b in batch if b is not None]
             try:
-                report = self.online.learn(batch) if batch else None
-            except Exception as e:        # a failed update keeps the previous w
-                self.online.reject('demonstration', 'update_failed')
-                self.get_logger().error(f'w update failed on {[b.name for b in batch]}: {e}')
-                report = None
+                if batch and not self._stop.is_set():
+                    self._update(lambda: self.online.learn(batch), batch[-1].name)
             finally:
                 for _ in range(len(batch) + int(stop_after)):
                     self._work.task_done()
             if stop_after:
                 return
-            seq = batch[-1] if batch else None
-            if report is not None:
-                self._publish_weights()
-                self.get_logger().info(
-                    f'{seq.name if seq else "-"}: {report.steps} steps over {report.demonstrations_used}/'
-                    f'{report.demonstrations_total} demonstrations in {report.seconds:.2f} s, '
-                    f'|g|={report.gradient_norm:.3g}')
 
-    def _publish_weights(self) -> None:
+    def _update(self, learn, what: str) -> None:
+        """One w update (``learn()``), logged and published; a failure keeps the previous w."""
+        try:
+            report = learn()
+        except UpdateAbandoned:           # shutdown during the update: nothing to report
+            return
+        except Exception as e:
+            self.online.reject('demonstration', 'update_failed')
+            self.get_logger().error(f'w update failed ({what}): {e}')
+            return
+        if report is not None and self._publish_weights():
+            self.get_logger().info(
+                f'{what}: {report.steps} steps over {report.demonstrations_used}/'
+                f'{report.demonstrations_total} demonstrations in {report.seconds:.2f} s, '
+                f'|g|={report.gradient_norm:.3g}')
+
+    def _publish_weights(self) -> bool:
         msg = ma.weights_to_msg(self.online.learner.current_weights())
-        self.weights_pub.publish(msg)
+        if not self._publish(self.weights_pub, msg):
+            return False
         self._record('/learner/weights', msg)
+        return True
 
     def destroy_node(self) -> None:
+        """Stop the threads (an update in progress is abandoned, a save finishes: it is
+        atomic either way), then close the recording."""
         self._stop.set()
         self._planner_thread.join(timeout=5.0)
+        self.online.close()
         self._work.put(None)
         self._worker.join(timeout=10.0)
-        self.online.close()
         if self.recorder is not None:
             self.recorder.close()
         super().destroy_node()
@@ -471,6 +511,12 @@ def main(args=None) -> int:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # A signal that ends the context while the executor takes a message makes rclpy 7.1
+        # raise from take_message (RuntimeError 'Unable to convert call argument'): that is
+        # the shutdown, not a fault. With the context still valid it is a fault.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
