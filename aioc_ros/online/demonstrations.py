@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field, replace
 from typing import List, Optional, Tuple
 
@@ -46,7 +47,8 @@ class DemonstrationSet:
         self.latest_game_recv: Optional[float] = None
         self.latest_game_stamp: Optional[float] = None     # node-clock time of its arrival
         self.latest_frame: Optional[Tuple[float, float]] = None   # (stamp, recv) of last frame
-        self.started: List[Tuple[float, float]] = []   # (stamp, pan) of sequence starts, to read
+        # (stamp, pan) of the latest sequence starts, to read (bounded: a long run is flat)
+        self.started: deque = deque(maxlen=1000)
         self.frames_accepted = 0
         self._stale_frames = 0     # newest frames paired with the previous sequence's game state
         self._finished: List[CameraSequence] = []
