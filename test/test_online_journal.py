@@ -5,24 +5,14 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 
 import numpy as np
 import pytest
 
-from aioc_ros.data.sequences import CameraSequence
 from aioc_ros.online import (Journal, LearnerConfig, ModelStore, OnlineAIOC, STATE_FORMAT,
                              journal_folder)
 from aioc_ros.tasks import camera
-
-FR = 60.0
-
-
-def _sequence(T=40, seed=0, name='s'):
-    rng = np.random.default_rng(seed)
-    X = np.clip(0.5 + np.cumsum(rng.normal(0, 0.03, (T, 14)), axis=0), 0, 1)
-    pan = np.clip(np.cumsum(rng.normal(0, 0.6, T)), -25, 25)
-    return CameraSequence(X, pan, name=name)
+from test_online_learner import FR, _feed, _sequence
 
 
 def _config(**kw):
@@ -30,17 +20,6 @@ def _config(**kw):
                 batch_size=2, min_frames=10)
     base.update(kw)
     return LearnerConfig(**base)
-
-
-def _feed(on, seq, t0):
-    t = t0
-    on.on_marker(f'begin {seq.name}', t)
-    for k in range(len(seq)):
-        on.on_game_state(seq.game_state[k], t)
-        on.on_operator(t, seq.pan_deg[k], t)
-        t += 1 / FR
-    on.on_marker(f'end {seq.name}', t)
-    return t
 
 
 def _entries(folder):
