@@ -40,7 +40,7 @@
     lp_bound: 10.0                # box |w_k| <= C of the one-LP fit
     lp_max_iter: 60               # its pricing rounds
     # persistence, recording, publishing
-    state_file: ''                # e.g. ~/.ros/aioc_learner.npz; '' = no persistence
+    state_file: ''                # e.g. ~/.ros/aioc_learner.npz (+ aioc_learner.journal/); '' = off
     record: ''                    # MCAP file of everything received and published; '' = off
     policy_period: 1.0            # s between /learner/policy messages
     diagnostics_period: 1.0       # s between /diagnostics messages
