@@ -206,3 +206,17 @@ def test_update_process_ends_when_its_parent_is_killed(mode):
     finally:
         if parent.poll() is None:
             parent.kill()
+
+
+def test_leftover_model_temporaries_are_removed_and_a_failed_journal_write_is_counted(tmp_path):
+    path = tmp_path / 'learner.npz'
+    on = OnlineAIOC(_config(), state_file=str(path))
+    on.learn(_sequence(40, 1, 'a'))
+    (tmp_path / '.learner.npz.x1y2.tmp').write_bytes(b'PK')      # a save the kill interrupted
+    again = OnlineAIOC(_config(), state_file=str(path))
+    assert not list(tmp_path.glob('.learner.npz.*.tmp'))
+    assert again.persistence['status'] == 'loaded'
+    (tmp_path / 'not_a_folder').write_text('')
+    again.journal.folder = str(tmp_path / 'not_a_folder' / 'journal')   # cannot be written
+    assert again.journal_sequence(_sequence(40, 2, 'b')) is None
+    assert again.rejections.snapshot() == {'demonstration/journal_failed': 1}

@@ -83,6 +83,7 @@ class OnlineAIOC:
         ``max_demonstrations`` form the learning set); what does not load is set aside."""
         names = self.learner.feature_names
         model, status = None, 'new'
+        self.store.remove_temporaries()
         if os.path.exists(self.store.path):
             try:
                 if file_format(self.store.path) == STATE_FORMAT:
@@ -147,8 +148,13 @@ class OnlineAIOC:
 
     def journal_sequence(self, seq: CameraSequence) -> Optional[int]:
         """Make one accepted demonstration durable (once; later calls return the same entry
-        id); None without persistence."""
-        return self._journal(seq, learned=False)
+        id); None without persistence, or when the write failed (disk full: counted as
+        ``demonstration/journal_failed``; the demonstration is still learned)."""
+        try:
+            return self._journal(seq, learned=False)
+        except OSError:
+            self.rejections.add('demonstration', 'journal_failed')
+            return None
 
     def _journal(self, seq: CameraSequence, learned: bool) -> Optional[int]:
         if self.journal is None:

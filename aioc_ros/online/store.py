@@ -95,6 +95,17 @@ class ModelStore:
     def __init__(self, path: str):
         self.path = os.fspath(path)
 
+    def remove_temporaries(self) -> int:
+        """Delete the temporary files of saves a crash interrupted (the model file itself is
+        intact: the rename never happened); returns how many."""
+        folder = os.path.dirname(os.path.abspath(self.path))
+        prefix = '.' + os.path.basename(self.path) + '.'
+        stale = [f for f in os.listdir(folder) if f.startswith(prefix) and f.endswith('.tmp')] \
+            if os.path.isdir(folder) else []
+        for f in stale:
+            os.unlink(os.path.join(folder, f))
+        return len(stale)
+
     def save(self, model: Model, feature_names: Sequence[str]) -> None:
         atomic_savez(self.path, format=np.asarray(MODEL_FORMAT),
                      feature_names=np.asarray(list(feature_names)),
