@@ -134,6 +134,7 @@ def test_restart_reloads_persisted_state_and_sets_a_corrupt_file_aside(context, 
         assert again.online.persistence['status'] == 'loaded'
         np.testing.assert_array_equal(again.online.learner.current_weights(), w)
         assert len(again.online.learner.sequences) == 1
+        assert again.online.status()['journal'] == '1 loaded, 0 relearned, 0 set aside'
     finally:
         again.destroy_node()
     state.write_bytes(b'\x00garbage')
@@ -141,6 +142,8 @@ def test_restart_reloads_persisted_state_and_sets_a_corrupt_file_aside(context, 
     try:
         assert third.online.persistence['status'] == 'corrupt'
         assert list(tmp_path.glob('learner.npz.corrupt-*'))
+        # The demonstration is in the journal: back, to be relearned from w = 0.
+        assert len(third.online.learner.sequences) == 1 and third.online.relearn_pending == 1
         third._on_diagnostics()       # reported as a warning, not a crash
     finally:
         third.destroy_node()
@@ -244,6 +247,7 @@ def test_player_to_learner_over_dds_commands_at_the_configured_rate(tmp_path):
         rc = stop(learner)
         listener.close()
     assert rc == 0
+    assert 'Traceback' not in (tmp_path / 'learner.log').read_text()
     stamps = np.asarray([c.stamp for c in listener.commands])
     assert np.all(np.diff(stamps) >= 0)                     # in order, answering frames
     d = np.diff(stamps)
