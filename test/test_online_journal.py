@@ -85,7 +85,8 @@ def test_corrupt_and_half_written_entries_are_set_aside_and_the_rest_loads(tmp_p
     assert [s.name for s in again.learner.sequences] == ['s0', 's3']
     assert again.journal_counts == {'loaded': 2, 'relearned': 0, 'set_aside': 3}
     assert len(again.load_messages) == 3
-    assert any('00000002.npz' in m and 'moved to' in m for m in again.load_messages)
+    assert {level for level, _ in again.load_messages} == {'error'}
+    assert any('00000002.npz' in m and 'moved to' in m for _, m in again.load_messages)
     aside = sorted(f for f in os.listdir(folder) if '.corrupt-' in f)
     assert len(aside) == 3 and aside[0].startswith('.00000005.npz')
     assert again.status()['journal_set_aside'] == 3
@@ -154,7 +155,7 @@ def test_old_single_file_state_is_migrated_into_the_journal_once(tmp_path):
     _write_old_state(path, seqs, w)
     on = OnlineAIOC(_config(), state_file=str(path))
     assert on.persistence['status'] == 'migrated'
-    assert any('migrated' in m for m in on.load_messages)
+    assert [level for level, m in on.load_messages if 'migrated' in m] == ['info']
     assert [s.name for s in on.learner.sequences] == ['old0', 'old1', 'old2']
     np.testing.assert_array_equal(on.learner.current_weights(), w)
     assert on.learner.updates == 7 and on.relearn_pending == 0

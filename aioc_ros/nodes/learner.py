@@ -174,8 +174,8 @@ class LearnerNode(Node):
         if reason:
             raise ValueError(f'learner parameters: {reason}')
         self.online = OnlineAIOC(config, state_file=self._param('state_file'))
-        for message in self.online.load_messages:
-            if 'migrated' in message:
+        for level, message in self.online.load_messages:
+            if level == 'info':
                 self.get_logger().info(message)
             else:
                 self.get_logger().error(f'state file unreadable, set aside: {message}')

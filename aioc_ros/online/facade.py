@@ -54,7 +54,8 @@ class OnlineAIOC:
         self.store = ModelStore(state_file) if state_file else None
         self.journal = Journal(journal_folder(state_file)) if state_file else None
         self.persistence = {'status': 'off' if not state_file else 'new', 'detail': ''}
-        self.load_messages: List[str] = []    # what was set aside or migrated at start, to log
+        # What the start set aside ('error') or migrated ('info'), for the node to log.
+        self.load_messages: List[Tuple[str, str]] = []
         self.journal_counts = {'loaded': 0, 'relearned': 0, 'set_aside': 0}
         self.relearn_pending = 0        # loaded demonstrations the saved model had not learned
         self.learned_through = 0        # journal entries up to this id have been learned
@@ -92,7 +93,8 @@ class OnlineAIOC:
                     model, status = self.store.load(names), 'loaded'
             except ValueError as e:
                 moved = set_aside(self.store.path)
-                self.load_messages.append(f'model {self.store.path}: {e}; moved to {moved}')
+                self.load_messages.append(
+                    ('error', f'model {self.store.path}: {e}; moved to {moved}'))
                 status = 'corrupt'
         keep: deque = deque(maxlen=self.config.max_demonstrations)
         loaded = set_aside_count = 0
@@ -102,7 +104,7 @@ class OnlineAIOC:
                 keep.append(item)
             else:
                 set_aside_count += 1
-                self.load_messages.append(f'journal entry set aside: {item}')
+                self.load_messages.append(('error', f'journal entry set aside: {item}'))
         if model is None:
             K = len(names)
             model = Model(np.zeros(K), np.zeros(K))
@@ -117,7 +119,7 @@ class OnlineAIOC:
             status = 'loaded'
         detail = self._journal_detail()
         if status == 'corrupt':
-            detail = f'{self.load_messages[0]}; {detail}'
+            detail = f'{self.load_messages[0][1]}; {detail}'
         self.persistence = {'status': status, 'detail': detail}
 
     def _journal_summary(self) -> str:
@@ -142,8 +144,9 @@ class OnlineAIOC:
         model = Model(w, acc, updates, learned_through=last)
         # Replaces the old file: from here on it is a model file.
         self.store.save(model, self.learner.feature_names)
-        self.load_messages.append(f'{self.store.path}: {len(seqs)} demonstrations of the old '
-                                  f'state format migrated into {self.journal.folder}')
+        self.load_messages.append(('info', f'{self.store.path}: {len(seqs)} demonstrations of '
+                                           f'the old state format migrated into '
+                                           f'{self.journal.folder}'))
         return model
 
     def journal_sequence(self, seq: CameraSequence) -> Optional[int]:
