@@ -119,7 +119,7 @@ def _kill_cycles(tmp_path, kills, seed):
               'horizon': 12, 'diagnostics_period': 0.2, 'lp_max_iter': 30}
     operator = _Operator(DOMAIN)
     accepted = {}             # entry id -> (name, frames), as the node reported before a kill
-    logs, moments, with_update_process = [], [], 0
+    logs, moments, with_update_process, model_saves_cut, journal_writes_cut = [], [], 0, 0, 0
     try:
         for cycle in range(kills + 1):
             method = 'lp' if cycle % 2 == 0 else 'subgradient'
@@ -135,7 +135,7 @@ def _kill_cycles(tmp_path, kills, seed):
                 assert wait_for_log(log, 'learner up', 60), log.read_text()
                 text = log.read_text()
                 # The state always loads, with every entry on disk, and says what it relearns.
-                assert 'state file unreadable' not in text or expected_bad, text
+                assert 'model file unreadable' not in text, text
                 m = LOADED.search(text)
                 if cycle == 0:
                     assert m is None or int(m.group(1)) == 0
@@ -144,6 +144,8 @@ def _kill_cycles(tmp_path, kills, seed):
                     assert int(m.group(1)) == len(expected_good), (m.group(0), cycle)
                     assert int(m.group(3)) == expected_bad, (m.group(0), cycle)
                     assert int(m.group(4) or 0) == to_relearn, (m.group(0), to_relearn)
+                model_saves_cut += 'temporary file(s) of model saves' in text
+                journal_writes_cut += 'a write that did not finish' in text
                 if cycle == kills:
                     break
                 assert wait_until(operator.matched, 30)
@@ -197,7 +199,8 @@ def _kill_cycles(tmp_path, kills, seed):
     for log in logs:
         assert 'Traceback' not in log.read_text(), log.read_text()
     print(f'\n{kills} SIGKILLs: {len(accepted)} accepted demonstrations all restored; '
-          f'{with_update_process} kills with the update process running; last lines before '
+          f'{with_update_process} kills with the update process running, {model_saves_cut} '
+          f'during a model save, {journal_writes_cut} during a journal write; last lines before '
           f'each kill:\n  ' + '\n  '.join(moments))
     return accepted
 

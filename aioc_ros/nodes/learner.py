@@ -178,7 +178,7 @@ class LearnerNode(Node):
             if level == 'info':
                 self.get_logger().info(message)
             else:
-                self.get_logger().error(f'state file unreadable, set aside: {message}')
+                self.get_logger().error(message)
         if self.online.persistence['status'] != 'off':
             self.get_logger().info(f'state {self.online.persistence["status"]}: '
                                    f'{self.online.persistence["detail"]}')

@@ -84,7 +84,10 @@ class OnlineAIOC:
         ``max_demonstrations`` form the learning set); what does not load is set aside."""
         names = self.learner.feature_names
         model, status = None, 'new'
-        self.store.remove_temporaries()
+        stale = self.store.remove_temporaries()
+        if stale:
+            self.load_messages.append(('info', f'removed {stale} temporary file(s) of model saves '
+                                               f'a crash interrupted (the model is intact)'))
         if os.path.exists(self.store.path):
             try:
                 if file_format(self.store.path) == STATE_FORMAT:
@@ -94,7 +97,7 @@ class OnlineAIOC:
             except ValueError as e:
                 moved = set_aside(self.store.path)
                 self.load_messages.append(
-                    ('error', f'model {self.store.path}: {e}; moved to {moved}'))
+                    ('error', f'model file unreadable: {self.store.path}: {e}; moved to {moved}'))
                 status = 'corrupt'
         keep: deque = deque(maxlen=self.config.max_demonstrations)
         loaded = set_aside_count = 0
