@@ -221,3 +221,13 @@ def test_leftover_model_temporaries_are_removed_and_a_failed_journal_write_is_co
     again.journal.folder = str(tmp_path / 'not_a_folder' / 'journal')   # cannot be written
     assert again.journal_sequence(_sequence(40, 2, 'b')) is None
     assert again.rejections.snapshot() == {'demonstration/journal_failed': 1}
+
+
+def test_warm_starts_are_kept_for_the_newest_demonstrations_only():
+    from aioc_ros.online.learner import WARM_STARTS_KEPT
+    on = OnlineAIOC(_config(batch_size=3))
+    for i in range(WARM_STARTS_KEPT + 6):
+        on.learn(_sequence(30, i, f's{i}'))
+    kept = [i for i, s in enumerate(on.learner._sets) if s is not None]
+    n = len(on.learner.sequences)
+    assert kept and all(i >= n - WARM_STARTS_KEPT for i in kept)     # memory flat over a run

@@ -20,6 +20,13 @@ from .config import LearnerConfig
 from .demonstrations import node_demonstration
 from .update_process import update_process_init, fit_lp_job
 
+# Warm-start strategy sets are kept for the newest this many demonstrations (each takes a few
+# MB: 305 states x T frames per strategy, up to max_strategies of them). An older one drawn
+# into a batch is solved from its last sets, which are then dropped: w has moved since it was
+# last drawn, so they were a weak start anyway, and keeping them for the whole set made the
+# learner grow to 2 GB at 200 demonstrations of 6 s (benchmarks/bench_soak.py).
+WARM_STARTS_KEPT = 8
+
 
 class UpdateAbandoned(RuntimeError):
     """The learner was closed (the node shuts down) during an update: w is kept as it was."""
@@ -106,6 +113,9 @@ class OnlineLearner:
         self.entry_ids.append(entry_id)
         self._demos.append(None)
         self._sets.append(None)
+        aged = len(self._sets) - 1 - WARM_STARTS_KEPT
+        if aged >= 0:           # no longer among the newest: its warm start goes
+            self._sets[aged] = None
         excess = len(self.sequences) - self.config.max_demonstrations
         if excess > 0:
             del self.sequences[:excess], self._demos[:excess], self._sets[:excess]
@@ -186,7 +196,7 @@ class OnlineLearner:
             sets = [self._sets[i] for i in batch]
             values, phis, gaps, iters = evaluate(demos, w, sets, c.solve_tol, c.max_strategies)
             for i, s in zip(batch, sets):
-                self._sets[i] = s
+                self._sets[i] = s if i >= n - WARM_STARTS_KEPT else None
             counts = np.mean([d.feature_counts for d in demos], axis=0)
             g = np.mean(phis, axis=0) - counts + c.l2 * w
             F = float(np.mean(values) - w @ counts + 0.5 * c.l2 * w @ w)
