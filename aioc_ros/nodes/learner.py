@@ -354,7 +354,7 @@ class LearnerNode(Node):
             try:
                 self._control(*tick)
             except Exception as e:            # never let the control loop die
-                self.get_logger().error(f'control tick failed: {e}')
+                self._log('error', f'control tick failed: {e}')
 
     def _control(self, now: float, input_wall: Optional[float]) -> None:
         cmd = self.online.control(now)
@@ -382,6 +382,12 @@ class LearnerNode(Node):
             if self._publish(self.policy_pub, policy):
                 self._record('/learner/policy', policy)
 
+    def _log(self, level: str, message: str) -> None:
+        """Log from a worker thread, unless the context has ended (the log would go to /rosout
+        through an invalid publisher: 'Failed to publish log message to rosout')."""
+        if self.context.ok():
+            getattr(self.get_logger(), level)(message)
+
     def _publish(self, publisher, msg) -> bool:
         """Publish unless the context has ended (shutdown may come at any moment on another
         thread: the signal handler ends the context before destroy_node stops the threads)."""
@@ -399,8 +405,8 @@ class LearnerNode(Node):
         for seq in self.online.finished_sequences(now):   # journaled (durable) when learning
             entry = self.online.journal_sequence(seq) if self.online.config.learn else None
             if entry is not None:
-                self.get_logger().info(f'accepted {seq.name} ({len(seq)} frames): journal '
-                                       f'entry {entry}')
+                self._log('info', f'accepted {seq.name} ({len(seq)} frames): journal entry '
+                                  f'{entry}')
             self._work.put(seq)
 
     def _on_diagnostics(self) -> None:
@@ -461,11 +467,11 @@ class LearnerNode(Node):
             return
         except Exception as e:
             self.online.reject('demonstration', 'update_failed')
-            self.get_logger().error(f'w update failed ({what}): {e}')
+            self._log('error', f'w update failed ({what}): {e}')
             return
         if report is not None and self._publish_weights():
-            self.get_logger().info(
-                f'{what}: {report.steps} steps over {report.demonstrations_used}/'
+            self._log(
+                'info', f'{what}: {report.steps} steps over {report.demonstrations_used}/'
                 f'{report.demonstrations_total} demonstrations in {report.seconds:.2f} s, '
                 f'|g|={report.gradient_norm:.3g}')
 
