@@ -9,7 +9,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
-from typing import List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
@@ -19,6 +19,17 @@ from ..tasks import camera
 from .config import LearnerConfig
 from .demonstrations import node_demonstration
 from .update_process import update_process_init, fit_lp_job
+
+# Warm-start strategy sets are kept for the newest this many demonstrations (each takes a few
+# MB: 305 states x T frames per strategy, up to max_strategies of them). An older one drawn
+# into a batch is solved from its last sets, which are then dropped: w has moved since it was
+# last drawn, so they were a weak start anyway, and keeping them for the whole set made the
+# learner grow to 2 GB at 200 demonstrations of 6 s (benchmarks/bench_soak.py).
+WARM_STARTS_KEPT = 8
+
+
+class UpdateAbandoned(RuntimeError):
+    """The learner was closed (the node shuts down) during an update: w is kept as it was."""
 
 
 @dataclass(frozen=True)
@@ -53,11 +64,20 @@ class OnlineLearner:
         self.accumulator = np.zeros(K)
         self.updates = 0
         self.sequences: List[CameraSequence] = []
+        # The journal entry of each sequence (None without a journal), to record what is learned.
+        self.entry_ids: List[Optional[int]] = []
+        # Settings chosen for this learner (e.g. by validation): saved with the model verbatim.
+        self.settings: Dict = {}
+        self.dropped = 0        # demonstrations that left the learning set (max_demonstrations)
         self._demos: List[Optional[Demonstration]] = []
         self._sets: list = []
         self._rng = np.random.default_rng(seed)
         self._lock = threading.Lock()      # guards weights for readers on other threads
-        self._pool = None       # (executor, pid) of the one-LP updates' process, on first use
+        # (executor, future of its process's pid) of the one-LP updates, made on first use;
+        # made and stopped under _pool_lock, so that close() never misses one being started.
+        self._pool = None
+        self._pool_lock = threading.Lock()
+        self._closed = threading.Event()
 
     @property
     def feature_names(self) -> list:
@@ -68,12 +88,14 @@ class OnlineLearner:
             return self.weights.copy()
 
     def set_state(self, weights: np.ndarray, accumulator: np.ndarray, updates: int,
-                  sequences: Sequence[CameraSequence]) -> None:
+                  sequences: Sequence[CameraSequence],
+                  entry_ids: Optional[Sequence[Optional[int]]] = None) -> None:
         with self._lock:
             self.weights = np.asarray(weights, float).copy()
             self.accumulator = np.asarray(accumulator, float).copy()
             self.updates = int(updates)
         self.sequences = list(sequences)
+        self.entry_ids = list(entry_ids) if entry_ids is not None else [None] * len(sequences)
         self._demos = [None] * len(self.sequences)
         self._sets = [None] * len(self.sequences)
 
@@ -84,13 +106,21 @@ class OnlineLearner:
             self._sets = [None] * len(self.sequences)
         self.config = config
 
-    def add(self, seq: CameraSequence) -> None:
+    def add(self, seq: CameraSequence, entry_id: Optional[int] = None) -> None:
+        """One more demonstration; beyond ``max_demonstrations`` the oldest leave the learning
+        set (they stay in the journal)."""
         self.sequences.append(seq)
+        self.entry_ids.append(entry_id)
         self._demos.append(None)
         self._sets.append(None)
+        aged = len(self._sets) - 1 - WARM_STARTS_KEPT
+        if aged >= 0:           # no longer among the newest: its warm start goes
+            self._sets[aged] = None
         excess = len(self.sequences) - self.config.max_demonstrations
         if excess > 0:
             del self.sequences[:excess], self._demos[:excess], self._sets[:excess]
+            del self.entry_ids[:excess]
+            self.dropped += excess
 
     def _demo(self, i: int) -> Demonstration:
         if self._demos[i] is None:
@@ -99,15 +129,46 @@ class OnlineLearner:
         return self._demos[i]
 
     def close(self) -> None:
-        """Stop the process of the one-LP updates (an update in progress is abandoned)."""
-        pool, self._pool = self._pool, None
+        """Stop the process of the one-LP updates; an update in progress is abandoned (raises
+        :class:`UpdateAbandoned`) and no new one starts."""
+        self._closed.set()
+        self._stop_pool()
+
+    def update_process_pid(self) -> Optional[int]:
+        """The pid of the one-LP updates' process; None before the first such update."""
+        pool = self._pool
+        return None if pool is None else pool[1].result()
+
+    def _executor(self) -> ProcessPoolExecutor:
+        with self._pool_lock:
+            if self._closed.is_set():
+                raise UpdateAbandoned('the learner is closed; w kept')
+            if self._pool is None:
+                # A process of its own: in a thread, the fit's Python work would hold the GIL
+                # against the planner (p99 command latency 85 ms instead of under 50). 'spawn',
+                # because forking a process that runs DDS threads is not safe. Its pid, so
+                # that close() can stop an update in progress. It ends with the node however
+                # the node ends (update_process_init).
+                executor = ProcessPoolExecutor(
+                    1, mp_context=multiprocessing.get_context('spawn'),
+                    initializer=update_process_init, initargs=(os.getpid(),))
+                self._pool = (executor, executor.submit(os.getpid))
+            return self._pool[0]
+
+    def _stop_pool(self) -> None:
+        with self._pool_lock:
+            pool, self._pool = self._pool, None
         if pool is not None:
             executor, pid = pool
-            executor.shutdown(wait=False, cancel_futures=True)
             try:
-                os.kill(pid, signal.SIGTERM)
-            except OSError:         # already gone
+                # (A process still starting is waited for: it would run the next job queued.)
+                os.kill(pid.result(timeout=60), signal.SIGTERM)
+            except Exception:       # already gone, or it never started
                 pass
+            # Then wait for the executor's manager thread (quick: the process is gone). Left
+            # running, it races Python 3.11's exit hook, which then writes to the wake-up pipe
+            # the thread has just closed ('OSError: Bad file descriptor' at exit).
+            executor.shutdown(wait=True, cancel_futures=True)
 
     def update(self, steps: Optional[int] = None) -> Optional[UpdateReport]:
         """Subgradient steps with the newest demonstration in every batch (or, with
@@ -125,6 +186,8 @@ class OnlineLearner:
         iterations = 0
         w = self.current_weights()
         for _ in range(steps):
+            if self._closed.is_set():
+                raise UpdateAbandoned('the learner was closed during an update; w kept')
             others = np.arange(n - 1)
             k = min(c.batch_size - 1, others.size)
             batch = [n - 1] + (list(self._rng.choice(others, size=k, replace=False)) if k else [])
@@ -133,7 +196,7 @@ class OnlineLearner:
             sets = [self._sets[i] for i in batch]
             values, phis, gaps, iters = evaluate(demos, w, sets, c.solve_tol, c.max_strategies)
             for i, s in zip(batch, sets):
-                self._sets[i] = s
+                self._sets[i] = s if i >= n - WARM_STARTS_KEPT else None
             counts = np.mean([d.feature_counts for d in demos], axis=0)
             g = np.mean(phis, axis=0) - counts + c.l2 * w
             F = float(np.mean(values) - w @ counts + 0.5 * c.l2 * w @ w)
@@ -159,21 +222,16 @@ class OnlineLearner:
         start = time.perf_counter()
         n = len(self.sequences)
         try:
-            if self._pool is None:
-                # A process of its own: in a thread, the fit's Python work would hold the GIL
-                # against the planner (p99 command latency 85 ms instead of under 50). 'spawn',
-                # because forking a process that runs DDS threads is not safe. Its pid, so
-                # that close() can stop an update in progress.
-                executor = ProcessPoolExecutor(
-                    1, mp_context=multiprocessing.get_context('spawn'),
-                    initializer=update_process_init)
-                self._pool = (executor, executor.submit(os.getpid).result())
-            w, iterations, objective, gradient_norm = self._pool[0].submit(
+            w, iterations, objective, gradient_norm = self._executor().submit(
                 fit_lp_job, list(self.sequences), c.learner_options(), c.game_state_window,
                 c.lp_bound, c.lp_max_iter).result()
-        except BrokenProcessPool:
+        except (BrokenProcessPool, RuntimeError) as e:   # (submit after shutdown: RuntimeError)
+            if self._closed.is_set():
+                raise UpdateAbandoned('the learner was closed during an update; w kept') from None
+            if not isinstance(e, BrokenProcessPool):
+                raise
             # The process died (killed, out of memory): the next update starts a new one.
-            self.close()
+            self._stop_pool()
             raise RuntimeError('the w-update process died; w kept') from None
         with self._lock:
             self.weights = np.asarray(w, float).copy()
