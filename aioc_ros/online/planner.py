@@ -10,6 +10,17 @@ from ..core import GameResult, solve_game
 from ..data.sequences import N_GAME_FEATURES
 from ..tasks import camera
 from .config import LearnerConfig
+from .forecast import GameForecast
+
+
+def game_state_ahead(history: np.ndarray, window: int, forecast: GameForecast) -> np.ndarray:
+    """What the plan's features see over the horizon (H, 14): the forecast raw X (row 0 the
+    latest) through the causal window of ``window`` frames over the known past and the
+    forecast. ``history``: the sequence's X up to now, oldest first (at least the last
+    ``max(window, forecast.history_frames)`` frames when it has them)."""
+    hist = np.asarray(history, dtype=float)
+    return camera.forecast_window_mean(hist[-int(window):], int(window), forecast.horizon,
+                                       forecast.predict(hist))
 
 
 @dataclass(frozen=True)
@@ -38,8 +49,7 @@ class RecedingHorizonPlanner:
     Demonstrator (the adversary's process): the human's camera, starting where the learner
     camera is (the operator's current pan is what is being predicted, so it is not used).
     Learner: its own dynamics from the parameters. Features: the predicted X over the horizon
-    (the caller's forecast; :meth:`OnlineAIOC.control` holds the latest X and applies the
-    window). Loss: the normalised squared pan loss of the fit.
+    (the caller's: :func:`game_state_ahead` of the learned forecast through the window). Loss: the normalised squared pan loss of the fit.
     """
 
     def __init__(self, config: LearnerConfig, slip: Optional[float] = None):

@@ -273,15 +273,24 @@ def window_mean(game_state: np.ndarray, window: int) -> np.ndarray:
     return (c[end] - c[begin]) / (end - begin)[:, None]
 
 
-def forecast_window_mean(history: np.ndarray, window: int, horizon: int) -> np.ndarray:
-    """Windowed X over the next ``horizon`` frames (H, 14), ``[0]`` = now, when the latest raw
-    X of ``history`` (its last ``window`` frames or all since the sequence start, oldest
-    first) is held: the windows then mix the known past with the held present."""
+def forecast_window_mean(history: np.ndarray, window: int, horizon: int,
+                         future: Optional[np.ndarray] = None) -> np.ndarray:
+    """Windowed X over the next ``horizon`` frames (H, 14), ``[0]`` = now, from ``history``
+    (its last ``window`` frames or all since the sequence start, oldest first) and a forecast
+    ``future`` of raw X (H, 14) whose row 0 is the latest X; without one the latest X is held.
+    The windows then mix the known past with the forecast."""
     hist = np.asarray(history, dtype=float)
     if hist.ndim != 2 or hist.shape[0] == 0:
         raise ValueError(f'history: expected (n >= 1, 14), got {hist.shape}')
     n = hist.shape[0]
-    ext = np.vstack([hist, np.repeat(hist[-1:], horizon - 1, axis=0)])
+    if future is None:
+        ahead = np.repeat(hist[-1:], horizon - 1, axis=0)
+    else:
+        ahead = np.asarray(future, dtype=float)
+        if ahead.shape != (horizon, hist.shape[1]):
+            raise ValueError(f'future: expected ({horizon}, {hist.shape[1]}), got {ahead.shape}')
+        ahead = ahead[1:]
+    ext = np.vstack([hist, ahead])
     return window_mean(ext, window)[n - 1:]
 
 
