@@ -6,11 +6,16 @@
   ros__parameters:
     # control: receding-horizon plans of the learner camera
     control_rate: 10.0            # Hz: commands on /camera/pan_command, plans on /camera/planned_trajectory
-    horizon: 30                   # frames planned ahead (0.5 s at 60 Hz); X_t held over the horizon
+    horizon: 30                   # frames planned ahead (0.5 s at 60 Hz)
     frame_rate: 60.0              # Hz of the learner's decision steps (the data's frames), read-only
     plan_tol: 0.01                # relative certified gap of each plan (1e-3: the same commands, 5x the solve time)
     stale_s: 0.5                  # no plan from a game state older than this (s)
-    game_state_window: 60         # frames (1 s) of the causal mean of X the features use; 1 = X_t as in the paper (README, main job)
+    # Settings chosen from the data ('auto', docs/learner-node.md): at selection_from demonstrations
+    # and at each doubling of their count, w is fitted on the earlier ones and the node's control is
+    # simulated on the later third; the candidates of least executed pan error are used. A number
+    # (or 'hold'/'ridge') fixes a setting; the others are still chosen.
+    game_state_window: auto       # frames of the causal mean of X the features use (1 = X_t, the paper), or auto
+    game_forecast: auto           # X over the horizon: hold (latest X), ridge (learned from the demonstrations), or auto
     start_at_operator: true       # Adv_SL: each sequence starts the camera at the operator's first pan
     # the learner camera's embodiment (rebuilds the learner model when changed)
     max_speed: 2                  # deg per frame
@@ -37,8 +42,11 @@
     solve_tol: 0.001
     max_strategies: 20
     update_method: lp             # w re-solved over the whole set by the core's one-LP fit; 'subgradient': online Algorithm 2 steps (cheaper per update, far from the minimiser after a few: README)
-    lp_bound: 10.0                # box |w_k| <= C of the one-LP fit
+    lp_bound: auto                # box |w_k| <= C of the one-LP fit, or auto
     lp_max_iter: 60               # its pricing rounds
+    selection_windows: [1, 10, 30, 60, 120]   # candidates of game_state_window: X_t, 1/6, 1/2, 1, 2 s
+    selection_bounds: [1.0, 3.0, 10.0, 30.0]  # candidates of lp_bound: half-decades (write them as floats)
+    selection_from: 3             # first selection at this many demonstrations (then 6, 12, 24, ...)
     # persistence, recording, publishing
     state_file: ''                # e.g. ~/.ros/aioc_learner.npz; '' = no persistence
     record: ''                    # MCAP file of everything received and published; '' = off

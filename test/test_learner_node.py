@@ -117,6 +117,34 @@ def test_parameters_bad_values_refused_with_reason_good_ones_rebuild_the_model(c
         node.destroy_node()
 
 
+def test_settings_take_auto_or_a_number_and_refuse_anything_else_with_the_reason(context):
+    node = _node(context, game_state_window=60)         # -p game_state_window:=60
+    try:
+        assert node.online.config.game_state_window == 60
+        assert node.online.learner.in_force()['game_state_window'] == 60
+        for name, value, message in [('game_state_window', 'often', "'auto' or a whole number"),
+                                     ('game_state_window', 2.5, "'auto' or a whole number"),
+                                     ('lp_bound', -3.0, "'auto' or a positive number"),
+                                     ('game_forecast', 'linear', "'auto', 'hold' or 'ridge'"),
+                                     ('selection_from', 1, None)]:
+            r = node.set_parameters([Parameter(name, value=value)])[0]
+            assert not r.successful and (message is None or message in r.reason), (name, r)
+        r = node.set_parameters([Parameter('game_state_window', value='auto'),
+                                 Parameter('lp_bound', value=3),
+                                 Parameter('game_forecast', value='ridge'),
+                                 Parameter('selection_windows', value=[1, 30])])
+        assert all(x.successful for x in r), r
+        c = node.online.config
+        assert (c.game_state_window, c.lp_bound, c.game_forecast) == ('auto', 3.0, 'ridge')
+        assert c.candidates('game_state_window') == (1, 30)
+        values = node.online.status()
+        assert values['settings/game_state_window/source'] == 'not yet chosen'
+        assert values['settings/lp_bound'] == 3.0
+        assert values['settings/lp_bound/source'] == 'fixed'
+    finally:
+        node.destroy_node()
+
+
 def test_restart_reloads_persisted_state_and_sets_a_corrupt_file_aside(context, tmp_path):
     state = tmp_path / 'learner.npz'
     node = _node(context, state_file=str(state), min_frames=20, steps_per_demonstration=1)

@@ -21,6 +21,9 @@ def test_offline_replay_on_small_bags_writes_everything_and_plans_every_sixth_fr
                           learner_params={'game_state_window': '30', 'lp_max_iter': '5'},
                           log=lambda *a: None)
     run = summary.pop('_run')
+    settings = summary.pop('_settings')
+    assert settings['settings/game_state_window'] == 30
+    assert settings['settings/game_state_window/source'] == 'fixed'
     frames = len(seqs[3])
     assert run['test_frames'] == frames and run['rejected_total'] == 0
     assert run['plans'] == (frames + 5) // 6               # one tick per 6 frames, from frame 0
@@ -29,6 +32,7 @@ def test_offline_replay_on_small_bags_writes_everything_and_plans_every_sixth_fr
         assert np.isfinite(v['squared']) and v['squared'] >= v['absolute'] ** 2 - 1e-9
     for name in ('summary.csv', 'frames.csv', 'commands.png', 'losses.png'):
         assert (tmp_path / 'out' / name).stat().st_size > 0
+    assert 'settings/game_state_window,30' in (tmp_path / 'out' / 'summary.csv').read_text()
     # The camera starts at the human's first pan, then follows the plans at <= 2 deg per frame.
     rows = np.genfromtxt(tmp_path / 'out' / 'frames.csv', delimiter=',', skip_header=1,
                          usecols=(2, 3))
@@ -40,7 +44,8 @@ def test_offline_replay_on_small_bags_writes_everything_and_plans_every_sixth_fr
 def test_learner_config_reads_the_yaml_and_converts_command_line_values():
     c = learner_config({'horizon': '20', 'learn': 'false', 'step_size': '1'})
     assert c.horizon == 20 and c.learn is False and c.step_size == 1.0
-    assert c.game_state_window == learner_config().game_state_window >= 1
+    assert learner_config().game_state_window == 'auto'
+    assert learner_config({'game_state_window': '60', 'lp_bound': '3'}).game_state_window == 60
 
 
 @pytest.mark.slow

@@ -141,6 +141,7 @@ def learner_config(params: Optional[dict] = None):
     if path.is_file():
         values = dict((yaml.safe_load(path.read_text()) or {}).get('/**', {})
                       .get('ros__parameters', {}))
+    from ..online.config import SELECTABLE
     defaults = LearnerConfig()
     for k, v in (params or {}).items():
         # (state_file, record, ... are the node's own: not part of the maths)
@@ -148,8 +149,8 @@ def learner_config(params: Optional[dict] = None):
             raise ValueError(f'learner parameter {k!r}: no such parameter')
         values[k] = yaml.safe_load(v) if isinstance(v, str) else v   # '60' -> 60, 'true' -> True
     for k, v in values.items():
-        if not hasattr(defaults, k):
-            continue
+        if not hasattr(defaults, k) or k in SELECTABLE or isinstance(getattr(defaults, k), tuple):
+            continue     # 'auto' or a number, lists: LearnerConfig converts, validate() refuses
         want = type(getattr(defaults, k))
         if want is float and isinstance(v, int) and not isinstance(v, bool):
             values[k] = v = float(v)
@@ -294,6 +295,7 @@ def run(out: Path, *, train_rate: float = 4.0, test_rate: float = 1.0, domain_id
         log(f'[replay] training: {d.get("demonstrations")} demonstrations, {d.get("updates")} '
             f'updates, {d.get("frames_accepted")} frames, rejected {d.get("rejected_total")} '
             f'({time.monotonic() - t0:.0f} s)')
+        settings = settings_of(d)
         rc_train = stop(learner)
         if not done:
             raise RuntimeError(f'training did not finish: {d}')
@@ -331,7 +333,8 @@ def run(out: Path, *, train_rate: float = 4.0, test_rate: float = 1.0, domain_id
             log(f'[replay] warning: learner exit status {rc} after the {name} phase')
 
     summary, preds = evaluate(train_seqs, test_seqs, plans,
-                              learner_config(learner_params).game_state_window)
+                              int(float(settings['settings/game_state_window'])))
+    summary['_settings'] = settings
     # Achieved control rate in sim time: commands per second of bag time while frames flowed.
     stamps = np.asarray([c[1] for c in commands])
     gaps = np.diff(stamps) if stamps.size > 1 else np.zeros(0)
@@ -348,6 +351,12 @@ def run(out: Path, *, train_rate: float = 4.0, test_rate: float = 1.0, domain_id
     _write(out, summary, test_seqs, preds)
     _plot(out, test_seqs, preds)
     return summary
+
+
+def settings_of(status: dict) -> dict:
+    """The settings in force and the last selection's validation losses, from the node's
+    ``/diagnostics`` values (or :meth:`OnlineAIOC.status`)."""
+    return {k: v for k, v in status.items() if k.startswith(('settings/', 'selection/'))}
 
 
 def evaluate(train: Sequence[CameraSequence], test: Sequence[StampedSequence],
@@ -391,7 +400,9 @@ def run_offline(out: Path, *, learner_params: Optional[dict] = None, tick_offset
     learned = on.learner
     on.close()
     on = OnlineAIOC(replace(config, learn=False))
-    on.learner.set_state(learned.weights, learned.accumulator, learned.updates, learned.sequences)
+    on.learner.set_state(learned.weights, learned.accumulator, learned.updates, learned.sequences,
+                         learned.settings)
+    window = on.learner.in_force()['game_state_window']
     every = max(1, int(round(config.frame_rate / config.control_rate)))
     test_seqs = stamped_sequences(test_bag)
     plans, commands, k = [], [], 0
@@ -407,7 +418,8 @@ def run_offline(out: Path, *, learner_params: Optional[dict] = None, tick_offset
                     commands.append(cmd)
             k += 1
         _feed(on, s, tick)
-    summary, preds = evaluate(train_seqs, test_seqs, plans, config.game_state_window)
+    summary, preds = evaluate(train_seqs, test_seqs, plans, window)
+    summary['_settings'] = settings_of(on.status())
     solve = np.asarray([c.plan.solve_time for c in commands])
     summary['_run'] = {'commands': len(commands), 'plans': len(plans),
                        'control_rate_hz': config.frame_rate / every,
@@ -441,6 +453,13 @@ def _write(out: Path, summary: dict, test: Sequence[StampedSequence], preds: dic
         for k, v in summary.items():
             if not k.startswith('_'):
                 w.writerow([k, f'{v["squared"]:.3f}', f'{v["absolute"]:.3f}'])
+        # The node's settings (fixed or chosen) and the validation losses they were chosen by.
+        settings = summary.get('_settings', {})
+        if settings:
+            w.writerow([])
+            w.writerow(['setting', 'value'])
+            for k, v in settings.items():
+                w.writerow([k, v])
     with open(out / 'frames.csv', 'w', newline='') as fh:
         w = csv.writer(fh)
         names = list(preds)
@@ -522,6 +541,7 @@ def main(argv=None) -> int:
         summary = run(a.out, train_rate=a.train_rate, test_rate=a.test_rate,
                       domain_id=a.domain_id, learner_params=params)
     r = summary.pop('_run')
+    settings = summary.pop('_settings', {})
     print(f'\nTest bag ({r["test_frames"]} frames, 23 sequences), loss per frame against the '
           f'human pan:')
     print(f'  {"method":24s} {"squared (deg^2)":>16s} {"absolute (deg)":>15s}')
@@ -531,6 +551,10 @@ def main(argv=None) -> int:
           f'plan solve median {r["solve_time_median_ms"]:.1f} ms / p99 '
           f'{r["solve_time_p99_ms"]:.1f} ms, rejected inputs {r["rejected_total"]}')
     print(f'  wall time {r["total_wall_s"]:.0f} s; figures in {a.out}/commands.png, losses.png')
+    print('The node\'s settings (validation losses: deg^2 per frame on its held-out '
+          'demonstrations):')
+    for k, v in settings.items():
+        print(f'  {k:40s} {v:.3f}' if isinstance(v, float) else f'  {k:40s} {v}')
     return 0
 
 

@@ -98,15 +98,20 @@ def _int_range(lo: int, hi: int) -> list:
     return [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
 
 
-# name: (description, range (lo, hi) or None, read_only). Defaults come from LearnerConfig.
+# name: (description, range (lo, hi) or None or 'auto', read_only). Defaults come from
+# LearnerConfig. 'auto': a number or the string 'auto' (dynamically typed, so that both
+# `-p game_state_window:=60` and `-p game_state_window:=auto` work; validated by LearnerConfig).
 PARAMETERS = {
     'control_rate': ('Hz of the control timer: commands and plans', (0.5, 60.0), False),
     'horizon': ('H, frames planned ahead by each receding-horizon solve', (2, 600), False),
     'frame_rate': ('Hz of the learner decision steps (the data frames)', (1.0, 1000.0), True),
     'plan_tol': ('relative certified gap of each plan', (1e-9, 1.0), False),
     'stale_s': ('no plan from a game state older than this (s)', (0.01, 60.0), False),
-    'game_state_window': ('frames of the causal moving mean of X the features use (1 = X_t, '
-                          'the paper)', (1, 600), False),
+    'game_state_window': ("frames of the causal moving mean of X the features use (1 = X_t, "
+                          "the paper), or 'auto': chosen among selection_windows by validation "
+                          "on the demonstrations", 'auto', False),
+    'game_forecast': ("X over the horizon: 'hold' (the latest X), 'ridge' (learned from the "
+                      "demonstrations), or 'auto' (chosen by validation)", None, False),
     'start_at_operator': ('each sequence starts the camera at the operator pan (Adv_SL)', None, False),
     'max_speed': ('learner camera speed limit, deg per frame', (0, 2), False),
     'max_accel': ('learner camera acceleration limit, deg per frame^2 (0 = none)', (0, 4), False),
@@ -131,8 +136,13 @@ PARAMETERS = {
     'max_strategies': ('prune warm-start strategy sets beyond this size', (2, 10000), False),
     'update_method': ("'subgradient' (online Algorithm 2 steps) or 'lp' (w re-solved over the "
                       "set by the one-LP fit)", None, False),
-    'lp_bound': ('box bound |w_k| <= C of the one-LP fit', (0.01, 1000.0), False),
+    'lp_bound': ("box bound |w_k| <= C of the one-LP fit, or 'auto': chosen among "
+                 "selection_bounds by validation", 'auto', False),
     'lp_max_iter': ('pricing rounds of the one-LP fit', (1, 10000), False),
+    'selection_windows': ("candidates of game_state_window: 'auto' (frames)", None, False),
+    'selection_bounds': ("candidates of lp_bound: 'auto'", None, False),
+    'selection_from': ('first selection of the auto settings at this many demonstrations, '
+                       'then at twice the count of the last', (2, 100000), False),
 }
 EXTRA_PARAMETERS = {
     # name: (default, description, range, read_only)
@@ -237,7 +247,11 @@ class LearnerNode(Node):
 
     def _declare(self, name, default, description, bounds, read_only) -> None:
         d = ParameterDescriptor(description=description, read_only=read_only)
-        if bounds is not None:
+        if isinstance(default, tuple):
+            default = list(default)
+        if bounds == 'auto':
+            d.dynamic_typing = True
+        elif bounds is not None:
             if isinstance(default, bool):
                 pass
             elif isinstance(default, int):
@@ -426,6 +440,13 @@ class LearnerNode(Node):
             if stop_after:
                 return
             seq = batch[-1] if batch else None
+            if report is not None and report.selection is not None:
+                v = report.selection['validation']
+                self.get_logger().info(
+                    f'settings chosen on {v["n_train"]} + {v["n_validation"]} demonstrations in '
+                    f'{v["seconds"]:.0f} s: game_state_window {report.selection["game_state_window"]}, '
+                    f'lp_bound {report.selection["lp_bound"]:g}, forecast '
+                    f'{report.selection["forecast"]} (validation {v["loss"]:.2f} deg^2)')
             if report is not None:
                 self._publish_weights()
                 self.get_logger().info(

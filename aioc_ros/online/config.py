@@ -2,10 +2,39 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from typing import Optional
+from typing import Optional, Union
 
 from ..data.sequences import PAN_MAX_DEG, PAN_MIN_DEG
 from ..tasks import camera
+
+AUTO = 'auto'
+FORECASTS = ('hold', 'ridge')
+# The settings the node can choose itself (parameter name -> key in OnlineLearner.settings).
+SELECTABLE = {'game_state_window': 'game_state_window', 'lp_bound': 'lp_bound',
+              'game_forecast': 'forecast'}
+# In force until the first selection (fewer than selection_from demonstrations): the paper's
+# features X_t and its predictor (X held), and the box the one-LP fit always had.
+UNSELECTED = {'game_state_window': 1, 'lp_bound': 10.0, 'forecast': 'hold'}
+
+
+def _number(value, kind):
+    """'60' -> 60, 60 -> 60, 'auto' -> 'auto'; anything else is returned as it is (validate()
+    then says why it is refused)."""
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, str):
+        v = value.strip().lower()
+        if v == AUTO:
+            return AUTO
+        try:
+            value = float(v)
+        except ValueError:
+            return value
+    if isinstance(value, (int, float)) and kind is int and float(value).is_integer():
+        return int(value)
+    if isinstance(value, (int, float)) and kind is float:
+        return float(value)
+    return value
 
 
 @dataclass(frozen=True)
@@ -18,7 +47,9 @@ class LearnerConfig:
     frame_rate: float = 60.0          # Hz of the learner's decision steps (the data's frames)
     plan_tol: float = 1e-2            # relative certified gap of each plan
     stale_s: float = 0.5              # no plan from a game state older than this
-    game_state_window: int = 60       # frames of the causal mean of X the features use (1 = X_t)
+    # frames of the causal mean of X the features use (1 = X_t), or 'auto' (chosen by selection)
+    game_state_window: Union[int, str] = AUTO
+    game_forecast: str = AUTO         # X over the horizon: 'hold', 'ridge', or 'auto'
     start_at_operator: bool = True    # Adv_SL: each sequence starts at the operator's first pan
     # learner camera dynamics (its embodiment)
     max_speed: int = 2                # velocity levels, deg per frame
@@ -45,12 +76,60 @@ class LearnerConfig:
     solve_tol: float = 1e-3
     max_strategies: int = 20
     update_method: str = 'lp'           # or 'subgradient': online Algorithm 2 steps (docs/learner-node.md)
-    lp_bound: float = 10.0              # box |w_k| <= C of the one-LP fit
+    lp_bound: Union[float, str] = AUTO  # box |w_k| <= C of the one-LP fit, or 'auto'
     lp_max_iter: int = 60               # its pricing rounds
+    # settings by validation (online/selection.py): the candidates of each 'auto' setting
+    selection_windows: tuple = (1, 10, 30, 60, 120)   # frames: X_t, 1/6, 1/2, 1 and 2 s
+    selection_bounds: tuple = (1.0, 3.0, 10.0, 30.0)  # half-decades
+    selection_from: int = 3           # first selection at this many demonstrations, then at 2x, 4x, ...
 
-    def features_key(self) -> tuple:
-        """What a demonstration's features depend on besides its data."""
-        return (tuple(sorted(self.learner_options().items())), int(self.game_state_window))
+    def __post_init__(self):
+        # Values as a ROS parameter or the command line gives them ('60', 'auto', lists).
+        set_ = lambda k, v: object.__setattr__(self, k, v)   # noqa: E731 (frozen)
+        set_('game_state_window', _number(self.game_state_window, int))
+        set_('lp_bound', _number(self.lp_bound, float))
+        if isinstance(self.game_forecast, str):
+            set_('game_forecast', self.game_forecast.strip().lower())
+        for k, kind in (('selection_windows', int), ('selection_bounds', float)):
+            v = getattr(self, k)
+            if not isinstance(v, (str, bytes)) and hasattr(v, '__iter__'):   # list, array
+                set_(k, tuple(_number(x, kind) for x in v))
+
+    def fixed(self, name: str):
+        """The parameter's number (or forecast name), None when it is 'auto'."""
+        v = getattr(self, name)
+        return None if v == AUTO else v
+
+    def candidates(self, name: str) -> tuple:
+        """What selection tries for ``name``: the fixed value alone, else the grid."""
+        v = self.fixed(name)
+        if v is not None:
+            return (v,)
+        return {'game_state_window': self.selection_windows, 'lp_bound': self.selection_bounds,
+                'game_forecast': FORECASTS}[name]
+
+    @property
+    def selects(self) -> bool:
+        """True when some setting is 'auto'."""
+        return any(self.fixed(n) is None for n in SELECTABLE)
+
+    def selection_key(self) -> tuple:
+        """What a selection depends on besides the data: a change makes the next one due."""
+        return (tuple(self.candidates(n) for n in SELECTABLE), self.model_key(),
+                self.control_rate, self.frame_rate, self.plan_tol, self.lp_max_iter)
+
+    def resolve(self, settings: dict) -> dict:
+        """The settings in force: a fixed parameter wins, else the chosen value in
+        ``settings`` (OnlineLearner.settings), else :data:`UNSELECTED`."""
+        out = {}
+        for name, key in SELECTABLE.items():
+            v = self.fixed(name)
+            out[key] = v if v is not None else settings.get(key, UNSELECTED[key])
+        return out
+
+    def features_key(self, window: int) -> tuple:
+        """What a demonstration's features depend on besides its data (and the window K)."""
+        return (tuple(sorted(self.learner_options().items())), int(window))
 
     def learner_options(self) -> dict:
         return dict(max_speed=int(self.max_speed),
@@ -84,10 +163,38 @@ class LearnerConfig:
         if self.control_rate > self.frame_rate:
             return (f'control_rate ({self.control_rate} Hz) above frame_rate '
                     f'({self.frame_rate} Hz) plans more often than the camera can move')
-        if self.game_state_window < 1:
-            return 'game_state_window: at least 1 frame'
+        reason = self._selectable_reason()
+        if reason:
+            return reason
         if self.horizon < 2:
             return 'horizon: at least 2 frames'
         if self.marker_grace_s >= self.gap_s:
             return 'marker_grace_s must be shorter than gap_s'
+        return None
+
+    def _selectable_reason(self) -> Optional[str]:
+        def whole(v):
+            return isinstance(v, int) and not isinstance(v, bool) and v >= 1
+
+        def positive(v):
+            return isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0
+
+        K, C, f = self.game_state_window, self.lp_bound, self.game_forecast
+        if K != AUTO and not whole(K):
+            return f"game_state_window: 'auto' or a whole number of frames >= 1, got {K!r}"
+        if C != AUTO and not positive(C):
+            return f"lp_bound: 'auto' or a positive number, got {C!r}"
+        if f != AUTO and f not in FORECASTS:
+            return f"game_forecast: 'auto', 'hold' or 'ridge', got {f!r}"
+        if not (isinstance(self.selection_windows, tuple) and self.selection_windows
+                and all(whole(k) for k in self.selection_windows)):
+            return (f'selection_windows: a non-empty list of whole numbers of frames >= 1, got '
+                    f'{self.selection_windows!r}')
+        if not (isinstance(self.selection_bounds, tuple) and self.selection_bounds
+                and all(positive(b) for b in self.selection_bounds)):
+            return f'selection_bounds: a non-empty list of positive numbers, got ' \
+                   f'{self.selection_bounds!r}'
+        if not (isinstance(self.selection_from, int) and self.selection_from >= 2):
+            return (f'selection_from: at least 2 demonstrations (one to fit, one to score), '
+                    f'got {self.selection_from!r}')
         return None

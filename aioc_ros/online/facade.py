@@ -12,11 +12,10 @@ from typing import List, Optional
 import numpy as np
 
 from ..data.sequences import CameraSequence, PAN_MAX_DEG, PAN_MIN_DEG
-from ..tasks import camera
-from .config import LearnerConfig
+from .config import SELECTABLE, LearnerConfig
 from .demonstrations import DemonstrationSet
 from .learner import OnlineLearner, UpdateReport
-from .planner import Plan, RecedingHorizonPlanner
+from .planner import Plan, RecedingHorizonPlanner, game_state_ahead
 from .rejections import Rejections
 from .store import StateStore
 from .tracker import CameraTracker
@@ -67,11 +66,12 @@ class OnlineAIOC:
     def _load(self) -> None:
         try:
             w, acc, updates, seqs = self.store.load(self.learner.feature_names)
+            settings = self.store.load_settings()
         except ValueError as e:
             moved = self.store.move_aside()
             self.persistence = {'status': 'corrupt', 'detail': f'{e}; moved to {moved}'}
             return
-        self.learner.set_state(w, acc, updates, seqs)
+        self.learner.set_state(w, acc, updates, seqs, settings)
         self.persistence = {'status': 'loaded',
                             'detail': f'{len(seqs)} demonstrations, {updates} updates'}
 
@@ -161,14 +161,18 @@ class OnlineAIOC:
         The plan is solved outside the lock so that inputs keep flowing during a solve.
         """
         c = self.config
+        # w, the window its features were fitted with and the forecast, as one triple: a
+        # selection changes them together.
+        w, window, forecast = self.learner.current_model()
         with self._lock:
             recv = self.demonstrations.latest_game_recv
-            history = self.demonstrations.recent_game_state(c.game_state_window)
+            history = self.demonstrations.recent_game_state(max(window, forecast.history_frames))
             if history is None or recv is None or now - recv > c.stale_s \
                     or self.demonstrations.game_state_is_stale:
                 return None
-            # The predictor: the latest X held over the horizon, seen through the window.
-            x = camera.forecast_window_mean(history, c.game_state_window, c.horizon)
+            # The predictor: the learned forecast of X over the horizon (or X held), seen
+            # through the window.
+            x = game_state_ahead(history, window, forecast)
             frame = self.demonstrations.latest_frame
             # Answer the frame's own stamp when the operator stream is live (exact frame time),
             # else the game state's receive time.
@@ -176,7 +180,6 @@ class OnlineAIOC:
                 else self.demonstrations.latest_game_stamp
             state = self.tracker.current(stamp)
             planner = self.planner
-        w = self.learner.current_weights()
         try:
             plan = planner.plan(stamp, state, x, w)
             fresh = True
@@ -200,6 +203,25 @@ class OnlineAIOC:
         k = 1 if fresh else int(np.clip(round((stamp - plan.stamp) * c.frame_rate) + 1, 1,
                                         plan.states.size - 1))
         return Command(stamp, float(plan.pan_deg[k]), float(plan.velocity_deg_s[k]), plan, fresh)
+
+    def _settings_status(self) -> dict:
+        """The settings in force (and whether fixed or chosen), and the last selection's
+        validation losses (deg^2 per frame on the held-out demonstrations)."""
+        st = self.learner.settings
+        out = {}
+        for name, key in SELECTABLE.items():
+            out[f'settings/{key}'] = self.learner.in_force()[key]
+            out[f'settings/{key}/source'] = 'fixed' if self.config.fixed(name) is not None \
+                else ('chosen' if key in st else 'not yet chosen')
+        v = st.get('validation')
+        out['selection/demonstrations'] = int(st.get('selected_at', 0))
+        if v:
+            out['selection/loss'] = v['loss']
+            out['selection/split'] = f'{v["n_train"]} fit + {v["n_validation"]} scored'
+            out['selection/seconds'] = v['seconds']
+            out['selection/fits'] = v['fits']
+            out.update({f'selection/loss/{k}': x for k, x in v['losses'].items()})
+        return out
 
     def note_latency(self, seconds: float) -> None:
         self._latencies.append(seconds)
@@ -231,6 +253,7 @@ class OnlineAIOC:
                 'update_gradient_norm': float('nan') if r is None else r.gradient_norm,
                 'update_max_gap': float('nan') if r is None else r.max_gap,
                 'update_iterations': 0 if r is None else r.iterations,
+                **self._settings_status(),
                 'learner_slip': self.planner.learner_options['slip'],
                 'observed_transitions': self.tracker.executed + self.tracker.slipped,
                 'persistence': self.persistence['status'],

@@ -18,7 +18,8 @@ from ..data.sequences import CameraSequence
 from ..tasks import camera
 from .config import LearnerConfig
 from .demonstrations import node_demonstration
-from .update_process import update_process_init, fit_lp_job
+from .forecast import GameForecast, fit_forecast, fit_forecast_validated, hold_forecast
+from .update_process import update_process_init, fit_lp_job, select_job
 
 
 @dataclass(frozen=True)
@@ -33,6 +34,18 @@ class UpdateReport:
     max_gap: float                    # largest certified gap of the batch's equilibria
     iterations: int                   # double-oracle iterations, summed
     seconds: float
+    selection: Optional[dict] = None  # the new settings when this update chose them
+
+
+def selection_context(config: LearnerConfig) -> dict:
+    """What a selection was made for besides the data (JSON): another one makes the next
+    update choose again."""
+    from .config import SELECTABLE
+    return {'candidates': {n: list(config.candidates(n)) for n in SELECTABLE},
+            'learner': {k: list(v) if isinstance(v, tuple) else v
+                        for k, v in config.learner_options().items()},
+            'horizon': config.horizon, 'control_rate': config.control_rate,
+            'plan_tol': config.plan_tol, 'lp_max_iter': config.lp_max_iter}
 
 
 class OnlineLearner:
@@ -44,6 +57,14 @@ class OnlineLearner:
     of the mean objective; AdaGrad's accumulator keeps steps shrinking across updates). Each
     demonstration keeps its warm-start strategy sets between steps, pruned beyond
     ``max_strategies`` (solver-math.md: warm starts grow).
+
+    ``settings`` (JSON, saved and restored verbatim with the model) holds what selection chose
+    (:mod:`aioc_ros.online.selection`): ``game_state_window``, ``lp_bound``, ``forecast`` and
+    their validation losses. A selection runs in the update process before the update at
+    ``selection_from`` demonstrations, then at twice the count of the last one (3, 6, 12, 24,
+    ...), or at the next update when the candidates or the embodiment changed. Until the new
+    w is fitted the planner keeps the old settings: weights, window and forecast change
+    together (:meth:`current_model`).
     """
 
     def __init__(self, config: LearnerConfig, seed: int = 0):
@@ -58,6 +79,18 @@ class OnlineLearner:
         self._rng = np.random.default_rng(seed)
         self._lock = threading.Lock()      # guards weights for readers on other threads
         self._pool = None       # (executor, pid) of the one-LP updates' process, on first use
+        self.settings: dict = {}
+        self.forecast: GameForecast = hold_forecast(config.horizon)
+
+    def in_force(self) -> dict:
+        """game_state_window, lp_bound and forecast in use (config.resolve of the settings)."""
+        return self.config.resolve(self.settings)
+
+    def current_model(self):
+        """``(w, window, forecast)`` as one consistent triple for the planner."""
+        with self._lock:
+            return (self.weights.copy(), int(self.config.resolve(self.settings)['game_state_window']),
+                    self.forecast)
 
     @property
     def feature_names(self) -> list:
@@ -68,21 +101,64 @@ class OnlineLearner:
             return self.weights.copy()
 
     def set_state(self, weights: np.ndarray, accumulator: np.ndarray, updates: int,
-                  sequences: Sequence[CameraSequence]) -> None:
-        with self._lock:
-            self.weights = np.asarray(weights, float).copy()
-            self.accumulator = np.asarray(accumulator, float).copy()
-            self.updates = int(updates)
+                  sequences: Sequence[CameraSequence], settings: Optional[dict] = None) -> None:
         self.sequences = list(sequences)
         self._demos = [None] * len(self.sequences)
         self._sets = [None] * len(self.sequences)
+        with self._lock:
+            self.accumulator = np.asarray(accumulator, float).copy()
+            self.updates = int(updates)
+        self._install(dict(settings or {}), np.asarray(weights, float))
 
     def reconfigure(self, config: LearnerConfig) -> None:
-        """New parameters; a new learner embodiment invalidates the built demonstrations."""
-        if config.features_key() != self.config.features_key():
+        """New parameters; a new learner embodiment or window invalidates the built
+        demonstrations, a new horizon the forecast."""
+        old, self.config = self.config, config
+        if config.features_key(config.resolve(self.settings)['game_state_window']) != \
+                old.features_key(old.resolve(self.settings)['game_state_window']):
             self._demos = [None] * len(self.sequences)
             self._sets = [None] * len(self.sequences)
-        self.config = config
+        if config.horizon != old.horizon or config.resolve(self.settings)['forecast'] != \
+                old.resolve(self.settings)['forecast']:
+            self._install(self.settings)
+
+    # settings
+    def _forecast_for(self, settings: dict) -> GameForecast:
+        """The forecast the settings call for, fitted on every demonstration."""
+        c = self.config
+        H = c.horizon
+        games = [s.game_state for s in self.sequences if len(s) >= H]
+        if c.resolve(settings)['forecast'] != 'ridge' or not games:
+            return hold_forecast(H)
+        ridge = settings.get('forecast_ridge')
+        if ridge is None:           # 'ridge' fixed and no selection yet: its own validation
+            if len(games) < 2:
+                return hold_forecast(H)
+            cut = len(games) - max(1, len(games) // 3)
+            ridge = fit_forecast_validated(games[:cut], games[cut:], H).ridge
+        return fit_forecast(games, H, ridge)
+
+    def _install(self, settings: dict, weights: Optional[np.ndarray] = None) -> None:
+        """New settings (and the w fitted with them) in force together."""
+        forecast = self._forecast_for(settings)
+        window = self.config.resolve(settings)['game_state_window']
+        with self._lock:
+            if window != self.config.resolve(self.settings)['game_state_window']:
+                self._demos = [None] * len(self.sequences)
+                self._sets = [None] * len(self.sequences)
+            self.settings = settings
+            self.forecast = forecast
+            if weights is not None:
+                self.weights = np.asarray(weights, float).copy()
+
+    def selection_due(self) -> bool:
+        c = self.config
+        n = len(self.sequences)
+        if not c.selects or n < c.selection_from:
+            return False
+        done = int(self.settings.get('selected_at', 0))
+        return done == 0 or n >= 2 * done or \
+            self.settings.get('selected_for') != selection_context(c)
 
     def add(self, seq: CameraSequence) -> None:
         self.sequences.append(seq)
@@ -95,7 +171,7 @@ class OnlineLearner:
     def _demo(self, i: int) -> Demonstration:
         if self._demos[i] is None:
             self._demos[i] = node_demonstration(self.sequences[i], self.config.learner_options(),
-                                                self.config.game_state_window)
+                                                self.in_force()['game_state_window'])
         return self._demos[i]
 
     def close(self) -> None:
@@ -114,12 +190,23 @@ class OnlineLearner:
         ``update_method='lp'``, w re-solved over the whole set by the core's one-LP fit)."""
         c = self.config
         n = len(self.sequences)
+        start = time.perf_counter()
+        selection = None
+        if self.selection_due():
+            # In the update process (never in the node's): one fit per candidate window and
+            # bound, and the node's control simulated on the held-out demonstrations.
+            selection = {**self._in_process(select_job, list(self.sequences), c),
+                         'selected_for': selection_context(c)}
         if n and c.update_method == 'lp':
-            return self._update_lp()
+            return self._update_lp(selection if selection is not None else self.settings,
+                                   selection, start)
+        if selection is not None:
+            self._install(selection)
+        else:
+            self._install(self.settings)        # the forecast learns the new demonstrations
         steps = c.steps_per_demonstration if steps is None else steps
         if n == 0 or steps <= 0:
             return None
-        start = time.perf_counter()
         used = set()
         F = gnorm = max_gap = 0.0
         iterations = 0
@@ -146,18 +233,11 @@ class OnlineLearner:
                 self.weights = w.copy()
         self.updates += 1
         return UpdateReport(steps, len(used), n, F, gnorm, max_gap, iterations,
-                            time.perf_counter() - start)
+                            time.perf_counter() - start, selection)
 
 
-    def _update_lp(self) -> UpdateReport:
-        """w = argmin F over the box |w| <= lp_bound, by column/row generation (learn_lp).
-
-        Costs about one equilibrium per demonstration and pricing round, so it grows with the
-        set; the subgradient steps cost the same however large the set is.
-        """
-        c = self.config
-        start = time.perf_counter()
-        n = len(self.sequences)
+    def _in_process(self, fn, *args):
+        """``fn(*args)`` in the update process (started on first use)."""
         try:
             if self._pool is None:
                 # A process of its own: in a thread, the fit's Python work would hold the GIL
@@ -168,15 +248,25 @@ class OnlineLearner:
                     1, mp_context=multiprocessing.get_context('spawn'),
                     initializer=update_process_init)
                 self._pool = (executor, executor.submit(os.getpid).result())
-            w, iterations, objective, gradient_norm = self._pool[0].submit(
-                fit_lp_job, list(self.sequences), c.learner_options(), c.game_state_window,
-                c.lp_bound, c.lp_max_iter).result()
+            return self._pool[0].submit(fn, *args).result()
         except BrokenProcessPool:
             # The process died (killed, out of memory): the next update starts a new one.
             self.close()
             raise RuntimeError('the w-update process died; w kept') from None
-        with self._lock:
-            self.weights = np.asarray(w, float).copy()
+
+    def _update_lp(self, settings: dict, selection: Optional[dict], start: float) -> UpdateReport:
+        """w = argmin F over the box |w| <= lp_bound, by column/row generation (learn_lp).
+
+        Costs about one equilibrium per demonstration and pricing round, so it grows with the
+        set; the subgradient steps cost the same however large the set is.
+        """
+        c = self.config
+        n = len(self.sequences)
+        use = c.resolve(settings)
+        w, iterations, objective, gradient_norm = self._in_process(
+            fit_lp_job, list(self.sequences), c.learner_options(), use['game_state_window'],
+            use['lp_bound'], c.lp_max_iter)
+        self._install(settings, w)
         self.updates += 1
         return UpdateReport(iterations, n, n, objective, gradient_norm, float('nan'), iterations,
-                            time.perf_counter() - start)
+                            time.perf_counter() - start, selection)

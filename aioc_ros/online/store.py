@@ -2,6 +2,7 @@
 atomically."""
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 import time
@@ -36,7 +37,8 @@ class StateStore:
                          weights=learner.current_weights(), accumulator=learner.accumulator,
                          updates=np.asarray(learner.updates), lengths=lengths, game_state=X,
                          pan_deg=pan, names=np.asarray([s.name for s in seqs], dtype=str),
-                         rates=np.asarray([s.rate_hz for s in seqs], dtype=float))
+                         rates=np.asarray([s.rate_hz for s in seqs], dtype=float),
+                         settings=np.asarray(json.dumps(learner.settings)))
                 fh.flush()
                 os.fsync(fh.fileno())
             os.replace(tmp, self.path)     # atomic: a reader sees the old file or the new one
@@ -78,6 +80,19 @@ class StateStore:
         seqs = [CameraSequence(X[a:b], pan[a:b], rate_hz=r, name=nm)
                 for a, b, r, nm in zip(bounds[:-1], bounds[1:], rates, seq_names)]
         return w, acc, updates, seqs
+
+    def load_settings(self) -> dict:
+        """``OnlineLearner.settings`` as saved ({} in a file from before they existed)."""
+        try:
+            with np.load(self.path, allow_pickle=False) as z:
+                if 'settings' not in z.files:
+                    return {}
+                settings = json.loads(str(z['settings']))
+        except Exception as e:
+            raise ValueError(f'settings: {type(e).__name__}: {e}') from e
+        if not isinstance(settings, dict):
+            raise ValueError('settings: not a JSON object')
+        return settings
 
     def move_aside(self) -> str:
         """Rename an unreadable file out of the way (kept for inspection); returns the new path."""

@@ -22,6 +22,14 @@ def fit_lp_job(sequences: Sequence[CameraSequence], learner_options: dict, windo
             float(res.gradient_norm))
 
 
+def select_job(sequences: Sequence[CameraSequence], config) -> dict:
+    """Settings chosen by validation (run in the update process): the learner's ``settings``."""
+    from .selection import select_settings
+    res = select_settings(sequences, config, config.candidates('game_state_window'),
+                          config.candidates('lp_bound'), config.candidates('game_forecast'))
+    return res.settings(len(sequences))
+
+
 def update_process_init() -> None:
     # The update process shares the node's process group: Ctrl-C is the node's to handle.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
