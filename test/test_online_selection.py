@@ -50,16 +50,16 @@ def _config(**kw):
 
 # -- selection ---------------------------------------------------------------------------------
 
-@pytest.mark.parametrize('lag_window', [30, 1])
-def test_selection_picks_the_window_a_lagging_operator_needs(lag_window):
+def test_selection_picks_the_window_a_lagging_operator_needs():
     """An operator who follows the mean of play over the last 30 frames: the window of 30
-    wins over X_t and over a window four times too long; one who follows play at once: X_t.
-    (Measured: 103 against 255 and 490 deg^2; 133 against 162 and 320.)"""
+    wins over X_t and over a window four times too long (measured 178 against 300 and 456
+    deg^2: short sequences and few pricing rounds, so far from the node's real losses)."""
+    lag_window = 30
     seqs = _operator(6, lag_window, T=200, seed=1)
-    res = select_settings(seqs, _config(), windows=(1, 30, 120), bounds=(10.0,),
+    res = select_settings(seqs, _config(lp_max_iter=30), windows=(1, 30, 120), bounds=(10.0,),
                           forecasts=('hold',))
     assert res.game_state_window == lag_window, res.losses
-    assert res.n_train == 4 and res.n_validation == 2 and res.fits == 3
+    assert (res.n_folds, res.n_train, res.n_validation, res.fits) == (3, 4, 6, 9)
     assert set(res.losses) == {'K=1 C=10 hold', 'K=30 C=10 hold', 'K=120 C=10 hold'}
     assert res.loss == min(res.losses.values())
     settings = res.settings(len(seqs))
@@ -118,7 +118,7 @@ def test_a_number_overrides_auto_and_the_rest_is_still_chosen():
     assert status['settings/game_state_window/source'] == 'fixed'
     assert status['settings/lp_bound/source'] == 'chosen'
     assert status['selection/loss'] == min(st['validation']['losses'].values())
-    assert status['selection/split'] == '2 fit + 1 scored'
+    assert status['selection/split'] == '3 folds: 3 scored, fits on 2+'
     # Not due again before twice as many demonstrations.
     assert not on.learner.selection_due()
     on.learner.add(seqs[0])

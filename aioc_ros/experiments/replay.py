@@ -16,11 +16,13 @@ Everything runs as separate processes over DDS on localhost, in a domain of its 
    LS_MI start from the human's first angle, LS_C too). Squared (deg^2) and absolute (deg) loss
    per frame against the human's recorded pan. LS_C and LS_MI are fitted on the training bag
    and run causally (frame by frame, each prediction from past inputs only) on the same test
-   stream, on X_t and, when the node's ``game_state_window`` is above 1, on the same window.
+   stream, on X_t and, when the node's ``game_state_window`` (fixed, or chosen by the node
+   from its demonstrations) is above 1, on the same window.
 
 ``--offline`` runs the node's maths in this process without DDS (:func:`run_offline`).
 
-Output (``--out``, default results/replay/): ``summary.csv``, ``frames.csv`` (per test frame),
+Output (``--out``, default results/replay/): ``summary.csv`` (the losses, then the node's
+settings in force and the validation losses it chose them by), ``frames.csv`` (per test frame),
 ``commands.png`` (commands vs the human's pan on three test sequences), ``losses.png`` (per-frame
 loss over the test bag), and the learner's MCAP recording of the test phase.
 

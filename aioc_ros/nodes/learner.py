@@ -443,7 +443,7 @@ class LearnerNode(Node):
             if report is not None and report.selection is not None:
                 v = report.selection['validation']
                 self.get_logger().info(
-                    f'settings chosen on {v["n_train"]} + {v["n_validation"]} demonstrations in '
+                    f'settings chosen on {v["n_validation"]} demonstrations ({v["n_folds"]} folds) in '
                     f'{v["seconds"]:.0f} s: game_state_window {report.selection["game_state_window"]}, '
                     f'lp_bound {report.selection["lp_bound"]:g}, forecast '
                     f'{report.selection["forecast"]} (validation {v["loss"]:.2f} deg^2)')

@@ -217,7 +217,8 @@ class OnlineAIOC:
         out['selection/demonstrations'] = int(st.get('selected_at', 0))
         if v:
             out['selection/loss'] = v['loss']
-            out['selection/split'] = f'{v["n_train"]} fit + {v["n_validation"]} scored'
+            out['selection/split'] = (f'{v["n_folds"]} folds: {v["n_validation"]} scored, '
+                                      f'fits on {v["n_train"]}+')
             out['selection/seconds'] = v['seconds']
             out['selection/fits'] = v['fits']
             out.update({f'selection/loss/{k}': x for k, x in v['losses'].items()})

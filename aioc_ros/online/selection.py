@@ -3,16 +3,27 @@
 The settings -- ``game_state_window`` K (the causal mean of X the features use), the box bound
 C of the one-LP fit, and the forecast of X over the horizon (``hold`` or ``ridge``,
 :mod:`aioc_ros.online.forecast`) -- are chosen by the loss the node is judged by: w is fitted
-on the earlier demonstrations, and the node's control is simulated on the later ones exactly
-as ``replay --offline`` runs it (a tick every ``frame_rate / control_rate`` frames from the
+on some demonstrations, and the node's control is simulated on the others exactly as
+``replay --offline`` runs it (a tick every ``frame_rate / control_rate`` frames from the
 sequence's first frame, the camera starting at the operator's first pan at rest, each plan
 followed between ticks, the next plan made from where the camera then is); the score is the
 squared pan error per frame against the operator.
 
+Folds: the demonstrations in order, cut into three blocks of consecutive sequences; each block
+is scored by a fit on the other two, so every demonstration is scored once. A single split
+(fit on the first two thirds, score the last) scores 7 of 23 sequences, and a few hard
+sequences then decide: on the bundled training bag, LS_C's window ranking on its last 7
+sequences differed from its ranking on every other block. The demonstrations of one session
+are treated as exchangeable (one operator, one game); a drifting operator would call for
+forward splits instead. Consecutive blocks, not shuffled sequences, so that neighbouring
+(correlated) sequences stay on one side.
+
 The search is by coordinates, because a fit costs far more than a simulation: every window
-with both forecasts at the middle bound of the grid (one fit per window), then every bound at
-the chosen window and forecast (one fit per further bound). The ridge penalty of the forecast
-is chosen on the same split by its forecast error of X (no planning needed).
+with both forecasts at the middle bound of the grid (one fit per window and fold), then every
+bound at the chosen window and forecast (one fit per further bound and fold). Validation fits
+stop at half the final fit's pricing rounds (the LP objective is within a few percent by then;
+it halves the cost). The ridge penalty of the forecast is chosen on the same folds by its
+forecast error of X (no planning needed).
 """
 from __future__ import annotations
 
@@ -25,7 +36,8 @@ import numpy as np
 from ..data.sequences import CameraSequence
 from ..tasks import camera
 from .config import LearnerConfig
-from .forecast import GameForecast, fit_forecast_validated, hold_forecast
+from .forecast import (RIDGE_GRID, GameForecast, fit_forecast, forecast_error,
+                       hold_forecast)
 from .planner import RecedingHorizonPlanner, game_state_ahead
 from .update_process import fit_lp_job
 
@@ -40,8 +52,9 @@ class SelectionResult:
     forecast_ridge: float          # the ridge forecast's penalty (chosen even when not used)
     forecast_lags: tuple
     losses: Dict[str, float]       # candidate label -> validation loss (deg^2 per frame)
-    n_train: int
-    n_validation: int
+    n_folds: int
+    n_train: int                   # demonstrations per fit (the smallest fold's complement)
+    n_validation: int              # demonstrations scored (all of them, once)
     fits: int                      # one-LP fits made
     seconds: float
 
@@ -56,7 +69,8 @@ class SelectionResult:
                 'forecast_ridge': float(self.forecast_ridge),
                 'forecast_lags': [int(l) for l in self.forecast_lags],
                 'selected_at': int(demonstrations),
-                'validation': {'loss': float(self.loss), 'n_train': int(self.n_train),
+                'validation': {'loss': float(self.loss), 'n_folds': int(self.n_folds),
+                               'n_train': int(self.n_train),
                                'n_validation': int(self.n_validation), 'fits': int(self.fits),
                                'seconds': float(self.seconds),
                                'losses': {k: float(v) for k, v in self.losses.items()}}}
@@ -66,13 +80,15 @@ def label(window: int, bound: float, forecast: str) -> str:
     return f'K={int(window)} C={float(bound):g} {forecast}'
 
 
-def split(sequences: Sequence[CameraSequence]):
-    """Earlier sequences to fit, the later third (at least one) to score."""
-    n = len(sequences)
+def folds(n: int, k: int = 3):
+    """``k`` blocks of consecutive sequence indices (fewer for fewer sequences):
+    ``[(fit indices, scored indices), ...]``."""
     if n < 2:
         raise ValueError('selection needs at least 2 demonstrations')
-    n_val = max(1, n // 3)
-    return list(sequences[:n - n_val]), list(sequences[n - n_val:])
+    k = min(k, n)
+    edges = [round(i * n / k) for i in range(k + 1)]
+    return [([j for j in range(n) if not a <= j < b], list(range(a, b)))
+            for a, b in zip(edges[:-1], edges[1:])]
 
 
 def executed_pan(seq: CameraSequence, planner: RecedingHorizonPlanner, weights: np.ndarray,
@@ -104,14 +120,28 @@ def executed_pan(seq: CameraSequence, planner: RecedingHorizonPlanner, weights: 
     return out
 
 
-def validation_loss(train: Sequence[CameraSequence], validation: Sequence[CameraSequence],
-                    config: LearnerConfig, window: int, weights: np.ndarray,
-                    forecast: GameForecast) -> float:
+def control_errors(validation: Sequence[CameraSequence], config: LearnerConfig, window: int,
+                   weights: np.ndarray, forecast: GameForecast) -> np.ndarray:
     """Squared pan error per frame (deg^2) of the node's control on ``validation``."""
     planner = RecedingHorizonPlanner(config)
-    err = np.concatenate([executed_pan(s, planner, weights, window, forecast) - s.pan_deg
-                          for s in validation])
-    return float(np.mean(err ** 2))
+    return np.concatenate([executed_pan(s, planner, weights, window, forecast) - s.pan_deg
+                           for s in validation]) ** 2
+
+
+def _forecast_ridge(games, splits, horizon: int) -> float:
+    """The ridge penalty of least forecast error of X over the folds."""
+    def error(r):
+        total = frames = 0.0
+        for fit_idx, val_idx in splits:
+            val = [games[i] for i in val_idx if len(games[i]) >= horizon]
+            train = [games[i] for i in fit_idx if len(games[i]) >= horizon]
+            if not (val and train):
+                continue
+            n = sum(len(g) - horizon + 1 for g in val)
+            total += n * forecast_error(fit_forecast(train, horizon, r), val)
+            frames += n
+        return total / frames if frames else 0.0
+    return float(min(RIDGE_GRID, key=error))
 
 
 def select_settings(sequences: Sequence[CameraSequence], config: LearnerConfig,
@@ -124,25 +154,37 @@ def select_settings(sequences: Sequence[CameraSequence], config: LearnerConfig,
     forecasts = list(forecasts)
     if not (windows and bounds and forecasts):
         raise ValueError('selection: every setting needs at least one candidate')
-    train, val = split(sequences)
+    seqs = list(sequences)
+    splits = folds(len(seqs))
     H = config.horizon
-    ridge = fit_forecast_validated([s.game_state for s in train], [s.game_state for s in val], H)
-    models = {'hold': hold_forecast(H), 'ridge': ridge}
+    games = [s.game_state for s in seqs]
+    ridge = _forecast_ridge(games, splits, H) if 'ridge' in forecasts else RIDGE_GRID[0]
+    models = []         # per fold: {'hold': ..., 'ridge': ...}
+    for fit_idx, _ in splits:
+        train = [games[i] for i in fit_idx if len(games[i]) >= H]
+        models.append({'hold': hold_forecast(H),
+                       'ridge': fit_forecast(train, H, ridge) if train else hold_forecast(H)})
+    rounds = max(1, config.lp_max_iter // 2)
     weights: dict = {}
     losses: Dict[str, float] = {}
 
     def score(K: int, C: float, f: str) -> float:
         key = label(K, C, f)
         if key not in losses:
-            if (K, C) not in weights:
-                weights[K, C] = fit_lp_job(train, config.learner_options(), K, C,
-                                           config.lp_max_iter)[0]
-            losses[key] = validation_loss(train, val, config, K, weights[K, C], models[f])
+            errors = []
+            for i, (fit_idx, val_idx) in enumerate(splits):
+                if (K, C, i) not in weights:
+                    weights[K, C, i] = fit_lp_job([seqs[j] for j in fit_idx],
+                                                  config.learner_options(), K, C, rounds)[0]
+                errors.append(control_errors([seqs[j] for j in val_idx], config, K,
+                                             weights[K, C, i], models[i][f]))
+            losses[key] = float(np.mean(np.concatenate(errors)))
         return losses[key]
 
     middle = bounds[len(bounds) // 2]
     K, f = min(((k, g) for k in windows for g in forecasts),
                key=lambda kg: score(kg[0], middle, kg[1]))
     C = min(bounds, key=lambda b: score(K, b, f))
-    return SelectionResult(K, C, f, ridge.ridge, ridge.lags, losses, len(train), len(val),
-                           len(weights), time.perf_counter() - start)
+    return SelectionResult(K, C, f, ridge, models[0]['ridge'].lags, losses, len(splits),
+                           min(len(a) for a, _ in splits), len(seqs), len(weights),
+                           time.perf_counter() - start)
