@@ -294,4 +294,6 @@ def test_main_job_online_learner_against_ls_c_and_ls_mi(tmp_path):
     # same without DDS timing (test_replay_offline.py).
     assert adv < 0.95 * summary['LS_C']['squared'], summary
     assert adv < 0.95 * summary['LS_MI']['squared'], summary
-    assert adv < 1.1 * summary['LS_C (window 60)']['squared'], summary
+    window = int(float(summary['_settings']['settings/game_state_window']))
+    if window > 1:
+        assert adv < 1.1 * summary[f'LS_C (window {window})']['squared'], summary

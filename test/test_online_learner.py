@@ -35,7 +35,9 @@ def _feed(on, seq, t0, marker=True):
 
 
 def _config(**kw):
-    base = dict(horizon=12, steps_per_demonstration=1, batch_size=2, min_frames=10)
+    # Fixed settings: selection (test_online_selection.py) would make every update here slow.
+    base = dict(horizon=12, steps_per_demonstration=1, batch_size=2, min_frames=10,
+                game_state_window=1, lp_bound=10.0, game_forecast='hold')
     base.update(kw)
     return LearnerConfig(**base)
 

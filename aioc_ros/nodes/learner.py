@@ -442,11 +442,12 @@ class LearnerNode(Node):
             seq = batch[-1] if batch else None
             if report is not None and report.selection is not None:
                 v = report.selection['validation']
+                sel = report.selection
                 self.get_logger().info(
-                    f'settings chosen on {v["n_validation"]} demonstrations ({v["n_folds"]} folds) in '
-                    f'{v["seconds"]:.0f} s: game_state_window {report.selection["game_state_window"]}, '
-                    f'lp_bound {report.selection["lp_bound"]:g}, forecast '
-                    f'{report.selection["forecast"]} (validation {v["loss"]:.2f} deg^2)')
+                    f'settings chosen on {v["n_validation"]} demonstrations ({v["n_folds"]} '
+                    f'folds) in {v["seconds"]:.0f} s: game_state_window '
+                    f'{sel["game_state_window"]}, lp_bound {sel["lp_bound"]:g}, forecast '
+                    f'{sel["forecast"]} (validation {v["loss"]:.2f} deg^2)')
             if report is not None:
                 self._publish_weights()
                 self.get_logger().info(

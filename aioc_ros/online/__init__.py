@@ -1,7 +1,8 @@
 """The learner node's mathematics as plain Python (no rclpy): docs/CONVENTIONS.md, layer online.
 
 One module each: ``config`` (LearnerConfig), ``rejections``, ``demonstrations``, ``learner``,
-``update_process``, ``planner``, ``tracker``, ``store``, and ``facade`` (OnlineAIOC).
+``update_process``, ``forecast`` (X over the horizon), ``selection`` (settings by validation),
+``planner``, ``tracker``, ``store``, and ``facade`` (OnlineAIOC).
 
 What the node does, in the paper's terms (section 5.2 and Algorithm 2):
 
@@ -15,12 +16,13 @@ What the node does, in the paper's terms (section 5.2 and Algorithm 2):
   whose accumulator persists across updates.
 * :class:`RecedingHorizonPlanner` -- the learner camera's equilibrium policy over the next H
   frames from its current state with the current w (:func:`aioc_ros.core.solve_game`). The
-  future game state is predicted by holding the latest X_t over the horizon (the game is not
-  influenced by the camera and moves slowly at 60 Hz; the receding horizon re-plans with fresh
-  X at every control tick). With ``game_state_window`` K > 1 the features use the causal mean
-  of X over the last K frames, in the demonstrations and in the plans alike; over the horizon
-  those windows mix the known past with the held latest X
-  (:func:`aioc_ros.tasks.camera.forecast_window_mean`). The executed path is the policy's mode
+  future game state is the learned forecast (:mod:`.forecast`: the latest X held, or a ridge
+  regression on a short history of X; the receding horizon re-plans with fresh X at every
+  control tick). With ``game_state_window`` K > 1 the features use the causal mean of X over
+  the last K frames, in the demonstrations and in the plans alike; over the horizon those
+  windows mix the known past with the forecast (:func:`.planner.game_state_ahead`). K, the
+  LP box and the forecast are chosen by validation on the demonstrations by default
+  (:mod:`.selection`). The executed path is the policy's mode
   rollout: at every step the most likely action of pi[t, s] and its most likely successor, a
   feasible path of the learner's own dynamics.
 * :class:`CameraTracker` -- the learner camera's current state: the last

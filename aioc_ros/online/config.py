@@ -81,7 +81,7 @@ class LearnerConfig:
     # settings by validation (online/selection.py): the candidates of each 'auto' setting
     selection_windows: tuple = (1, 10, 30, 60, 120)   # frames: X_t, 1/6, 1/2, 1 and 2 s
     selection_bounds: tuple = (1.0, 3.0, 10.0, 30.0)  # half-decades
-    selection_from: int = 3           # first selection at this many demonstrations, then at 2x, 4x, ...
+    selection_from: int = 3           # first selection at this many demonstrations, then 2x, 4x...
 
     def __post_init__(self):
         # Values as a ROS parameter or the command line gives them ('60', 'auto', lists).

@@ -89,8 +89,8 @@ class OnlineLearner:
     def current_model(self):
         """``(w, window, forecast)`` as one consistent triple for the planner."""
         with self._lock:
-            return (self.weights.copy(), int(self.config.resolve(self.settings)['game_state_window']),
-                    self.forecast)
+            window = int(self.config.resolve(self.settings)['game_state_window'])
+            return self.weights.copy(), window, self.forecast
 
     @property
     def feature_names(self) -> list:

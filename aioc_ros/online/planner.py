@@ -49,7 +49,8 @@ class RecedingHorizonPlanner:
     Demonstrator (the adversary's process): the human's camera, starting where the learner
     camera is (the operator's current pan is what is being predicted, so it is not used).
     Learner: its own dynamics from the parameters. Features: the predicted X over the horizon
-    (the caller's: :func:`game_state_ahead` of the learned forecast through the window). Loss: the normalised squared pan loss of the fit.
+    (the caller's: :func:`game_state_ahead` of the learned forecast through the window).
+    Loss: the normalised squared pan loss of the fit.
     """
 
     def __init__(self, config: LearnerConfig, slip: Optional[float] = None):
