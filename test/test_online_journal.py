@@ -16,8 +16,10 @@ from test_online_learner import FR, _feed, _sequence
 
 
 def _config(**kw):
+    # Fixed settings: selection (test_online_selection.py) would replace them and slow each update.
     base = dict(horizon=12, update_method='subgradient', steps_per_demonstration=1,
-                batch_size=2, min_frames=10)
+                batch_size=2, min_frames=10, game_state_window=1, lp_bound=10.0,
+                game_forecast='hold')
     base.update(kw)
     return LearnerConfig(**base)
 

@@ -21,6 +21,9 @@ def test_offline_replay_on_small_bags_writes_everything_and_plans_every_sixth_fr
                           learner_params={'game_state_window': '30', 'lp_max_iter': '5'},
                           log=lambda *a: None)
     run = summary.pop('_run')
+    settings = summary.pop('_settings')
+    assert settings['settings/game_state_window'] == 30
+    assert settings['settings/game_state_window/source'] == 'fixed'
     frames = len(seqs[3])
     assert run['test_frames'] == frames and run['rejected_total'] == 0
     assert run['plans'] == (frames + 5) // 6               # one tick per 6 frames, from frame 0
@@ -29,6 +32,7 @@ def test_offline_replay_on_small_bags_writes_everything_and_plans_every_sixth_fr
         assert np.isfinite(v['squared']) and v['squared'] >= v['absolute'] ** 2 - 1e-9
     for name in ('summary.csv', 'frames.csv', 'commands.png', 'losses.png'):
         assert (tmp_path / 'out' / name).stat().st_size > 0
+    assert 'settings/game_state_window,30' in (tmp_path / 'out' / 'summary.csv').read_text()
     # The camera starts at the human's first pan, then follows the plans at <= 2 deg per frame.
     rows = np.genfromtxt(tmp_path / 'out' / 'frames.csv', delimiter=',', skip_header=1,
                          usecols=(2, 3))
@@ -40,23 +44,28 @@ def test_offline_replay_on_small_bags_writes_everything_and_plans_every_sixth_fr
 def test_learner_config_reads_the_yaml_and_converts_command_line_values():
     c = learner_config({'horizon': '20', 'learn': 'false', 'step_size': '1'})
     assert c.horizon == 20 and c.learn is False and c.step_size == 1.0
-    assert c.game_state_window == learner_config().game_state_window >= 1
+    assert learner_config().game_state_window == 'auto'
+    assert learner_config({'game_state_window': '60', 'lp_bound': '3'}).game_state_window == 60
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize('window', [60, 1])
+@pytest.mark.parametrize('window', ['auto', 60, 1])
 def test_offline_main_job_beats_ls_c_and_ls_mi(tmp_path, window):
-    """Bundled bags (~1 min each). Measured: window 60 (the default) 15.97 deg^2, window 1
-    (X_t, the paper's features) 27.07, against LS_C 30.94 and LS_MI 29.55 on X_t; LS_C on the
-    same 60-frame window gets 15.75 (docs/main-job.md)."""
-    summary = run_offline(tmp_path, learner_params={'game_state_window': str(window)},
-                          log=lambda *a: None)
+    """Bundled bags (~1 min each with a fixed window; 'auto' selects the settings on the
+    training bag first, 24 fits: several minutes). Measured (docs/main-job.md): window 60 with
+    hold and box 10 (the old defaults) 15.96 deg^2, window 1 (X_t) 27.15, auto (it chose X_t,
+    box 3, ridge forecast) 23.91 -- above the issue's 16.1, so not asserted here -- against
+    LS_C 30.94 and LS_MI 29.55 on X_t; LS_C on the same 60-frame window gets 15.75."""
+    params = {} if window == 'auto' else {'game_state_window': str(window), 'lp_bound': '10',
+                                          'game_forecast': 'hold'}
+    summary = run_offline(tmp_path, learner_params=params, log=lambda *a: None)
     node = summary[NODE]['squared']
     assert node < 0.95 * summary['LS_C']['squared'], summary
     assert node < 0.95 * summary['LS_MI']['squared'], summary
-    if window > 1:
+    chosen = int(summary['_settings']['settings/game_state_window'])
+    if chosen > 1:
         # On equal input the node is on par with LS_C, not better (docs/main-job.md).
-        assert node < 1.05 * summary[f'LS_C (window {window})']['squared'], summary
+        assert node < 1.05 * summary[f'LS_C (window {chosen})']['squared'], summary
 
 
 @pytest.mark.parametrize('params, message', [

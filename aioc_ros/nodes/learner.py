@@ -45,7 +45,7 @@ import queue
 import sys
 import threading
 import time
-from dataclasses import asdict, replace
+from dataclasses import asdict
 from pathlib import Path
 from typing import Optional
 
@@ -98,15 +98,20 @@ def _int_range(lo: int, hi: int) -> list:
     return [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
 
 
-# name: (description, range (lo, hi) or None, read_only). Defaults come from LearnerConfig.
+# name: (description, range (lo, hi) or None or 'auto', read_only). Defaults come from
+# LearnerConfig. 'auto': a number or the string 'auto' (dynamically typed, so that both
+# `-p game_state_window:=60` and `-p game_state_window:=auto` work; validated by LearnerConfig).
 PARAMETERS = {
     'control_rate': ('Hz of the control timer: commands and plans', (0.5, 60.0), False),
     'horizon': ('H, frames planned ahead by each receding-horizon solve', (2, 600), False),
     'frame_rate': ('Hz of the learner decision steps (the data frames)', (1.0, 1000.0), True),
     'plan_tol': ('relative certified gap of each plan', (1e-9, 1.0), False),
     'stale_s': ('no plan from a game state older than this (s)', (0.01, 60.0), False),
-    'game_state_window': ('frames of the causal moving mean of X the features use (1 = X_t, '
-                          'the paper)', (1, 600), False),
+    'game_state_window': ("frames of the causal moving mean of X the features use (1 = X_t, "
+                          "the paper), or 'auto': chosen among selection_windows by validation "
+                          "on the demonstrations", 'auto', False),
+    'game_forecast': ("X over the horizon: 'hold' (the latest X), 'ridge' (learned from the "
+                      "demonstrations), or 'auto' (chosen by validation)", None, False),
     'start_at_operator': ('each sequence starts the camera at the operator pan (Adv_SL)', None, False),
     'max_speed': ('learner camera speed limit, deg per frame', (0, 2), False),
     'max_accel': ('learner camera acceleration limit, deg per frame^2 (0 = none)', (0, 4), False),
@@ -131,8 +136,13 @@ PARAMETERS = {
     'max_strategies': ('prune warm-start strategy sets beyond this size', (2, 10000), False),
     'update_method': ("'subgradient' (online Algorithm 2 steps) or 'lp' (w re-solved over the "
                       "set by the one-LP fit)", None, False),
-    'lp_bound': ('box bound |w_k| <= C of the one-LP fit', (0.01, 1000.0), False),
+    'lp_bound': ("box bound |w_k| <= C of the one-LP fit, or 'auto': chosen among "
+                 "selection_bounds by validation", 'auto', False),
     'lp_max_iter': ('pricing rounds of the one-LP fit', (1, 10000), False),
+    'selection_windows': ("candidates of game_state_window: 'auto' (frames)", None, False),
+    'selection_bounds': ("candidates of lp_bound: 'auto'", None, False),
+    'selection_from': ('first selection of the auto settings at this many demonstrations, '
+                       'then at twice the count of the last', (2, 100000), False),
 }
 EXTRA_PARAMETERS = {
     # name: (default, description, range, read_only)
@@ -242,7 +252,11 @@ class LearnerNode(Node):
 
     def _declare(self, name, default, description, bounds, read_only) -> None:
         d = ParameterDescriptor(description=description, read_only=read_only)
-        if bounds is not None:
+        if isinstance(default, tuple):
+            default = list(default)
+        if bounds == 'auto':
+            d.dynamic_typing = True
+        elif bounds is not None:
             if isinstance(default, bool):
                 pass
             elif isinstance(default, int):
@@ -469,6 +483,13 @@ class LearnerNode(Node):
             self.online.reject('demonstration', 'update_failed')
             self._log('error', f'w update failed ({what}): {e}')
             return
+        if report is not None and report.selection is not None:
+            v, sel = report.selection['validation'], report.selection
+            self._log(
+                'info', f'settings chosen on {v["n_validation"]} demonstrations ({v["n_folds"]} '
+                f'folds) in {v["seconds"]:.0f} s: game_state_window '
+                f'{sel["game_state_window"]}, lp_bound {sel["lp_bound"]:g}, forecast '
+                f'{sel["forecast"]} (validation {v["loss"]:.2f} deg^2)')
         if report is not None and self._publish_weights():
             self._log(
                 'info', f'{what}: {report.steps} steps over {report.demonstrations_used}/'

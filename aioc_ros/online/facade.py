@@ -13,12 +13,11 @@ from typing import Dict, List, Optional, Tuple
 import numpy as np
 
 from ..data.sequences import CameraSequence, PAN_MAX_DEG, PAN_MIN_DEG
-from ..tasks import camera
-from .config import LearnerConfig
+from .config import SELECTABLE, LearnerConfig
 from .demonstrations import DemonstrationSet
 from .journal import Journal, journal_folder
 from .learner import OnlineLearner, UpdateReport
-from .planner import Plan, RecedingHorizonPlanner
+from .planner import Plan, RecedingHorizonPlanner, game_state_ahead
 from .rejections import Rejections
 from .store import STATE_FORMAT, Model, ModelStore, StateStore, file_format, set_aside
 from .tracker import CameraTracker
@@ -112,8 +111,8 @@ class OnlineAIOC:
             K = len(names)
             model = Model(np.zeros(K), np.zeros(K))
         self.learner.set_state(model.weights, model.accumulator, model.updates,
-                               [e.sequence for e in keep], [e.id for e in keep])
-        self.learner.settings = dict(model.settings)
+                               [e.sequence for e in keep], entry_ids=[e.id for e in keep],
+                               settings=model.settings)
         self.learner.dropped = loaded - len(keep)
         self.learned_through = model.learned_through
         self.relearn_pending = sum(1 for e in keep if e.id > model.learned_through)
@@ -288,14 +287,18 @@ class OnlineAIOC:
         The plan is solved outside the lock so that inputs keep flowing during a solve.
         """
         c = self.config
+        # w, the window its features were fitted with and the forecast, as one triple: a
+        # selection changes them together.
+        w, window, forecast = self.learner.current_model()
         with self._lock:
             recv = self.demonstrations.latest_game_recv
-            history = self.demonstrations.recent_game_state(c.game_state_window)
+            history = self.demonstrations.recent_game_state(max(window, forecast.history_frames))
             if history is None or recv is None or now - recv > c.stale_s \
                     or self.demonstrations.game_state_is_stale:
                 return None
-            # The predictor: the latest X held over the horizon, seen through the window.
-            x = camera.forecast_window_mean(history, c.game_state_window, c.horizon)
+            # The predictor: the learned forecast of X over the horizon (or X held), seen
+            # through the window.
+            x = game_state_ahead(history, window, forecast)
             frame = self.demonstrations.latest_frame
             # Answer the frame's own stamp when the operator stream is live (exact frame time),
             # else the game state's receive time.
@@ -303,7 +306,6 @@ class OnlineAIOC:
                 else self.demonstrations.latest_game_stamp
             state = self.tracker.current(stamp)
             planner = self.planner
-        w = self.learner.current_weights()
         try:
             plan = planner.plan(stamp, state, x, w)
             fresh = True
@@ -327,6 +329,26 @@ class OnlineAIOC:
         k = 1 if fresh else int(np.clip(round((stamp - plan.stamp) * c.frame_rate) + 1, 1,
                                         plan.states.size - 1))
         return Command(stamp, float(plan.pan_deg[k]), float(plan.velocity_deg_s[k]), plan, fresh)
+
+    def _settings_status(self) -> dict:
+        """The settings in force (and whether fixed or chosen), and the last selection's
+        validation losses (deg^2 per frame on the held-out demonstrations)."""
+        st = self.learner.settings
+        out = {}
+        for name, key in SELECTABLE.items():
+            out[f'settings/{key}'] = self.learner.in_force()[key]
+            out[f'settings/{key}/source'] = 'fixed' if self.config.fixed(name) is not None \
+                else ('chosen' if key in st else 'not yet chosen')
+        v = st.get('validation')
+        out['selection/demonstrations'] = int(st.get('selected_at', 0))
+        if v:
+            out['selection/loss'] = v['loss']
+            out['selection/split'] = (f'{v["n_folds"]} folds: {v["n_validation"]} scored, '
+                                      f'fits on {v["n_train"]}+')
+            out['selection/seconds'] = v['seconds']
+            out['selection/fits'] = v['fits']
+            out.update({f'selection/loss/{k}': x for k, x in v['losses'].items()})
+        return out
 
     def note_latency(self, seconds: float) -> None:
         self._latencies.append(seconds)
@@ -371,6 +393,7 @@ class OnlineAIOC:
                 'update_gradient_norm': float('nan') if r is None else r.gradient_norm,
                 'update_max_gap': float('nan') if r is None else r.max_gap,
                 'update_iterations': 0 if r is None else r.iterations,
+                **self._settings_status(),
                 'learner_slip': self.planner.learner_options['slip'],
                 'observed_transitions': self.tracker.executed + self.tracker.slipped,
                 'persistence': self.persistence['status'],
