@@ -21,6 +21,9 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   echo "[aioc_ros] installing into $venv (first run takes about a minute)" >&2
   "$venv/bin/python" -m pip install -q --upgrade pip >/dev/null
   "$venv/bin/python" -m pip install -q -e "$here[ros,dev]"
+  # Compile the solver's numba kernels into their on-disk cache once, here, rather than in
+  # several test or node processes at the same time.
+  "$venv/bin/python" -c "import aioc_ros.core.kernels" >&2
   echo "$want" > "$stamp"
 fi
 # The ROS wheels do not set the ament index path: without it get_package_share_directory fails.
