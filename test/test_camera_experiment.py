@@ -76,8 +76,12 @@ def test_missing_bags_is_a_clear_error(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_full_run_adv_sl_beats_ls(tmp_path):
+    """The paper's Figure 5 protocol (fixed settings, X_t): Adv_SL beats LS as the paper
+    reports. With every method's settings chosen by validation it does not (docs/camera.md:
+    LS with the 60-frame window it chose 16.97 deg^2, Adv_SL 27.83); that is reported there as
+    measured, not asserted here."""
     res = exp.run(exp.ExperimentConfig(simulate=True, out=str(tmp_path), progress=False,
-                                       variants=("same",)))
+                                       variants=("same",), select=False))
     s = {x.method: x for x in res['summaries']}
     assert s['Adv_SL'].squared < s['LS'].squared
 

@@ -90,8 +90,9 @@ def test_camera_demonstration_is_the_nodes(params):
     assert abs(seq.rate_hz - 60.0) < 1e-9
     ours = task.demonstration(seq)
     cfg = LearnerConfig.from_dict(params)
+    # The node's window is chosen by validation ('auto'): compare at the task's window.
     theirs = node_demonstration(CameraSequence(X, pan, name='s0'), cfg.learner_options(),
-                                cfg.game_state_window)
+                                int(task.parameters['game_state_window']))
     np.testing.assert_allclose(ours.feature_counts, theirs.feature_counts)
     np.testing.assert_array_equal(ours.learner.mask, theirs.learner.mask)
     np.testing.assert_array_equal(ours.learner.initial, theirs.learner.initial)
@@ -113,7 +114,7 @@ def test_camera_plan_is_the_nodes_receding_horizon_plan(params):
     res = solve_game(*game, w, tol=cfg.plan_tol)
     out = task.plan_output(res.learner_policy, res.learner_marginals, state)
     from aioc_ros.tasks import camera
-    x = camera.forecast_window_mean(history, cfg.game_state_window, H)
+    x = camera.forecast_window_mean(history, int(task.parameters['game_state_window']), H)
     ref = RecedingHorizonPlanner(cfg).plan(0.0, state, x, w)
     np.testing.assert_array_equal(out.states, ref.states)
     np.testing.assert_allclose(out.positions[:, 0], ref.pan_deg)
