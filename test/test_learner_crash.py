@@ -103,11 +103,13 @@ def _was_sent(pan, sent):
     return False
 
 
-def _pending(state, good_ids):
-    """Entries the saved model has not learned (what the restart must relearn)."""
+def _pending(state, good_ids, learning_set):
+    """Entries the saved model has not learned that the restart must relearn: those among the
+    newest ``learning_set`` (max_demonstrations; older ones leave the learning set by the
+    documented drop policy and stay in the journal)."""
     learned = ModelStore(str(state)).load(camera.FEATURE_NAMES).learned_through \
         if state.exists() else 0
-    return sum(1 for i in good_ids if i > learned)
+    return sum(1 for i in sorted(good_ids)[-learning_set:] if i > learned)
 
 
 def _kill_cycles(tmp_path, kills, seed):
@@ -129,7 +131,7 @@ def _kill_cycles(tmp_path, kills, seed):
                 else ({}, 0)
             ids = [int(f[:8]) for f in os.listdir(folder) if re.fullmatch(r'\d{8}\.npz', f)] \
                 if os.path.isdir(folder) else []
-            to_relearn = _pending(state, ids)
+            to_relearn = _pending(state, ids, params['max_demonstrations'])
             proc = start_learner(DOMAIN, {**params, 'update_method': method}, log)
             try:
                 assert wait_for_log(log, 'learner up', 60), log.read_text()
