@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-pytest.importorskip('rclpy')
+import rclpy  # noqa: F401  (ros extra, installed by test.sh: missing, it fails, not skips)
 
 import msg_adapters as ma  # noqa: E402
 from geometry_msgs.msg import PoseStamped  # noqa: E402

@@ -94,7 +94,7 @@ def test_round_trip_rebuilds_the_tasks_and_their_demonstrations(bag, drawn):
 def test_the_node_path_from_the_recorded_bytes(bag, drawn):
     """The player publishes these bytes unchanged; a node deserialises them into rclpy
     messages and goes through msg_adapters into the task: the same tasks come out."""
-    pytest.importorskip('rclpy')
+    import rclpy  # noqa: F401  (ros extra, installed by test.sh: missing, it fails, not skips)
     from rclpy.serialization import deserialize_message
 
     import msg_adapters as ma

@@ -3,13 +3,12 @@ import re
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 DOC = Path(__file__).resolve().parents[1] / 'docs' / 'navigation.md'
 
 
 def test_navigation_doc_example_runs():
-    pytest.importorskip('rclpy')
+    import rclpy  # noqa: F401  (ros extra, installed by test.sh: missing, it fails, not skips)
     blocks = re.findall(r'```python\n(.*?)```', DOC.read_text(), flags=re.S)
     assert blocks, 'docs/navigation.md has no python example'
     ns: dict = {}

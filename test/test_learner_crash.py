@@ -18,8 +18,8 @@ import time
 import numpy as np
 import pytest
 
-rclpy = pytest.importorskip('rclpy')
-psutil = pytest.importorskip('psutil')
+import rclpy  # noqa: F401  (ros/dev extras, installed by test.sh: missing, it fails, not skips)
+import psutil  # noqa: F401  (ros/dev extras, installed by test.sh: missing, it fails, not skips)
 
 import msg_adapters as ma  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-rclpy = pytest.importorskip('rclpy')
+import rclpy  # noqa: F401  (ros/dev extras, installed by test.sh: missing, it fails, not skips)
 
 import msg_adapters as ma  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402

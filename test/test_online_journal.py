@@ -196,7 +196,7 @@ _PARENT = textwrap.dedent('''
 
 @pytest.mark.parametrize('mode', ['prctl', 'watchdog'])
 def test_update_process_ends_when_its_parent_is_killed(mode):
-    psutil = pytest.importorskip('psutil')
+    import psutil  # noqa: F401  (ros/dev extras, installed by test.sh: missing, it fails, not skips)
     parent = subprocess.Popen([sys.executable, '-c', _PARENT, mode], stdout=subprocess.PIPE,
                               text=True)
     try:

@@ -11,7 +11,7 @@ import pytest
 from aioc_ros.data.bags import iter_raw, write_sequences
 from aioc_ros.data.basketball import simulate_dataset
 
-rclpy = pytest.importorskip('rclpy')
+import rclpy  # noqa: F401  (ros/dev extras, installed by test.sh: missing, it fails, not skips)
 pytestmark = pytest.mark.ros
 
 from aioc_ros.nodes.background import LOCAL_DDS, local_dds_env  # noqa: E402

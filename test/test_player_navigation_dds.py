@@ -3,7 +3,7 @@ and what arrives goes through msg_adapters into the navigation task as the recor
 import numpy as np
 import pytest
 
-pytest.importorskip('rclpy')
+import rclpy  # noqa: F401  (ros extra, installed by test.sh: missing, it fails, not skips)
 pytestmark = pytest.mark.ros
 
 # The player tests' node fixture and helpers (their domain, loopback discovery).

@@ -3,7 +3,7 @@ import time
 
 import pytest
 
-pytest.importorskip('rclpy')
+import rclpy  # noqa: F401  (ros extra, installed by test.sh: missing, it fails, not skips)
 
 from aioc_ros.nodes.player import (PlaybackClock, message_class, parse_options,  # noqa: E402
                                    split_ros_args)
