@@ -22,9 +22,11 @@ from . import camera
 from .base import (DemonstrationFrame, DemonstrationSequence, Game, PlanOutput, TaskInputError,
                    mode_rollout, resolve_parameters)
 
-# The learner camera's parameters, named and defaulted as the node's (config/learner.yaml).
+# The learner camera's parameters, named as the node's (config/learner.yaml). The window
+# defaults to X_t (the paper's features): the node chooses it by validation and passes it in;
+# 60 was the old node default, chosen on the bundled simulator.
 CAMERA_DEFAULTS = dict(max_speed=2, max_accel=0, slip=0.0, pan_min=-30, pan_max=30,
-                       game_state_window=60, start_at_operator=True, frame_rate=60.0,
+                       game_state_window=1, start_at_operator=True, frame_rate=60.0,
                        pan_tolerance_deg=0.5)
 
 
