@@ -48,7 +48,8 @@ setup(
     ],
     extras_require={
         # ROS 2 Jazzy from PyPI wheels; on a full ROS install rclpy comes from the system.
-        'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces'],
+        'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces',
+                'ros-jazzy-rcl-lifecycle', 'ros-jazzy-lifecycle-msgs'],
         'cluster': ['dask[distributed]>=2024.1'],
         'dev': [
             'pytest>=7',

@@ -4,6 +4,8 @@
 # source tree); `--ros-args -p name:=value` overrides it.
 /**:
   ros__parameters:
+    task: camera                  # read-only; config/navigation.yaml is the navigation task's file
+    autostart: true               # configure and activate at start; false: wait for /learner/change_state
     # control: receding-horizon plans of the learner camera
     control_rate: 10.0            # Hz: commands on /camera/pan_command, plans on /camera/planned_trajectory
     horizon: 30                   # frames planned ahead (0.5 s at 60 Hz)

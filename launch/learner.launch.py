@@ -3,6 +3,7 @@
 On a full ROS 2 Jazzy install, after `colcon build` and `. install/setup.bash`:
 
     ros2 launch aioc_ros learner.launch.py                      # learner + training bag at 4x
+    ros2 launch aioc_ros learner.launch.py task:=navigation bag:=/path/to/navigation_train
     ros2 launch aioc_ros learner.launch.py play:=false          # learner only, live operator
     ros2 launch aioc_ros learner.launch.py bag:=/path/to/bag rate:=1.0 \
         params_file:=/path/to/my_learner.yaml state_file:=/tmp/aioc/learner.npz
@@ -13,7 +14,7 @@ processes with the console scripts `learner` and `player` (docs/learner-node.md)
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.conditions import IfCondition
-from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
+from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, PythonExpression
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
@@ -23,10 +24,17 @@ PACKAGE = 'aioc_ros'
 def generate_launch_description() -> LaunchDescription:
     share = FindPackageShare(PACKAGE)
     arg = LaunchConfiguration
+    # The task's own YAML: config/learner.yaml for the camera, config/<task>.yaml otherwise.
+    task_yaml = PythonExpression(["'learner.yaml' if '", arg('task'), "' == 'camera' else '",
+                                  arg('task'), ".yaml'"])
     return LaunchDescription([
         DeclareLaunchArgument(
-            'params_file', default_value=PathJoinSubstitution([share, 'config', 'learner.yaml']),
-            description='YAML parameters of the learner node (config/learner.yaml documents each)'),
+            'task', default_value='camera',
+            description="the learner's task: camera, navigation, or a registered one"),
+        DeclareLaunchArgument(
+            'params_file', default_value=PathJoinSubstitution([share, 'config', task_yaml]),
+            description='YAML parameters of the learner node (config/learner.yaml, '
+                        'config/navigation.yaml document each)'),
         DeclareLaunchArgument(
             'state_file', default_value='',
             description="model and demonstration journal of the learner; '' = no persistence"),
@@ -42,7 +50,8 @@ def generate_launch_description() -> LaunchDescription:
         Node(
             package=PACKAGE, executable='learner', name='learner', output='screen',
             parameters=[arg('params_file'),
-                        {'use_sim_time': arg('use_sim_time'), 'state_file': arg('state_file')}]),
+                        {'task': arg('task'), 'use_sim_time': arg('use_sim_time'),
+                         'state_file': arg('state_file')}]),
         Node(
             package=PACKAGE, executable='player', name='bag_player', output='screen',
             arguments=[arg('bag'), '--clock', '--rate', arg('rate')],

@@ -21,6 +21,7 @@ from .pose import PlanarPose, pose_from_msg, pose_to_msg, quaternion_from_yaw, y
 from .nav import (OccupancyMap, map_from_occupancy_grid, occupancy_grid_from_map,
                   path_from_poses, poses_from_path)
 from .markers import occupancy_markers
+from .types import type_name
 
 __all__ = [
     'AdapterError', 'PanReading', 'PlannedPan', 'array_from_multiarray', 'diagnostic_array',
@@ -30,5 +31,6 @@ __all__ = [
     'stamp_to_seconds', 'trajectory_from_plan', 'weights_to_msg',
     'OccupancyMap', 'PlanarPose', 'map_from_occupancy_grid', 'occupancy_grid_from_map',
     'occupancy_markers', 'path_from_poses', 'pose_from_msg', 'pose_to_msg', 'poses_from_path',
-    'quaternion_from_yaw', 'terrain_from_msg', 'terrain_to_msg', 'yaw_from_quaternion',
+    'quaternion_from_yaw', 'terrain_from_msg', 'terrain_to_msg', 'type_name',
+    'yaw_from_quaternion',
 ]

@@ -23,7 +23,8 @@ def _stand_ins(monkeypatch):
         'launch': ['LaunchDescription'],
         'launch.actions': ['DeclareLaunchArgument'],
         'launch.conditions': ['IfCondition'],
-        'launch.substitutions': ['LaunchConfiguration', 'PathJoinSubstitution'],
+        'launch.substitutions': ['LaunchConfiguration', 'PathJoinSubstitution',
+                                 'PythonExpression'],
         'launch_ros': [],
         'launch_ros.actions': ['Node'],
         'launch_ros.substitutions': ['FindPackageShare'],
@@ -44,11 +45,24 @@ def description(monkeypatch):
     return module.generate_launch_description()
 
 
-def _join(sub) -> str:
-    """The path a PathJoinSubstitution of FindPackageShare + parts names, relative to share."""
+def _evaluate(part, arguments: dict) -> str:
+    """A stand-in substitution's value with the launch arguments ``arguments``."""
+    kind = type(part).__name__
+    if isinstance(part, str):
+        return part
+    if kind == 'LaunchConfiguration':
+        return arguments[part.args[0]]
+    if kind == 'PythonExpression':
+        return str(eval(''.join(_evaluate(p, arguments) for p in part.args[0])))
+    raise AssertionError(f'unexpected substitution {kind}')
+
+
+def _join(sub, **arguments) -> str:
+    """The path a PathJoinSubstitution of FindPackageShare + parts names, relative to share
+    (with the launch arguments given, default task camera)."""
     parts = sub.args[0]
     assert type(parts[0]).__name__ == 'FindPackageShare' and parts[0].args == ('aioc_ros',)
-    return '/'.join(parts[1:])
+    return '/'.join(_evaluate(p, {'task': 'camera', **arguments}) for p in parts[1:])
 
 
 def test_launch_starts_installed_executables_with_existing_files(description):
@@ -65,10 +79,30 @@ def test_launch_starts_installed_executables_with_existing_files(description):
     assert (ROOT / _join(arguments['bag']['default_value']) / 'metadata.yaml').is_file()
     assert "'share/' + package_name + '/launch'" in setup
     # Every parameter the launch file sets is one the learner declares.
-    from aioc_ros.nodes.learner import EXTRA_PARAMETERS, PARAMETERS
+    from aioc_ros.nodes.learner import COMMON_PARAMETERS
     learner = next(n for n in nodes if n.kwargs['executable'] == 'learner')
     overrides = learner.kwargs['parameters'][1]
-    assert set(overrides) - {'use_sim_time'} <= set(PARAMETERS) | set(EXTRA_PARAMETERS)
+    assert set(overrides) - {'use_sim_time'} <= set(COMMON_PARAMETERS)
+
+
+def test_launch_task_argument_picks_the_tasks_yaml_and_reaches_the_node(description):
+    actions = description.args[0]
+    arguments = {a.args[0]: a.kwargs for a in actions if type(a).__name__ == 'DeclareLaunchArgument'}
+    assert arguments['task']['default_value'] == 'camera'
+    params_file = arguments['params_file']['default_value']
+    assert _join(params_file) == 'config/learner.yaml'
+    assert _join(params_file, task='navigation') == 'config/navigation.yaml'
+    for task in ('camera', 'navigation'):
+        assert (ROOT / _join(params_file, task=task)).is_file()
+    learner = next(a for a in actions if type(a).__name__ == 'Node'
+                   and a.kwargs['executable'] == 'learner')
+    task = learner.kwargs['parameters'][1]['task']
+    assert type(task).__name__ == 'LaunchConfiguration' and task.args == ('task',)
+    # Each YAML names its task, the one the node then runs.
+    import yaml
+    for name, task in (('learner.yaml', 'camera'), ('navigation.yaml', 'navigation')):
+        doc = yaml.safe_load((ROOT / 'config' / name).read_text())
+        assert doc['/**']['ros__parameters']['task'] == task
 
 
 def test_launch_player_is_optional_and_follows_the_clock(description):

@@ -43,11 +43,11 @@ def _node(context, **params):
 
 
 def _feed(node, n=40, t0=100.0, pan=lambda k: 5 * math.sin(k / 20), name='s1'):
-    node._on_marker(String(data=f'begin {name}'))
+    node.port.on_marker(String(data=f'begin {name}'))
     for k in range(n):
-        node._on_game_state(ma.game_state_to_msg(np.full(14, 0.2 + 0.01 * (k % 10))))
-        node._on_operator(ma.joint_state_from_pan(pan(k), 0.0, t0 + k / 60))
-    node._on_marker(String(data=f'end {name}'))
+        node.port.on_game_state(ma.game_state_to_msg(np.full(14, 0.2 + 0.01 * (k % 10))))
+        node.port.on_operator(ma.joint_state_from_pan(pan(k), 0.0, t0 + k / 60))
+    node.port.on_marker(String(data=f'end {name}'))
 
 
 def test_bad_inputs_are_counted_dropped_and_the_node_survives(context):
@@ -59,19 +59,19 @@ def test_bad_inputs_are_counted_dropped_and_the_node_survives(context):
         wrong_layout.layout.dim[0].label = 'rgb'
         bad_game.append(wrong_layout)
         for m in bad_game:
-            node._on_game_state(m)
-        node._on_game_state(ma.game_state_to_msg(np.full(14, 0.5)))
+            node.port.on_game_state(m)
+        node.port.on_game_state(ma.game_state_to_msg(np.full(14, 0.5)))
         bad_joint = [JointState(name=['tilt'], position=[0.0]),
                      JointState(name=['camera_pan'], position=[]),
                      JointState(name=['camera_pan'], position=[float('inf')]),
                      ma.joint_state_from_pan(50.0, 0.0, 10.0)]
         for m in bad_joint:
-            node._on_operator(m)
-        node._on_operator(ma.joint_state_from_pan(1.0, 0.0, 10.0))
-        node._on_operator(ma.joint_state_from_pan(1.0, 0.0, 9.0))          # backwards
-        node._on_operator(ma.joint_state_from_pan(1.0, 0.0, 10.0001))      # burst
-        node._on_marker(String(data='rewind'))
-        node._on_camera(JointState(name=['camera_pan'], position=[0.0, 1.0]))
+            node.port.on_operator(m)
+        node.port.on_operator(ma.joint_state_from_pan(1.0, 0.0, 10.0))
+        node.port.on_operator(ma.joint_state_from_pan(1.0, 0.0, 9.0))          # backwards
+        node.port.on_operator(ma.joint_state_from_pan(1.0, 0.0, 10.0001))      # burst
+        node.port.on_marker(String(data='rewind'))
+        node.port.on_camera(JointState(name=['camera_pan'], position=[0.0, 1.0]))
         counts = node.online.rejections.snapshot()
         assert counts == {'game_state/wrong_size': 1, 'game_state/non_finite': 1,
                           'game_state/bad_layout': 1, 'operator/unknown_joint': 1,
@@ -80,7 +80,7 @@ def test_bad_inputs_are_counted_dropped_and_the_node_survives(context):
                           'operator/burst': 1, 'marker/unknown_marker': 1,
                           'camera/wrong_size': 1}
         # Still alive: good frames are accepted and a command comes out.
-        node._on_operator(ma.joint_state_from_pan(1.0, 0.0, 10.0 + 1 / 60))
+        node.port.on_operator(ma.joint_state_from_pan(1.0, 0.0, 10.0 + 1 / 60))
         assert node.online.demonstrations.frames_accepted == 2
         assert node.online.control(time.monotonic()) is not None
         status = node.online.status()

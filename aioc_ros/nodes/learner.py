@@ -1,36 +1,36 @@
-"""The AIOC learner node: learns w online from the operator and steers the learner camera.
+"""The AIOC learner node: learns w online from a demonstrator and drives the learner's body.
 
-rclpy glue only; the mathematics is :mod:`aioc_ros.online` and the message conversions are
-:mod:`msg_adapters`.
+One managed (lifecycle) node for every task; rclpy glue only. The mathematics is
+:mod:`aioc_ros.online`, the message conversions are :mod:`msg_adapters`, and what differs
+between tasks -- their parameters, topics and messages -- is a small *port* per task in
+:mod:`aioc_ros.nodes.ports` (``camera``: :mod:`.ports.camera`, ``navigation``:
+:mod:`.ports.navigation`, where the topic tables are). The read-only parameter ``task`` picks it.
 
-Topics (QoS chosen per topic; docs/learner-node.md has the table):
-
-=============================== ================================ =====================================
-subscribed                      type                             QoS
-=============================== ================================ =====================================
-/game/state                     std_msgs/Float64MultiArray       reliable, keep last 1000, volatile
-/operator/joint_states          sensor_msgs/JointState           reliable, keep last 1000, volatile
-/demonstration/marker           std_msgs/String                  reliable, keep last 100, volatile
-/camera/joint_states (optional) sensor_msgs/JointState           best effort, keep last 5 (sensor)
-=============================== ================================ =====================================
-
-Demonstration inputs are reliable with deep queues so that a burst (a bag replayed at 1 kHz)
-is buffered rather than dropped; the camera's own reading only matters when fresh.
+Common to every task:
 
 =============================== ================================ =====================================
 published                       type                             QoS
 =============================== ================================ =====================================
-/camera/pan_command             sensor_msgs/JointState           reliable, keep last 10, volatile
-/camera/planned_trajectory      trajectory_msgs/JointTrajectory  reliable, keep last 10, volatile
 /learner/policy                 std_msgs/Float64MultiArray       reliable, keep last 1, transient local
 /learner/weights                std_msgs/Float64MultiArray       reliable, keep last 1, transient local
 /diagnostics                    diagnostic_msgs/DiagnosticArray  reliable, keep last 10, volatile
 =============================== ================================ =====================================
 
-The command is a JointState (not a bare Float64) because it then carries the joint name, the
-stamp of the input it answers, and a velocity set-point, and a controller or a recorder can
-read it like any other joint state. Policy and weights are latched (transient local) so that
-a late subscriber gets the current ones.
+Policy and weights are latched (transient local) so that a late subscriber gets the current
+ones. Every refused input is counted on /diagnostics as ``rejected/<input>/<reason>``.
+
+Lifecycle (``/learner/change_state``, ``/learner/get_state``, the standard lifecycle services):
+
+* configure: the task, the facade (model file and journal loaded), subscriptions, publishers
+  and timers; diagnostics start.
+* activate: control (commands and plans) and learning (w updates) start.
+* deactivate: no commands and no w updates; demonstrations are still received, cut and
+  journaled, and are learned at the next activation (queued, in order).
+* cleanup: entities destroyed, the facade closed (its update process ended); unconfigured.
+* shutdown (from any state, and on SIGINT/SIGTERM): as cleanup.
+
+``autostart`` (default true) configures and activates at start, which is the behaviour of the
+node before it was managed.
 
 Threads: the executor (single-threaded: rclpy's multi-threaded one costs more per message than
 the callbacks themselves) only runs light callbacks -- input conversion and validation, and a
@@ -45,9 +45,8 @@ import queue
 import sys
 import threading
 import time
-from dataclasses import asdict
 from pathlib import Path
-from typing import Optional
+from typing import Any, Optional
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
@@ -56,19 +55,17 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.node import Node
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
-                       qos_profile_sensor_data)
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, String
-from trajectory_msgs.msg import JointTrajectory
+from std_msgs.msg import Float64MultiArray
 
 import msg_adapters as ma
-from aioc_ros.online import LearnerConfig, OnlineAIOC, UpdateAbandoned
+from aioc_ros.online import UpdateAbandoned
+from aioc_ros.nodes.ports import get_port
 
 PACKAGE = 'aioc_ros'
-CONFIG_NAME = 'learner.yaml'
+CONFIG_NAME = 'learner.yaml'          # the camera's; a port names its own (config_name)
 
 QOS_INPUT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                        reliability=ReliabilityPolicy.RELIABLE,
@@ -83,12 +80,6 @@ QOS_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-TYPE_NAMES = {JointState: 'sensor_msgs/msg/JointState',
-              Float64MultiArray: 'std_msgs/msg/Float64MultiArray',
-              String: 'std_msgs/msg/String',
-              JointTrajectory: 'trajectory_msgs/msg/JointTrajectory',
-              DiagnosticArray: 'diagnostic_msgs/msg/DiagnosticArray'}
-
 
 def _float_range(lo: float, hi: float) -> list:
     return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
@@ -98,145 +89,109 @@ def _int_range(lo: int, hi: int) -> list:
     return [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
 
 
-# name: (description, range (lo, hi) or None or 'auto', read_only). Defaults come from
-# LearnerConfig. 'auto': a number or the string 'auto' (dynamically typed, so that both
-# `-p game_state_window:=60` and `-p game_state_window:=auto` work; validated by LearnerConfig).
-PARAMETERS = {
-    'control_rate': ('Hz of the control timer: commands and plans', (0.5, 60.0), False),
-    'horizon': ('H, frames planned ahead by each receding-horizon solve', (2, 600), False),
-    'frame_rate': ('Hz of the learner decision steps (the data frames)', (1.0, 1000.0), True),
-    'plan_tol': ('relative certified gap of each plan', (1e-9, 1.0), False),
-    'stale_s': ('no plan from a game state older than this (s)', (0.01, 60.0), False),
-    'game_state_window': ("frames of the causal moving mean of X the features use (1 = X_t, "
-                          "the paper), or 'auto': chosen among selection_windows by validation "
-                          "on the demonstrations", 'auto', False),
-    'game_forecast': ("X over the horizon: 'hold' (the latest X), 'ridge' (learned from the "
-                      "demonstrations), or 'auto' (chosen by validation)", None, False),
-    'start_at_operator': ('each sequence starts the camera at the operator pan (Adv_SL)', None, False),
-    'max_speed': ('learner camera speed limit, deg per frame', (0, 2), False),
-    'max_accel': ('learner camera acceleration limit, deg per frame^2 (0 = none)', (0, 4), False),
-    'slip': ('probability the learner camera keeps its velocity instead of the command', (0.0, 0.95), False),
-    'pan_min': ('learner camera lower pan limit (deg)', (-30, 29), False),
-    'pan_max': ('learner camera upper pan limit (deg)', (-29, 30), False),
-    'learner_model': ("'parameters', or 'observed' (slip estimated from /camera/joint_states)", None, False),
-    'model_min_transitions': ('observed transitions before the slip estimate is used', (1, 1000000), False),
-    'joint_name': ('joint of the pan axis in JointState messages', None, True),
-    'gap_s': ('silence (s) that ends a demonstrated sequence', (0.02, 60.0), False),
-    'marker_grace_s': ("frames still accepted after an 'end' marker (s)", (0.0, 10.0), False),
-    'min_frames': ('shorter sequences are not used as demonstrations', (2, 100000), False),
-    'max_demonstrations': ('the demonstration set keeps the newest this many', (1, 100000), False),
-    'pan_tolerance_deg': ('pan beyond [-30, 30] deg by more than this is rejected', (0.0, 10.0), False),
-    'min_stamp_interval': ('header stamps closer than this (s) are a burst and rejected', (0.0, 1.0), False),
-    'learn': ('update w from new demonstrations', None, False),
-    'steps_per_demonstration': ('Algorithm 2 steps after each new demonstration', (0, 100), False),
-    'batch_size': ('demonstrations per step: the newest and a random sample of the rest', (1, 1000), False),
-    'step_size': ('AdaGrad base step of the w updates', (1e-6, 100.0), False),
-    'l2': ('L2 regularisation of w', (0.0, 1000.0), False),
-    'solve_tol': ('relative certified gap of each equilibrium while learning', (1e-9, 1.0), False),
-    'max_strategies': ('prune warm-start strategy sets beyond this size', (2, 10000), False),
-    'update_method': ("'subgradient' (online Algorithm 2 steps) or 'lp' (w re-solved over the "
-                      "set by the one-LP fit)", None, False),
-    'lp_bound': ("box bound |w_k| <= C of the one-LP fit, or 'auto': chosen among "
-                 "selection_bounds by validation", 'auto', False),
-    'lp_max_iter': ('pricing rounds of the one-LP fit', (1, 10000), False),
-    'selection_windows': ("candidates of game_state_window: 'auto' (frames)", None, False),
-    'selection_bounds': ("candidates of lp_bound: 'auto'", None, False),
-    'selection_from': ('first selection of the auto settings at this many demonstrations, '
-                       'then at twice the count of the last', (2, 100000), False),
-}
-EXTRA_PARAMETERS = {
-    # name: (default, description, range, read_only)
+# Parameters of every task: name: (default, description, range, read_only). The task's own
+# come from its port.
+COMMON_PARAMETERS = {
+    'task': ('camera', "the body the node drives: 'camera', 'navigation', or a task registered "
+             "in the 'aioc_ros.tasks' entry-point group (with a port in 'aioc_ros.node_ports')",
+             None, True),
+    'autostart': (True, 'configure and activate at start (false: wait for the lifecycle '
+                  'services)', None, True),
     'state_file': ('', "model file (.npz: w, accumulator, settings), saved after each update; "
                    "the demonstrations are journaled in <state_file minus .npz>.journal/ as "
-                   "they close; both reloaded on start; '' = no persistence", None, True),
+                   "they close; both reloaded on configure; '' = no persistence", None, True),
     'record': ('', "MCAP file recording what the node receives and publishes; '' = off", None, True),
-    'policy_period': (1.0, 'seconds between /learner/policy messages (a policy is H*305*5 values)',
-                      (0.0, 3600.0), False),
+    'policy_period': (1.0, 'seconds between /learner/policy messages (a policy is H x S x A '
+                      'values)', (0.0, 3600.0), False),
     'diagnostics_period': (1.0, 'seconds between /diagnostics messages', (0.05, 3600.0), False),
 }
+_OK, _FAIL = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 
 
-def find_config() -> Optional[str]:
-    """config/learner.yaml: installed share (ament index) first, then the source tree."""
+def find_config(name: str = CONFIG_NAME) -> Optional[str]:
+    """config/<name>: installed share (ament index) first, then the source tree."""
     try:
         from ament_index_python.packages import get_package_share_directory
-        path = Path(get_package_share_directory(PACKAGE)) / 'config' / CONFIG_NAME
+        path = Path(get_package_share_directory(PACKAGE)) / 'config' / name
         if path.is_file():
             return str(path)
     except Exception:        # PackageNotFoundError, or no AMENT_PREFIX_PATH (ros-on-pip.md)
         pass
-    path = Path(__file__).resolve().parents[2] / 'config' / CONFIG_NAME
+    path = Path(__file__).resolve().parents[2] / 'config' / name
     return str(path) if path.is_file() else None
 
 
-class LearnerNode(Node):
-    """Subscriptions, timers, publishers and parameters around :class:`OnlineAIOC`."""
+class LearnerNode(LifecycleNode):
+    """Lifecycle, threads, diagnostics, weights and policy around one task's port and facade."""
 
     def __init__(self, **kwargs):
         super().__init__('learner', **kwargs)
-        defaults = asdict(LearnerConfig())
-        for name, (description, bounds, read_only) in PARAMETERS.items():
-            self._declare(name, defaults[name], description, bounds, read_only)
-        for name, (default, description, bounds, read_only) in EXTRA_PARAMETERS.items():
-            self._declare(name, default, description, bounds, read_only)
-        config = self._config()
-        reason = config.validate()
-        if reason:
-            raise ValueError(f'learner parameters: {reason}')
-        self.online = OnlineAIOC(config, state_file=self._param('state_file'))
+        for name, (default, description, bounds, read_only) in COMMON_PARAMETERS.items():
+            self.declare_described(name, default, description, bounds, read_only)
+        self.task_name = self._param('task')
+        self.port = get_port(self.task_name)(self)      # declares the task's parameters
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
+        self.online: Any = None
+        self.recorder = None
+        self._entities: list = []
+        self._active = threading.Event()
+        self._stop = threading.Event()
+        self._counts_lock = threading.Lock()
+        self._received: dict = {}
+        self._configure_error: Optional[BaseException] = None
+        if self._param('autostart'):
+            if self.trigger_configure() != _OK:
+                raise self._configure_error or RuntimeError('learner: configure failed')
+            if self.trigger_activate() != _OK:
+                raise RuntimeError('learner: activate failed')
+
+    # -- lifecycle -------------------------------------------------------------------------
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        try:
+            self._configure()
+        except Exception as e:                 # refused parameters, an unreadable map...
+            self._configure_error = e
+            self.get_logger().error(f'configure failed: {e}')
+            self._release()
+            return _FAIL
+        return _OK
+
+    def _configure(self) -> None:
+        self._stop.clear()
+        self.online = self.port.make_online(self._param('state_file'))
         for level, message in self.online.load_messages:
-            if level == 'info':
-                self.get_logger().info(message)
-            else:
-                self.get_logger().error(message)
+            getattr(self.get_logger(), 'info' if level == 'info' else 'error')(message)
         if self.online.persistence['status'] != 'off':
             self.get_logger().info(f'state {self.online.persistence["status"]}: '
                                    f'{self.online.persistence["detail"]}')
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.add_post_set_parameters_callback(self._after_set_parameters)
-
         record = self._param('record')
-        self.recorder = None
         if record:
             from aioc_ros.data.recording import McapRecorder
             self.recorder = McapRecorder(record)
-
-        self._received = {'game_state': 0, 'operator': 0, 'marker': 0, 'camera': 0}
+        self._received = {k: 0 for k in self.port.received_keys}
         self._last_input_wall: Optional[float] = None
         self._last_policy_time = -1e18
-        self._counts_lock = threading.Lock()
-
-        inputs = control = MutuallyExclusiveCallbackGroup()   # one executor thread anyway
-        joint = config.joint_name
-        self.create_subscription(Float64MultiArray, '/game/state', self._on_game_state,
-                                 QOS_INPUT, callback_group=inputs)
-        self.create_subscription(JointState, '/operator/joint_states', self._on_operator,
-                                 QOS_INPUT, callback_group=inputs)
-        self.create_subscription(String, '/demonstration/marker', self._on_marker, QOS_MARKER,
-                                 callback_group=inputs)
-        self.create_subscription(JointState, '/camera/joint_states', self._on_camera,
-                                 qos_profile_sensor_data, callback_group=inputs)
-        self._joint = joint
-        self.command_pub = self.create_publisher(JointState, '/camera/pan_command', QOS_OUTPUT)
-        self.plan_pub = self.create_publisher(JointTrajectory, '/camera/planned_trajectory',
-                                              QOS_OUTPUT)
-        self.policy_pub = self.create_publisher(Float64MultiArray, '/learner/policy', QOS_LATCHED)
-        self.weights_pub = self.create_publisher(Float64MultiArray, '/learner/weights',
-                                                 QOS_LATCHED)
-        self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS_OUTPUT)
-        self.control_timer = self.create_timer(1.0 / config.control_rate, self._on_control,
-                                               callback_group=control)
+        self._overruns = 0
+        self.callback_group = MutuallyExclusiveCallbackGroup()   # one executor thread anyway
+        self.port.create_entities()
+        self.policy_pub = self.publisher(Float64MultiArray, '/learner/policy', QOS_LATCHED)
+        self.weights_pub = self.publisher(Float64MultiArray, '/learner/weights', QOS_LATCHED)
+        self.diagnostics_pub = self.publisher(DiagnosticArray, '/diagnostics', QOS_OUTPUT)
+        self.control_timer = self.create_timer(1.0 / self.online.config.control_rate,
+                                               self._on_control,
+                                               callback_group=self.callback_group)
         # Diagnostics on the steady clock: with use_sim_time and no /clock yet (before a bag
         # plays) the node clock stands still, and a silent node would look dead.
         self.diagnostics_timer = self.create_timer(self._param('diagnostics_period'),
-                                                   self._on_diagnostics, callback_group=control,
+                                                   self._on_diagnostics,
+                                                   callback_group=self.callback_group,
                                                    clock=Clock(clock_type=ClockType.STEADY_TIME))
-
+        self._entities += [self.control_timer, self.diagnostics_timer]
         self._tick_lock = threading.Lock()
         self._tick_event = threading.Event()
         self._tick: Optional[tuple] = None
-        self._overruns = 0
-        self._stop = threading.Event()
         self._planner_thread = threading.Thread(target=self._plan_loop, name='aioc-control',
                                                 daemon=True)
         self._planner_thread.start()
@@ -244,22 +199,95 @@ class LearnerNode(Node):
         self._worker = threading.Thread(target=self._work_loop, name='aioc-learning', daemon=True)
         self._worker.start()
         self._publish_weights()
+        c = self.online.config
         self.get_logger().info(
-            f'learner up: {config.control_rate:g} Hz control, H={config.horizon} frames, '
-            f'{len(self.online.learner.sequences)} demonstrations, config {find_config()}')
+            f'learner up (task {self.task_name}): {c.control_rate:g} Hz control, '
+            f'H={c.horizon} steps, {len(self.online.learner.sequences)} demonstrations, config '
+            f'{find_config(self.port.config_name)}')
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._active.set()
+        return _OK
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._active.clear()
+        return _OK
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._release()
+        return _OK
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._release()
+        return _OK
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._release()
+        return _OK
+
+    @property
+    def active(self) -> bool:
+        return self._active.is_set()
+
+    def _release(self) -> None:
+        """Stop the threads (an update in progress is abandoned, a save finishes: it is atomic
+        either way), destroy the entities, close the facade and the recording. Idempotent."""
+        self._active.clear()
+        self._stop.set()
+        if getattr(self, '_planner_thread', None) is not None:
+            self._planner_thread.join(timeout=5.0)
+            self._planner_thread = None
+        if self.online is not None:
+            self.online.close()
+        if getattr(self, '_worker', None) is not None:
+            self._work.put(None)
+            self._worker.join(timeout=10.0)
+            self._worker = None
+        for entity in reversed(self._entities):
+            self._destroy(entity)
+        self._entities = []
+        if self.recorder is not None:
+            self.recorder.close()
+            self.recorder = None
+        self.online = None
+
+    def _destroy(self, entity) -> None:
+        kind = type(entity).__name__
+        if kind == 'Subscription':
+            self.destroy_subscription(entity)
+        elif kind == 'Publisher':
+            self.destroy_publisher(entity)
+        elif kind == 'Timer':
+            self.destroy_timer(entity)
+
+    # -- entities for the ports ------------------------------------------------------------
+
+    def subscription(self, msg_type, topic: str, callback, qos):
+        """A subscription in the node's callback group, destroyed at cleanup."""
+        sub = self.create_subscription(msg_type, topic, callback, qos,
+                                       callback_group=self.callback_group)
+        self._entities.append(sub)
+        return sub
+
+    def publisher(self, msg_type, topic: str, qos):
+        """A publisher destroyed at cleanup."""
+        pub = self.create_publisher(msg_type, topic, qos)
+        self._entities.append(pub)
+        return pub
 
     # -- parameters ------------------------------------------------------------------------
 
-    def _declare(self, name, default, description, bounds, read_only) -> None:
+    def declare_described(self, name: str, default, description: str, bounds,
+                          read_only: bool) -> None:
+        """Declare with a description and a range; bounds 'auto' = dynamically typed (a
+        number or the string 'auto')."""
         d = ParameterDescriptor(description=description, read_only=read_only)
         if isinstance(default, tuple):
             default = list(default)
         if bounds == 'auto':
             d.dynamic_typing = True
-        elif bounds is not None:
-            if isinstance(default, bool):
-                pass
-            elif isinstance(default, int):
+        elif bounds is not None and not isinstance(default, bool):
+            if isinstance(default, int):
                 d.integer_range = _int_range(*bounds)
             elif isinstance(default, float):
                 d.floating_point_range = _float_range(*bounds)
@@ -268,81 +296,51 @@ class LearnerNode(Node):
     def _param(self, name: str):
         return self.get_parameter(name).value
 
-    def _config(self, overrides: Optional[dict] = None) -> LearnerConfig:
-        values = {name: self._param(name) for name in PARAMETERS}
-        values.update(overrides or {})
-        return LearnerConfig.from_dict(values)
-
     def _on_set_parameters(self, params) -> SetParametersResult:
         """Refuse a change that makes the configuration inconsistent (with the reason)."""
-        changes = {p.name: p.value for p in params if p.name in PARAMETERS}
-        try:
-            candidate = self._config(changes)
-        except (TypeError, ValueError) as e:
-            return SetParametersResult(successful=False, reason=str(e))
-        reason = candidate.validate()
-        if reason:
-            return SetParametersResult(successful=False, reason=reason)
-        return SetParametersResult(successful=True)
+        changes = {p.name: p.value for p in params}
+        reason = self.port.check_parameters(changes)
+        return SetParametersResult(successful=reason is None, reason=reason or '')
 
     def _after_set_parameters(self, params) -> None:
         """Rebuild the learner model (dynamics, planner) from the accepted parameters."""
         names = {p.name for p in params}
-        config = self._config()
-        self.online.reconfigure(config)
-        if 'control_rate' in names:
-            self.control_timer.timer_period_ns = int(1e9 / config.control_rate)
+        if self.online is None:               # unconfigured: taken at the next configure
+            return
+        self.port.reconfigure(names)
         if 'diagnostics_period' in names:
             self.diagnostics_timer.timer_period_ns = int(1e9 * self._param('diagnostics_period'))
+        self.control_timer.timer_period_ns = int(1e9 / self.online.config.control_rate)
         self.get_logger().info(f'parameters changed: {sorted(names)}; learner model rebuilt')
 
-    # -- inputs ----------------------------------------------------------------------------
+    # -- inputs (called by the ports) ------------------------------------------------------
 
-    def _now(self) -> float:
+    def now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def _record(self, topic: str, msg, stamp_s: Optional[float] = None) -> None:
+    def record(self, topic: str, msg, stamp_s: Optional[float] = None) -> None:
         if self.recorder is not None:
-            t = int((self._now() if stamp_s is None else stamp_s) * 1e9)
-            self.recorder.write(topic, TYPE_NAMES[type(msg)], serialize_message(msg), t)
+            t = int((self.now() if stamp_s is None else stamp_s) * 1e9)
+            self.recorder.write(topic, ma.type_name(msg), serialize_message(msg), t)
 
-    def _count(self, topic: str) -> None:
+    def count(self, key: str) -> None:
         with self._counts_lock:
-            self._received[topic] += 1
+            self._received[key] = self._received.get(key, 0) + 1
 
-    def _received_as(self, key: str, topic: str, msg, convert):
-        """Count and record ``msg``, then convert it; None (counted as rejected) when it does
-        not convert."""
-        self._count(key)
-        self._record(topic, msg)
+    def received_as(self, key: str, topic: str, msg, convert):
+        """Count and record ``msg``, then convert it; None (counted as rejected under ``key``)
+        when it does not convert."""
+        self.count(key)
+        self.record(topic, msg)
         try:
             return convert(msg)
         except ma.AdapterError as e:
             self.online.reject(key, e.reason)
             return None
 
-    def _on_game_state(self, msg: Float64MultiArray) -> None:
-        x = self._received_as('game_state', '/game/state', msg, ma.game_state_from_msg)
-        if x is not None and self.online.on_game_state(x, time.monotonic(), self._now()):
-            self._last_input_wall = time.perf_counter()
-
-    def _on_operator(self, msg: JointState) -> None:
-        r = self._received_as('operator', '/operator/joint_states', msg, self._pan_reading)
-        if r is not None:
-            self.online.on_operator(r.stamp, r.pan_deg, time.monotonic())
-
-    def _on_marker(self, msg: String) -> None:
-        self._count('marker')
-        self._record('/demonstration/marker', msg)
-        self.online.on_marker(msg.data, time.monotonic())
-
-    def _on_camera(self, msg: JointState) -> None:
-        r = self._received_as('camera', '/camera/joint_states', msg, self._pan_reading)
-        if r is not None:
-            self.online.on_camera(r.pan_deg, r.velocity_deg_s, self._now())
-
-    def _pan_reading(self, msg: JointState):
-        return ma.pan_from_joint_state(msg, self._joint)
+    def input_arrived(self) -> None:
+        """A control input arrived (the command latency is measured from here)."""
+        self._last_input_wall = time.perf_counter()
 
     # -- control ---------------------------------------------------------------------------
 
@@ -350,6 +348,8 @@ class LearnerNode(Node):
         """Control tick (executor thread): hand the time to the planning thread."""
         now = time.monotonic()
         self._queue_finished(now)
+        if not self.active:
+            return
         with self._tick_lock:
             if self._tick is not None:
                 self._overruns += 1       # the previous plan is still being solved
@@ -363,46 +363,33 @@ class LearnerNode(Node):
             with self._tick_lock:
                 tick, self._tick = self._tick, None
                 self._tick_event.clear()
-            if tick is None:
+            if tick is None or not self.active:
                 continue
             try:
                 self._control(*tick)
             except Exception as e:            # never let the control loop die
-                self._log('error', f'control tick failed: {e}')
+                self.log('error', f'control tick failed: {e}')
 
     def _control(self, now: float, input_wall: Optional[float]) -> None:
         cmd = self.online.control(now)
-        if cmd is None:
-            return
-        fr = self.online.config.frame_rate
-        command = ma.joint_state_from_pan(cmd.pan_deg, cmd.velocity_deg_s, cmd.stamp, self._joint)
-        plan = cmd.plan
-        # Points from the next frame on: states[0] is where the camera is now.
-        trajectory = ma.trajectory_from_plan(cmd.stamp, plan.pan_deg[1:],
-                                             plan.velocity_deg_s[1:], 1.0 / fr, self._joint,
-                                             first_offset=1.0 / fr)
-        trajectory.header.stamp = ma.seconds_to_stamp(plan.stamp)
-        if not (self._publish(self.command_pub, command)
-                and self._publish(self.plan_pub, trajectory)):
+        if cmd is None or not self.port.publish_command(cmd):
             return
         if input_wall is not None:
             self.online.note_latency(time.perf_counter() - input_wall)
-        self._record('/camera/pan_command', command)
-        self._record('/camera/planned_trajectory', trajectory)
         period = self._param('policy_period')
         if cmd.fresh and period > 0 and now - self._last_policy_time >= period:
             self._last_policy_time = now
-            policy = ma.policy_to_msg(plan.policy)
-            if self._publish(self.policy_pub, policy):
-                self._record('/learner/policy', policy)
+            policy = ma.policy_to_msg(cmd.plan.policy)
+            if self.publish(self.policy_pub, policy):
+                self.record('/learner/policy', policy)
 
-    def _log(self, level: str, message: str) -> None:
+    def log(self, level: str, message: str) -> None:
         """Log from a worker thread, unless the context has ended (the log would go to /rosout
         through an invalid publisher: 'Failed to publish log message to rosout')."""
         if self.context.ok():
             getattr(self.get_logger(), level)(message)
 
-    def _publish(self, publisher, msg) -> bool:
+    def publish(self, publisher, msg) -> bool:
         """Publish unless the context has ended (shutdown may come at any moment on another
         thread: the signal handler ends the context before destroy_node stops the threads)."""
         if not self.context.ok():
@@ -419,8 +406,8 @@ class LearnerNode(Node):
         for seq in self.online.finished_sequences(now):   # journaled (durable) when learning
             entry = self.online.journal_sequence(seq) if self.online.config.learn else None
             if entry is not None:
-                self._log('info', f'accepted {seq.name} ({len(seq)} frames): journal entry '
-                                  f'{entry}')
+                self.log('info', f'accepted {seq.name} ({len(seq)} frames): journal entry '
+                                 f'{entry}')
             self._work.put(seq)
 
     def _on_diagnostics(self) -> None:
@@ -431,25 +418,33 @@ class LearnerNode(Node):
         with self._counts_lock:
             received = dict(self._received)
         level, message = 'ok', 'learning' if self.online.config.learn else 'learning paused'
+        if not self.active:
+            message = 'inactive: demonstrations journaled, no commands, no updates'
         if self.online.persistence['status'] == 'corrupt':
             level, message = 'warn', 'state file was unreadable and moved aside'
-        elif status['journal_set_aside']:
+        elif status.get("journal_set_aside"):
             level, message = 'warn', f'journal: {status["journal_set_aside"]} entries did not ' \
                                      f'load and were set aside'
-        elif status['solver_failures']:
+        elif status.get("solver_failures"):
             level, message = 'warn', f'{status["solver_failures"]} solver failures (last good ' \
                                      f'policy kept)'
-        values = {**{f'received/{k}': v for k, v in received.items()},
+        values = {'task': self.task_name, 'active': self.active,
+                  **{f'received/{k}': v for k, v in received.items()},
                   'pending_updates': self._work.unfinished_tasks, 'control_overruns': self._overruns,
                   **status}
-        msg = ma.diagnostic_array(self._now(), [
-            ma.diagnostic_status('learner: aioc', level, message, values, hardware_id='camera')])
-        if self._publish(self.diagnostics_pub, msg):
-            self._record('/diagnostics', msg)
+        msg = ma.diagnostic_array(self.now(), [
+            ma.diagnostic_status('learner: aioc', level, message, values,
+                                 hardware_id=self.port.hardware_id)])
+        if self.publish(self.diagnostics_pub, msg):
+            self.record('/diagnostics', msg)
 
     # -- learning --------------------------------------------------------------------------
 
     def _work_loop(self) -> None:
+        # Learning waits for activation (demonstrations queue up while inactive).
+        while not self._active.wait(0.2):
+            if self._stop.is_set():
+                return
         # First what the saved model had not learned of the journal (a crash during an update).
         pending = self.online.relearn_pending
         if pending:
@@ -464,6 +459,8 @@ class LearnerNode(Node):
                     break
             stop_after = batch[-1] is None
             batch = [b for b in batch if b is not None]
+            while batch and not self._active.is_set() and not self._stop.is_set():
+                self._active.wait(0.2)          # deactivated: keep them for the activation
             try:
                 if batch and not self._stop.is_set():
                     self._update(lambda: self.online.learn(batch), batch[-1].name)
@@ -481,45 +478,70 @@ class LearnerNode(Node):
             return
         except Exception as e:
             self.online.reject('demonstration', 'update_failed')
-            self._log('error', f'w update failed ({what}): {e}')
+            self.log('error', f'w update failed ({what}): {e}')
             return
-        if report is not None and report.selection is not None:
-            v, sel = report.selection['validation'], report.selection
-            self._log(
-                'info', f'settings chosen on {v["n_validation"]} demonstrations ({v["n_folds"]} '
-                f'folds) in {v["seconds"]:.0f} s: game_state_window '
-                f'{sel["game_state_window"]}, lp_bound {sel["lp_bound"]:g}, forecast '
-                f'{sel["forecast"]} (validation {v["loss"]:.2f} deg^2)')
+        selection = getattr(report, 'selection', None)
+        if selection is not None:
+            self.log('info', self.port.selection_message(selection))
         if report is not None and self._publish_weights():
-            self._log(
+            self.log(
                 'info', f'{what}: {report.steps} steps over {report.demonstrations_used}/'
                 f'{report.demonstrations_total} demonstrations in {report.seconds:.2f} s, '
                 f'|g|={report.gradient_norm:.3g}')
 
     def _publish_weights(self) -> bool:
         msg = ma.weights_to_msg(self.online.learner.current_weights())
-        if not self._publish(self.weights_pub, msg):
+        if not self.publish(self.weights_pub, msg):
             return False
-        self._record('/learner/weights', msg)
+        self.record('/learner/weights', msg)
         return True
 
     def destroy_node(self) -> None:
-        """Stop the threads (an update in progress is abandoned, a save finishes: it is
-        atomic either way), then close the recording."""
-        self._stop.set()
-        self._planner_thread.join(timeout=5.0)
-        self.online.close()
-        self._work.put(None)
-        self._worker.join(timeout=10.0)
-        if self.recorder is not None:
-            self.recorder.close()
+        """Release everything (as cleanup), then the node."""
+        self._release()
         super().destroy_node()
 
 
+def task_from_args(argv: list) -> str:
+    """The ``task`` parameter of a command line (``-p task:=X``, or a ``--params-file`` that
+    sets it, as ``ros2 launch`` passes parameters), else 'camera': it picks the YAML file loaded
+    before the command line. The last one given wins, as in rclpy."""
+    task = 'camera'
+    for k, a in enumerate(argv):
+        nxt = argv[k + 1] if k + 1 < len(argv) else ''
+        if a in ('-p', '--param') or a.startswith('--param='):
+            item = a[len('--param='):] if a.startswith('--param=') else nxt
+            name, sep, value = item.partition(':=')
+            if sep and name == 'task':
+                task = value
+        elif a == '--params-file':
+            task = _task_in_params_file(nxt) or task
+    return task
+
+
+def _task_in_params_file(path: str) -> Optional[str]:
+    try:
+        import yaml
+        with open(path) as f:
+            doc = yaml.safe_load(f) or {}
+    except Exception:        # unreadable or not YAML: rclpy reports it when it parses it
+        return None
+    found = None
+    for entry in doc.values() if isinstance(doc, dict) else ():
+        params = entry.get('ros__parameters') if isinstance(entry, dict) else None
+        if isinstance(params, dict) and 'task' in params:
+            found = str(params['task'])
+    return found
+
+
 def _argv_with_config(args: Optional[list]) -> list:
-    """argv with config/learner.yaml loaded first, so command-line parameters override it."""
+    """argv with the task's YAML (config/learner.yaml for the camera, config/navigation.yaml
+    for navigation) loaded first, so command-line parameters override it."""
     argv = list(sys.argv if args is None else args)
-    config = find_config()
+    try:
+        config = find_config(get_port(task_from_args(argv)).config_name)
+    except ValueError:        # an unknown task: the node says so when it reads the parameter
+        config = None
     if config is None:
         return argv
     if not argv or argv[0].startswith('-'):      # a list of arguments without a program name
