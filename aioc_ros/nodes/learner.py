@@ -145,6 +145,9 @@ class LearnerNode(LifecycleNode):
                 raise self._configure_error or RuntimeError('learner: configure failed')
             if self.trigger_activate() != _OK:
                 raise RuntimeError('learner: activate failed')
+        else:
+            self.get_logger().info(f'learner waiting (task {self.task_name}, autostart false): '
+                                   'configure and activate through /learner/change_state')
 
     # -- lifecycle -------------------------------------------------------------------------
 
@@ -224,6 +227,16 @@ class LearnerNode(LifecycleNode):
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._release()
         return _OK
+
+    def _LifecycleNodeMixin__change_state(self, transition_id: int) -> TransitionCallbackReturn:
+        # rclpy 7.1 raises RCLError out of the executor (the node dies) when a change_state
+        # request names a transition the current state does not have: answer failure instead.
+        available = {t[0] for t in self._state_machine.available_transitions}
+        if transition_id not in available:
+            self.log('warn', f'lifecycle: transition {transition_id} is not available in state '
+                             f'{self._state_machine.current_state[1]!r}; refused')
+            return _FAIL
+        return LifecycleNode._LifecycleNodeMixin__change_state(self, transition_id)
 
     @property
     def active(self) -> bool:
