@@ -36,6 +36,12 @@ What the node does, in the paper's terms (section 5.2 and Algorithm 2):
   learned and the learner's settings in one small ``.npz``, saved after each update;
   :class:`StateStore` reads the old single-file state once, to migrate it into the journal.
 
+The task-generic path, for any task behind the protocol of ``aioc_ros/tasks/base.py``
+(navigation, third parties): ``task_config`` (TaskLearnerConfig), ``task_demonstrations``,
+``task_learner`` (the one-LP fit, warm-started), ``task_selection`` (its box bound by
+validation), ``task_planner``, ``persistence`` (journal and model file, shared with the
+camera's facade) and ``task_facade`` (OnlineTaskAIOC, the same node-facing shape).
+
 :class:`OnlineAIOC` puts them together behind the few calls the node makes; it is thread-safe
 (callbacks and the control timer may run on different executor threads, w updates on a worker).
 """
@@ -49,9 +55,16 @@ from .journal import JOURNAL_FORMAT, Journal, journal_folder
 from .store import MODEL_FORMAT, STATE_FORMAT, Model, ModelStore, StateStore
 from .tracker import CameraTracker
 from .update_process import fit_lp_job
+# The task-generic path (any task behind aioc_ros/tasks/base.py: navigation, third parties).
+from .task_config import TaskLearnerConfig
+from .task_demonstrations import TaskDemonstrationSet
+from .task_facade import OnlineTaskAIOC, TaskCommand
+from .task_learner import TaskLearner
+from .task_planner import TaskPlan, TaskPlanner
 
 __all__ = ['CameraTracker', 'Command', 'DemonstrationSet', 'JOURNAL_FORMAT', 'Journal',
            'LearnerConfig', 'MODEL_FORMAT', 'Model', 'ModelStore', 'OnlineAIOC', 'OnlineLearner',
            'Plan', 'RecedingHorizonPlanner', 'Rejections', 'STATE_FORMAT', 'StateStore',
            'UpdateAbandoned', 'UpdateReport', 'fit_lp_job', 'journal_folder',
-           'node_demonstration']
+           'node_demonstration', 'OnlineTaskAIOC', 'TaskCommand', 'TaskDemonstrationSet',
+           'TaskLearner', 'TaskLearnerConfig', 'TaskPlan', 'TaskPlanner']

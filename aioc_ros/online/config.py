@@ -37,6 +37,28 @@ def _number(value, kind):
     return value
 
 
+def _positive(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0
+
+
+def bound_reason(C) -> Optional[str]:
+    """Why ``lp_bound`` is refused (None when valid): shared by the camera's and the
+    task-generic learner's configs."""
+    if C != AUTO and not _positive(C):
+        return f"lp_bound: 'auto' or a positive number, got {C!r}"
+    return None
+
+
+def bounds_reason(bounds, selection_from) -> Optional[str]:
+    """Why the candidate bounds or the first selection's size are refused (None when valid)."""
+    if not (isinstance(bounds, tuple) and bounds and all(_positive(b) for b in bounds)):
+        return f'selection_bounds: a non-empty list of positive numbers, got {bounds!r}'
+    if not (isinstance(selection_from, int) and selection_from >= 2):
+        return (f'selection_from: at least 2 demonstrations (one to fit, one to score), '
+                f'got {selection_from!r}')
+    return None
+
+
 @dataclass(frozen=True)
 class LearnerConfig:
     """Everything the node's parameters set (config/learner.yaml documents each one)."""
@@ -176,25 +198,16 @@ class LearnerConfig:
         def whole(v):
             return isinstance(v, int) and not isinstance(v, bool) and v >= 1
 
-        def positive(v):
-            return isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0
-
         K, C, f = self.game_state_window, self.lp_bound, self.game_forecast
         if K != AUTO and not whole(K):
             return f"game_state_window: 'auto' or a whole number of frames >= 1, got {K!r}"
-        if C != AUTO and not positive(C):
-            return f"lp_bound: 'auto' or a positive number, got {C!r}"
+        reason = bound_reason(C)
+        if reason:
+            return reason
         if f != AUTO and f not in FORECASTS:
             return f"game_forecast: 'auto', 'hold' or 'ridge', got {f!r}"
         if not (isinstance(self.selection_windows, tuple) and self.selection_windows
                 and all(whole(k) for k in self.selection_windows)):
             return (f'selection_windows: a non-empty list of whole numbers of frames >= 1, got '
                     f'{self.selection_windows!r}')
-        if not (isinstance(self.selection_bounds, tuple) and self.selection_bounds
-                and all(positive(b) for b in self.selection_bounds)):
-            return f'selection_bounds: a non-empty list of positive numbers, got ' \
-                   f'{self.selection_bounds!r}'
-        if not (isinstance(self.selection_from, int) and self.selection_from >= 2):
-            return (f'selection_from: at least 2 demonstrations (one to fit, one to score), '
-                    f'got {self.selection_from!r}')
-        return None
+        return bounds_reason(self.selection_bounds, self.selection_from)

@@ -3,23 +3,21 @@ node makes."""
 from __future__ import annotations
 
 import math
-import os
 import threading
-import time
 from collections import deque
 from dataclasses import dataclass
-from typing import Dict, List, Optional, Tuple
+from typing import List, Optional
 
 import numpy as np
 
 from ..data.sequences import CameraSequence, PAN_MAX_DEG, PAN_MIN_DEG
 from .config import SELECTABLE, LearnerConfig
 from .demonstrations import DemonstrationSet
-from .journal import Journal, journal_folder
-from .learner import OnlineLearner, UpdateReport
+from .learner import OnlineLearner
 from .planner import Plan, RecedingHorizonPlanner, game_state_ahead
 from .rejections import Rejections
-from .store import STATE_FORMAT, Model, ModelStore, StateStore, file_format, set_aside
+from .persistence import JournaledLearning
+from .store import Model, StateStore
 from .tracker import CameraTracker
 
 
@@ -34,7 +32,7 @@ class Command:
     fresh: bool                # False when the solver failed and the last good plan is reused
 
 
-class OnlineAIOC:
+class OnlineAIOC(JournaledLearning):
     """Demonstration set + online learner + planner + tracker + persistence, thread-safe."""
 
     def __init__(self, config: LearnerConfig, state_file: str = '', seed: int = 0):
@@ -48,22 +46,8 @@ class OnlineAIOC:
         self.learner = OnlineLearner(config, seed)
         self.tracker = CameraTracker(config)
         self.planner = RecedingHorizonPlanner(config)
-        # The model file (small, rewritten after each update) and the journal next to it (one
-        # file per accepted demonstration, written when the demonstration closes).
-        self.store = ModelStore(state_file) if state_file else None
-        self.journal = Journal(journal_folder(state_file)) if state_file else None
-        self.persistence = {'status': 'off' if not state_file else 'new', 'detail': ''}
-        # What the start set aside ('error') or migrated ('info'), for the node to log.
-        self.load_messages: List[Tuple[str, str]] = []
-        self.journal_counts = {'loaded': 0, 'relearned': 0, 'set_aside': 0}
-        self.relearn_pending = 0        # loaded demonstrations the saved model had not learned
-        self.learned_through = 0        # journal entries up to this id have been learned
-        self._journaled: Dict[int, Tuple[CameraSequence, int]] = {}   # id(seq) -> (seq, entry)
-        self._journal_lock = threading.Lock()
-        self._journal_times: deque = deque(maxlen=600)
-        self.model_save_seconds = 0.0
+        self._init_persistence(state_file)
         self.last_plan: Optional[Plan] = None
-        self.last_report: Optional[UpdateReport] = None
         self.solver_failures = 0
         self.superseded_plans = 0      # solved across a sequence start, not published
         self.plans = 0
@@ -71,68 +55,6 @@ class OnlineAIOC:
         self._latencies: deque = deque(maxlen=600)
         if self.store is not None:
             self._load()
-
-    def close(self) -> None:
-        """Release the update process and abandon an update in progress (the node calls this
-        on shutdown)."""
-        self.learner.close()
-
-    # persistence
-    def _load(self) -> None:
-        """The saved model, then every journaled demonstration (the newest
-        ``max_demonstrations`` form the learning set); what does not load is set aside."""
-        names = self.learner.feature_names
-        model, status = None, 'new'
-        stale = self.store.remove_temporaries()
-        if stale:
-            self.load_messages.append(('info', f'removed {stale} temporary file(s) of model saves '
-                                               f'a crash interrupted (the model is intact)'))
-        if os.path.exists(self.store.path):
-            try:
-                if file_format(self.store.path) == STATE_FORMAT:
-                    model, status = self._migrate(), 'migrated'
-                else:
-                    model, status = self.store.load(names), 'loaded'
-            except ValueError as e:
-                moved = set_aside(self.store.path)
-                self.load_messages.append(
-                    ('error', f'model file unreadable: {self.store.path}: {e}; moved to {moved}'))
-                status = 'corrupt'
-        keep: deque = deque(maxlen=self.config.max_demonstrations)
-        loaded = set_aside_count = 0
-        for kind, item in self.journal.load():
-            if kind == 'entry':
-                loaded += 1
-                keep.append(item)
-            else:
-                set_aside_count += 1
-                self.load_messages.append(('error', f'journal entry set aside: {item}'))
-        if model is None:
-            K = len(names)
-            model = Model(np.zeros(K), np.zeros(K))
-        self.learner.set_state(model.weights, model.accumulator, model.updates,
-                               [e.sequence for e in keep], entry_ids=[e.id for e in keep],
-                               settings=model.settings)
-        self.learner.dropped = loaded - len(keep)
-        self.learned_through = model.learned_through
-        self.relearn_pending = sum(1 for e in keep if e.id > model.learned_through)
-        self.journal_counts = {'loaded': loaded, 'relearned': 0, 'set_aside': set_aside_count}
-        if status == 'new' and loaded:
-            status = 'loaded'
-        detail = self._journal_detail()
-        if status == 'corrupt':
-            detail = f'{self.load_messages[0][1]}; {detail}'
-        self.persistence = {'status': status, 'detail': detail}
-
-    def _journal_summary(self) -> str:
-        n = self.journal_counts
-        pending = f', {self.relearn_pending} to relearn' if self.relearn_pending else ''
-        return (f'{n["loaded"]} loaded, {n["relearned"]} relearned, {n["set_aside"]} set '
-                f'aside{pending}')
-
-    def _journal_detail(self) -> str:
-        return (f'journal: {self._journal_summary()}; {len(self.learner.sequences)} '
-                f'demonstrations, {self.learner.updates} updates')
 
     def _migrate(self) -> Model:
         """The old single file (``aioc_ros.online/1``) into the journal and a model file, once.
@@ -150,40 +72,6 @@ class OnlineAIOC:
                                            f'the old state format migrated into '
                                            f'{self.journal.folder}'))
         return model
-
-    def journal_sequence(self, seq: CameraSequence) -> Optional[int]:
-        """Make one accepted demonstration durable (once; later calls return the same entry
-        id); None without persistence, or when the write failed (disk full: counted as
-        ``demonstration/journal_failed``; the demonstration is still learned)."""
-        try:
-            return self._journal(seq, learned=False)
-        except OSError:
-            self.rejections.add('demonstration', 'journal_failed')
-            return None
-
-    def _journal(self, seq: CameraSequence, learned: bool) -> Optional[int]:
-        if self.journal is None:
-            return None
-        with self._journal_lock:
-            hit = self._journaled.pop(id(seq), None) if learned else self._journaled.get(id(seq))
-            if hit is not None and hit[0] is seq:
-                return hit[1]
-            start = time.perf_counter()
-            entry = self.journal.append(seq)
-            self._journal_times.append(time.perf_counter() - start)
-            if not learned:       # until the learner takes it (bounded by the work queue)
-                self._journaled[id(seq)] = (seq, entry)
-            return entry
-
-    def save(self) -> None:
-        """The model file (the demonstrations are already in the journal)."""
-        if self.store is not None:
-            start = time.perf_counter()
-            self.store.save(Model(self.learner.current_weights(), self.learner.accumulator,
-                                  self.learner.updates, self.learned_through,
-                                  self.learner.settings), self.learner.feature_names)
-            self.model_save_seconds = time.perf_counter() - start
-            self.persistence = {'status': 'saved', 'detail': self._journal_detail()}
 
     # configuration
     def reconfigure(self, config: LearnerConfig) -> None:
@@ -246,36 +134,6 @@ class OnlineAIOC:
             for seq in done:
                 self.journal_sequence(seq)
         return done
-
-    # learning (worker thread)
-    def learn(self, seq) -> Optional[UpdateReport]:
-        """Add one demonstration (or a list of them; each journaled first if it is not yet)
-        and update w once; saves the model after it."""
-        if not self.config.learn:
-            return None
-        for s in (seq if isinstance(seq, (list, tuple)) else [seq]):
-            self.learner.add(s, self._journal(s, learned=True))
-        return self._update()
-
-    def relearn(self) -> Optional[UpdateReport]:
-        """One update for the journaled demonstrations the saved model had not learned (the
-        node's learning thread calls it first); None when there are none."""
-        if not (self.relearn_pending and self.config.learn):
-            return None
-        report = self._update()
-        self.journal_counts['relearned'] += self.relearn_pending
-        self.relearn_pending = 0
-        self.persistence['detail'] = self._journal_detail()
-        return report
-
-    def _update(self) -> Optional[UpdateReport]:
-        report = self.learner.update()
-        self.last_report = report
-        ids = [e for e in self.learner.entry_ids if e is not None]
-        if ids:      # the learning set is learned; older entries had been, or left it unlearned
-            self.learned_through = max(self.learned_through, max(ids))
-        self.save()
-        return report
 
     # control (timer)
     def control(self, now: float) -> Optional[Command]:

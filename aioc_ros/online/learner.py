@@ -1,13 +1,8 @@
 """Online Algorithm 2: the Lagrange weights w learned from a growing demonstration set."""
 from __future__ import annotations
 
-import multiprocessing
-import os
-import signal
 import threading
 import time
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from typing import Dict, List, Optional, Sequence
 
@@ -19,7 +14,7 @@ from ..tasks import camera
 from .config import LearnerConfig
 from .demonstrations import node_demonstration
 from .forecast import GameForecast, fit_forecast, fit_forecast_validated, hold_forecast
-from .update_process import update_process_init, fit_lp_job, select_job
+from .update_process import UpdateAbandoned, UpdateProcessClient, fit_lp_job, select_job
 
 # Warm-start strategy sets are kept for the newest this many demonstrations (each takes a few
 # MB: 305 states x T frames per strategy, up to max_strategies of them). An older one drawn
@@ -27,10 +22,6 @@ from .update_process import update_process_init, fit_lp_job, select_job
 # last drawn, so they were a weak start anyway, and keeping them for the whole set made the
 # learner grow to 2 GB at 200 demonstrations of 6 s (benchmarks/bench_soak.py).
 WARM_STARTS_KEPT = 8
-
-
-class UpdateAbandoned(RuntimeError):
-    """The learner was closed (the node shuts down) during an update: w is kept as it was."""
 
 
 @dataclass(frozen=True)
@@ -59,7 +50,7 @@ def selection_context(config: LearnerConfig) -> dict:
             'plan_tol': config.plan_tol, 'lp_max_iter': config.lp_max_iter}
 
 
-class OnlineLearner:
+class OnlineLearner(UpdateProcessClient):
     """Lagrange weights w learned online from a growing demonstration set.
 
     Each update takes ``steps_per_demonstration`` AdaGrad subgradient steps. A step's batch is
@@ -94,11 +85,7 @@ class OnlineLearner:
         self._sets: list = []
         self._rng = np.random.default_rng(seed)
         self._lock = threading.Lock()      # guards weights for readers on other threads
-        # (executor, future of its process's pid) of the one-LP updates, made on first use;
-        # made and stopped under _pool_lock, so that close() never misses one being started.
-        self._pool = None
-        self._pool_lock = threading.Lock()
-        self._closed = threading.Event()
+        self._init_update_process()
         self.forecast: GameForecast = hold_forecast(config.horizon)
 
     def in_force(self) -> dict:
@@ -204,48 +191,6 @@ class OnlineLearner:
                                                 self.in_force()['game_state_window'])
         return self._demos[i]
 
-    def close(self) -> None:
-        """Stop the process of the one-LP updates; an update in progress is abandoned (raises
-        :class:`UpdateAbandoned`) and no new one starts."""
-        self._closed.set()
-        self._stop_pool()
-
-    def update_process_pid(self) -> Optional[int]:
-        """The pid of the one-LP updates' process; None before the first such update."""
-        pool = self._pool
-        return None if pool is None else pool[1].result()
-
-    def _executor(self) -> ProcessPoolExecutor:
-        with self._pool_lock:
-            if self._closed.is_set():
-                raise UpdateAbandoned('the learner is closed; w kept')
-            if self._pool is None:
-                # A process of its own: in a thread, the fit's Python work would hold the GIL
-                # against the planner (p99 command latency 85 ms instead of under 50). 'spawn',
-                # because forking a process that runs DDS threads is not safe. Its pid, so
-                # that close() can stop an update in progress. It ends with the node however
-                # the node ends (update_process_init).
-                executor = ProcessPoolExecutor(
-                    1, mp_context=multiprocessing.get_context('spawn'),
-                    initializer=update_process_init, initargs=(os.getpid(),))
-                self._pool = (executor, executor.submit(os.getpid))
-            return self._pool[0]
-
-    def _stop_pool(self) -> None:
-        with self._pool_lock:
-            pool, self._pool = self._pool, None
-        if pool is not None:
-            executor, pid = pool
-            try:
-                # (A process still starting is waited for: it would run the next job queued.)
-                os.kill(pid.result(timeout=60), signal.SIGTERM)
-            except Exception:       # already gone, or it never started
-                pass
-            # Then wait for the executor's manager thread (quick: the process is gone). Left
-            # running, it races Python 3.11's exit hook, which then writes to the wake-up pipe
-            # the thread has just closed ('OSError: Bad file descriptor' at exit).
-            executor.shutdown(wait=True, cancel_futures=True)
-
     def update(self, steps: Optional[int] = None) -> Optional[UpdateReport]:
         """Subgradient steps with the newest demonstration in every batch (or, with
         ``update_method='lp'``, w re-solved over the whole set by the core's one-LP fit)."""
@@ -298,19 +243,6 @@ class OnlineLearner:
         return UpdateReport(steps, len(used), n, F, gnorm, max_gap, iterations,
                             time.perf_counter() - start, selection)
 
-
-    def _in_process(self, fn, *args):
-        """``fn(*args)`` in the update process (started on first use)."""
-        try:
-            return self._executor().submit(fn, *args).result()
-        except (BrokenProcessPool, RuntimeError) as e:   # (submit after shutdown: RuntimeError)
-            if self._closed.is_set():
-                raise UpdateAbandoned('the learner was closed during an update; w kept') from None
-            if not isinstance(e, BrokenProcessPool):
-                raise
-            # The process died (killed, out of memory): the next update starts a new one.
-            self._stop_pool()
-            raise RuntimeError('the w-update process died; w kept') from None
 
     def _update_lp(self, settings: dict, selection: Optional[dict], start: float) -> UpdateReport:
         """w = argmin F over the box |w| <= lp_bound, by column/row generation (learn_lp).

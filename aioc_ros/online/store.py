@@ -8,7 +8,7 @@ import os
 import tempfile
 import time
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Optional, Sequence
 
 import numpy as np
 
@@ -77,6 +77,10 @@ def file_format(path: str) -> str:
     return str(read_npz(path, ['format'])['format'])
 
 
+class ForeignModel(ValueError):
+    """The model file belongs to another task (a state_file meant for another node)."""
+
+
 @dataclass
 class Model:
     """What the learner has learned, without the demonstrations (those are the journal's)."""
@@ -106,8 +110,12 @@ class ModelStore:
             os.unlink(os.path.join(folder, f))
         return len(stale)
 
-    def save(self, model: Model, feature_names: Sequence[str]) -> None:
-        atomic_savez(self.path, format=np.asarray(MODEL_FORMAT),
+    def save(self, model: Model, feature_names: Sequence[str],
+             task: Optional[str] = None) -> None:
+        """``task``: the task's name, saved so that another task's learner refuses the file
+        (the camera node's files have none: 'camera')."""
+        extra = {} if task is None else {'task': np.asarray(str(task))}
+        atomic_savez(self.path, format=np.asarray(MODEL_FORMAT), **extra,
                      feature_names=np.asarray(list(feature_names)),
                      weights=np.asarray(model.weights, float),
                      accumulator=np.asarray(model.accumulator, float),
@@ -115,12 +123,21 @@ class ModelStore:
                      learned_through=np.asarray(int(model.learned_through)),
                      settings=np.asarray(json.dumps(model.settings, sort_keys=True)))
 
-    def load(self, feature_names: Sequence[str]) -> Model:
-        """The saved model; raises ValueError when the file is not a valid model."""
+    def load(self, feature_names: Sequence[str], task: Optional[str] = None) -> Model:
+        """The saved model; raises ValueError when the file is not a valid model, and
+        :class:`ForeignModel` when it is another task's (``task`` None: the camera's)."""
         z = read_npz(self.path, ['format', 'feature_names', 'weights', 'accumulator', 'updates',
                                  'learned_through', 'settings'])
         if str(z['format']) != MODEL_FORMAT:
             raise ValueError(f'format {str(z["format"])!r}, expected {MODEL_FORMAT!r}')
+        try:
+            saved = str(read_npz(self.path, ['task'])['task'])
+        except ValueError:       # no task entry: a camera node's file
+            saved = 'camera'
+        if saved != (task or 'camera'):
+            raise ForeignModel(f'{self.path} is the model of the {saved!r} task, this learner '
+                               f'runs {task or "camera"!r}: point state_file elsewhere (the '
+                               f'file is left as it is)')
         _check_features(z['feature_names'], feature_names)
         w, acc = _check_weights(z['weights'], z['accumulator'], len(feature_names))
         try:

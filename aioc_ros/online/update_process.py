@@ -3,12 +3,15 @@ priority)."""
 from __future__ import annotations
 
 import ctypes
+import multiprocessing
 import os
 import signal
 import sys
 import threading
 import time
-from typing import Sequence, Tuple
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -33,6 +36,106 @@ def select_job(sequences: Sequence[CameraSequence], config) -> dict:
                           config.candidates('lp_bound'), config.candidates('game_forecast'))
     return res.settings(len(sequences))
 
+
+# Warm starts of the task learners' fits, kept here in the update process (strategy sets hold
+# HiGHS objects, which do not pickle): learner token -> {sequence key: StrategySets}. Only the
+# current learning set's are kept; a process that dies loses them, which costs time, not w.
+_WARM_STARTS: dict = {}
+
+
+def task_fit_job(task, sequences: Sequence, bound: float, max_iter: int,
+                 warm_token: Optional[str] = None, keys: Optional[Sequence] = None) -> tuple:
+    """One one-LP update of a task's learner (run in the update process):
+    ``(w, rounds, objective, |g|)``, warm-started from the previous update of the same
+    ``warm_token`` for the sequences of the same ``keys``."""
+    from ..core.learn_lp import fit_lp
+    demos = [task.demonstration(s) for s in sequences]
+    cache = _WARM_STARTS.get(warm_token, {}) if warm_token is not None else {}
+    warm = [cache.get(k) for k in keys] if keys is not None else None
+    res = fit_lp(demos, bound=bound, max_iter=max_iter, warm_start=warm)
+    if warm_token is not None and keys is not None and res.strategies is not None:
+        _WARM_STARTS[warm_token] = dict(zip(keys, res.strategies))
+    return (np.asarray(res.weights, float), int(res.iterations), float(res.objective),
+            float(res.gradient_norm))
+
+
+def task_select_job(task, sequences: Sequence, bounds: Sequence[float], max_iter: int,
+                    solve_tol: float) -> dict:
+    """The box bound of a task's learner chosen by validation (run in the update process):
+    the learner's ``settings``."""
+    from .task_selection import select_bound
+    return select_bound(task, sequences, bounds, max_iter, solve_tol).settings(len(sequences))
+
+
+class UpdateAbandoned(RuntimeError):
+    """The learner was closed (the node shuts down) during an update: w is kept as it was."""
+
+
+class UpdateProcessClient:
+    """The one update process of a learner (the camera's and the task-generic one): started on
+    first use, stopped by :meth:`close`; jobs run there through :meth:`_in_process`."""
+
+    def _init_update_process(self) -> None:
+        # (executor, future of its process's pid) of the updates, made on first use; made and
+        # stopped under _pool_lock, so that close() never misses one being started.
+        self._pool = None
+        self._pool_lock = threading.Lock()
+        self._closed = threading.Event()
+
+    def close(self) -> None:
+        """Stop the process of the one-LP updates; an update in progress is abandoned (raises
+        :class:`UpdateAbandoned`) and no new one starts."""
+        self._closed.set()
+        self._stop_pool()
+
+    def update_process_pid(self) -> Optional[int]:
+        """The pid of the one-LP updates' process; None before the first such update."""
+        pool = self._pool
+        return None if pool is None else pool[1].result()
+
+    def _executor(self) -> ProcessPoolExecutor:
+        with self._pool_lock:
+            if self._closed.is_set():
+                raise UpdateAbandoned('the learner is closed; w kept')
+            if self._pool is None:
+                # A process of its own: in a thread, the fit's Python work would hold the GIL
+                # against the planner (p99 command latency 85 ms instead of under 50). 'spawn',
+                # because forking a process that runs DDS threads is not safe. Its pid, so
+                # that close() can stop an update in progress. It ends with the node however
+                # the node ends (update_process_init).
+                executor = ProcessPoolExecutor(
+                    1, mp_context=multiprocessing.get_context('spawn'),
+                    initializer=update_process_init, initargs=(os.getpid(),))
+                self._pool = (executor, executor.submit(os.getpid))
+            return self._pool[0]
+
+    def _stop_pool(self) -> None:
+        with self._pool_lock:
+            pool, self._pool = self._pool, None
+        if pool is not None:
+            executor, pid = pool
+            try:
+                # (A process still starting is waited for: it would run the next job queued.)
+                os.kill(pid.result(timeout=60), signal.SIGTERM)
+            except Exception:       # already gone, or it never started
+                pass
+            # Then wait for the executor's manager thread (quick: the process is gone). Left
+            # running, it races Python 3.11's exit hook, which then writes to the wake-up pipe
+            # the thread has just closed ('OSError: Bad file descriptor' at exit).
+            executor.shutdown(wait=True, cancel_futures=True)
+
+    def _in_process(self, fn, *args):
+        """``fn(*args)`` in the update process (started on first use)."""
+        try:
+            return self._executor().submit(fn, *args).result()
+        except (BrokenProcessPool, RuntimeError) as e:   # (submit after shutdown: RuntimeError)
+            if self._closed.is_set():
+                raise UpdateAbandoned('the learner was closed during an update; w kept') from None
+            if not isinstance(e, BrokenProcessPool):
+                raise
+            # The process died (killed, out of memory): the next update starts a new one.
+            self._stop_pool()
+            raise RuntimeError('the w-update process died; w kept') from None
 
 
 PR_SET_PDEATHSIG = 1            # <linux/prctl.h>

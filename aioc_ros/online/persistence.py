@@ -1,0 +1,185 @@
+"""Persistence of an online learner, the camera's (OnlineAIOC) and any task's
+(OnlineTaskAIOC): the journal of accepted demonstrations, the model file, and the restart that
+reloads both and relearns what the model had not learned.
+
+Guarantees (issue 9): every accepted demonstration is journaled durably before any update uses
+it; the model file (w, accumulator, updates, the journal entries learned, the settings, and
+for a task its name) is rewritten atomically after each update; on start the journal is
+reloaded, the newest ``max_demonstrations`` form the learning set, what the model had not
+learned is relearned (:meth:`JournaledLearning.relearn`), and entries that do not load are set
+aside and counted. A model file or journal of another task is refused (ForeignModel,
+ForeignJournal) and left as it is.
+"""
+from __future__ import annotations
+
+import os
+import threading
+import time
+from collections import deque
+from typing import Dict, List, Optional, Tuple
+
+import numpy as np
+
+from .journal import Journal, journal_folder
+from .learner import UpdateReport
+from .store import STATE_FORMAT, ForeignModel, Model, ModelStore, file_format, set_aside
+
+
+class JournaledLearning:
+    """The persistence half of a facade. The facade provides ``self.learner`` (with
+    ``feature_names``, ``set_state``, ``add``, ``update``, ``close``, ``sequences``,
+    ``entry_ids``, ``settings``, ``accumulator``, ``updates``, ``dropped``), ``self.config``
+    (``learn``, ``max_demonstrations``), ``self.rejections`` and :meth:`_migrate`."""
+
+    # The task name saved in the model file and checked on load (None: the camera node's).
+    model_task: Optional[str] = None
+
+    def _init_persistence(self, state_file: str, task=None) -> None:
+        # The model file (small, rewritten after each update) and the journal next to it (one
+        # file per accepted demonstration, written when the demonstration closes).
+        self.store = ModelStore(state_file) if state_file else None
+        self.journal = Journal(journal_folder(state_file), task) if state_file else None
+        self.persistence = {'status': 'off' if not state_file else 'new', 'detail': ''}
+        # What the start set aside ('error') or migrated ('info'), for the node to log.
+        self.load_messages: List[Tuple[str, str]] = []
+        self.journal_counts = {'loaded': 0, 'relearned': 0, 'set_aside': 0}
+        self.relearn_pending = 0        # loaded demonstrations the saved model had not learned
+        self.learned_through = 0        # journal entries up to this id have been learned
+        self._journaled: Dict[int, Tuple[object, int]] = {}   # id(seq) -> (seq, entry)
+        self._journal_lock = threading.Lock()
+        self._journal_times: deque = deque(maxlen=600)
+        self.model_save_seconds = 0.0
+        self.last_report: Optional[UpdateReport] = None
+
+    def _migrate(self) -> Model:
+        raise ValueError('the old single-file state (aioc_ros.online/1) is the camera\'s')
+
+    def close(self) -> None:
+        """Release the update process and abandon an update in progress (the node calls this
+        on shutdown)."""
+        self.learner.close()
+
+    # persistence
+    def _load(self) -> None:
+        """The saved model, then every journaled demonstration (the newest
+        ``max_demonstrations`` form the learning set); what does not load is set aside."""
+        names = self.learner.feature_names
+        model, status = None, 'new'
+        stale = self.store.remove_temporaries()
+        if stale:
+            self.load_messages.append(('info', f'removed {stale} temporary file(s) of model saves '
+                                               f'a crash interrupted (the model is intact)'))
+        if os.path.exists(self.store.path):
+            try:
+                if file_format(self.store.path) == STATE_FORMAT:
+                    model, status = self._migrate(), 'migrated'
+                else:
+                    model, status = self.store.load(names, self.model_task), 'loaded'
+            except ForeignModel:
+                raise                 # another node's file: refused, and left as it is
+            except ValueError as e:
+                moved = set_aside(self.store.path)
+                self.load_messages.append(
+                    ('error', f'model file unreadable: {self.store.path}: {e}; moved to {moved}'))
+                status = 'corrupt'
+        keep: deque = deque(maxlen=self.config.max_demonstrations)
+        loaded = set_aside_count = 0
+        for kind, item in self.journal.load():
+            if kind == 'entry':
+                loaded += 1
+                keep.append(item)
+            else:
+                set_aside_count += 1
+                self.load_messages.append(('error', f'journal entry set aside: {item}'))
+        if model is None:
+            K = len(names)
+            model = Model(np.zeros(K), np.zeros(K))
+        self.learner.set_state(model.weights, model.accumulator, model.updates,
+                               [e.sequence for e in keep], entry_ids=[e.id for e in keep],
+                               settings=model.settings)
+        self.learner.dropped = loaded - len(keep)
+        self.learned_through = model.learned_through
+        self.relearn_pending = sum(1 for e in keep if e.id > model.learned_through)
+        self.journal_counts = {'loaded': loaded, 'relearned': 0, 'set_aside': set_aside_count}
+        if status == 'new' and loaded:
+            status = 'loaded'
+        detail = self._journal_detail()
+        if status == 'corrupt':
+            detail = f'{self.load_messages[0][1]}; {detail}'
+        self.persistence = {'status': status, 'detail': detail}
+
+    def _journal_summary(self) -> str:
+        n = self.journal_counts
+        pending = f', {self.relearn_pending} to relearn' if self.relearn_pending else ''
+        return (f'{n["loaded"]} loaded, {n["relearned"]} relearned, {n["set_aside"]} set '
+                f'aside{pending}')
+
+    def _journal_detail(self) -> str:
+        return (f'journal: {self._journal_summary()}; {len(self.learner.sequences)} '
+                f'demonstrations, {self.learner.updates} updates')
+
+    def journal_sequence(self, seq) -> Optional[int]:
+        """Make one accepted demonstration durable (once; later calls return the same entry
+        id); None without persistence, or when the write failed (disk full: counted as
+        ``demonstration/journal_failed``; the demonstration is still learned)."""
+        try:
+            return self._journal(seq, learned=False)
+        except OSError:
+            self.rejections.add('demonstration', 'journal_failed')
+            return None
+
+    def _journal(self, seq, learned: bool) -> Optional[int]:
+        if self.journal is None:
+            return None
+        with self._journal_lock:
+            hit = self._journaled.pop(id(seq), None) if learned else self._journaled.get(id(seq))
+            if hit is not None and hit[0] is seq:
+                return hit[1]
+            start = time.perf_counter()
+            entry = self.journal.append(seq)
+            self._journal_times.append(time.perf_counter() - start)
+            if not learned:       # until the learner takes it (bounded by the work queue)
+                self._journaled[id(seq)] = (seq, entry)
+            return entry
+
+    def save(self) -> None:
+        """The model file (the demonstrations are already in the journal)."""
+        if self.store is not None:
+            start = time.perf_counter()
+            self.store.save(Model(self.learner.current_weights(), self.learner.accumulator,
+                                  self.learner.updates, self.learned_through,
+                                  self.learner.settings), self.learner.feature_names,
+                            self.model_task)
+            self.model_save_seconds = time.perf_counter() - start
+            self.persistence = {'status': 'saved', 'detail': self._journal_detail()}
+
+    # learning (worker thread)
+    def learn(self, seq) -> Optional[UpdateReport]:
+        """Add one demonstration (or a list of them; each journaled first if it is not yet)
+        and update w once; saves the model after it."""
+        if not self.config.learn:
+            return None
+        for s in (seq if isinstance(seq, (list, tuple)) else [seq]):
+            self.learner.add(s, self._journal(s, learned=True))
+        return self._update()
+
+    def relearn(self) -> Optional[UpdateReport]:
+        """One update for the journaled demonstrations the saved model had not learned (the
+        node's learning thread calls it first); None when there are none."""
+        if not (self.relearn_pending and self.config.learn):
+            return None
+        report = self._update()
+        self.journal_counts['relearned'] += self.relearn_pending
+        self.relearn_pending = 0
+        self.persistence['detail'] = self._journal_detail()
+        return report
+
+    def _update(self) -> Optional[UpdateReport]:
+        report = self.learner.update()
+        self.last_report = report
+        ids = [e for e in self.learner.entry_ids if e is not None]
+        if ids:      # the learning set is learned; older entries had been, or left it unlearned
+            self.learned_through = max(self.learned_through, max(ids))
+        self.save()
+        return report
+

@@ -1,0 +1,264 @@
+"""OnlineTaskAIOC: the learner node's maths for any task behind the protocol of
+aioc_ros/tasks/base.py (navigation, a third party's), with the node-facing shape of the
+camera's OnlineAIOC.
+
+Inputs, each returning False when dropped (the reason is counted in ``rejections``):
+``on_setting`` (latched task inputs; a change closes the open sequence), ``on_frame``
+(demonstrator poses), ``on_marker`` (begin/end), ``on_learner_pose`` (where the learner is;
+before any, the latest demonstration frame's pose stands in). Learning and persistence are
+:class:`~aioc_ros.online.persistence.JournaledLearning`'s (the camera's guarantees);
+:meth:`control` plans from the learner's state with the current w.
+"""
+from __future__ import annotations
+
+import threading
+from collections import deque
+from dataclasses import dataclass
+from typing import Any, List, Optional
+
+import numpy as np
+
+from ..tasks import DemonstrationSequence, PlanOutput, Task, TaskInputError
+from .persistence import JournaledLearning
+from .rejections import Rejections
+from .task_config import TaskLearnerConfig
+from .task_demonstrations import TaskDemonstrationSet
+from .task_learner import TaskLearner
+from .task_planner import TaskPlan, TaskPlanner
+
+
+@dataclass(frozen=True)
+class TaskCommand:
+    """What the control timer publishes: the plan (path, next waypoint, occupancy, policy)."""
+
+    stamp: float               # the input it answers (the learner pose's receive time, or the
+    #                            demonstration frame's stamp)
+    plan: PlanOutput
+    setting: Any               # the setting it was planned in
+    fresh: bool                # False when the solver failed and the last good plan is reused
+    solve_time: float
+    gap: float
+    iterations: int
+
+
+class OnlineTaskAIOC(JournaledLearning):
+    """Demonstration set + learner + planner + persistence for one task, thread-safe."""
+
+    def __init__(self, task: Optional[Task], config: TaskLearnerConfig, state_file: str = '',
+                 seed: int = 0):
+        reason = config.validate()
+        if reason:
+            raise ValueError(reason)
+        self.task = config.make_task() if task is None else task
+        self.model_task = self.task.name
+        self.config = config
+        self.rejections = Rejections()
+        self._lock = threading.RLock()
+        self.demonstrations = TaskDemonstrationSet(self.task, config, self.rejections)
+        self.learner = TaskLearner(self.task, config, seed)
+        self.planner = TaskPlanner(self.task, config.horizon, config.plan_tol)
+        self._pose: Optional[tuple] = None      # (observation, recv) of the learner's pose
+        self._init_persistence(state_file, self.task)
+        self.last_plan: Optional[TaskPlan] = None
+        self._last_key: Optional[tuple] = None
+        self.solver_failures = 0
+        self.plans = 0
+        self.plans_reused = 0          # same setting, state and w as the last plan: not re-solved
+        self._solve_times: deque = deque(maxlen=600)
+        self._latencies: deque = deque(maxlen=600)
+        if self.store is not None:
+            self._load()
+
+    # configuration
+    def reconfigure(self, config: TaskLearnerConfig) -> None:
+        """New parameters. New task parameters make a new task object (the learner model is
+        rebuilt); the settings held are carried over through their arrays, and dropped when
+        the new task refuses them. The task itself cannot change: its journal is its own."""
+        reason = config.validate()
+        if reason:
+            raise ValueError(reason)
+        if config.task != self.config.task:
+            raise ValueError(f'task: cannot change from {self.config.task!r} to '
+                             f'{config.task!r} while running (the journal is the task\'s)')
+        with self._lock:
+            task = self.task
+            if config.task_parameters != self.config.task_parameters:
+                task = config.make_task()
+            if task is not self.task:
+                old = self.task
+                self.demonstrations.setting = _carry(old, task, self.demonstrations.setting)
+                self.learner.sequences = [
+                    DemonstrationSequence(s.name, s.stamps, s.observations, s.context,
+                                          _carry(old, task, s.setting), s.rate_hz)
+                    for s in self.learner.sequences]
+                self.demonstrations.task = task
+                self.task = task
+                if self.journal is not None:
+                    self.journal.task = task
+            self.config = config
+            self.demonstrations.config = config
+            self.learner.reconfigure(config, task)
+            self.planner = TaskPlanner(task, config.horizon, config.plan_tol)
+            self._last_key = None
+
+    # inputs (each returns False when the input was dropped; reasons are counted)
+    def on_setting(self, name: str, value: Any, recv: float) -> bool:
+        with self._lock:
+            return self.demonstrations.add_setting(name, value, recv)
+
+    def on_frame(self, stamp: float, observation: np.ndarray, recv: float) -> bool:
+        with self._lock:
+            return self.demonstrations.add_frame(stamp, observation, recv) is not None
+
+    def on_marker(self, text: str, recv: float) -> bool:
+        with self._lock:
+            return self.demonstrations.add_marker(text, recv)
+
+    def on_learner_pose(self, observation: np.ndarray, recv: float) -> bool:
+        """The learner's own pose (task units). Checked against the current setting when
+        there is one (on the map, finite); kept as a pose, so a later map places it anew."""
+        obs = np.atleast_1d(np.asarray(observation, dtype=float))
+        if not np.all(np.isfinite(obs)):
+            self.rejections.add('learner_pose', 'non_finite')
+            return False
+        with self._lock:
+            setting = self.demonstrations.setting
+            if setting is not None:
+                try:
+                    self.task.state(setting, obs)
+                except TaskInputError as e:
+                    self.rejections.add('learner_pose', e.reason)
+                    return False
+            self._pose = (obs.copy(), float(recv))
+        return True
+
+    def reject(self, topic: str, reason: str) -> None:
+        self.rejections.add(topic, reason)
+
+    def finished_sequences(self, now: float) -> List[DemonstrationSequence]:
+        """Sequences completed up to ``now``, for the worker's queue; while learning, each is
+        journaled first (durable before any update uses it)."""
+        with self._lock:
+            done = self.demonstrations.poll(now)
+        if self.config.learn:
+            for seq in done:
+                self.journal_sequence(seq)
+        return done
+
+    # control (timer)
+    def control(self, now: float) -> Optional[TaskCommand]:
+        """The plan from where the learner is, or None without a fresh state or a complete
+        setting. ``now`` is on the clock of the inputs' ``recv``. Solved outside the lock."""
+        c = self.config
+        w = self.learner.current_weights()
+        with self._lock:
+            setting = self.demonstrations.setting
+            if self._pose is not None:
+                obs, recv = self._pose
+                stamp = recv
+            elif self.demonstrations.latest_frame is not None:
+                stamp, recv, obs = self.demonstrations.latest_frame
+            else:
+                return None
+            if now - recv > c.stale_s:
+                return None
+            try:
+                state = self.task.state(setting, obs)
+            except (TaskInputError, AttributeError, TypeError):   # no setting to place it in
+                return None
+            key = (self.demonstrations.setting_changes, id(self.task), int(state), w.tobytes())
+            planner, last = self.planner, self.last_plan
+            if key == self._last_key and last is not None:
+                self.plans_reused += 1
+                return TaskCommand(stamp, last.output, setting, True, last.solve_time,
+                                   last.gap, last.iterations)
+        try:
+            plan = planner.plan(setting, state, w)
+        except TaskInputError:       # the setting is incomplete (no goal yet): nothing to plan
+            return None
+        except Exception:            # keep the last good plan of this setting; counted
+            self.solver_failures += 1
+            if last is None or self._last_key is None or self._last_key[:2] != key[:2]:
+                return None
+            return TaskCommand(stamp, last.output, setting, False, last.solve_time, last.gap,
+                               last.iterations)
+        with self._lock:
+            self.last_plan, self._last_key = plan, key
+            self.plans += 1
+            self._solve_times.append(plan.solve_time)
+        return TaskCommand(stamp, plan.output, setting, True, plan.solve_time, plan.gap,
+                           plan.iterations)
+
+    def note_latency(self, seconds: float) -> None:
+        self._latencies.append(seconds)
+
+    def status(self) -> dict:
+        """Figures for /diagnostics (OnlineAIOC's keys where they mean the same)."""
+        with self._lock:
+            st = np.asarray(self._solve_times) if self._solve_times else np.zeros(1)
+            lat = np.asarray(self._latencies) if self._latencies else np.zeros(1)
+            jt = np.asarray(self._journal_times) if self._journal_times else np.zeros(1)
+            r, p, c = self.last_report, self.last_plan, self.config
+            sel = self.learner.settings
+            v = sel.get('validation')
+            out = {
+                'task': self.task.name,
+                'plans': self.plans,
+                'plans_reused': self.plans_reused,
+                'solve_time_median_ms': 1e3 * float(np.median(st)),
+                'solve_time_p99_ms': 1e3 * float(np.percentile(st, 99)),
+                'command_latency_median_ms': 1e3 * float(np.median(lat)),
+                'command_latency_p99_ms': 1e3 * float(np.percentile(lat, 99)),
+                'plan_gap': float('nan') if p is None else p.gap,
+                'plan_iterations': 0 if p is None else p.iterations,
+                'solver_failures': self.solver_failures,
+                'frames_accepted': self.demonstrations.frames_accepted,
+                'open_sequence_frames': self.demonstrations.open_frames,
+                'setting_inputs': ', '.join(sorted(self.demonstrations.setting_received)),
+                'setting_changes': self.demonstrations.setting_changes,
+                'demonstrations': len(self.learner.sequences),
+                'max_demonstrations': c.max_demonstrations,
+                'demonstrations_dropped': self.learner.dropped,
+                'journal': self._journal_summary(),
+                'journal_entries': 0 if self.journal is None else self.journal.entries,
+                'journal_loaded': self.journal_counts['loaded'],
+                'journal_relearned': self.journal_counts['relearned'],
+                'journal_set_aside': self.journal_counts['set_aside'],
+                'journal_to_relearn': self.relearn_pending,
+                'learned_through_entry': self.learned_through,
+                'journal_write_ms': 1e3 * float(np.median(jt)),
+                'model_save_ms': 1e3 * self.model_save_seconds,
+                'updates': self.learner.updates,
+                'demonstrations_used': 0 if r is None else r.demonstrations_used,
+                'update_seconds': 0.0 if r is None else r.seconds,
+                'update_objective': float('nan') if r is None else r.objective,
+                'update_gradient_norm': float('nan') if r is None else r.gradient_norm,
+                'update_max_gap': float('nan') if r is None else r.max_gap,
+                'update_iterations': 0 if r is None else r.iterations,
+                'settings/lp_bound': self.learner.in_force()['lp_bound'],
+                'settings/lp_bound/source': 'fixed' if c.fixed_bound() is not None
+                else ('chosen' if 'lp_bound' in sel else 'not yet chosen'),
+                'selection/demonstrations': int(sel.get('selected_at', 0)),
+                'persistence': self.persistence['status'],
+                'persistence_detail': self.persistence['detail'],
+                'rejected_total': self.rejections.total,
+                **{f'rejected/{k}': x for k, x in sorted(self.rejections.snapshot().items())},
+            }
+            if v:
+                out['selection/loss'] = v['loss']
+                out['selection/split'] = (f'forward: fit on {v["n_train"]}, '
+                                          f'{v["n_validation"]} scored')
+                out['selection/seconds'] = v['seconds']
+                out['selection/fits'] = v['fits']
+                out.update({f'selection/loss/{k}': x for k, x in v['losses'].items()})
+            return out
+
+
+def _carry(old: Task, new: Task, setting: Any) -> Any:
+    """A setting of ``old`` as the same inputs give it under ``new`` (None when refused)."""
+    if setting is None:
+        return None
+    try:
+        return new.setting_from_arrays(old.setting_arrays(setting))
+    except (TaskInputError, ValueError, KeyError):
+        return None

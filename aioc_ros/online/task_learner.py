@@ -1,0 +1,138 @@
+"""A task's Lagrange weights w, re-fitted by the one-LP fit after each new demonstration.
+
+Every update runs :func:`aioc_ros.core.fit_lp` over the whole learning set (the newest
+``max_demonstrations``) in the update process (never the node's), warm-started from the
+previous update's support strategies (one set per demonstration; a new one starts empty). The
+box bound is fixed by ``lp_bound`` or, with ``'auto'``, chosen by validation
+(:mod:`.task_selection`) at ``selection_from`` demonstrations and again each time the set
+doubles (3, 6, 12, ...), or at the next update when the candidates or the task changed. Until
+a selection, the bound is the middle candidate of the grid (where the camera's selection
+starts too).
+"""
+from __future__ import annotations
+
+import threading
+import time
+import uuid
+from typing import Dict, List, Optional, Sequence
+
+import numpy as np
+
+from ..tasks import DemonstrationSequence, Task
+from .learner import UpdateReport
+from .task_config import TaskLearnerConfig
+from .update_process import UpdateProcessClient, task_fit_job, task_select_job
+
+
+class TaskLearner(UpdateProcessClient):
+    """w of one task, learned from a growing set of :class:`DemonstrationSequence`s."""
+
+    def __init__(self, task: Task, config: TaskLearnerConfig, seed: int = 0):
+        self.task = task
+        self.config = config
+        K = len(task.feature_names)
+        self.weights = np.zeros(K)
+        self.accumulator = np.zeros(K)      # the one-LP fit has none; kept for the model file
+        self.updates = 0
+        self.sequences: List[DemonstrationSequence] = []
+        self.entry_ids: List[Optional[int]] = []
+        self.settings: Dict = {}
+        self.dropped = 0
+        # Warm starts live in the update process, named by this token and a key per sequence;
+        # a new task object (new parameters) gets a new token: its games are other games.
+        self._token = uuid.uuid4().hex
+        self._keys: List[int] = []
+        self._next_key = 0
+        self._lock = threading.Lock()
+        self._init_update_process()
+
+    @property
+    def feature_names(self) -> list:
+        return list(self.task.feature_names)
+
+    def current_weights(self) -> np.ndarray:
+        with self._lock:
+            return self.weights.copy()
+
+    def in_force(self) -> dict:
+        """The bound in use: fixed, else chosen, else the grid's middle candidate."""
+        c = self.config
+        C = c.fixed_bound()
+        if C is None:
+            C = self.settings.get('lp_bound')
+        if C is None:
+            grid = c.bound_candidates()
+            C = grid[len(grid) // 2]
+        return {'lp_bound': float(C)}
+
+    def set_state(self, weights: np.ndarray, accumulator: np.ndarray, updates: int,
+                  sequences: Sequence[DemonstrationSequence], *,
+                  entry_ids: Optional[Sequence[Optional[int]]] = None,
+                  settings: Optional[dict] = None) -> None:
+        self.sequences = list(sequences)
+        self.entry_ids = list(entry_ids) if entry_ids is not None else [None] * len(sequences)
+        self._keys = self._new_keys(len(self.sequences))
+        with self._lock:
+            self.weights = np.asarray(weights, float).copy()
+            self.accumulator = np.asarray(accumulator, float).copy()
+            self.updates = int(updates)
+            self.settings = dict(settings or {})
+
+    def reconfigure(self, config: TaskLearnerConfig, task: Optional[Task] = None) -> None:
+        """New parameters (and a new task object when its parameters changed: the next
+        update re-fits with it; warm starts of another model are dropped)."""
+        self.config = config
+        if task is not None and task is not self.task:
+            self.task = task
+            self._token = uuid.uuid4().hex
+
+    def add(self, seq: DemonstrationSequence, entry_id: Optional[int] = None) -> None:
+        """One more demonstration; beyond ``max_demonstrations`` the oldest leave the learning
+        set (they stay in the journal)."""
+        self.sequences.append(seq)
+        self.entry_ids.append(entry_id)
+        self._keys.extend(self._new_keys(1))
+        excess = len(self.sequences) - self.config.max_demonstrations
+        if excess > 0:
+            del self.sequences[:excess], self.entry_ids[:excess], self._keys[:excess]
+            self.dropped += excess
+
+    def _new_keys(self, n: int) -> List[int]:
+        keys = list(range(self._next_key, self._next_key + n))
+        self._next_key += n
+        return keys
+
+    def selection_due(self) -> bool:
+        c = self.config
+        n = len(self.sequences)
+        if c.fixed_bound() is not None or n < c.selection_from:
+            return False
+        done = int(self.settings.get('selected_at', 0))
+        return done == 0 or n >= 2 * done or \
+            self.settings.get('selected_for') != c.selection_context()
+
+    def update(self) -> Optional[UpdateReport]:
+        """Re-fit w over the learning set (choosing the bound first when due)."""
+        c = self.config
+        n = len(self.sequences)
+        if n == 0:
+            return None
+        start = time.perf_counter()
+        seqs = list(self.sequences)
+        selection = None
+        settings = self.settings
+        if self.selection_due():
+            selection = {**self._in_process(task_select_job, self.task, seqs,
+                                            c.bound_candidates(), c.lp_max_iter, c.solve_tol),
+                         'selected_for': c.selection_context()}
+            settings = selection
+        C = c.fixed_bound() if c.fixed_bound() is not None else float(
+            settings.get('lp_bound', self.in_force()['lp_bound']))
+        w, rounds, objective, gnorm = self._in_process(
+            task_fit_job, self.task, seqs, C, c.lp_max_iter, self._token, list(self._keys))
+        with self._lock:
+            self.weights = np.asarray(w, float).copy()
+            self.settings = settings
+            self.updates += 1
+        return UpdateReport(rounds, n, n, objective, gnorm, float('nan'), rounds,
+                            time.perf_counter() - start, selection)
