@@ -34,7 +34,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import List, Optional, Sequence
+from typing import Any, Iterator, List, Optional, Sequence
 
 import numpy as np
 
@@ -257,6 +257,59 @@ def _load_sidecar(path: Path) -> Optional[dict]:
     return d
 
 
+# The setting input of each latched topic (NavigationTask.setting_inputs).
+SETTING_INPUTS = {TERRAIN_TOPIC: 'terrain', MAP_TOPIC: 'map', GOAL_TOPIC: 'goal'}
+
+
+@dataclass(frozen=True)
+class NavigationMessage:
+    """One message of a navigation bag as the node's adapters give it: plain values.
+
+    topic, timestamp_ns (the bag's receive stamp); ``input``: the setting input it feeds
+    (``terrain``, ``map``, ``goal``), '' for poses and markers; ``value``: the marker text, the
+    terrain (7, N, N), the map ``(grid (N, N), resolution, (ox, oy, yaw))``, the goal
+    ``(x, y)``, or for a pose ``(stamp s, (x, y))``; ``size``: the grid size a map or a terrain
+    shows (None otherwise).
+    """
+
+    topic: str
+    timestamp_ns: int
+    input: str
+    value: Any
+    size: Optional[int] = None
+
+
+def navigation_messages(path: os.PathLike | str) -> Iterator[NavigationMessage]:
+    """The bag's navigation topics in bag order, converted to plain values (what the learner
+    node receives, without DDS): the one reader of these topics."""
+    path = Path(path)
+    ts = _typestore()
+    for msg in iter_raw(path, topics=[MARKER_TOPIC, TERRAIN_TOPIC, MAP_TOPIC, GOAL_TOPIC,
+                                      POSE_TOPIC]):
+        m = _deserialize(ts, path, msg)
+        t = msg.timestamp_ns
+        if msg.topic == MARKER_TOPIC:
+            yield NavigationMessage(msg.topic, t, '', m.data)
+        elif msg.topic == TERRAIN_TOPIC:
+            shape = tuple(int(d.size) for d in m.layout.dim)
+            yield NavigationMessage(msg.topic, t, 'terrain',
+                                    np.asarray(m.data, float).reshape(shape),
+                                    int(shape[-1]) if shape else None)
+        elif msg.topic == MAP_TOPIC:
+            o = m.info.origin
+            yaw = 2.0 * np.arctan2(o.orientation.z, o.orientation.w)
+            grid = np.asarray(m.data, np.int8).reshape(int(m.info.height), int(m.info.width))
+            yield NavigationMessage(msg.topic, t, 'map', (grid, float(m.info.resolution),
+                                                          (o.position.x, o.position.y, yaw)),
+                                    int(m.info.width))
+        elif msg.topic == GOAL_TOPIC:
+            yield NavigationMessage(msg.topic, t, 'goal', (m.pose.position.x, m.pose.position.y))
+        else:
+            stamp = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+            yield NavigationMessage(msg.topic, t, '', (stamp, (m.pose.position.x,
+                                                               m.pose.position.y)))
+
+
 def read_navigation_bag(path: os.PathLike | str, parameters: Optional[dict] = None
                         ) -> NavigationBag:
     """The inverse of :func:`write_navigation_bag`: sequences cut from the topics with the
@@ -273,45 +326,29 @@ def read_navigation_bag(path: os.PathLike | str, parameters: Optional[dict] = No
                                           p_demonstrator=float(side['p_demonstrator']),
                                           p_learner=float(side['p_learner']))
     params.update(parameters or {})
-    ts = _typestore()
     frames, settings, markers = [], [], []
     setting = None
     task = None
-    for msg in iter_raw(path, topics=[MARKER_TOPIC, TERRAIN_TOPIC, MAP_TOPIC, GOAL_TOPIC,
-                                      POSE_TOPIC]):
-        m = _deserialize(ts, path, msg)
-        if msg.topic == MARKER_TOPIC:
-            markers.append((msg.timestamp_ns, m.data))
+    for m in navigation_messages(path):
+        if m.topic == MARKER_TOPIC:
+            markers.append((m.timestamp_ns, m.value))
             continue
         try:
             if task is None:
                 if 'size' not in params:     # no sidecar: the grid's size from the first map
-                    params['size'] = int(m.info.width) if msg.topic == MAP_TOPIC else \
-                        int(m.layout.dim[-1].size) if msg.topic == TERRAIN_TOPIC else None
+                    params['size'] = m.size
                 if params.get('size') is None:
-                    raise BagError(path, f'{msg.topic} before any map or terrain: grid size '
+                    raise BagError(path, f'{m.topic} before any map or terrain: grid size '
                                          'unknown')
                 task = nav.NavigationTask(params)
-            if msg.topic == TERRAIN_TOPIC:
-                shape = tuple(int(d.size) for d in m.layout.dim)
-                setting = task.update_setting(setting, 'terrain',
-                                              np.asarray(m.data, float).reshape(shape))
-            elif msg.topic == MAP_TOPIC:
-                o = m.info.origin
-                yaw = 2.0 * np.arctan2(o.orientation.z, o.orientation.w)
-                grid = np.asarray(m.data, np.int8).reshape(int(m.info.height), int(m.info.width))
-                setting = task.update_setting(setting, 'map', (grid, float(m.info.resolution),
-                                                               (o.position.x, o.position.y, yaw)))
-            elif msg.topic == GOAL_TOPIC:
-                setting = task.update_setting(setting, 'goal', (m.pose.position.x,
-                                                                m.pose.position.y))
-            else:
-                stamp = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
-                frames.append((msg.timestamp_ns, task.frame(
-                    stamp, (m.pose.position.x, m.pose.position.y), None, setting)))
+            if m.topic == POSE_TOPIC:
+                stamp, xy = m.value
+                frames.append((m.timestamp_ns, task.frame(stamp, xy, None, setting)))
                 settings.append(setting)
+            else:
+                setting = task.update_setting(setting, m.input, m.value)
         except TaskInputError as exc:
-            raise BagError(path, f'{msg.topic} at {msg.timestamp_ns} ns: {exc}') from exc
+            raise BagError(path, f'{m.topic} at {m.timestamp_ns} ns: {exc}') from exc
     if not frames:
         raise BagError(path, f'no navigation demonstrations (needs {POSE_TOPIC})')
     frame_t = np.asarray([t for t, _ in frames], dtype=np.int64)

@@ -37,6 +37,18 @@ def score(task: gw.GridTask, learner_marginals: np.ndarray) -> float:
     return task.loss.expected(task.demonstrator_marginals, learner_marginals)
 
 
+def score_tasks(test: Sequence[gw.GridTask], learner_marginals) -> np.ndarray:
+    """(n,) :func:`score` of each test task's learner marginals -- every method's scoring, the
+    offline ones' and the node's (``learner_marginals``: one (T, S) array per task, or a
+    function of the task that returns it)."""
+    if callable(learner_marginals):
+        return np.array([score(x, learner_marginals(x)) for x in test])
+    out = [score(x, m) for x, m in zip(test, learner_marginals)]
+    if len(out) != len(test):
+        raise ValueError(f'score_tasks: {len(out)} marginals for {len(test)} test tasks')
+    return np.array(out)
+
+
 @dataclass
 class OfflineReference:
     """Per-test-task exact losses of each method (and references), fitted weights, times."""
@@ -89,18 +101,19 @@ def offline_reference(train: Sequence[DemonstrationSequence], test: Sequence[gw.
     feats = [d.features for d in demos]
     out = OfflineReference({})
     T, S = test[0].horizon, N * N
-    out.losses['Oracle'] = np.array([score(x, x.learner.marginals(x.learner.best_response(
-        x.loss.learner_cost(x.demonstrator_marginals), maximize=False).policy)) for x in test])
-    out.losses['TrueCost'] = np.array([score(x, x.learner.marginals(x.learner.best_response(
-        np.broadcast_to(x.cost, (T, S)), maximize=False).policy)) for x in test])
+    out.losses['Oracle'] = score_tasks(test, lambda x: x.learner.marginals(
+        x.learner.best_response(x.loss.learner_cost(x.demonstrator_marginals),
+                                maximize=False).policy))
+    out.losses['TrueCost'] = score_tasks(test, lambda x: x.learner.marginals(
+        x.learner.best_response(np.broadcast_to(x.cost, (T, S)), maximize=False).policy))
 
     def adv(name, res):
         out.weights[name], out.fit_time[name] = res.weights, res.fit_time
         out.info[name] = dict(iterations=res.iterations, objective=res.objective,
                               message=res.message)
-        out.losses[name] = np.array([score(x, predict(
+        out.losses[name] = score_tasks(test, lambda x: predict(
             res.weights, x.demonstrator, x.learner, x.loss, x.features,
-            tol=st.solve_tol).learner_marginals) for x in test])
+            tol=st.solve_tol).learner_marginals)
 
     if 'Adv' in methods:
         adv('Adv', fit(demos, l2=st.adv_l2, step_size=st.adv_step, max_iter=st.adv_iter,
@@ -111,15 +124,15 @@ def offline_reference(train: Sequence[DemonstrationSequence], test: Sequence[gw.
         res = fit_mmp(procs, feats, states, task.loss(), l2=st.mmp_l2, step_size=st.mmp_step,
                       max_iter=st.mmp_iter)
         out.weights['MMP'], out.fit_time['MMP'] = res.weights, res.fit_time
-        out.losses['MMP'] = np.array([score(x, x.learner.marginals(mmp_policy(
-            res.weights, x.learner, x.features).policy)) for x in test])
+        out.losses['MMP'] = score_tasks(test, lambda x: x.learner.marginals(mmp_policy(
+            res.weights, x.learner, x.features).policy))
     if 'BC' in methods:
         t0 = time.perf_counter()
         model = fit_bc(procs, feats, states, [actions_from_states(N, s) for s in states],
                        [gw.relative_keys(N, s.setting.target) for s in train])
         out.weights['BC'], out.fit_time['BC'] = model.weights, time.perf_counter() - t0
-        out.losses['BC'] = np.array([score(x, x.learner.marginals(bc_policy(
-            model, x.learner, x.features, gw.relative_keys(N, x.target)))) for x in test])
+        out.losses['BC'] = score_tasks(test, lambda x: x.learner.marginals(bc_policy(
+            model, x.learner, x.features, gw.relative_keys(N, x.target))))
     return out
 
 
