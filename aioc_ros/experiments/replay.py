@@ -27,6 +27,7 @@ settings in force and the validation losses it chose them by), ``frames.csv`` (p
 loss over the test bag), and the learner's MCAP recording of the test phase.
 
     python -m aioc_ros.experiments.replay [--train-rate 4] [--test-rate 1] [--out DIR]
+    python -m aioc_ros.experiments.replay --task navigation [...]   # aioc_ros.experiments.navigation_dds
 """
 from __future__ import annotations
 
@@ -527,6 +528,22 @@ def _plot(out: Path, test: Sequence[StampedSequence], preds: dict) -> None:
 
 
 def main(argv=None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    # `run.sh --task navigation ...`: the navigation main job (its own options).
+    for k, a in enumerate(args):
+        task = a.partition('=')[2] if a.startswith('--task=') else (
+            args[k + 1] if a == '--task' and k + 1 < len(args) else None)
+        if task is not None:
+            rest = args[:k] + args[k + (1 if a.startswith('--task=') else 2):]
+            if task == 'navigation':
+                from .navigation_dds import main as navigation_main
+                return navigation_main(rest)
+            if task != 'camera':
+                print(f"replay: error: --task: 'camera' or 'navigation', got {task!r}",
+                      file=sys.stderr)
+                return 2
+            argv = rest
+            break
     p = argparse.ArgumentParser(prog='replay', description=__doc__.split('\n\n')[0])
     p.add_argument('--out', type=Path, default=ROOT / 'results' / 'replay')
     p.add_argument('--train-rate', type=float, default=4.0, help='player rate, training bag')

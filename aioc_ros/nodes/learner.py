@@ -203,9 +203,10 @@ class LearnerNode(LifecycleNode):
         self._worker.start()
         self._publish_weights()
         c = self.online.config
+        horizon = c.horizon or "the task's"
         self.get_logger().info(
             f'learner up (task {self.task_name}): {c.control_rate:g} Hz control, '
-            f'H={c.horizon} steps, {len(self.online.learner.sequences)} demonstrations, config '
+            f'H={horizon} steps, {len(self.online.learner.sequences)} demonstrations, config '
             f'{find_config(self.port.config_name)}')
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:

@@ -40,8 +40,9 @@ Rejections (``rejected/<input>/<reason>`` on /diagnostics): inputs ``demonstrato
 ``wrong_frame``, ``wrong_size``, ``bad_layout``, ``bad_quaternion``, ``bad_resolution``,
 ``bad_value``), from the task (``pose_off_map``, ``goal_off_map``, ``goal_in_obstacle``...), from
 the demonstration set (``timestamp_backwards``, ``burst``, ``no_setting``), and here
-``timestamp_backwards`` for a setting or learner pose stamped before the last accepted one
-(stamp 0, unset, is always taken).
+``timestamp_backwards`` for a setting or learner pose stamped before the last accepted one of
+the same input less than ``gap_s`` ago (stamp 0, unset, is always taken; after a silence the
+stream may start over, as a new bag does).
 """
 from __future__ import annotations
 
@@ -82,6 +83,7 @@ class NavigationPort(TaskPort):
                                'poses): stamps of the plan poses and markers', (0.01, 1000.0),
                                True)
         self._last_stamp: dict = {}
+        self._pose_stamps: dict = {}
 
     # entities
     def create_entities(self) -> None:
@@ -98,6 +100,9 @@ class NavigationPort(TaskPort):
         self.waypoint_pub = n.publisher(PoseStamped, '/learner/next_waypoint', QOS_OUTPUT)
         self.markers_pub = n.publisher(MarkerArray, '/learner/expected_occupancy', QOS_MARKERS)
         self._last_stamp = {}
+        # The facade stamps a plan from a learner pose with the pose's receive time: the
+        # header stamp of that pose goes on the messages instead.
+        self._pose_stamps: dict = {}
         self._dt = 1.0 / float(n.get_parameter('step_rate').value)
 
     # inputs
@@ -111,16 +116,18 @@ class NavigationPort(TaskPort):
         return ma.map_from_occupancy_grid(msg)
 
     def _in_order(self, key: str, stamp: float) -> bool:
-        """False (counted) for a stamp before the last accepted one of this input."""
+        """False (counted) for a stamp before the last accepted one of this input, within
+        ``gap_s`` of it: after a silence the stream may start over (a new bag), as frames do."""
         last = self._last_stamp.get(key)
-        if stamp > 0 and last is not None and stamp < last:
+        if stamp > 0 and last is not None and stamp < last[0] \
+                and time.monotonic() - last[1] <= self.node.online.config.gap_s:
             self.node.online.reject(key, 'timestamp_backwards')
             return False
         return True
 
     def _accepted(self, key: str, stamp: float) -> None:
         if stamp > 0:
-            self._last_stamp[key] = stamp
+            self._last_stamp[key] = (stamp, time.monotonic())
 
     def on_demonstrator(self, msg: PoseStamped) -> None:
         p = self.node.received_as('demonstrator', '/demonstrator/pose', msg, self._pose)
@@ -156,17 +163,22 @@ class NavigationPort(TaskPort):
 
     def on_learner_pose(self, msg: PoseStamped) -> None:
         p = self.node.received_as('learner_pose', '/learner/pose', msg, self._pose)
+        recv = time.monotonic()
         if p is not None and self._in_order('learner_pose', p.stamp) \
-                and self.node.online.on_learner_pose(np.array([p.x, p.y, p.yaw]),
-                                                     time.monotonic()):
+                and self.node.online.on_learner_pose(np.array([p.x, p.y, p.yaw]), recv):
             self._accepted('learner_pose', p.stamp)
+            self._pose_stamps[recv] = p.stamp
+            while len(self._pose_stamps) > 64:
+                self._pose_stamps.pop(next(iter(self._pose_stamps)))
             self.node.input_arrived()
 
     # output
     def publish_command(self, cmd) -> bool:
         """Path, next waypoint and (fresh plans) expected occupancy; False when not sent."""
         n, plan, dt = self.node, cmd.plan, self._dt
-        stamp = float(cmd.stamp)
+        # The stamp of the input the plan answers: the learner pose's header stamp (or, with
+        # no learner pose, the demonstration frame's); an unstamped pose: the node's time.
+        stamp = self._pose_stamps.get(cmd.stamp, float(cmd.stamp)) or n.now()
         yaw = np.asarray(plan.extras.get('yaw', np.zeros(plan.positions.shape[0])))
         path = ma.path_from_poses(stamp, plan.positions, yaw, dt, MAP_FRAME)
         k = min(1, plan.positions.shape[0] - 1)
