@@ -271,6 +271,7 @@ def run(out: Path, *, n_tasks: int = 100, n_obstacles: int = 40, seed: int = 0,
                                                  and np.allclose(node_weights, saved_w)),
              'accepted': len(accepted), 'bag_demonstrations': len(train.sequences),
              'updates': int(d.get('updates', 0)), 'rejected_total': int(d.get('rejected_total', 0)),
+             'rejected': {k: int(v) for k, v in d.items() if k.startswith('rejected/')},
              'lp_bound': d.get('settings/lp_bound'), 'learner_exit_status': rc,
              'solve_time_median_ms': float(d.get('solve_time_median_ms', 'nan')),
              'seconds': seconds, 'train_rate': train_rate,
@@ -307,7 +308,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     extra = summary.pop('_extra')
     print(f'\n{extra["accepted"]} demonstrations accepted by the node (of '
           f'{extra["bag_demonstrations"]} in the bag), {extra["updates"]} online updates, '
-          f'lp_bound {extra["lp_bound"]}, rejected inputs {extra["rejected_total"]}; '
+          f'lp_bound {extra["lp_bound"]}, rejected inputs {extra["rejected_total"]} '
+          f'{extra["rejected"]}; '
           + ', '.join(f'{k} {v:.0f} s' for k, v in extra['seconds'].items()))
     print(markdown(summary))
     print(f'published w equals the model saved with the journal: '

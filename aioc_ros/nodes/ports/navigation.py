@@ -41,8 +41,8 @@ Rejections (``rejected/<input>/<reason>`` on /diagnostics): inputs ``demonstrato
 ``bad_value``), from the task (``pose_off_map``, ``goal_off_map``, ``goal_in_obstacle``...), from
 the demonstration set (``timestamp_backwards``, ``burst``, ``no_setting``), and here
 ``timestamp_backwards`` for a setting or learner pose stamped before the last accepted one of
-the same input less than ``gap_s`` ago (stamp 0, unset, is always taken; after a silence the
-stream may start over, as a new bag does).
+the same input (stamp 0, unset, is always taken; after a silence of every input for ``gap_s``
+the stream may start over, as a new bag does).
 """
 from __future__ import annotations
 
@@ -83,6 +83,7 @@ class NavigationPort(TaskPort):
                                'poses): stamps of the plan poses and markers', (0.01, 1000.0),
                                True)
         self._last_stamp: dict = {}
+        self._last_input = -1e18
         self._pose_stamps: dict = {}
 
     # entities
@@ -115,55 +116,65 @@ class NavigationPort(TaskPort):
                                   f'{msg.header.frame_id!r}')
         return ma.map_from_occupancy_grid(msg)
 
+    def _arrived(self) -> float:
+        """Receive time of an input; after a silence of every input for ``gap_s`` the stream
+        may start over (a new bag, a restarted robot), so stamps are compared afresh."""
+        now = time.monotonic()
+        if now - self._last_input > self.node.online.config.gap_s:
+            self._last_stamp.clear()
+        self._last_input = now
+        return now
+
     def _in_order(self, key: str, stamp: float) -> bool:
-        """False (counted) for a stamp before the last accepted one of this input, within
-        ``gap_s`` of it: after a silence the stream may start over (a new bag), as frames do."""
+        """False (counted) for a stamp before the last accepted one of this input."""
         last = self._last_stamp.get(key)
-        if stamp > 0 and last is not None and stamp < last[0] \
-                and time.monotonic() - last[1] <= self.node.online.config.gap_s:
+        if stamp > 0 and last is not None and stamp < last:
             self.node.online.reject(key, 'timestamp_backwards')
             return False
         return True
 
     def _accepted(self, key: str, stamp: float) -> None:
         if stamp > 0:
-            self._last_stamp[key] = (stamp, time.monotonic())
+            self._last_stamp[key] = stamp
 
     def on_demonstrator(self, msg: PoseStamped) -> None:
+        recv = self._arrived()
         p = self.node.received_as('demonstrator', '/demonstrator/pose', msg, self._pose)
         if p is not None:
-            self.node.online.on_frame(p.stamp, np.array([p.x, p.y]), time.monotonic())
+            self.node.online.on_frame(p.stamp, np.array([p.x, p.y]), recv)
 
     def on_marker(self, msg: String) -> None:
         self.node.count('marker')
         self.node.record('/demonstration/marker', msg)
-        self.node.online.on_marker(msg.data, time.monotonic())
+        self.node.online.on_marker(msg.data, self._arrived())
 
-    def _setting(self, key: str, stamp: float, value) -> None:
-        if self._in_order(key, stamp) and self.node.online.on_setting(key, value,
-                                                                       time.monotonic()):
+    def _setting(self, key: str, stamp: float, value, recv: float) -> None:
+        if self._in_order(key, stamp) and self.node.online.on_setting(key, value, recv):
             self._accepted(key, stamp)
             self.node.input_arrived()
 
     def on_terrain(self, msg: Float64MultiArray) -> None:
+        recv = self._arrived()
         terrain = self.node.received_as('terrain', '/navigation/terrain', msg,
                                         ma.terrain_from_msg)
         if terrain is not None:
-            self._setting('terrain', 0.0, terrain)        # a MultiArray has no stamp
+            self._setting('terrain', 0.0, terrain, recv)  # a MultiArray has no stamp
 
     def on_map(self, msg: OccupancyGrid) -> None:
+        recv = self._arrived()
         m = self.node.received_as('map', '/learner/map', msg, self._map)
         if m is not None:
-            self._setting('map', m.stamp, (m.grid, m.resolution, m.origin))
+            self._setting('map', m.stamp, (m.grid, m.resolution, m.origin), recv)
 
     def on_goal(self, msg: PoseStamped) -> None:
+        recv = self._arrived()
         p = self.node.received_as('goal', '/navigation/goal', msg, self._pose)
         if p is not None:
-            self._setting('goal', p.stamp, np.array([p.x, p.y]))
+            self._setting('goal', p.stamp, np.array([p.x, p.y]), recv)
 
     def on_learner_pose(self, msg: PoseStamped) -> None:
+        recv = self._arrived()
         p = self.node.received_as('learner_pose', '/learner/pose', msg, self._pose)
-        recv = time.monotonic()
         if p is not None and self._in_order('learner_pose', p.stamp) \
                 and self.node.online.on_learner_pose(np.array([p.x, p.y, p.yaw]), recv):
             self._accepted('learner_pose', p.stamp)
