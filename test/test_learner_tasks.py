@@ -1,0 +1,133 @@
+"""One learner node for every task: the ``task`` parameter, the navigation port's parameters,
+inputs and outputs (in-process, callbacks called directly), and the YAML a command line picks."""
+import time
+
+import numpy as np
+import pytest
+
+import rclpy
+from rclpy.parameter import Parameter
+from std_msgs.msg import String
+
+import msg_adapters as ma
+from aioc_ros.experiments.flood import _obstacle_map, _pose, valid_setting
+from aioc_ros.nodes import learner as learner_mod
+from aioc_ros.nodes.learner import LearnerNode
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture
+def context():
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx, domain_id=68)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
+def _navigation(context, **params):
+    overrides = [Parameter('task', value='navigation')] + [
+        Parameter(k, value=v) for k, v in params.items()]
+    return LearnerNode(context=context, parameter_overrides=overrides)
+
+
+def _send_setting(node):
+    handlers = {'/navigation/terrain': node.port.on_terrain, '/learner/map': node.port.on_map,
+                '/navigation/goal': node.port.on_goal, '/learner/pose': node.port.on_learner_pose}
+    for topic, msg in valid_setting('navigation'):
+        handlers[topic](msg)
+
+
+def test_unknown_task_is_refused_with_the_known_ones(context):
+    with pytest.raises(ValueError, match='camera, navigation'):
+        LearnerNode(context=context, parameter_overrides=[Parameter('task', value='arm')])
+
+
+def test_navigation_parameters_are_prefixed_checked_and_rebuild_the_model(context):
+    node = _navigation(context, **{'navigation.p_learner': 0.8})
+    try:
+        assert node.online.task.parameters['p_learner'] == 0.8
+        r = node.set_parameters([Parameter('navigation.p_learner', value=1.5)])[0]
+        assert not r.successful and 'p_learner' in r.reason
+        r = node.set_parameters([Parameter('navigation.size', value=12)])[0]
+        assert not r.successful                                      # read-only
+        r = node.set_parameters([Parameter('task', value='camera')])[0]
+        assert not r.successful                                      # read-only
+        old = node.online.task
+        r = node.set_parameters([Parameter('navigation.p_learner', value=0.6)])[0]
+        assert r.successful
+        assert node.online.task is not old and node.online.task.parameters['p_learner'] == 0.6
+        r = node.set_parameters([Parameter('control_rate', value=5.0)])[0]
+        assert r.successful and node.control_timer.timer_period_ns == int(1e9 / 5.0)
+    finally:
+        node.destroy_node()
+
+
+def test_navigation_setting_and_pose_give_a_plan_path_waypoint_and_markers(context):
+    node = _navigation(context)
+    try:
+        published = []
+        node.publish = lambda pub, msg: published.append((pub.topic_name, msg)) or True
+        _send_setting(node)
+        assert node.online.rejections.snapshot() == {}
+        cmd = node.online.control(time.monotonic())
+        assert cmd is not None and node.port.publish_command(cmd)
+        topics = dict(published)
+        path = ma.poses_from_path(topics['/learner/plan'])
+        H = node.online.task.horizon
+        assert path.shape == (H, 4)
+        np.testing.assert_allclose(path[0, 1:3], [0.5, 0.5])        # from the learner's cell
+        assert path[0, 0] == pytest.approx(1000.0)                   # stamped as its pose
+        assert np.all(np.diff(path[:, 0]) == pytest.approx(0.1))     # step_rate 10 Hz
+        steps = np.abs(np.diff(path[:, 1:3], axis=0)).sum(axis=1)
+        assert np.all(np.isin(steps, [0.0, 1.0]))                    # one cell per step at most
+        cells = (np.floor(path[:, 2]) * 9 + np.floor(path[:, 1])).astype(int)
+        assert 4 * 9 + 4 not in cells                                # never in the obstacle
+        wp = ma.pose_from_msg(topics['/learner/next_waypoint'], 'map')
+        np.testing.assert_allclose([wp.x, wp.y], path[1, 1:3])
+        markers = topics['/learner/expected_occupancy'].markers
+        assert len(markers) == H + 1 and markers[0].action == markers[0].DELETEALL
+        # A map that blocks the goal drops it: no plan until a new goal comes.
+        blocked = _obstacle_map(1001.0)
+        data = np.frombuffer(blocked.data, np.int8).copy()
+        data[8 * 9 + 8] = 100
+        import array
+        blocked.data = array.array('b', data.tobytes())
+        node.port.on_map(blocked)
+        node.port.on_learner_pose(_pose(0.5, 0.5, 1001.0))
+        assert node.online.control(time.monotonic()) is None
+    finally:
+        node.destroy_node()
+
+
+def test_navigation_demonstration_is_cut_and_learned(context):
+    node = _navigation(context)
+    try:
+        _send_setting(node)
+        node.port.on_marker(String(data='begin demo'))
+        for k in range(5):
+            node.port.on_demonstrator(_pose(0.5 + k, 0.5, 900.0 + 0.1 * k))
+        node.port.on_marker(String(data='end demo'))
+        time.sleep(0.4)                              # past marker_grace_s
+        node._on_control()                           # closes it and queues it for learning
+        from aioc_ros.experiments.replay import wait_until
+        assert wait_until(lambda: node.online.learner.updates == 1, 120)
+        seq = node.online.learner.sequences[0]
+        assert seq.name == 'demo' and len(seq) == 5
+        assert np.any(node.online.learner.current_weights() != 0)
+    finally:
+        node.destroy_node()
+
+
+def test_the_command_line_or_a_params_file_picks_the_tasks_yaml(tmp_path):
+    assert learner_mod.task_from_args(['learner']) == 'camera'
+    assert learner_mod.task_from_args(['learner', '--ros-args', '-p', 'task:=navigation']) \
+        == 'navigation'
+    params = tmp_path / 'p.yaml'
+    params.write_text('learner:\n  ros__parameters:\n    task: navigation\n')
+    argv = ['learner', '--ros-args', '--params-file', str(params)]
+    assert learner_mod.task_from_args(argv) == 'navigation'
+    full = learner_mod._argv_with_config(argv)
+    assert full[full.index('--params-file') + 1].endswith('config/navigation.yaml')
+    full = learner_mod._argv_with_config(['learner'])
+    assert full[full.index('--params-file') + 1].endswith('config/learner.yaml')
