@@ -111,6 +111,8 @@ def test_bad_inputs_are_counted_by_name_and_learn_nothing(bags):
     assert not on.on_setting('terrain', np.full((7, SIZE, SIZE), np.nan), 0.0)
     assert not on.on_setting('goal', (50.0, 50.0), 0.0)
     assert not on.on_setting('weather', 1.0, 0.0)
+    assert not on.on_setting('map', 'not a map', 0.0)
+    assert not on.on_frame(0.0, 'not a pose', 0.0)
     assert not on.on_marker('middle', 0.0)
     assert not on.on_learner_pose(np.array([np.nan, 1.0]), 0.0)
     send_setting(on, seq, 0.0)
@@ -125,12 +127,13 @@ def test_bad_inputs_are_counted_by_name_and_learn_nothing(bags):
     assert on.finished_sequences(10.0) == []                    # 1 frame: too short
     r = on.rejections.snapshot()
     assert r == {'demonstrator/no_setting': 1, 'terrain/wrong_size': 1, 'terrain/non_finite': 1,
-                 'goal/goal_off_map': 1, 'weather/unknown_input': 1,
+                 'goal/goal_off_map': 1, 'weather/unknown_input': 1, 'map/bad_value': 1,
+                 'demonstrator/bad_value': 1,
                  'marker/unknown_marker': 1, 'learner_pose/non_finite': 1,
                  'demonstrator/pose_off_map': 1, 'demonstrator/non_finite': 1,
                  'demonstrator/timestamp_backwards': 1, 'demonstrator/burst': 1,
                  'demonstration/short_sequence': 1}
-    assert on.status()['rejected_total'] == 12
+    assert on.status()['rejected_total'] == 14
 
 
 def test_a_sequence_without_a_goal_is_refused(bags):
@@ -329,3 +332,17 @@ def test_a_small_offline_replay_learns_and_beats_a_uniform_learner(bags, tmp_pat
     assert '| Node |' in table and 'Node vs offline Adv' in table
     nr.write_outputs(tmp_path, summary, res.node_losses, res.reference, 'test')
     assert {'summary.json', 'table.md', 'navigation_replay.png'} <= set(os.listdir(tmp_path))
+
+
+@pytest.mark.slow
+def test_the_offline_main_job_meets_the_bar(tmp_path):
+    """The full job (100 + 100 tasks, 40 learner-only obstacles, seed 0): the node beats MMP
+    and BC with paired 95% intervals below zero and is within 10% of the offline Adv."""
+    train, test = nb.generate_navigation_bags(tmp_path, 100, 40, 0)
+    res = nr.replay_offline(train, test)
+    summary = nr.compare(res.node_losses, res.reference)
+    assert res.accepted == 100 and res.status['rejected_total'] == 0
+    for b in ('MMP', 'BC'):
+        p = summary['paired'][f'Node - {b}']
+        assert p['mean'] + p['ci95'] < 0, (b, p)
+    assert summary['node_vs_adv']['relative'] <= nr.WITHIN_ADV, summary['node_vs_adv']

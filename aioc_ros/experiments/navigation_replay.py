@@ -35,7 +35,7 @@ import numpy as np
 from ..tasks import gridworld as gw
 from ..tasks import navigation as nav
 from .grid import _ci95
-from .navigation import OfflineReference, offline_reference, score_tasks
+from .navigation import METHODS, REFERENCES, OfflineReference, offline_reference, score_tasks
 
 NODE = 'Node'
 BASELINES = ('MMP', 'BC')
@@ -166,7 +166,9 @@ def compare(node_losses: np.ndarray, reference: OfflineReference) -> dict:
     of every method, paired differences node - MMP and node - BC, and the node against the
     offline Adv, with the bar's verdicts."""
     node = np.asarray(node_losses, float)
-    methods = {NODE: node, **{m: np.asarray(v, float) for m, v in reference.losses.items()}}
+    order = [m for m in METHODS + REFERENCES if m in reference.losses] + \
+        [m for m in reference.losses if m not in METHODS + REFERENCES]
+    methods = {NODE: node, **{m: np.asarray(reference.losses[m], float) for m in order}}
     n = node.size
     for m, v in methods.items():
         if v.shape != (n,):
@@ -260,7 +262,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                     help='feed the bags straight into OnlineTaskAIOC (no DDS)')
     ap.add_argument('--train-bag')
     ap.add_argument('--test-bag')
-    ap.add_argument('--out', default='out/navigation_replay')
+    ap.add_argument('--out', default='results/navigation_replay')
     ap.add_argument('--tasks', type=int, default=100, help='generated: tasks per bag')
     ap.add_argument('--obstacles', type=int, default=40, help='generated: learner-only ones')
     ap.add_argument('--seed', type=int, default=0, help='generated: the bags\' seed')

@@ -60,7 +60,7 @@ class TaskDemonstrationSet:
         except TaskInputError as e:
             self.rejections.add(str(name), e.reason)
             return False
-        except (TypeError, ValueError):      # a value of the wrong kind altogether
+        except (TypeError, ValueError, IndexError, KeyError):   # a value of the wrong kind
             self.rejections.add(str(name), 'bad_value')
             return False
         self._close(self._finished)
@@ -80,7 +80,7 @@ class TaskDemonstrationSet:
         except TaskInputError as e:
             self.rejections.add('demonstrator', e.reason)
             return None
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, IndexError, KeyError):
             self.rejections.add('demonstrator', 'bad_value')
             return None
         if self.task.setting_inputs and self.setting is None:
