@@ -94,6 +94,9 @@ def test_a_setting_change_closes_the_open_sequence(bags):
     send_setting(on, a, 0.0)
     for j in range(5):
         on.on_frame(a.stamps[j], a.observations[j], 0.1 * (j + 1))
+    # The same value again (a latched topic re-sent) is no change: the sequence stays open.
+    assert send_setting(on, a, 0.55)
+    assert on.finished_sequences(0.55) == [] and on.demonstrations.open_frames == 5
     assert on.on_setting('terrain', nav.terrain_from_cell_features(b.setting.cell_features,
                                                                    SIZE), 0.6)
     done = on.finished_sequences(0.6)

@@ -14,6 +14,7 @@ from ..tasks import camera
 from .config import LearnerConfig
 from .demonstrations import node_demonstration
 from .forecast import GameForecast, fit_forecast, fit_forecast_validated, hold_forecast
+from .selection import selection_due
 from .update_process import UpdateAbandoned, UpdateProcessClient, fit_lp_job, select_job
 
 # Warm-start strategy sets are kept for the newest this many demonstrations (each takes a few
@@ -162,12 +163,8 @@ class OnlineLearner(UpdateProcessClient):
 
     def selection_due(self) -> bool:
         c = self.config
-        n = len(self.sequences)
-        if not c.selects or n < c.selection_from:
-            return False
-        done = int(self.settings.get('selected_at', 0))
-        return done == 0 or n >= 2 * done or \
-            self.settings.get('selected_for') != selection_context(c)
+        return c.selects and selection_due(len(self.sequences), self.settings,
+                                           c.selection_from, selection_context(c))
 
     def add(self, seq: CameraSequence, entry_id: Optional[int] = None) -> None:
         """One more demonstration; beyond ``max_demonstrations`` the oldest leave the learning

@@ -76,6 +76,17 @@ class SelectionResult:
                                'losses': {k: float(v) for k, v in self.losses.items()}}}
 
 
+def selection_due(n: int, settings: dict, selection_from: int, context: dict) -> bool:
+    """Whether a learner with ``n`` demonstrations and these ``settings`` chooses again: first
+    at ``selection_from``, then each time the set has doubled since the last choice (3, 6,
+    12, ...), or when what it was chosen for (``context``: candidates, model) changed. The
+    camera's learner and the task learner share this cadence."""
+    if n < selection_from:
+        return False
+    done = int(settings.get('selected_at', 0))
+    return done == 0 or n >= 2 * done or settings.get('selected_for') != context
+
+
 def label(window: int, bound: float, forecast: str) -> str:
     return f'K={int(window)} C={float(bound):g} {forecast}'
 

@@ -6,7 +6,8 @@ The cutting is the camera's (:class:`aioc_ros.online.demonstrations.Demonstratio
 ``gap_s`` in receive time or a jump of ``gap_s`` in header stamps, sequences shorter than
 ``min_frames`` dropped; stamps going backwards and bursts rejected. What is new is the
 *setting*: latched inputs (navigation: terrain, map, goal) that define the task instance. A
-sequence is recorded in one setting, so a change of setting closes the open sequence.
+sequence is recorded in one setting, so a change of setting closes the open sequence (the
+same value sent again is no change).
 
 Rejections are counted under ``demonstrator/<reason>`` (frames), ``marker/<reason>``,
 ``<setting input>/<reason>`` and ``demonstration/<reason>`` (a closed sequence the task cannot
@@ -63,11 +64,20 @@ class TaskDemonstrationSet:
         except (TypeError, ValueError, IndexError, KeyError):   # a value of the wrong kind
             self.rejections.add(str(name), 'bad_value')
             return False
+        self.setting_received[name] = recv
+        if self._same(new, self.setting):
+            return True        # a latched input sent again (a late joiner, a player loop)
         self._close(self._finished)
         self.setting = new
-        self.setting_received[name] = recv
         self.setting_changes += 1
         return True
+
+    def _same(self, a: Any, b: Any) -> bool:
+        """The two settings hold the same arrays (the task's ``setting_arrays``)."""
+        if a is None or b is None:
+            return a is b
+        x, y = self.task.setting_arrays(a), self.task.setting_arrays(b)
+        return x.keys() == y.keys() and all(np.array_equal(x[k], y[k]) for k in x)
 
     def add_frame(self, stamp: float, observation: np.ndarray, recv: float,
                   context: Optional[np.ndarray] = None) -> Optional[str]:

@@ -20,6 +20,7 @@ import numpy as np
 
 from ..tasks import DemonstrationSequence, Task
 from .learner import UpdateReport
+from .selection import selection_due
 from .task_config import TaskLearnerConfig
 from .update_process import UpdateProcessClient, task_fit_job, task_select_job
 
@@ -104,12 +105,8 @@ class TaskLearner(UpdateProcessClient):
 
     def selection_due(self) -> bool:
         c = self.config
-        n = len(self.sequences)
-        if c.fixed_bound() is not None or n < c.selection_from:
-            return False
-        done = int(self.settings.get('selected_at', 0))
-        return done == 0 or n >= 2 * done or \
-            self.settings.get('selected_for') != c.selection_context()
+        return c.fixed_bound() is None and selection_due(
+            len(self.sequences), self.settings, c.selection_from, c.selection_context())
 
     def update(self) -> Optional[UpdateReport]:
         """Re-fit w over the learning set (choosing the bound first when due)."""
