@@ -106,9 +106,13 @@ class OnlineTaskAIOC(JournaledLearning):
         with self._lock:
             return self.demonstrations.add_setting(name, value, recv)
 
-    def on_frame(self, stamp: float, observation: np.ndarray, recv: float) -> bool:
+    def on_frame(self, stamp: float, observation: np.ndarray, recv: float,
+                 context: Optional[np.ndarray] = None) -> bool:
+        """One demonstrator frame; ``context``: what the task pairs it with (navigation: none;
+        a task whose frames need context gets it here)."""
         with self._lock:
-            return self.demonstrations.add_frame(stamp, observation, recv) is not None
+            return self.demonstrations.add_frame(stamp, observation, recv,
+                                                 context) is not None
 
     def on_marker(self, text: str, recv: float) -> bool:
         with self._lock:
