@@ -141,8 +141,13 @@ def replay_offline(train_bag: os.PathLike | str, test_bag: os.PathLike | str, *,
     online = OnlineTaskAIOC(None, config, state_file=state_file, seed=seed)
     try:
         t0 = time.perf_counter()
-        feed_training(online, train_bag)
+        reports = feed_training(online, train_bag)
         seconds['online learning'] = time.perf_counter() - t0
+        if reports:
+            took = np.array([r.seconds for r in reports])
+            seconds.update({'update median': float(np.median(took)),
+                            'update max': float(took.max()),
+                            'last update': float(took[-1])})
         t0 = time.perf_counter()
         marginals = plan_test_tasks(online, test_bag, test.tasks)
         seconds['plans'] = time.perf_counter() - t0
@@ -283,7 +288,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print(f'{res.accepted} demonstrations accepted, {res.updates} online updates, '
           f'box bound {res.status["settings/lp_bound"]:g} '
           f'({res.status["settings/lp_bound/source"]}); rejected {res.status["rejected_total"]}; '
-          + ', '.join(f'{k} {v:.0f} s' for k, v in seconds.items()))
+          + ', '.join(f'{k} {v:.2g} s' for k, v in seconds.items()))
     print(markdown(summary))
     write_outputs(args.out, summary, res.node_losses, res.reference, command,
                   {'weights': [float(v) for v in res.weights], 'accepted': res.accepted,
