@@ -139,6 +139,37 @@ def test_bad_inputs_are_counted_by_name_and_learn_nothing(bags):
     assert on.status()['rejected_total'] == 14
 
 
+def test_junk_on_every_input_is_counted_and_changes_nothing(bags):
+    """Malformed values of every kind on every input: no exception, every one counted, the
+    learning set and the setting as before, and plans still made."""
+    _, _, train, _ = bags
+    on = OnlineTaskAIOC(None, config(learn=False))
+    seq = train.sequences[0]
+    send_setting(on, seq, 0.0)
+    setting = on.demonstrations.setting
+    rng = np.random.default_rng(0)
+    junk = [None, 'x', 3, np.nan, np.inf, [], [1.0], np.zeros((2, 2)), (1, 2, 3, 4), {'a': 1},
+            np.full(7 * SIZE * SIZE, np.nan).reshape(7, SIZE, SIZE), (np.zeros((3, 3)), 1, 0),
+            (np.zeros((SIZE, SIZE)), -1.0, (0, 0, 0)), (1e9, 1e9), b'bytes']
+    n = 0
+    for k in range(400):
+        v = junk[rng.integers(len(junk))]
+        which = k % 4
+        if which == 0:
+            ok = on.on_setting(('terrain', 'map', 'goal', 'other')[rng.integers(4)], v, 0.01)
+        elif which == 1:
+            ok = on.on_frame(v if rng.random() < 0.5 else 1.0, v, 0.01)
+        elif which == 2:
+            ok = on.on_marker(v if isinstance(v, str) else str(v), 0.01)
+        else:
+            ok = on.on_learner_pose(v, 0.01)
+        n += not ok
+    assert n == 400 == on.rejections.total
+    assert on.demonstrations.setting is setting and on.finished_sequences(10.0) == []
+    on.on_learner_pose(seq.observations[0], 10.0)
+    assert on.control(10.0) is not None
+
+
 def test_a_sequence_without_a_goal_is_refused(bags):
     _, _, train, _ = bags
     on = OnlineTaskAIOC(None, config(learn=False))

@@ -121,7 +121,11 @@ class OnlineTaskAIOC(JournaledLearning):
     def on_learner_pose(self, observation: np.ndarray, recv: float) -> bool:
         """The learner's own pose (task units). Checked against the current setting when
         there is one (on the map, finite); kept as a pose, so a later map places it anew."""
-        obs = np.atleast_1d(np.asarray(observation, dtype=float))
+        try:
+            obs = np.atleast_1d(np.asarray(observation, dtype=float))
+        except (TypeError, ValueError):
+            self.rejections.add('learner_pose', 'bad_value')
+            return False
         if not np.all(np.isfinite(obs)):
             self.rejections.add('learner_pose', 'non_finite')
             return False

@@ -333,8 +333,9 @@ class NavigationTask:
         if not math.isfinite(stamp):
             raise TaskInputError('non_finite', f'stamp {stamp}')
         s = self.empty_setting() if setting is None else setting
-        xy = np.atleast_1d(np.asarray(observation, float))[:2]
-        self.state(s, xy)              # on the map, finite
+        pose = np.atleast_1d(np.asarray(observation, float))
+        self.state(s, pose)            # (x, y[, yaw]), on the map, finite: before the slice, so
+        xy = pose[:2]                  # that a 4-vector is refused, not cut to its first two
         return DemonstrationFrame(float(stamp), xy.copy(), np.zeros(0))
 
     def states(self, sequence: DemonstrationSequence) -> np.ndarray:
