@@ -106,9 +106,13 @@ class OnlineTaskAIOC(JournaledLearning):
         with self._lock:
             return self.demonstrations.add_setting(name, value, recv)
 
-    def on_frame(self, stamp: float, observation: np.ndarray, recv: float) -> bool:
+    def on_frame(self, stamp: float, observation: np.ndarray, recv: float,
+                 context: Optional[np.ndarray] = None) -> bool:
+        """One demonstrator frame; ``context``: what the task pairs it with (navigation: none;
+        a task whose frames need context gets it here)."""
         with self._lock:
-            return self.demonstrations.add_frame(stamp, observation, recv) is not None
+            return self.demonstrations.add_frame(stamp, observation, recv,
+                                                 context) is not None
 
     def on_marker(self, text: str, recv: float) -> bool:
         with self._lock:
@@ -117,7 +121,11 @@ class OnlineTaskAIOC(JournaledLearning):
     def on_learner_pose(self, observation: np.ndarray, recv: float) -> bool:
         """The learner's own pose (task units). Checked against the current setting when
         there is one (on the map, finite); kept as a pose, so a later map places it anew."""
-        obs = np.atleast_1d(np.asarray(observation, dtype=float))
+        try:
+            obs = np.atleast_1d(np.asarray(observation, dtype=float))
+        except (TypeError, ValueError):
+            self.rejections.add('learner_pose', 'bad_value')
+            return False
         if not np.all(np.isfinite(obs)):
             self.rejections.add('learner_pose', 'non_finite')
             return False
