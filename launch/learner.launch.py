@@ -45,7 +45,8 @@ def generate_launch_description() -> LaunchDescription:
             'play', default_value='true', description='also start the bag player'),
         DeclareLaunchArgument(
             'bag', default_value=PathJoinSubstitution([share, 'bags', 'basketball_train']),
-            description='rosbag2 directory the player replays'),
+            description='rosbag2 directory the player replays (task navigation: a bag of '
+                        '`aioc-bags navigation OUT`; none is bundled)'),
         DeclareLaunchArgument('rate', default_value='4.0', description='playback speed factor'),
         Node(
             package=PACKAGE, executable='learner', name='learner', output='screen',

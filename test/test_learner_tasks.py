@@ -63,8 +63,9 @@ def test_navigation_parameters_are_prefixed_checked_and_rebuild_the_model(contex
         node.destroy_node()
 
 
-def test_navigation_setting_and_pose_give_a_plan_path_waypoint_and_markers(context):
-    node = _navigation(context)
+def test_navigation_setting_and_pose_give_a_plan_path_waypoint_and_markers(context, tmp_path):
+    rec = tmp_path / 'nav.mcap'
+    node = _navigation(context, record=str(rec))
     try:
         published = []
         node.publish = lambda pub, msg: published.append((pub.topic_name, msg)) or True
@@ -98,6 +99,15 @@ def test_navigation_setting_and_pose_give_a_plan_path_waypoint_and_markers(conte
         assert node.online.control(time.monotonic()) is None
     finally:
         node.destroy_node()
+    # What it received and published is recorded with the messages' own schemas.
+    from mcap.reader import make_reader
+    with open(rec, 'rb') as f:
+        summary = make_reader(f).get_summary()
+    kinds = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+    assert kinds['/learner/map'] == 'nav_msgs/msg/OccupancyGrid'
+    assert kinds['/learner/plan'] == 'nav_msgs/msg/Path'
+    assert kinds['/learner/expected_occupancy'] == 'visualization_msgs/msg/MarkerArray'
+    assert kinds['/navigation/terrain'] == 'std_msgs/msg/Float64MultiArray'
 
 
 def test_navigation_demonstration_is_cut_and_learned(context):
