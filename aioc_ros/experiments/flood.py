@@ -148,8 +148,7 @@ class Flooder(BackgroundNode):
         self.weights: List[np.ndarray] = []
         self.outputs = 0
         self.last_output = 0.0
-        sample = {**{k: m for k, (_, m) in
-                     ((k, v[0]) for k, v in malformed(task).items())}}
+        sample = {k: v[0][1] for k, v in malformed(task).items()}   # a message of each type
         sensor = {'/learner/pose', '/camera/joint_states'}
         self.pubs = {}
         for key, topic in TOPICS[task].items():

@@ -47,7 +47,6 @@ the stream may start over, as a new bag does).
 from __future__ import annotations
 
 import time
-from typing import Optional
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
