@@ -141,3 +141,42 @@ def test_the_command_line_or_a_params_file_picks_the_tasks_yaml(tmp_path):
     assert full[full.index('--params-file') + 1].endswith('config/navigation.yaml')
     full = learner_mod._argv_with_config(['learner'])
     assert full[full.index('--params-file') + 1].endswith('config/learner.yaml')
+
+
+def _grid_task(parameters):
+    """A third party's task: the navigation task under another name."""
+    from aioc_ros.tasks.navigation import NavigationTask
+    t = NavigationTask(parameters)
+    t.name = 'grid2'
+    return t
+
+
+def _grid_port(node):
+    from aioc_ros.nodes.ports.navigation import NavigationPort
+    return NavigationPort(node)
+
+
+def test_a_third_party_task_runs_on_the_node_through_its_registered_port(context, monkeypatch):
+    from importlib.metadata import EntryPoint
+    from aioc_ros.nodes import ports
+    from aioc_ros.tasks import base
+    here = __name__
+    tasks = [EntryPoint('grid2', f'{here}:_grid_task', base.ENTRY_POINT_GROUP)]
+    node_ports = [EntryPoint('grid2', f'{here}:_grid_port', ports.ENTRY_POINT_GROUP)]
+    monkeypatch.setattr(base, 'entry_points',
+                        lambda group: tasks if group == base.ENTRY_POINT_GROUP else [])
+    monkeypatch.setattr(ports, 'entry_points',
+                        lambda group: node_ports if group == ports.ENTRY_POINT_GROUP else [])
+    node = LearnerNode(context=context, parameter_overrides=[
+        Parameter('task', value='grid2'), Parameter('grid2.p_learner', value=0.9)])
+    try:
+        assert node.online.task.name == 'grid2'
+        assert node.online.task.parameters['p_learner'] == 0.9     # its prefix
+        _send_setting(node)
+        assert node.online.control(time.monotonic()) is not None
+    finally:
+        node.destroy_node()
+    # Registered as a task but without a port: refused, naming the group to register in.
+    monkeypatch.setattr(ports, 'entry_points', lambda group: [])
+    with pytest.raises(ValueError, match='aioc_ros.node_ports'):
+        LearnerNode(context=context, parameter_overrides=[Parameter('task', value='grid2')])
