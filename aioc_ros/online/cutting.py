@@ -1,0 +1,161 @@
+"""Frames cut into demonstrated sequences: begin/end markers, gaps and silences.
+
+One rule for every task (the camera's :class:`~aioc_ros.online.demonstrations.DemonstrationSet`
+and the generic :class:`~aioc_ros.online.task_demonstrations.TaskDemonstrationSet` subclass
+it; what a frame holds and what a closed sequence becomes is theirs):
+
+* ``begin [name]`` opens a named sequence. A ``begin`` that arrives within ``marker_grace_s``
+  after the first frames of an unnamed open sequence names it instead (topics are not ordered
+  with each other, so a sequence's first frames may overtake its marker).
+* ``end`` closes the open sequence ``marker_grace_s`` later (frames may still be in flight).
+* A silence of ``gap_s`` in receive time closes it, and so does a jump of ``gap_s`` in header
+  stamps. After a silence the stream may start over (a new bag, a loop), so its stamps may
+  restart; otherwise stamps going backwards and bursts (closer than ``min_stamp_interval``)
+  are rejected.
+* Sequences shorter than ``min_frames`` are dropped (``demonstration/short_sequence``).
+
+Rejections are counted in the shared :class:`~aioc_ros.online.rejections.Rejections` under the
+frame topic the subclass names.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, List, Optional
+
+
+@dataclass
+class OpenSequence:
+    """The sequence being recorded; ``frames`` holds what the subclass keeps per frame."""
+
+    name: str
+    marked: bool = False               # named by a 'begin' marker
+    first_recv: Optional[float] = None
+    frames: list = field(default_factory=list)
+    setting: Any = None                # the task's setting at its first frame (if any)
+    close_at: Optional[float] = None   # receive time after which an 'end' marker closes it
+
+
+class SequenceCutter:
+    """Markers, gaps and silences -> closed sequences (:meth:`poll`).
+
+    A subclass calls :meth:`_admit` for each frame it has validated, then :meth:`_append`;
+    it implements :meth:`_build`, which turns a closed :class:`OpenSequence` into what
+    :meth:`poll` returns (or None, counted by the subclass, when it is not a demonstration).
+    ``config`` needs ``gap_s``, ``marker_grace_s``, ``min_frames`` and ``min_stamp_interval``.
+    """
+
+    frame_topic = 'frame'              # what rejections of frames are counted under
+
+    def __init__(self, config, rejections):
+        self.config = config
+        self.rejections = rejections
+        self._open: Optional[OpenSequence] = None
+        self._counter = 0
+        self._last_stamp: Optional[float] = None
+        self._last_frame_recv: Optional[float] = None
+        self.frames_accepted = 0
+        self._finished: list = []
+
+    # frames
+    def _admit(self, stamp: float, recv: float, finished: list) -> bool:
+        """The stamp and timing checks of one frame: a silence or a stamp gap closes the open
+        sequence into ``finished``; False (counted) for stamps backwards and bursts."""
+        c = self.config
+        if self._last_frame_recv is not None and recv - self._last_frame_recv > c.gap_s:
+            self._close(finished)
+            self._last_stamp = None
+        if self._last_stamp is not None:
+            if stamp < self._last_stamp:
+                self.rejections.add(self.frame_topic, 'timestamp_backwards')
+                return False
+            if stamp - self._last_stamp < c.min_stamp_interval:
+                self.rejections.add(self.frame_topic, 'burst')
+                return False
+            if stamp - self._last_stamp > c.gap_s:
+                self._close(finished)
+        return True
+
+    @property
+    def _starting(self) -> bool:
+        """The next frame starts a sequence."""
+        return self._open is None or not self._open.frames
+
+    def _append(self, stamp: float, recv: float, row: Any, finished: list,
+                setting: Any = None) -> str:
+        """Append an admitted frame's ``row``; ``'start'`` when it starts a sequence (whose
+        setting is then ``setting``), else ``'frame'``."""
+        status = 'frame'
+        if self._open is None:
+            self._counter += 1
+            self._open = OpenSequence(name=f'seq_{self._counter:04d}')
+        if not self._open.frames:
+            status = 'start'
+            self._open.first_recv = recv
+            self._open.setting = setting
+        self._open.frames.append(row)
+        self._last_stamp = stamp
+        self._last_frame_recv = recv
+        self.frames_accepted += 1
+        self._finished.extend(finished)
+        return status
+
+    # markers
+    def add_marker(self, text: str, recv: float) -> bool:
+        parts = str(text).strip().split(maxsplit=1)
+        if not parts or parts[0] not in ('begin', 'end'):
+            self.rejections.add('marker', 'unknown_marker')
+            return False
+        name = parts[1] if len(parts) > 1 else ''
+        if parts[0] == 'begin':
+            o = self._open
+            if o is not None and not o.marked and o.first_recv is not None \
+                    and recv - o.first_recv <= self.config.marker_grace_s:
+                # The marker came after the sequence's first frames: they belong to it.
+                o.name, o.marked = name or o.name, True
+                return True
+            self._close(self._finished)
+            self._counter += 1
+            self._open = OpenSequence(name=name or f'seq_{self._counter:04d}', marked=True)
+            self._last_stamp = None       # a new sequence may restart its stamps
+        elif self._open is not None:
+            # Frames of this sequence may still be in flight on the other topics.
+            self._open.close_at = recv + self.config.marker_grace_s
+        return True
+
+    # closing
+    def poll(self, now: float) -> list:
+        """Sequences finished by markers, gaps or silence up to ``now`` (receive time)."""
+        o = self._open
+        if o is not None and o.frames and (
+                (o.close_at is not None and now >= o.close_at)
+                or (self._last_frame_recv is not None
+                    and now - self._last_frame_recv > self.config.gap_s)):
+            self._close(self._finished)
+        out, self._finished = self._finished, []
+        return out
+
+    def _close(self, finished: list) -> None:
+        o, self._open = self._open, None
+        self._closing()
+        if o is None or not o.frames:
+            self._open = o          # a named sequence that has no frames yet stays open
+            return
+        if len(o.frames) < self.config.min_frames:
+            self.rejections.add('demonstration', 'short_sequence')
+            return
+        seq = self._build(o)
+        if seq is not None:
+            finished.append(seq)
+
+    def _closing(self) -> None:
+        """Hook: the open sequence is being closed (the subclass resets what it pairs)."""
+
+    def _build(self, o: OpenSequence) -> Optional[Any]:
+        raise NotImplementedError
+
+    @property
+    def open_frames(self) -> int:
+        return 0 if self._open is None else len(self._open.frames)
+
+    def _open_rows(self) -> List[Any]:
+        return [] if self._open is None else self._open.frames
