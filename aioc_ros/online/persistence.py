@@ -183,3 +183,60 @@ class JournaledLearning:
         self.save()
         return report
 
+    # /diagnostics figures both facades report (they keep ``plans``, ``_solve_times``,
+    # ``_latencies``, ``last_plan`` with ``gap``/``iterations``, ``solver_failures`` and
+    # ``demonstrations`` with ``frames_accepted``/``open_frames``)
+    def note_latency(self, seconds: float) -> None:
+        self._latencies.append(seconds)
+
+    def _planning_status(self) -> dict:
+        st = np.asarray(self._solve_times) if self._solve_times else np.zeros(1)
+        lat = np.asarray(self._latencies) if self._latencies else np.zeros(1)
+        p = self.last_plan
+        return {
+            'plans': self.plans,
+            'solve_time_median_ms': 1e3 * float(np.median(st)),
+            'solve_time_p99_ms': 1e3 * float(np.percentile(st, 99)),
+            'command_latency_median_ms': 1e3 * float(np.median(lat)),
+            'command_latency_p99_ms': 1e3 * float(np.percentile(lat, 99)),
+            'plan_gap': float('nan') if p is None else p.gap,
+            'plan_iterations': 0 if p is None else p.iterations,
+            'solver_failures': self.solver_failures,
+            'frames_accepted': self.demonstrations.frames_accepted,
+            'open_sequence_frames': self.demonstrations.open_frames,
+        }
+
+    def _learning_status(self) -> dict:
+        """The demonstration set, the journal and the last w update."""
+        jt = np.asarray(self._journal_times) if self._journal_times else np.zeros(1)
+        r = self.last_report
+        return {
+            'demonstrations': len(self.learner.sequences),
+            'max_demonstrations': self.config.max_demonstrations,
+            'demonstrations_dropped': self.learner.dropped,
+            'journal': self._journal_summary(),
+            'journal_entries': 0 if self.journal is None else self.journal.entries,
+            'journal_loaded': self.journal_counts['loaded'],
+            'journal_relearned': self.journal_counts['relearned'],
+            'journal_set_aside': self.journal_counts['set_aside'],
+            'journal_to_relearn': self.relearn_pending,
+            'learned_through_entry': self.learned_through,
+            'journal_write_ms': 1e3 * float(np.median(jt)),
+            'model_save_ms': 1e3 * self.model_save_seconds,
+            'updates': self.learner.updates,
+            'demonstrations_used': 0 if r is None else r.demonstrations_used,
+            'update_seconds': 0.0 if r is None else r.seconds,
+            'update_objective': float('nan') if r is None else r.objective,
+            'update_gradient_norm': float('nan') if r is None else r.gradient_norm,
+            'update_max_gap': float('nan') if r is None else r.max_gap,
+            'update_iterations': 0 if r is None else r.iterations,
+        }
+
+    def _input_status(self) -> dict:
+        """Persistence and the rejections of input, last on /diagnostics."""
+        return {
+            'persistence': self.persistence['status'],
+            'persistence_detail': self.persistence['detail'],
+            'rejected_total': self.rejections.total,
+            **{f'rejected/{k}': v for k, v in sorted(self.rejections.snapshot().items())},
+        }

@@ -197,60 +197,24 @@ class OnlineTaskAIOC(JournaledLearning):
         return TaskCommand(stamp, plan.output, setting, True, plan.solve_time, plan.gap,
                            plan.iterations)
 
-    def note_latency(self, seconds: float) -> None:
-        self._latencies.append(seconds)
-
     def status(self) -> dict:
         """Figures for /diagnostics (OnlineAIOC's keys where they mean the same)."""
         with self._lock:
-            st = np.asarray(self._solve_times) if self._solve_times else np.zeros(1)
-            lat = np.asarray(self._latencies) if self._latencies else np.zeros(1)
-            jt = np.asarray(self._journal_times) if self._journal_times else np.zeros(1)
-            r, p, c = self.last_report, self.last_plan, self.config
+            c = self.config
             sel = self.learner.settings
             v = sel.get('validation')
             out = {
                 'task': self.task.name,
-                'plans': self.plans,
+                **self._planning_status(),
                 'plans_reused': self.plans_reused,
-                'solve_time_median_ms': 1e3 * float(np.median(st)),
-                'solve_time_p99_ms': 1e3 * float(np.percentile(st, 99)),
-                'command_latency_median_ms': 1e3 * float(np.median(lat)),
-                'command_latency_p99_ms': 1e3 * float(np.percentile(lat, 99)),
-                'plan_gap': float('nan') if p is None else p.gap,
-                'plan_iterations': 0 if p is None else p.iterations,
-                'solver_failures': self.solver_failures,
-                'frames_accepted': self.demonstrations.frames_accepted,
-                'open_sequence_frames': self.demonstrations.open_frames,
                 'setting_inputs': ', '.join(sorted(self.demonstrations.setting_received)),
                 'setting_changes': self.demonstrations.setting_changes,
-                'demonstrations': len(self.learner.sequences),
-                'max_demonstrations': c.max_demonstrations,
-                'demonstrations_dropped': self.learner.dropped,
-                'journal': self._journal_summary(),
-                'journal_entries': 0 if self.journal is None else self.journal.entries,
-                'journal_loaded': self.journal_counts['loaded'],
-                'journal_relearned': self.journal_counts['relearned'],
-                'journal_set_aside': self.journal_counts['set_aside'],
-                'journal_to_relearn': self.relearn_pending,
-                'learned_through_entry': self.learned_through,
-                'journal_write_ms': 1e3 * float(np.median(jt)),
-                'model_save_ms': 1e3 * self.model_save_seconds,
-                'updates': self.learner.updates,
-                'demonstrations_used': 0 if r is None else r.demonstrations_used,
-                'update_seconds': 0.0 if r is None else r.seconds,
-                'update_objective': float('nan') if r is None else r.objective,
-                'update_gradient_norm': float('nan') if r is None else r.gradient_norm,
-                'update_max_gap': float('nan') if r is None else r.max_gap,
-                'update_iterations': 0 if r is None else r.iterations,
+                **self._learning_status(),
                 'settings/lp_bound': self.learner.in_force()['lp_bound'],
                 'settings/lp_bound/source': 'fixed' if c.fixed_bound() is not None
                 else ('chosen' if 'lp_bound' in sel else 'not yet chosen'),
                 'selection/demonstrations': int(sel.get('selected_at', 0)),
-                'persistence': self.persistence['status'],
-                'persistence_detail': self.persistence['detail'],
-                'rejected_total': self.rejections.total,
-                **{f'rejected/{k}': x for k, x in sorted(self.rejections.snapshot().items())},
+                **self._input_status(),
             }
             if v:
                 out['selection/loss'] = v['loss']
