@@ -6,11 +6,11 @@ import math
 import threading
 from collections import deque
 from dataclasses import dataclass
-from typing import List, Optional
+from typing import Optional
 
 import numpy as np
 
-from ..data.sequences import CameraSequence, PAN_MAX_DEG, PAN_MIN_DEG
+from ..data.sequences import PAN_MAX_DEG, PAN_MIN_DEG
 from .config import SELECTABLE, LearnerConfig
 from .demonstrations import DemonstrationSet
 from .learner import OnlineLearner
@@ -121,19 +121,6 @@ class OnlineAIOC(JournaledLearning):
                     before is None or abs(after - before) > 0.02):
                 self.planner = RecedingHorizonPlanner(c, after)
         return True
-
-    def reject(self, topic: str, reason: str) -> None:
-        self.rejections.add(topic, reason)
-
-    def finished_sequences(self, now: float) -> List[CameraSequence]:
-        """Sequences completed up to ``now``, for the worker's queue; while learning, each is
-        journaled first (durable before any update uses it)."""
-        with self._lock:
-            done = self.demonstrations.poll(now)
-        if self.config.learn:
-            for seq in done:
-                self.journal_sequence(seq)
-        return done
 
     # control (timer)
     def control(self, now: float) -> Optional[Command]:

@@ -26,10 +26,12 @@ from .store import STATE_FORMAT, ForeignModel, Model, ModelStore, file_format, s
 
 
 class JournaledLearning:
-    """The persistence half of a facade. The facade provides ``self.learner`` (with
+    """What both facades share: persistence, the hand-over of finished sequences, and the
+    /diagnostics figures they have in common. The facade provides ``self.learner`` (with
     ``feature_names``, ``set_state``, ``add``, ``update``, ``close``, ``sequences``,
     ``entry_ids``, ``settings``, ``accumulator``, ``updates``, ``dropped``), ``self.config``
-    (``learn``, ``max_demonstrations``), ``self.rejections`` and :meth:`_migrate`."""
+    (``learn``, ``max_demonstrations``), ``self.rejections``, ``self.demonstrations`` (a
+    :class:`~aioc_ros.online.cutting.SequenceCutter`), ``self._lock`` and :meth:`_migrate`."""
 
     # The task name saved in the model file and checked on load (None: the camera node's).
     model_task: Optional[str] = None
@@ -117,6 +119,19 @@ class JournaledLearning:
     def _journal_detail(self) -> str:
         return (f'journal: {self._journal_summary()}; {len(self.learner.sequences)} '
                 f'demonstrations, {self.learner.updates} updates')
+
+    def reject(self, topic: str, reason: str) -> None:
+        self.rejections.add(topic, reason)
+
+    def finished_sequences(self, now: float) -> list:
+        """Sequences completed up to ``now``, for the worker's queue; while learning, each is
+        journaled first (durable before any update uses it)."""
+        with self._lock:
+            done = self.demonstrations.poll(now)
+        if self.config.learn:
+            for seq in done:
+                self.journal_sequence(seq)
+        return done
 
     def journal_sequence(self, seq) -> Optional[int]:
         """Make one accepted demonstration durable (once; later calls return the same entry

@@ -14,7 +14,7 @@ from __future__ import annotations
 import threading
 from collections import deque
 from dataclasses import dataclass
-from typing import Any, List, Optional
+from typing import Any, Optional
 
 import numpy as np
 
@@ -139,19 +139,6 @@ class OnlineTaskAIOC(JournaledLearning):
                     return False
             self._pose = (obs.copy(), float(recv))
         return True
-
-    def reject(self, topic: str, reason: str) -> None:
-        self.rejections.add(topic, reason)
-
-    def finished_sequences(self, now: float) -> List[DemonstrationSequence]:
-        """Sequences completed up to ``now``, for the worker's queue; while learning, each is
-        journaled first (durable before any update uses it)."""
-        with self._lock:
-            done = self.demonstrations.poll(now)
-        if self.config.learn:
-            for seq in done:
-                self.journal_sequence(seq)
-        return done
 
     # control (timer)
     def control(self, now: float) -> Optional[TaskCommand]:
