@@ -148,7 +148,10 @@ def test_selection_reports_the_chosen_settings(tmp_path):
     sel = res['selections'][('same', 'LS_C')]
     assert len(sel.candidates) == 4 and sel.chosen in sel.candidates
     assert sel.loss == min(sel.losses)
-    assert [len(f) for f, _ in sel.splits] == [3]          # fit 3 earlier, score the last
+    # The node's protocol: three blocks of the 4 training sequences, each scored by a fit on
+    # the others, the geometric mean over sequences.
+    assert [len(v) for _, v in sel.splits] == [1, 2, 1] and sel.rule == 'geometric'
+    assert [len(f) for f, _ in sel.splits] == [3, 2, 3]
     s = {x.method: x for x in res['summaries']}
     assert s['LS_C'].params == sel.chosen and s['LS_C'].validation_loss == sel.loss
     assert set(s['Adv'].params) == {'window', 'bound'}
@@ -156,6 +159,11 @@ def test_selection_reports_the_chosen_settings(tmp_path):
         rows = list(csv.DictReader(fh))
     assert {r['method'] for r in rows} == set(exp.METHODS)
     assert sum(int(r['chosen']) for r in rows if r['method'] == 'LS_C') == 1
+    assert {r['rule'] for r in rows} == {'geometric'}
+    # The earlier protocol, by option: fit on the first 3, score the last, per frame.
+    fwd = exp.select_params('LS_C', exp.load_sequences(cfg)[0], exp.get_embodiment('same', cfg),
+                            replace(cfg, split='forward', folds=1, rule='frames'))
+    assert [len(f) for f, _ in fwd.splits] == [3] and fwd.losses == fwd.frame_losses
     assert 'validation (deg^2)' in (tmp_path / 'table.md').read_text()
 
 

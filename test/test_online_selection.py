@@ -65,6 +65,10 @@ def test_selection_picks_the_window_a_lagging_operator_needs():
     settings = res.settings(len(seqs))
     assert settings['game_state_window'] == lag_window and settings['selected_at'] == 6
     assert settings['validation']['losses'] == res.losses
+    # Chosen by the geometric mean over demonstrations (validation.py); the per-frame mean of
+    # every candidate is kept beside it.
+    assert settings['validation']['rule'] == res.rule == 'geometric'
+    assert set(settings['validation']['frame_losses']) == set(res.losses)
 
 
 def test_validation_simulates_the_node_control_as_replay_offline_does():

@@ -12,9 +12,11 @@ test *sequences* (frames within a sequence are strongly correlated, so a per-fra
 would be far too narrow). For the planners the losses are exact expectations under their state
 marginals, ``sum_pan m_t(pan) (pan - human_t)^2``, against the human's recorded (continuous) pan.
 
-Settings are chosen by validation on the training sequences only (:mod:`.selection`: fit on
-the first two thirds, score the executed pan's squared loss on the last third; ``--folds`` for
-more forward folds): ridge for LS/LS_C/LS_MI, l2 for MMP, the box bound of ``fit_lp`` (or l2 of
+Settings are chosen by validation on the training sequences only, by the learner node's protocol
+(:mod:`aioc_ros.online.validation`: three blocks of consecutive training sequences, each scored
+by a fit on the other two, the executed pan's squared loss per sequence, the geometric mean over
+sequences; ``--split forward --folds 1 --rule frames`` is the earlier protocol: fit on the
+first two thirds, score the last third per frame): ridge for LS/LS_C/LS_MI, l2 for MMP, the box bound of ``fit_lp`` (or l2 of
 Algorithm 2) for Adv, and ``window`` (the causal mean of X over that many frames, a grid that
 includes 1) for all; then each method is fitted on all training sequences with its choice.
 ``--no-select`` keeps fixed settings.
@@ -46,7 +48,8 @@ from ..baselines import regression as reg
 from ..core import fit, fit_lp, predict
 from ..data.sequences import CameraSequence
 from ..tasks import camera as cam
-from .selection import Selection, choose, choose_coordinatewise, format_params, grid
+from ..online.validation import (RULES, SCHEMES, Selection, choose, choose_coordinatewise,
+                                 format_params, grid)
 
 METHODS = ['LS', 'LS_C', 'LS_MI', 'MMP', 'MMP_SL', 'Adv', 'Adv_SL']
 COLORS = {'Human': 'black', 'LS': '#bbbbbb', 'LS_C': '#888888', 'LS_MI': '#8c564b',
@@ -105,7 +108,9 @@ class ExperimentConfig:
     start_smoothing_deg: float = 3.0
     variants: Tuple[str, ...] = ('same', 'embodiment')   # EMBODIMENTS names or 'embodiment'
     select: bool = True                       # choose settings by validation on train
-    folds: int = 1                            # forward validation folds (selection.py)
+    split: str = 'blocks'                     # validation splits (online/validation.py)
+    folds: int = 3                            # blocks (or forward folds)
+    rule: str = 'geometric'                   # per-sequence losses -> one (validation.py)
     windows: Tuple[int, ...] = (1, 15, 60)    # game_state_window grid (frames)
     ridges: Tuple[float, ...] = (0.0, 1e-3, 1e-2, 1e-1)   # LS* ridge per frame
     mmp_l2s: Tuple[float, ...] = (1e-3, 1e-2, 1e-1)
@@ -421,17 +426,19 @@ def _demos(seqs, learner_options, with_start, initial):
 def select_params(method: str, train: Sequence[CameraSequence], emb: Embodiment,
                   cfg: 'ExperimentConfig') -> Selection:
     """The method's settings chosen on the training sequences only: fit on the earlier ones,
-    score the executed pan's squared loss on the later ones (:mod:`.selection`)."""
+    score the executed pan's squared loss on the held-out ones (:mod:`aioc_ros.online.validation`,
+    the node's protocol)."""
     def score(params, fit_seqs, val_seqs):
         quiet = replace(cfg, progress=False)
         r, _ = run_method(method, fit_seqs, val_seqs, emb, params, quiet)
-        return sum(float(np.sum(x)) for x in r.squared), sum(x.size for x in r.squared)
+        return [float(np.sum(x)) for x in r.squared], [x.size for x in r.squared]
 
     axes, start = search_axes(method, cfg), default_params(method, cfg)
+    how = dict(scheme=cfg.split, n_folds=cfg.folds, rule=cfg.rule)
     if method in REGRESSIONS:          # cheap: every combination
-        return choose(grid(**axes), train, score, n_folds=cfg.folds)
+        return choose(grid(**axes), train, score, **how)
     # Planner fits take seconds to minutes: one axis at a time, from the defaults.
-    return choose_coordinatewise(axes, start, train, score, n_folds=cfg.folds)
+    return choose_coordinatewise(axes, start, train, score, **how)
 
 
 def run_variant(variant: str, train: Sequence[CameraSequence], test: Sequence[CameraSequence],
@@ -532,13 +539,14 @@ def write_selection_csv(path: Path, selections: dict) -> None:
     with open(path, 'w', newline='') as fh:
         w = csv.writer(fh)
         w.writerow(['variant', 'method', 'params', 'validation_squared_deg2', 'chosen',
-                    'fit_sequences', 'validation_sequences'])
+                    'fit_sequences', 'validation_sequences', 'rule',
+                    'validation_per_frame_deg2'])
         for (variant, method), sel in selections.items():
             n_fit = '+'.join(str(len(f)) for f, _ in sel.splits)
             n_val = '+'.join(str(len(v)) for _, v in sel.splits)
-            for c, loss in zip(sel.candidates, sel.losses):
+            for c, loss, frames in zip(sel.candidates, sel.losses, sel.frame_losses):
                 w.writerow([variant, method, format_params(c), f'{loss:.6g}',
-                            int(c == sel.chosen), n_fit, n_val])
+                            int(c == sel.chosen), n_fit, n_val, sel.rule, f'{frames:.6g}'])
 
 
 def write_csv(out: Path, results, summaries, infos, test) -> None:
@@ -707,9 +715,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--no-select', action='store_true',
                    help='fixed settings (window 1, --adv-bound, --mmp-l2, no ridge) instead of '
                         'choosing them by validation on the training sequences')
+    p.add_argument('--split', choices=SCHEMES, default=d.split,
+                   help='validation splits of the training sequences: blocks (each of --folds '
+                        'blocks scored by a fit on the others, the node\'s) or forward (fit on '
+                        'earlier, score later)')
     p.add_argument('--folds', type=int, default=d.folds,
-                   help='forward validation folds over the training sequences (default 1: fit '
+                   help='blocks, or forward folds (default 3; --split forward --folds 1: fit '
                         'on the first two thirds, score the last third)')
+    p.add_argument('--rule', choices=RULES, default=d.rule,
+                   help='validation loss of a candidate: geometric (mean over sequences of '
+                        'the log loss per frame, the node\'s) or frames (per scored frame)')
     p.add_argument('--windows', default=','.join(map(str, d.windows)),
                    help='game_state_window grid in frames (default 1,15,60)')
     p.add_argument('--ridges', default=','.join(f'{x:g}' for x in d.ridges),
@@ -743,7 +758,8 @@ def config_from_args(args) -> ExperimentConfig:
                            mmp_l2=args.mmp_l2, n_train=args.n_train, n_test=args.n_test,
                            max_frames=args.max_frames,
                            variants=('same',) if args.no_embodiment else _names(args.variants),
-                           select=not args.no_select, folds=args.folds,
+                           select=not args.no_select, split=args.split,
+                           folds=args.folds, rule=args.rule,
                            windows=_numbers(args.windows, int, '--windows'),
                            ridges=_numbers(args.ridges, float, '--ridges'),
                            mmp_l2s=_numbers(args.mmp_l2s, float, '--mmp-l2s'),

@@ -9,21 +9,26 @@ sequence's first frame, the camera starting at the operator's first pan at rest,
 followed between ticks, the next plan made from where the camera then is); the score is the
 squared pan error per frame against the operator.
 
-Folds: the demonstrations in order, cut into three blocks of consecutive sequences; each block
-is scored by a fit on the other two, so every demonstration is scored once. A single split
-(fit on the first two thirds, score the last) scores 7 of 23 sequences, and a few hard
-sequences then decide: on the bundled training bag, LS_C's window ranking on its last 7
-sequences differed from its ranking on every other block. The demonstrations of one session
-are treated as exchangeable (one operator, one game); a drifting operator would call for
-forward splits instead. Consecutive blocks, not shuffled sequences, so that neighbouring
-(correlated) sequences stay on one side.
+Folds and rule: :mod:`aioc_ros.online.validation`, the protocol the offline camera experiment
+uses too. The demonstrations in order, cut into three blocks of consecutive sequences; each
+block is scored by a fit on the other two, so every demonstration is scored once. A single
+split (fit on the first two thirds, score the last) scores 7 of 23 sequences, and a few hard
+sequences then decide. The demonstrations of one session are treated as exchangeable (one
+operator, one game); consecutive blocks, not shuffled sequences, so that neighbouring
+(correlated) sequences stay on one side. A candidate's score is the geometric mean over the
+scored demonstrations of each one's loss per frame (``rule='geometric'``): on the bundled
+training bag four sequences of the last block, on which long windows lose 2-4 times as much
+as X_t, made the per-frame mean choose X_t against every other block's ranking and the test
+bag's (docs/main-job.md has the measurement).
 
 The search is by coordinates, because a fit costs far more than a simulation: every window
 with both forecasts at the middle bound of the grid (one fit per window and fold), then every
 bound at the chosen window and forecast (one fit per further bound and fold). Validation fits
-stop at half the final fit's pricing rounds (the LP objective is within a few percent by then;
-it halves the cost). The ridge penalty of the forecast is chosen on the same folds by its
-forecast error of X (no planning needed).
+stop at half the final fit's pricing rounds (neither is converged at the cap; measured on three
+operators, fits at the full rounds changed the validation losses by up to 3 deg^2 but not which
+window the rule chooses on two of them, and on the third chose a worse one: not worth twice the
+cost). The ridge penalty of the forecast is chosen on the same folds by its forecast error of X
+(no planning needed).
 """
 from __future__ import annotations
 
@@ -40,6 +45,7 @@ from .forecast import (RIDGE_GRID, GameForecast, fit_forecast, forecast_error,
                        hold_forecast)
 from .planner import RecedingHorizonPlanner, game_state_ahead
 from .update_process import fit_lp_job
+from .validation import block_folds, choose_coordinatewise
 
 
 @dataclass(frozen=True)
@@ -57,6 +63,8 @@ class SelectionResult:
     n_validation: int              # demonstrations scored (all of them, once)
     fits: int                      # one-LP fits made
     seconds: float
+    rule: str = 'geometric'        # how per-demonstration losses became one (validation.py)
+    frame_losses: Dict[str, float] = None   # candidate label -> loss per scored frame
 
     @property
     def loss(self) -> float:
@@ -72,8 +80,10 @@ class SelectionResult:
                 'validation': {'loss': float(self.loss), 'n_folds': int(self.n_folds),
                                'n_train': int(self.n_train),
                                'n_validation': int(self.n_validation), 'fits': int(self.fits),
-                               'seconds': float(self.seconds),
-                               'losses': {k: float(v) for k, v in self.losses.items()}}}
+                               'seconds': float(self.seconds), 'rule': self.rule,
+                               'losses': {k: float(v) for k, v in self.losses.items()},
+                               'frame_losses': {k: float(v) for k, v in
+                                                (self.frame_losses or {}).items()}}}
 
 
 def label(window: int, bound: float, forecast: str) -> str:
@@ -81,14 +91,8 @@ def label(window: int, bound: float, forecast: str) -> str:
 
 
 def folds(n: int, k: int = 3):
-    """``k`` blocks of consecutive sequence indices (fewer for fewer sequences):
-    ``[(fit indices, scored indices), ...]``."""
-    if n < 2:
-        raise ValueError('selection needs at least 2 demonstrations')
-    k = min(k, n)
-    edges = [round(i * n / k) for i in range(k + 1)]
-    return [([j for j in range(n) if not a <= j < b], list(range(a, b)))
-            for a, b in zip(edges[:-1], edges[1:])]
+    """``k`` blocks of consecutive sequence indices (validation.block_folds)."""
+    return [(list(a), list(b)) for a, b in block_folds(n, k)]
 
 
 def executed_pan(seq: CameraSequence, planner: RecedingHorizonPlanner, weights: np.ndarray,
@@ -146,7 +150,7 @@ def _forecast_ridge(games, splits, horizon: int) -> float:
 
 def select_settings(sequences: Sequence[CameraSequence], config: LearnerConfig,
                     windows: Sequence[int], bounds: Sequence[float],
-                    forecasts: Sequence[str]) -> SelectionResult:
+                    forecasts: Sequence[str], rule: str = 'geometric') -> SelectionResult:
     """Choose (K, C, forecast) among the candidates (one candidate: that setting is fixed)."""
     start = time.perf_counter()
     windows = [int(k) for k in windows]
@@ -159,32 +163,33 @@ def select_settings(sequences: Sequence[CameraSequence], config: LearnerConfig,
     H = config.horizon
     games = [s.game_state for s in seqs]
     ridge = _forecast_ridge(games, splits, H) if 'ridge' in forecasts else RIDGE_GRID[0]
-    models = []         # per fold: {'hold': ..., 'ridge': ...}
+    # Per fit set (the sequences' identities): its forecasts, and w per (K, C).
+    models = {}
     for fit_idx, _ in splits:
         train = [games[i] for i in fit_idx if len(games[i]) >= H]
-        models.append({'hold': hold_forecast(H),
-                       'ridge': fit_forecast(train, H, ridge) if train else hold_forecast(H)})
+        models[tuple(id(seqs[i]) for i in fit_idx)] = {
+            'hold': hold_forecast(H),
+            'ridge': fit_forecast(train, H, ridge) if train else hold_forecast(H)}
     rounds = max(1, config.lp_max_iter // 2)
     weights: dict = {}
-    losses: Dict[str, float] = {}
 
-    def score(K: int, C: float, f: str) -> float:
-        key = label(K, C, f)
-        if key not in losses:
-            errors = []
-            for i, (fit_idx, val_idx) in enumerate(splits):
-                if (K, C, i) not in weights:
-                    weights[K, C, i] = fit_lp_job([seqs[j] for j in fit_idx],
-                                                  config.learner_options(), K, C, rounds)[0]
-                errors.append(control_errors([seqs[j] for j in val_idx], config, K,
-                                             weights[K, C, i], models[i][f]))
-            losses[key] = float(np.mean(np.concatenate(errors)))
-        return losses[key]
+    def score(params, fit, val):
+        (K, f), C = params['model'], params['lp_bound']
+        key = tuple(id(s) for s in fit)
+        if (K, C, key) not in weights:
+            weights[K, C, key] = fit_lp_job(fit, config.learner_options(), K, C, rounds)[0]
+        planner = RecedingHorizonPlanner(config)
+        errors = [(executed_pan(s, planner, weights[K, C, key], K, models[key][f])
+                   - s.pan_deg) ** 2 for s in val]
+        return [float(e.sum()) for e in errors], [e.size for e in errors]
 
-    middle = bounds[len(bounds) // 2]
-    K, f = min(((k, g) for k in windows for g in forecasts),
-               key=lambda kg: score(kg[0], middle, kg[1]))
-    C = min(bounds, key=lambda b: score(K, b, f))
-    return SelectionResult(K, C, f, ridge, models[0]['ridge'].lags, losses, len(splits),
+    sel = choose_coordinatewise(
+        {'model': [(k, g) for k in windows for g in forecasts], 'lp_bound': bounds},
+        {'model': (windows[0], forecasts[0]), 'lp_bound': bounds[len(bounds) // 2]},
+        seqs, score, scheme='blocks', n_folds=3, rule=rule)
+    lab = [label(c['model'][0], c['lp_bound'], c['model'][1]) for c in sel.candidates]
+    (K, f), C = sel.chosen['model'], sel.chosen['lp_bound']
+    return SelectionResult(K, C, f, ridge, models[next(iter(models))]['ridge'].lags,
+                           dict(zip(lab, sel.losses)), len(splits),
                            min(len(a) for a, _ in splits), len(seqs), len(weights),
-                           time.perf_counter() - start)
+                           time.perf_counter() - start, rule, dict(zip(lab, sel.frame_losses)))
