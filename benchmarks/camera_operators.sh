@@ -3,6 +3,10 @@
 # on the bundled operator and on each other operator model (docs/bags.md), under every learner
 # camera, settings chosen by validation on the training sequences. Writes results/ops/.
 #   bash benchmarks/camera_operators.sh            # the three runs side by side (3 processes)
+#   bash benchmarks/camera_operators.sh --split forward --folds 1 --rule frames
+#                                                  # the validation protocol of the figures in
+#                                                  # docs/camera.md (before online/validation.py)
+# Extra arguments go to every aioc-camera run.
 # Sizes: the first 10 training and 10 test sequences, 240 frames (4 s) each, 25 LP rounds, 30
 # MMP steps; MMP/Adv settings chosen on the same camera and reused for the others (the full
 # 23 + 23 with validation under all five cameras would take hours on 2 shared cores).
@@ -19,7 +23,7 @@ done
 for op in bundled ball_watcher anticipator; do
   if [ "$op" = bundled ]; then bags=bags; else bags="$OUT/$op"; fi
   nice -n 10 python -m aioc_ros.experiments.camera --bag-dir "$bags" --out "$OUT/camera_$op" \
-    "${COMMON[@]}" > "$OUT/camera_$op.log" 2>&1 &
+    "${COMMON[@]}" "$@" > "$OUT/camera_$op.log" 2>&1 &
 done
 wait
 python -m aioc_ros.experiments.operator_table bundled="$OUT/camera_bundled" \

@@ -53,13 +53,16 @@ def test_learner_config_reads_the_yaml_and_converts_command_line_values():
 def test_offline_main_job_beats_ls_c_and_ls_mi(tmp_path, window):
     """Bundled bags (~1 min each with a fixed window; 'auto' selects the settings on the
     training bag first, 24 fits: several minutes). Measured (docs/main-job.md): window 60 with
-    hold and box 10 (the old defaults) 15.96 deg^2, window 1 (X_t) 27.15, auto (it chose X_t,
-    box 3, ridge forecast) 23.91 -- above the issue's 16.1, so not asserted here -- against
-    LS_C 30.94 and LS_MI 29.55 on X_t; LS_C on the same 60-frame window gets 15.75."""
+    hold and box 10 (the old defaults) 15.96 deg^2, window 1 (X_t) 27.15, auto 15.85 (window
+    60, box 1, ridge forecast, chosen by the geometric rule; 23.91 with X_t when validation
+    scored per frame) against LS_C 30.94 and LS_MI 29.55 on X_t; LS_C on the same 60-frame
+    window gets 15.75."""
     params = {} if window == 'auto' else {'game_state_window': str(window), 'lp_bound': '10',
                                           'game_forecast': 'hold'}
     summary = run_offline(tmp_path, learner_params=params, log=lambda *a: None)
     node = summary[NODE]['squared']
+    if window == 'auto':
+        assert node <= 16.1, summary          # the issue's bar for the main job
     assert node < 0.95 * summary['LS_C']['squared'], summary
     assert node < 0.95 * summary['LS_MI']['squared'], summary
     chosen = int(summary['_settings']['settings/game_state_window'])
