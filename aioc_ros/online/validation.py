@@ -24,8 +24,8 @@ Rules (``rule``), how a candidate's per-sequence losses become one number:
   bundled training bag four of the 23 sequences (all in the last block) gave the 60-frame
   window 2-4 times the loss of X_t and the per-frame mean chose X_t (test 23.98 deg^2 against
   15.93 for the 60-frame window); over 20 fresh simulated training sets per operator model
-  (LS_C's window, three operators) this rule was never worse in expectation than the per-frame
-  mean.
+  (LS_C's window, three operators, three blocks) this rule was never worse in expectation than
+  the per-frame mean (benchmarks/selection_rules.py).
 * ``'frames'``: the mean loss per frame over all scored frames (the loss the test reports).
 """
 from __future__ import annotations
