@@ -11,7 +11,8 @@ from aioc_ros.experiments.navigation import score
 from aioc_ros.online import OnlineTaskAIOC, TaskLearnerConfig
 from aioc_ros.online.journal import ForeignJournal, Journal, journal_folder
 from aioc_ros.online.store import ForeignModel
-from aioc_ros.online.task_selection import empirical_marginals, forward_split
+from aioc_ros.online.task_selection import empirical_marginals
+from aioc_ros.online.validation import forward_splits
 from aioc_ros.tasks import navigation as nav
 
 SIZE = 5
@@ -227,8 +228,9 @@ def test_a_fixed_bound_is_never_selected_and_max_demonstrations_keeps_the_newest
 
 def test_forward_split_and_empirical_marginals(bags):
     _, _, train, _ = bags
-    assert forward_split(2) == ([0], [1])
-    assert forward_split(9) == (list(range(6)), [6, 7, 8])
+    # (the task selection's split: the shared protocol's forward split)
+    assert forward_splits(2) == [((0,), (1,))]
+    assert forward_splits(9) == [(tuple(range(6)), (6, 7, 8))]
     seq = train.sequences[0]
     md = empirical_marginals(train.task, seq, SIZE * SIZE)
     assert md.shape == (len(seq), SIZE * SIZE) and np.all(md.sum(axis=1) == 1)

@@ -6,7 +6,7 @@ task's loss between its empirical state marginals (one-hot of the demonstrated s
 marginals of the learner's equilibrium under the fitted w, in the demonstration's own game
 (its processes from its start, its features): exactly how a plan is judged, on demonstrations
 the fit has not seen. Earlier-fit-later-scored, unlike the camera's three folds
-(:mod:`aioc_ros.online.selection`), because a task's demonstrations come from different
+(:mod:`aioc_ros.online.selection`; both split with :mod:`aioc_ros.online.validation`), because a task's demonstrations come from different
 settings (maps, goals) in no particular order, and a forward split is what the node faces:
 learn from the past, act on what comes next.
 
@@ -23,6 +23,7 @@ import numpy as np
 
 from ..core import Demonstration, fit_lp, solve_game
 from ..tasks import DemonstrationSequence, Task
+from .validation import forward_splits
 
 
 @dataclass(frozen=True)
@@ -53,15 +54,6 @@ def label(bound: float) -> str:
     return f'C={float(bound):g}'
 
 
-def forward_split(n: int) -> tuple:
-    """``(fit indices, scored indices)``: the earlier two thirds fit, the last third (at least
-    one demonstration) is scored."""
-    if n < 2:
-        raise ValueError('selection needs at least 2 demonstrations')
-    cut = n - max(1, n // 3)
-    return list(range(cut)), list(range(cut, n))
-
-
 def empirical_marginals(task: Task, sequence: DemonstrationSequence,
                         n_states: int) -> np.ndarray:
     """(T, S) one-hot marginals of a sequence's demonstrated states (``task.state`` of each
@@ -90,7 +82,10 @@ def select_bound(task: Task, sequences: Sequence[DemonstrationSequence],
     if not bounds:
         raise ValueError('selection: needs at least one candidate bound')
     seqs = list(sequences)
-    fit_idx, val_idx = forward_split(len(seqs))
+    if len(seqs) < 2:
+        raise ValueError('selection needs at least 2 demonstrations')
+    # The shared protocol's forward split: fit on the first two thirds, score the last third.
+    ((fit_idx, val_idx),) = forward_splits(len(seqs))
     demos = [task.demonstration(s) for s in seqs]
     train = [demos[i] for i in fit_idx]
     losses: Dict[str, float] = {}
