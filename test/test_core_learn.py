@@ -129,3 +129,57 @@ def test_fit_lp_warm_start_reaches_the_same_optimum_in_fewer_rounds(rng):
     assert again.iterations <= full.iterations
     with pytest.raises(ValueError, match='warm_start'):
         fit_lp(demos, warm_start=[None])
+
+
+def test_fit_lp_resume_continues_to_the_cold_optimum_as_tasks_join_and_leave(rng):
+    demos = random_demos(rng, n=6)
+    first = fit_lp(demos[:4], bound=50.0)
+    assert first.converged and first.gap == pytest.approx(0.0, abs=1e-6)
+    # A demonstration joins: the same LP goes on (same objects keep their rows and columns).
+    grown = fit_lp(demos[:5], bound=50.0, resume=first.lp_state)
+    assert grown.converged
+    assert grown.objective == pytest.approx(fit_lp(demos[:5], bound=50.0).objective, abs=1e-8)
+    assert grown.history['priced'][0] == 5
+    # One leaves and another joins; then the box changes.
+    moved = fit_lp(demos[1:6], bound=50.0, resume=grown.lp_state)
+    assert moved.objective == pytest.approx(fit_lp(demos[1:6], bound=50.0).objective, abs=1e-8)
+    boxed = fit_lp(demos[1:6], bound=0.05, resume=moved.lp_state)
+    assert boxed.objective == pytest.approx(fit_lp(demos[1:6], bound=0.05).objective, abs=1e-8)
+    assert np.abs(boxed.weights).max() <= 0.05 + 1e-9
+    assert boxed.lp_state.n_tasks == 5
+    with pytest.raises(ValueError, match='resume'):
+        fit_lp(demos, resume=object())
+    with pytest.raises(ValueError, match='warm_start'):
+        fit_lp(demos, resume=boxed.lp_state, warm_start=[None] * 6)
+
+
+def test_fit_lp_gap_bounds_the_returned_weights_when_stopped_early(rng):
+    checked = 0
+    for _ in range(6):
+        demos = random_demos(rng, n=5, T=6)
+        best = fit_lp(demos, bound=5.0, tol=1e-10)
+        assert best.converged
+        for rounds in (1, 2, 3):
+            early = fit_lp(demos, bound=5.0, max_iter=rounds, price_limit=2)
+            assert all(p <= 2 for p in early.history['priced'])
+            if early.converged:
+                continue
+            # F(w) at the returned w lies between the optimum and optimum + the certified gap.
+            F = objective(demos, early.weights)
+            assert early.gap >= 0
+            assert best.objective - 1e-7 <= F <= best.objective + early.gap + 1e-7
+            checked += 1
+            uncertified = fit_lp(demos, bound=5.0, max_iter=rounds, price_limit=2, certify=False)
+            assert np.isnan(uncertified.gap) or uncertified.converged
+    assert checked >= 3
+
+
+def test_fit_lp_price_limit_still_converges_to_the_optimum(rng):
+    demos = random_demos(rng, n=6)
+    full = fit_lp(demos, bound=50.0)
+    limited = fit_lp(demos, bound=50.0, price_limit=2, max_iter=2000)
+    assert limited.converged
+    assert limited.objective == pytest.approx(full.objective, abs=1e-8)
+    assert max(limited.history['priced']) <= 2
+    with pytest.raises(ValueError, match='price_limit'):
+        fit_lp(demos, price_limit=0)

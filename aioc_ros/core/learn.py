@@ -81,6 +81,8 @@ class FitResult:
     history: dict = field(repr=False, default_factory=dict)
     fit_time: float = 0.0
     strategies: Optional[list] = field(repr=False, default=None)   # fit_lp: per-task support sets
+    gap: float = np.nan          # fit_lp: certified bound on F(w) - min F over the box (NaN: not priced)
+    lp_state: Optional[object] = field(repr=False, default=None)   # fit_lp: continue with resume=
 
 
 @one_blas_thread
