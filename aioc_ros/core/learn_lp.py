@@ -147,7 +147,8 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
     over the box at convergence, and whose ``feature_gap`` is
     ``(1/N) sum_n (Phi_n r_n - c_n)``, the slack ``u+ - u-``. ``gap`` bounds
     ``F(w) - min F`` over the box for the returned w (``lower``, ``upper`` in ``history`` per
-    fully priced solution); ``lp_state`` continues the fit (``resume``).
+    fully priced solution, ``bounds`` for the returned w); ``lp_state`` continues the fit
+    (``resume``).
     """
     demos = list(demonstrations)
     if not demos:
@@ -185,15 +186,17 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         kernels, max_strategies = state.kernels, state.max_strategies
     h = state.highs
     zero_w = np.zeros(K)
-    old = {id(t.demo): t for t in state.tasks}
-    # Tasks that are not in this fit leave the LP; the feature rows' right-hand side follows.
-    _remove_tasks(state, [t for t in state.tasks if id(t.demo) not in {id(d) for d in demos}])
-    tasks: List[_Task] = []
-    for n, d in enumerate(demos):
-        t = old.get(id(d))
-        if t is None:
-            t = _add_task(state, d, None if warm_start is None else warm_start[n], zero_w)
-        tasks.append(t)
+    # Earlier tasks are matched by the demonstration object (each object as often as it
+    # was there); those not in this fit leave the LP, new ones join.
+    pending: dict = {}
+    for t in state.tasks:
+        pending.setdefault(id(t.demo), []).append(t)
+    matched = [pending[id(d)].pop(0) if pending.get(id(d)) else None for d in demos]
+    _remove_tasks(state, [t for ts in pending.values() for t in ts])
+    tasks: List[_Task] = [
+        t if t is not None else
+        _add_task(state, d, None if warm_start is None else warm_start[n], zero_w)
+        for n, (d, t) in enumerate(zip(demos, matched))]
     state.tasks = tasks
     if bound != state.bound:
         for k in range(2 * K):
@@ -208,7 +211,7 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
     pool = ThreadPoolExecutor(workers) if workers > 1 else None
     converged, message = False, f'max_iter={max_iter} reached'
     hist = {'objective': [], 'added': [], 'time': [], 'lp_time': [], 'dropped': [],
-            'largest_set': [], 'priced': [], 'lower': [], 'upper': []}
+            'largest_set': [], 'priced': [], 'lower': [], 'upper': [], 'lp_iterations': []}
     it = 0
     w = np.zeros(K)
     x = y = None
@@ -234,6 +237,7 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         t_lp = time.perf_counter()
         h.run()
         hist['lp_time'].append(time.perf_counter() - t_lp)
+        hist['lp_iterations'].append(int(h.getInfo().simplex_iteration_count))
         if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
             return False
         state.solves += 1
@@ -307,6 +311,7 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
                 _add_row(state, t, brl.policy)
         hist['certify_priced'] = [len(rest)]
         lower, upper = _bounds(state, w, x, c_mean)
+    hist['bounds'] = [lower, upper]
     if pool is not None:
         pool.shutdown()
     slack = (x[:K] - x[K:2 * K]) / N if x is not None else np.zeros(K)
@@ -359,7 +364,7 @@ def _add_task(state: LPState, d: Demonstration, warm: Optional[StrategySets],
 def _returned(t: _Task, policy: np.ndarray, side: str) -> None:
     # A policy priced in again after its deletion: this task's LP would cycle through the
     # same few policies. Keep twice as many for it from now on (so deletion terminates).
-    if t.limit is not None and (side, _key(policy)) in t.dropped:
+    if t.limit is not None and t.dropped and (side, _key(policy)) in t.dropped:
         t.limit *= 2
         t.dropped.clear()
 
@@ -417,8 +422,10 @@ def _bounds(state: LPState, w: np.ndarray, x: np.ndarray, c_mean: np.ndarray) ->
 
 
 def _key(policy: np.ndarray) -> bytes:
-    # A 16-byte digest: the policies themselves are 100 kB each in the camera fit.
-    return hashlib.blake2b(np.ascontiguousarray(policy, dtype=np.int32).tobytes(),
+    # A 16-byte digest: the policies themselves are 100 kB each in the camera fit. Hashed as
+    # int16, half the bytes of int32 (hashing was 17% of a camera update); beyond 32767
+    # actions wrapped values only merge digests: a spurious doubling of a limit, no wrong result.
+    return hashlib.blake2b(np.ascontiguousarray(policy, dtype=np.int16).tobytes(),
                            digest_size=16).digest()
 
 

@@ -3,12 +3,13 @@ priority)."""
 from __future__ import annotations
 
 import ctypes
+import hashlib
 import os
 import signal
 import sys
 import threading
 import time
-from typing import Sequence, Tuple
+from typing import Optional, Sequence
 
 import numpy as np
 
@@ -16,14 +17,68 @@ from ..data.sequences import CameraSequence
 from .demonstrations import node_demonstration
 
 
+# The node's one-LP fit, kept in the update process between updates (the process lives as
+# long as the node): the next update continues its column and row generation instead of
+# restarting (``fit_lp(resume=)``). Lost with the process, then the next update starts cold.
+_LIVE: dict = {'key': None, 'state': None, 'demos': {}, 'updates': 0}
+# What the node's updates price per round (with its lp_max_iter rounds): the work of an update
+# stays bounded however many demonstrations the set holds (benchmarks/bench_online_update.py).
+NODE_PRICE_LIMIT = 32
+
+
 def fit_lp_job(sequences: Sequence[CameraSequence], learner_options: dict, window: int,
-               bound: float, max_iter: int) -> Tuple[np.ndarray, int, float, float]:
-    """One one-LP update (run in the update process): ``(w, rounds, objective, |g|)``."""
+               bound: float, max_iter: int, *, resume: bool = False,
+               price_limit: Optional[int] = None, certify_every: int = 1,
+               details: bool = False) -> tuple:
+    """One one-LP update (run in the update process): ``(w, rounds, objective, |g|)``, and a
+    dict of what it did as a fifth entry when ``details``.
+
+    ``resume``: continue from the previous ``resume`` call's LP when the learner options and
+    window are the same (sequences are matched by content; new ones join, missing ones leave);
+    otherwise start cold. ``price_limit``: tasks priced per round (``fit_lp``); with
+    ``max_iter`` it bounds the work of an update whatever the number of demonstrations.
+    ``certify_every``: price every task at the returned w (the certified gap) on every k-th
+    resumed update, and always when starting cold.
+    The details: ``gap`` (certified bound on F(w) - min F over the box, NaN when not
+    certified), ``lower``/``upper`` (on min F / F(w)), ``resumed``, ``joined``, ``left``,
+    ``priced`` (best-response pairs), ``lp_time``, ``fit_time`` (seconds).
+    """
     from ..core.learn_lp import fit_lp
-    demos = [node_demonstration(s, learner_options, window) for s in sequences]
-    res = fit_lp(demos, bound=bound, max_iter=max_iter)
-    return (np.asarray(res.weights, float), int(res.iterations), float(res.objective),
-            float(res.gradient_norm))
+    key = (repr(sorted(learner_options.items())), int(window))
+    cache = _LIVE['demos'] if resume and _LIVE['key'] == key else {}
+    digests = [_digest(s) for s in sequences]
+    demos = [cache.get(g) or node_demonstration(s, learner_options, window)
+             for g, s in zip(digests, sequences)]
+    previous = _LIVE['state'] if resume and _LIVE['key'] == key else None
+    joined = sum(g not in cache for g in digests)
+    left = len(set(cache) - set(digests))
+    certify = previous is None or _LIVE['updates'] % max(1, int(certify_every)) == 0
+    if resume:
+        _LIVE.update(key=None, state=None, demos={})     # until this fit has finished
+    res = fit_lp(demos, bound=bound, max_iter=max_iter, resume=previous,
+                 price_limit=price_limit, certify=certify)
+    if resume:
+        _LIVE.update(key=key, state=res.lp_state, demos=dict(zip(digests, demos)),
+                     updates=_LIVE['updates'] + 1 if previous is not None else 1)
+    out = (np.asarray(res.weights, float), int(res.iterations), float(res.objective),
+           float(res.gradient_norm))
+    if not details:
+        return out
+    h = res.history
+    lower, upper = (float(b) for b in h['bounds'])
+    return out + ({'gap': float(res.gap), 'lower': lower, 'upper': upper,
+                   'resumed': previous is not None, 'joined': joined, 'left': left,
+                   'priced': int(h['priced'].sum() + h.get('certify_priced', [0])[0]),
+                   'lp_time': float(h['lp_time'].sum()), 'fit_time': float(res.fit_time),
+                   'converged': bool(res.converged)},)
+
+
+def _digest(seq: CameraSequence) -> bytes:
+    h = hashlib.blake2b(digest_size=16)
+    for a in (seq.game_state, seq.pan_deg):
+        h.update(np.ascontiguousarray(a, float).tobytes())
+    h.update(repr((seq.rate_hz, seq.name)).encode())
+    return h.digest()
 
 
 def select_job(sequences: Sequence[CameraSequence], config) -> dict:
