@@ -236,8 +236,34 @@ def test_lp_update_method_re_solves_w_over_the_set():
     np.testing.assert_array_equal(on.learner.current_weights(), w)
     r3 = on.learn(_sequence(40, 4, 'd'))
     assert r3.demonstrations_used == 4 and on.learner.update_process_pid() != pid
+    assert r3.max_gap >= 0          # certified: every demonstration priced at the new w
     on.close()
     assert on.learner.update_process_pid() is None
+
+
+def test_lp_updates_continue_the_previous_lp_and_certify_the_new_w():
+    from aioc_ros.online import update_process
+    seqs = [_sequence(40, i, f's{i}') for i in range(5)]
+    opts = _config().learner_options()
+    first = update_process.fit_lp_job(seqs[:3], opts, 1, 10.0, 300, resume=True, details=True)
+    assert not first[4]['resumed'] and first[4]['joined'] == 3
+    # One joins: the same LP goes on, two tasks priced per round at most.
+    second = update_process.fit_lp_job(seqs[:4], opts, 1, 10.0, 300, resume=True,
+                                       price_limit=2, details=True)
+    d = second[4]
+    assert d['resumed'] and (d['joined'], d['left']) == (1, 0)
+    cold = update_process.fit_lp_job(seqs[:4], opts, 1, 10.0, 300, details=True)[4]
+    assert not cold['resumed']
+    # Both certify an interval holding min F (the column generation tails off on these
+    # long-horizon games and need not converge): the intervals must overlap.
+    for a, b in ((d, cold), (cold, d)):
+        assert 0 <= a['gap'] == pytest.approx(a['upper'] - a['lower'])
+        assert a['lower'] <= b['upper'] + 1e-9
+    # One leaves and one joins; then another window starts cold.
+    third = update_process.fit_lp_job(seqs[1:], opts, 1, 10.0, 300, resume=True, details=True)
+    assert third[4]['resumed'] and (third[4]['joined'], third[4]['left']) == (1, 1)
+    other = update_process.fit_lp_job(seqs[1:], opts, 3, 10.0, 300, resume=True, details=True)
+    assert not other[4]['resumed']
 
 
 def test_a_plan_solved_across_a_sequence_start_is_not_used():

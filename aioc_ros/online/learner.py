@@ -1,6 +1,7 @@
 """Online Algorithm 2: the Lagrange weights w learned from a growing demonstration set."""
 from __future__ import annotations
 
+import functools
 import multiprocessing
 import os
 import signal
@@ -19,7 +20,7 @@ from ..tasks import camera
 from .config import LearnerConfig
 from .demonstrations import node_demonstration
 from .forecast import GameForecast, fit_forecast, fit_forecast_validated, hold_forecast
-from .update_process import update_process_init, fit_lp_job, select_job
+from .update_process import NODE_PRICE_LIMIT, fit_lp_job, select_job, update_process_init
 
 # Warm-start strategy sets are kept for the newest this many demonstrations (each takes a few
 # MB: 305 states x T frames per strategy, up to max_strategies of them). An older one drawn
@@ -42,7 +43,7 @@ class UpdateReport:
     demonstrations_total: int
     objective: float                  # batch F(w) at the last step (before it)
     gradient_norm: float
-    max_gap: float                    # largest certified gap of the batch's equilibria
+    max_gap: float                    # largest certified gap of the batch's equilibria (lp: of F at the new w)
     iterations: int                   # double-oracle iterations, summed
     seconds: float
     selection: Optional[dict] = None  # the new settings when this update chose them
@@ -315,16 +316,20 @@ class OnlineLearner:
     def _update_lp(self, settings: dict, selection: Optional[dict], start: float) -> UpdateReport:
         """w = argmin F over the box |w| <= lp_bound, by column/row generation (learn_lp).
 
-        Costs about one equilibrium per demonstration and pricing round, so it grows with the
-        set; the subgradient steps cost the same however large the set is.
+        Each update continues the previous one's LP in the update process (new demonstrations
+        join it, those beyond max_demonstrations leave) and prices at most NODE_PRICE_LIMIT
+        demonstrations in each of its lp_max_iter rounds, so its work stays bounded however
+        large the set grows; the report's max_gap is the certified gap of the w it returns.
         """
         c = self.config
         n = len(self.sequences)
         use = c.resolve(settings)
-        w, iterations, objective, gradient_norm = self._in_process(
-            fit_lp_job, list(self.sequences), c.learner_options(), use['game_state_window'],
+        job = functools.partial(fit_lp_job, resume=True, price_limit=NODE_PRICE_LIMIT,
+                                details=True)
+        w, iterations, objective, gradient_norm, info = self._in_process(
+            job, list(self.sequences), c.learner_options(), use['game_state_window'],
             use['lp_bound'], c.lp_max_iter)
         self._install(settings, w)
         self.updates += 1
-        return UpdateReport(iterations, n, n, objective, gradient_norm, float('nan'), iterations,
+        return UpdateReport(iterations, n, n, objective, gradient_norm, info['gap'], iterations,
                             time.perf_counter() - start, selection)
