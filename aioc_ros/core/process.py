@@ -287,29 +287,11 @@ class DecisionProcess:
         return float(np.sum(self.marginals(policy) * reward))
 
 
-def _csr_matvec_public(csr: sparse.csr_matrix, x: np.ndarray, y: np.ndarray) -> None:
+def _csr_matvec(csr: sparse.csr_matrix, x: np.ndarray, y: np.ndarray) -> None:
+    """y += csr @ x (the numpy reference path). Through scipy's public operator only: its
+    private ``_sparsetools`` kernel saved about 2 us of dispatch per call, but may change or
+    go in any scipy release, and the compiled kernels are the fast path now."""
     y += csr @ x
-
-
-def _csr_matvec_direct(csr: sparse.csr_matrix, x: np.ndarray, y: np.ndarray) -> None:
-    """y += csr @ x, in place (y must be a contiguous float64 array; x is made one)."""
-    x = np.ascontiguousarray(x, dtype=np.float64)
-    _sparsetools.csr_matvec(csr.shape[0], csr.shape[1], csr.indptr, csr.indices, csr.data, x, y)
-
-
-# ``csr @ x`` spends about 2 us per call in scipy's operator dispatch, as long as the product
-# itself on these small matrices; a backward pass calls it T times. Use scipy's own kernel
-# directly when this scipy has it (checked once on a tiny matrix), the public operator otherwise.
-try:
-    from scipy.sparse import _sparsetools
-
-    _probe, _y = sparse.csr_matrix(np.array([[0.0, 2.0], [1.0, 0.0]])), np.zeros(2)
-    _csr_matvec_direct(_probe, np.array([1.0, 3.0]), _y)
-    if not np.allclose(_y, [6.0, 1.0]):
-        raise ImportError('unexpected csr_matvec result')
-    _csr_matvec = _csr_matvec_direct
-except Exception:                                    # noqa: BLE001 - any failure: use the public API
-    _csr_matvec = _csr_matvec_public
 
 
 def _initial_distribution(initial, S: int) -> np.ndarray:
