@@ -183,3 +183,15 @@ def test_fit_lp_price_limit_still_converges_to_the_optimum(rng):
     assert max(limited.history['priced']) <= 2
     with pytest.raises(ValueError, match='price_limit'):
         fit_lp(demos, price_limit=0)
+
+
+def test_fit_lp_strategies_warm_start_a_game_without_their_own_subgame_lp(rng):
+    from aioc_ros.core import solve_game
+    demos = random_demos(rng, n=3)
+    res = fit_lp(demos, bound=5.0)
+    for d, sets in zip(demos, res.strategies):
+        assert sets.lp is None          # fit_lp's sets carry no subgame LP of their own
+        cold = solve_game(d.demonstrator, d.learner, d.loss, d.features, res.weights, tol=1e-10)
+        warm = solve_game(d.demonstrator, d.learner, d.loss, d.features, res.weights, tol=1e-10,
+                          warm_start=sets)
+        assert warm.converged and warm.value == pytest.approx(cold.value, abs=1e-8)

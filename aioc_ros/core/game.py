@@ -172,7 +172,7 @@ class StrategySets:
     """
 
     def __init__(self, demonstrator: DecisionProcess, learner: DecisionProcess, loss: StateLoss,
-                 features: Features, kernels: str = 'numba'):
+                 features: Features, kernels: str = 'numba', subgame: bool = True):
         self.demonstrator, self.learner, self.loss, self.features = demonstrator, learner, loss, features
         self.kernels = check_kernels(kernels)
         T = demonstrator.horizon
@@ -190,7 +190,9 @@ class StrategySets:
         self.age_learner: list = []          # insertion counter, to keep the newest on pruning
         self.age_adversary: list = []
         self._clock = 0
-        self.lp = _SubgameLP()
+        # The subgame LP of solve_game, kept up to date as strategies join. fit_lp has its own
+        # LP (subgame=False): this one is then built only if solve_game is called with the sets.
+        self.lp: Optional[_SubgameLP] = _SubgameLP() if subgame else None
 
     @property
     def sizes(self) -> tuple:
@@ -236,7 +238,8 @@ class StrategySets:
         self.learner_policies.append(policy)
         self.learner_reduced.append(mlg.ravel())
         self.losses = np.vstack([self.losses, row[None, :]])
-        self.lp.add_learner(row)
+        if self.lp is not None:
+            self.lp.add_learner(row)
         self.age_learner.append(self._tick())
 
     def add_adversary(self, policy: np.ndarray, weights: np.ndarray) -> None:
@@ -248,7 +251,8 @@ class StrategySets:
         self.adversary_reduced.append(mdg.ravel())
         self.adversary_features.append(phi)
         self.losses = np.hstack([self.losses, col[:, None]])
-        self.lp.add_adversary(col, float(phi @ weights))
+        if self.lp is not None:
+            self.lp.add_adversary(col, float(phi @ weights))
         self.age_adversary.append(self._tick())
 
     def _tick(self) -> int:
@@ -279,14 +283,22 @@ class StrategySets:
         self.losses = self.losses[np.ix_(keep_j, keep_k)]
         self.age_learner = [self.age_learner[i] for i in keep_j]
         self.age_adversary = [self.age_adversary[i] for i in keep_k]
-        if not rebuild_lp:
-            return True
-        self.lp = _SubgameLP()
-        for k in range(keep_k.size):
-            self.lp.add_adversary(np.empty(0), 0.0)
-        for j in range(keep_j.size):
-            self.lp.add_learner(self.losses[j])
+        if rebuild_lp and self.lp is not None:
+            self.lp = None
+            self.subgame_lp()
         return True
+
+    def subgame_lp(self) -> _SubgameLP:
+        """The subgame LP over the current sets (built from the stored payoffs if missing;
+        psi is then 0 until ``set_psi``)."""
+        if self.lp is None:
+            lp = _SubgameLP()
+            for k in range(self.sizes[1]):
+                lp.add_adversary(np.empty(0), 0.0)
+            for j in range(self.sizes[0]):
+                lp.add_learner(self.losses[j])
+            self.lp = lp
+        return self.lp
 
 
 def _mix(weights: np.ndarray, stack: np.ndarray) -> np.ndarray:
@@ -423,7 +435,7 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         sets.add_learner(learner.best_response(sets.learner_cost(np.array([1.0])),
                                                maximize=False, kernels=kernels).policy)
     psi = sets.adversary_features.view @ w
-    sets.lp.set_psi(psi)
+    sets.subgame_lp().set_psi(psi)
 
     def adversary_response(q):
         return demonstrator.best_response(sets.adversary_reward(q, plus=feature_reward),
@@ -434,7 +446,7 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
 
     def certify():
         """Solve the subgame; both best responses and the bounds they give."""
-        out = sets.lp.solve()
+        out = sets.subgame_lp().solve()
         if out is None:
             return None
         value, q, r = out
@@ -487,7 +499,7 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
             recent = ([(q, r)] + recent)[: responses - 1]
         if max_strategies is not None and sets.prune(q_pad(q, sets.sizes[0]),
                                                      q_pad(r, sets.sizes[1]), max_strategies):
-            sets.lp.set_psi(sets.adversary_features.view @ w)
+            sets.subgame_lp().set_psi(sets.adversary_features.view @ w)
             pruned_since_solve = True
             recent = []                # their indices no longer match the sets
     else:

@@ -342,7 +342,9 @@ def _add_task(state: LPState, d: Demonstration, warm: Optional[StrategySets],
     h, kernels = state.highs, state.kernels
     h.addCol(-1.0, -_INF, _INF, 0, _NONE_I, _NONE_V)
     h.addRow(1.0, 1.0, 0, _NONE_I, _NONE_V)
-    t = _Task(d, StrategySets(d.demonstrator, d.learner, d.loss, d.features, kernels),
+    # The sets' own subgame LP is not needed here (the master LP holds their payoffs).
+    t = _Task(d, StrategySets(d.demonstrator, d.learner, d.loss, d.features, kernels,
+                              subgame=False),
               h.getNumCol() - 1, h.getNumRow() - 1, state.max_strategies)
     if warm is not None and min(warm.sizes) > 0:
         if (warm.demonstrator.n_states, warm.learner.n_states) != \
