@@ -10,8 +10,8 @@ sequences (``simulate_dataset(seed=3)``, the bundled operator), as the node buil
 * old: the update as the node made it before (``fit_lp_job`` cold: every task priced in every
   one of ``--rounds`` rounds, starting from nothing), at each count up to ``--old-max``.
 * new: the node's update path now (``fit_lp_job(..., resume=True, price_limit=...)``): the
-  run grows the set as a node would (an update after every few demonstrations; those updates
-  are timed too, as "growth"), and at each count times the update that adds one
+  run grows the set as a node would (an update after every ``--step`` demonstrations; those
+  updates are timed too, as "growth"), and at each count times the update that adds one
   demonstration to a set of count - 1.
 
 For both: seconds, LP seconds, rounds, best-response pairs priced, the certified bounds
@@ -62,18 +62,20 @@ def main(argv=None) -> None:
                     help='run the old update only up to this many demonstrations')
     ap.add_argument('--price-limit', type=int, default=update_process.NODE_PRICE_LIMIT)
     ap.add_argument('--rounds', type=int, default=60, help='the node\'s lp_max_iter')
-    ap.add_argument('--step', type=int, default=25,
+    ap.add_argument('--time-limit', type=float, default=update_process.NODE_TIME_LIMIT)
+    ap.add_argument('--step', type=int, default=50,
                     help='demonstrations added per growth update between the counts')
     args = ap.parse_args(argv)
     counts = [int(c) for c in args.counts.split(',')]
     t0 = time.perf_counter()
     pool = _pool(max(counts))
     print(f'{len(pool)} sequences, frames {min(map(len, pool))}..{max(map(len, pool))}; '
-          f'price_limit {args.price_limit}, rounds {args.rounds}')
+          f'price_limit {args.price_limit}, rounds {args.rounds}, time_limit {args.time_limit} s')
     print('| variant | demonstrations | time s | LP s | rounds | priced | lower | upper | gap | '
           'converged | peak RSS GB |')
     print('|---|---|---|---|---|---|---|---|---|---|---|')
-    new = dict(resume=True, price_limit=args.price_limit, details=True)
+    new = dict(resume=True, price_limit=args.price_limit, time_limit=args.time_limit,
+               details=True)
     have = 0
     for n in counts:
         if n <= args.old_max:

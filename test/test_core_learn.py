@@ -195,3 +195,12 @@ def test_fit_lp_strategies_warm_start_a_game_without_their_own_subgame_lp(rng):
         warm = solve_game(d.demonstrator, d.learner, d.loss, d.features, res.weights, tol=1e-10,
                           warm_start=sets)
         assert warm.converged and warm.value == pytest.approx(cold.value, abs=1e-8)
+
+
+def test_fit_lp_time_limit_stops_starting_rounds_and_still_certifies(rng):
+    demos = random_demos(rng, n=4)
+    res = fit_lp(demos, bound=50.0, time_limit=1e-9, price_limit=1)
+    assert res.iterations == 1 and 'time_limit' in res.message
+    assert res.gap >= 0 and res.history['certify_priced'][0] == 3
+    with pytest.raises(ValueError, match='time_limit'):
+        fit_lp(demos, time_limit=0)

@@ -88,7 +88,7 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
            progress: bool = False, kernels: str = 'numba',
            max_strategies: Optional[int] = 16, workers: int = 1,
            resume: Optional[LPState] = None, price_limit: Optional[int] = None,
-           certify: bool = True) -> FitResult:
+           certify: bool = True, time_limit: Optional[float] = None) -> FitResult:
     """Fit w by solving the constrained game of Definition 3 directly as one LP.
 
     Parameters
@@ -138,6 +138,10 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         in which nothing prices out keeps the LP solution, and the rotation goes on at the same
         w: convergence is still only claimed when every task was priced at one solution.
         None: every task every round (the behaviour before).
+    time_limit
+        Start no new round after this many seconds (then certify as below): a bound on the
+        wall time of a fit whose LP re-solves grow with the number of tasks (the node's
+        update). None: rounds only.
     certify
         When the last round did not price every task at the final solution, price the rest
         (without re-solving) so that ``result.gap`` certifies the returned w. False: ``gap`` is
@@ -160,6 +164,8 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         raise ValueError(f'workers: a positive integer, got {workers!r}')
     if max_strategies is not None and (int(max_strategies) != max_strategies or max_strategies < 4):
         raise ValueError(f'max_strategies: None or an integer >= 4, got {max_strategies!r}')
+    if time_limit is not None and not time_limit > 0:
+        raise ValueError(f'time_limit: None or positive seconds, got {time_limit!r}')
     if price_limit is not None and (int(price_limit) != price_limit or price_limit < 1):
         raise ValueError(f'price_limit: None or a positive integer, got {price_limit!r}')
     if resume is not None and warm_start is not None:
@@ -289,6 +295,9 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
             bar.set_postfix(F=f'{objective_value:.5g}', added=added)
         if added == 0 and np.isfinite(lower):
             converged, message = True, 'no column or row prices out'
+            break
+        if time_limit is not None and time.perf_counter() - start > time_limit:
+            message = f'time_limit={time_limit} s reached'
             break
         recent = hist['objective'][-patience - 1:]
         if ftol > 0 and len(recent) > patience and max(recent) - min(recent) <= ftol * scale:

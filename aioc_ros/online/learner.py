@@ -20,7 +20,7 @@ from ..tasks import camera
 from .config import LearnerConfig
 from .demonstrations import node_demonstration
 from .forecast import GameForecast, fit_forecast, fit_forecast_validated, hold_forecast
-from .update_process import NODE_PRICE_LIMIT, fit_lp_job, select_job, update_process_init
+from .update_process import NODE_PRICE_LIMIT, NODE_TIME_LIMIT, fit_lp_job, select_job, update_process_init
 
 # Warm-start strategy sets are kept for the newest this many demonstrations (each takes a few
 # MB: 305 states x T frames per strategy, up to max_strategies of them). An older one drawn
@@ -318,14 +318,15 @@ class OnlineLearner:
 
         Each update continues the previous one's LP in the update process (new demonstrations
         join it, those beyond max_demonstrations leave) and prices at most NODE_PRICE_LIMIT
-        demonstrations in each of its lp_max_iter rounds, so its work stays bounded however
-        large the set grows; the report's max_gap is the certified gap of the w it returns.
+        demonstrations in each of its lp_max_iter rounds, starting none after NODE_TIME_LIMIT
+        seconds, so its work stays bounded however large the set grows (plus one pricing of
+        every demonstration: the report's max_gap is the certified gap of the w it returns).
         """
         c = self.config
         n = len(self.sequences)
         use = c.resolve(settings)
         job = functools.partial(fit_lp_job, resume=True, price_limit=NODE_PRICE_LIMIT,
-                                details=True)
+                                time_limit=NODE_TIME_LIMIT, details=True)
         w, iterations, objective, gradient_norm, info = self._in_process(
             job, list(self.sequences), c.learner_options(), use['game_state_window'],
             use['lp_bound'], c.lp_max_iter)

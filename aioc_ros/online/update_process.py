@@ -24,19 +24,23 @@ _LIVE: dict = {'key': None, 'state': None, 'demos': {}, 'updates': 0}
 # What the node's updates price per round (with its lp_max_iter rounds): the work of an update
 # stays bounded however many demonstrations the set holds (benchmarks/bench_online_update.py).
 NODE_PRICE_LIMIT = 32
+# and the seconds after which an update starts no new round: the LP's re-solves grow with the
+# set (0.07 s at 80 demonstrations, about 1 s at 100 after a few rounds), the pricing does not.
+NODE_TIME_LIMIT = 40.0
 
 
 def fit_lp_job(sequences: Sequence[CameraSequence], learner_options: dict, window: int,
                bound: float, max_iter: int, *, resume: bool = False,
                price_limit: Optional[int] = None, certify_every: int = 1,
-               details: bool = False) -> tuple:
+               time_limit: Optional[float] = None, details: bool = False) -> tuple:
     """One one-LP update (run in the update process): ``(w, rounds, objective, |g|)``, and a
     dict of what it did as a fifth entry when ``details``.
 
     ``resume``: continue from the previous ``resume`` call's LP when the learner options and
     window are the same (sequences are matched by content; new ones join, missing ones leave);
     otherwise start cold. ``price_limit``: tasks priced per round (``fit_lp``); with
-    ``max_iter`` it bounds the work of an update whatever the number of demonstrations.
+    ``max_iter`` it bounds the pricing work of an update whatever the number of
+    demonstrations; ``time_limit`` (seconds, before certifying) bounds the LP re-solves too.
     ``certify_every``: price every task at the returned w (the certified gap) on every k-th
     resumed update, and always when starting cold.
     The details: ``gap`` (certified bound on F(w) - min F over the box, NaN when not
@@ -56,7 +60,7 @@ def fit_lp_job(sequences: Sequence[CameraSequence], learner_options: dict, windo
     if resume:
         _LIVE.update(key=None, state=None, demos={})     # until this fit has finished
     res = fit_lp(demos, bound=bound, max_iter=max_iter, resume=previous,
-                 price_limit=price_limit, certify=certify)
+                 price_limit=price_limit, certify=certify, time_limit=time_limit)
     if resume:
         _LIVE.update(key=key, state=res.lp_state, demos=dict(zip(digests, demos)),
                      updates=_LIVE['updates'] + 1 if previous is not None else 1)
