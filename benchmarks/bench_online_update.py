@@ -41,7 +41,8 @@ def _pool(n: int):
     from aioc_ros.data.basketball import simulate_dataset
     from aioc_ros.experiments.camera import ExperimentConfig, load_sequences
     train, _ = load_sequences(ExperimentConfig(n_train=23, n_test=1, progress=False))
-    return list(train) + list(simulate_dataset(n_sequences=max(0, n - len(train)), seed=3))
+    extra = simulate_dataset(n_sequences=n - len(train), seed=3) if n > len(train) else []
+    return list(train) + list(extra)
 
 
 def _rss_gb() -> float:
