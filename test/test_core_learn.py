@@ -204,3 +204,11 @@ def test_fit_lp_time_limit_stops_starting_rounds_and_still_certifies(rng):
     assert res.gap >= 0 and res.history['certify_priced'][0] == 3
     with pytest.raises(ValueError, match='time_limit'):
         fit_lp(demos, time_limit=0)
+
+
+def test_fit_lp_result_pickles_without_its_lp_state(rng):
+    import pickle
+    res = fit_lp(random_demos(rng, n=2), bound=5.0)
+    assert res.lp_state is not None
+    back = pickle.loads(pickle.dumps(res))
+    assert back.lp_state is None and back.objective == res.objective

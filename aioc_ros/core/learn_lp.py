@@ -62,8 +62,8 @@ class LPState:
     """The live one-LP fit, to continue from (``fit_lp(..., resume=result.lp_state)``).
 
     Holds the HiGHS model with its basis and each task's strategy sets (the support of the
-    last optimum and the policies priced in after it). In-process only (not picklable): the
-    node keeps it in its update process. A later fit matches demonstrations by identity (pass
+    last optimum and the policies priced in after it). In-process only: it pickles as None
+    (the node keeps it in its update process). A later fit matches demonstrations by identity (pass
     the same :class:`Demonstration` objects); others join, missing ones leave.
     """
 
@@ -79,6 +79,11 @@ class LPState:
     @property
     def n_tasks(self) -> int:
         return len(self.tasks)
+
+    def __reduce__(self):
+        # HiGHS models do not pickle: a fit result sent to another process (joblib workers,
+        # the node's update process) arrives without its state, as None, and resumes cold.
+        return (type(None), ())
 
 
 @one_blas_thread
