@@ -136,6 +136,7 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         demonstration). Demonstrations that are the same objects as the earlier fit's keep
         their part of the LP; new ones join, absent ones leave. ``bound`` may change;
         ``kernels`` and ``max_strategies`` are the earlier fit's. Excludes ``warm_start``.
+        The state is changed in place (the earlier result's ``lp_state`` is this one's).
     price_limit
         Price at most this many tasks per round: first those never priced (new
         demonstrations), then the others in rotation (the rotation carries over through
