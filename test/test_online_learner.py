@@ -266,6 +266,21 @@ def test_lp_updates_continue_the_previous_lp_and_certify_the_new_w():
     assert not other[4]['resumed']
 
 
+def test_lp_updates_certify_every_kth_resumed_update():
+    from aioc_ros.online import update_process
+    seqs = [_sequence(30, 10 + i, f'c{i}') for i in range(4)]
+    opts = _config().learner_options()
+    # One round pricing one task: only the certification can price the other three.
+    args = (opts, 2, 10.0, 50)
+    kw = dict(resume=True, price_limit=1, time_limit=1e-9, certify_every=2, details=True)
+    first = update_process.fit_lp_job(seqs, *args, **kw)[4]       # cold: always certified
+    second = update_process.fit_lp_job(seqs, *args, **kw)[4]
+    third = update_process.fit_lp_job(seqs, *args, **kw)[4]
+    assert not first['resumed'] and np.isfinite(first['gap'])
+    assert second['resumed'] and np.isnan(second['gap']) and second['priced'] == 1
+    assert third['resumed'] and np.isfinite(third['gap']) and third['priced'] == 4
+
+
 def test_a_plan_solved_across_a_sequence_start_is_not_used():
     """The plan of a tick that was solving when a new sequence started must not steer it:
     the camera starts the new sequence at its operator's first pan (Adv_SL)."""
