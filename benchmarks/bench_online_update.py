@@ -1,6 +1,6 @@
 """The node's one-LP update as demonstrations accumulate, old vs new in the same run (issue 10).
 
-    python benchmarks/bench_online_update.py [--counts 23,100,400] [--old-max 400]
+    python benchmarks/bench_online_update.py [--counts 23,100,400] [--old-max 100]
         [--price-limit 32] [--rounds 60]
 
 Prints figures, asserts nothing. Demonstrations: the 23 bundled training bags, then simulated
@@ -59,8 +59,9 @@ def _row(label, n, wall, out):
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--counts', default='23,100,400')
-    ap.add_argument('--old-max', type=int, default=400,
-                    help='run the old update only up to this many demonstrations')
+    ap.add_argument('--old-max', type=int, default=100,
+                    help='run the old update only up to this many demonstrations (at 400 it '
+                         'took 1460 s and more than 6 GB)')
     ap.add_argument('--price-limit', type=int, default=update_process.NODE_PRICE_LIMIT)
     ap.add_argument('--rounds', type=int, default=60, help='the node\'s lp_max_iter')
     ap.add_argument('--time-limit', type=float, default=update_process.NODE_TIME_LIMIT)
