@@ -67,10 +67,13 @@ def main(argv=None) -> None:
     ap.add_argument('--time-limit', type=float, default=update_process.NODE_TIME_LIMIT)
     ap.add_argument('--step', type=int, default=50,
                     help='demonstrations added per growth update between the counts')
+    ap.add_argument('--after', type=int, default=0,
+                    help='then this many more updates, one demonstration joining each (how '
+                         'the gap moves over a node\'s updates)')
     args = ap.parse_args(argv)
     counts = [int(c) for c in args.counts.split(',')]
     t0 = time.perf_counter()
-    pool = _pool(max(counts))
+    pool = _pool(max(counts) + args.after)
     print(f'{len(pool)} sequences, frames {min(map(len, pool))}..{max(map(len, pool))}; '
           f'price_limit {args.price_limit}, rounds {args.rounds}, time_limit {args.time_limit} s')
     print('| variant | demonstrations | time s | LP s | rounds | priced | lower | upper | gap | '
@@ -94,6 +97,10 @@ def main(argv=None) -> None:
         out = fit_lp_job(pool[:n], OPTIONS, WINDOW, BOUND, args.rounds, **new)
         _row('**new: one demonstration joins**', n, time.perf_counter() - t, out)
         have = n
+    for n in range(have + 1, have + 1 + args.after):
+        t = time.perf_counter()
+        out = fit_lp_job(pool[:n], OPTIONS, WINDOW, BOUND, args.rounds, **new)
+        _row('new: one more joins', n, time.perf_counter() - t, out)
     print(f'\nsuite time {time.perf_counter() - t0:.0f} s')
 
 
