@@ -1,6 +1,7 @@
 """Online Algorithm 2: the Lagrange weights w learned from a growing demonstration set."""
 from __future__ import annotations
 
+import functools
 import threading
 import time
 from dataclasses import dataclass
@@ -15,7 +16,8 @@ from .config import LearnerConfig
 from .demonstrations import node_demonstration
 from .forecast import GameForecast, fit_forecast, fit_forecast_validated, hold_forecast
 from .selection import selection_due
-from .update_process import UpdateAbandoned, UpdateProcessClient, fit_lp_job, select_job
+from .update_process import (NODE_PRICE_LIMIT, NODE_TIME_LIMIT, UpdateAbandoned,
+                             UpdateProcessClient, fit_lp_job, select_job)
 
 # Warm-start strategy sets are kept for the newest this many demonstrations (each takes a few
 # MB: 305 states x T frames per strategy, up to max_strategies of them). An older one drawn
@@ -34,7 +36,7 @@ class UpdateReport:
     demonstrations_total: int
     objective: float                  # batch F(w) at the last step (before it)
     gradient_norm: float
-    max_gap: float                    # largest certified gap of the batch's equilibria
+    max_gap: float                    # largest certified gap of the batch's equilibria (lp: of F at the new w)
     iterations: int                   # double-oracle iterations, summed
     seconds: float
     selection: Optional[dict] = None  # the new settings when this update chose them
@@ -244,16 +246,21 @@ class OnlineLearner(UpdateProcessClient):
     def _update_lp(self, settings: dict, selection: Optional[dict], start: float) -> UpdateReport:
         """w = argmin F over the box |w| <= lp_bound, by column/row generation (learn_lp).
 
-        Costs about one equilibrium per demonstration and pricing round, so it grows with the
-        set; the subgradient steps cost the same however large the set is.
+        Each update continues the previous one's LP in the update process (new demonstrations
+        join it, those beyond max_demonstrations leave) and prices at most NODE_PRICE_LIMIT
+        demonstrations in each of its lp_max_iter rounds, starting none after NODE_TIME_LIMIT
+        seconds, so its work stays bounded however large the set grows (plus one pricing of
+        every demonstration: the report's max_gap is the certified gap of the w it returns).
         """
         c = self.config
         n = len(self.sequences)
         use = c.resolve(settings)
-        w, iterations, objective, gradient_norm = self._in_process(
-            fit_lp_job, list(self.sequences), c.learner_options(), use['game_state_window'],
+        job = functools.partial(fit_lp_job, resume=True, price_limit=NODE_PRICE_LIMIT,
+                                time_limit=NODE_TIME_LIMIT, details=True)
+        w, iterations, objective, gradient_norm, info = self._in_process(
+            job, list(self.sequences), c.learner_options(), use['game_state_window'],
             use['lp_bound'], c.lp_max_iter)
         self._install(settings, w)
         self.updates += 1
-        return UpdateReport(iterations, n, n, objective, gradient_norm, float('nan'), iterations,
+        return UpdateReport(iterations, n, n, objective, gradient_norm, info['gap'], iterations,
                             time.perf_counter() - start, selection)
