@@ -106,7 +106,8 @@ def test_malformed_input_on_every_input_is_counted_and_changes_nothing(tmp_path,
                     # reliable with the 1000-deep queue: none lost at this pace
                     assert malformed_received == PER_INPUT, (key, received)
                 else:
-                    # settings keep the last 10, markers 100: a flood overwrites unread ones
+                    # map and terrain keep the last 1, the goal 10, markers 100: a flood
+                    # overwrites unread ones
                     assert 0 < malformed_received <= PER_INPUT, (key, received)
         proc.send_signal(signal.SIGINT)
         assert proc.wait(30) == 0, log.read_text()

@@ -1,5 +1,8 @@
 """The player plays a navigation bag over DDS: every pose, map, terrain, goal and marker arrives,
-and what arrives goes through msg_adapters into the navigation task as the recorded tasks."""
+and what arrives goes through msg_adapters into the navigation task as the recorded tasks; the
+latched topics are offered latched."""
+import time
+
 import numpy as np
 import pytest
 
@@ -57,3 +60,37 @@ def test_player_plays_a_navigation_bag_into_the_task(ros_node, nav_bag):  # noqa
         np.testing.assert_array_equal(cells, t.states)
     assert [m.data for m in decode['/demonstration/marker']] == \
         ['begin task_000', 'end task_000', 'begin task_001', 'end task_001']
+
+
+def test_player_latches_the_topics_the_bag_recorded_latched(ros_node, nav_bag):  # noqa: F811
+    """Terrain and map were recorded with TRANSIENT_LOCAL offered QoS: the player offers that
+    (as ros2 bag play does), so a late joiner gets the current map; the rest stay volatile."""
+    import signal
+
+    from rclpy.qos import DurabilityPolicy
+
+    from aioc_ros.data.bags import bag_info
+    bag, _tasks = nav_bag
+    recorded = {t.topic: t.durability for t in bag_info(bag).topics}
+    assert recorded == {'/navigation/terrain': 'transient_local',
+                        '/learner/map': 'transient_local', '/navigation/goal': 'volatile',
+                        '/demonstrator/pose': 'volatile', '/demonstration/marker': 'volatile'}
+    node, executor = ros_node
+    proc = start_player(bag, '--start-paused')       # publishers made, nothing played
+
+    def offered():
+        infos = {t: node.get_publishers_info_by_topic(t) for t in recorded}
+        return {t: i[0].qos_profile.durability for t, i in infos.items() if i} \
+            if all(infos.values()) else None
+    try:
+        deadline = time.monotonic() + 30
+        while offered() is None and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        got = offered()
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=30)
+    want = {t: DurabilityPolicy.TRANSIENT_LOCAL if d == 'transient_local'
+            else DurabilityPolicy.VOLATILE for t, d in recorded.items()}
+    assert got == want
+    assert proc.returncode == 0

@@ -59,9 +59,14 @@ class RawMessage(NamedTuple):
 
 @dataclass(frozen=True)
 class TopicSummary:
+    """``durability``: what the recording publishers offered, ``'transient_local'`` (latched,
+    e.g. a map) or ``'volatile'``; a player republishes the topic with it (as ``ros2 bag
+    play`` does) so that a late joiner gets a latched message."""
+
     topic: str
     msgtype: str
     count: int
+    durability: str = 'volatile'
 
 
 @dataclass(frozen=True)
@@ -261,6 +266,19 @@ def iter_raw(path: os.PathLike | str, topics: Iterable[str] | None = None,
             pass
 
 
+def offered_durability(connections) -> str:
+    """``'transient_local'`` when every recorded publisher of a topic offered it, else
+    ``'volatile'`` (rosbag2's rule for replay: a volatile offer among them means the topic was
+    not reliably latched; no recorded profile, e.g. a bag without QoS metadata, is volatile)."""
+    from rosbags.interfaces import QosDurability
+    offers = [q for c in connections
+              for q in (getattr(getattr(c, 'ext', None), 'offered_qos_profiles', None) or [])]
+    if offers and all(getattr(q, 'durability', None) == QosDurability.TRANSIENT_LOCAL
+                      for q in offers):
+        return 'transient_local'
+    return 'volatile'
+
+
 def bag_info(path: os.PathLike | str) -> BagInfo:
     """Summary of a bag from its metadata (cheap: does not read the messages). Accepts a
     rosbag2 directory or a bare .mcap/.db3 file, like every reader here."""
@@ -268,7 +286,8 @@ def bag_info(path: os.PathLike | str) -> BagInfo:
     reader = _open_reader(path)
     try:
         topics = tuple(sorted(
-            (TopicSummary(name, info.msgtype or '', info.msgcount)
+            (TopicSummary(name, info.msgtype or '', info.msgcount,
+                          offered_durability(info.connections))
              for name, info in reader.topics.items()), key=lambda t: t.topic))
         files = [path] if path.is_file() else list(path.iterdir())
         suffixes = {f.suffix for f in files}

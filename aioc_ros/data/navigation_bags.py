@@ -17,9 +17,10 @@ Timing: a task's marker, terrain, map and goal at its start t0 (1 ms apart, in t
 new map drops a goal it blocks, so the goal follows the map); its poses at t0 + (k + 1) / rate
 for k = 0..T-1 (one step to take in the setting before the first pose); 'end' at
 t0 + (T + 1) / rate; 1 s of silence to the next task. ``rate`` defaults to 10 steps per second.
-Terrain and map are recorded with TRANSIENT_LOCAL offered QoS (``ros2 bag play`` then latches
-them); the project's ``player`` publishes every topic RELIABLE/VOLATILE, so a subscriber must
-ask for VOLATILE durability to match it, and gets them because they are re-sent at every task.
+Terrain and map are recorded with TRANSIENT_LOCAL offered QoS (in metadata.yaml
+``offered_qos_profiles``, read back as :attr:`aioc_ros.data.bags.TopicSummary.durability`), so
+``ros2 bag play`` and the project's ``player`` latch them and a late joiner (the learner node
+subscribes TRANSIENT_LOCAL, keep last 1) gets the current ones; the other topics are volatile.
 
 What the topics cannot carry, because the learner must not see it, is the truth exact scoring
 needs: the demonstrator's true cost (theta . phi + noise) and so its optimal policy and exact

@@ -137,7 +137,8 @@ class Flooder(BackgroundNode):
 
     def __init__(self, task: str, domain_id: int):
         from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.qos import qos_profile_sensor_data
+        from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
+                               qos_profile_sensor_data)
         from std_msgs.msg import Float64MultiArray
         import msg_adapters as ma
         from ..nodes.learner import QOS_INPUT, QOS_LATCHED, QOS_OUTPUT
@@ -150,9 +151,16 @@ class Flooder(BackgroundNode):
         self.last_output = 0.0
         sample = {k: v[0][1] for k, v in malformed(task).items()}   # a message of each type
         sensor = {'/learner/pose', '/camera/joint_states'}
+        # Map and terrain latched, as the node asks for them (a volatile publisher would not
+        # match); the input queue's depth, so the flood is not thinned at this end.
+        latched = {'/navigation/terrain', '/learner/map'}
+        latched_input = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QOS_INPUT.depth,
+                                   reliability=ReliabilityPolicy.RELIABLE,
+                                   durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.pubs = {}
         for key, topic in TOPICS[task].items():
-            qos = qos_profile_sensor_data if topic in sensor else QOS_INPUT
+            qos = qos_profile_sensor_data if topic in sensor else \
+                latched_input if topic in latched else QOS_INPUT
             self.pubs[topic] = self.node.create_publisher(type(sample[key]), topic, qos)
         n = self.node
         n.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, QOS_OUTPUT)

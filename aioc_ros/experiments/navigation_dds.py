@@ -75,7 +75,8 @@ class NavigationClient(BackgroundNode):
         n.create_subscription(Float64MultiArray, '/learner/policy', self._on_policy, QOS_LATCHED)
         n.create_subscription(Float64MultiArray, '/learner/weights', self._on_weights,
                               QOS_LATCHED)
-        # Latched as a task's publisher should be (the node subscribes volatile: it matches).
+        # Latched, as the node subscribes to them (transient local: a volatile publisher
+        # would not match).
         self.pubs = {'/navigation/terrain': n.create_publisher(Float64MultiArray,
                                                                '/navigation/terrain', QOS_LATCHED),
                      '/learner/map': n.create_publisher(OccupancyGrid, '/learner/map',

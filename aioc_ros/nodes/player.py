@@ -9,10 +9,15 @@ bytes unchanged, so any message type that has a Python package installed can be 
                [--ros-args ...]
 
 QoS, chosen on purpose:
-- recorded topics: RELIABLE, VOLATILE, KEEP_LAST depth 100 (--qos-depth). Reliable so that a
-  learner sees every demonstration frame; depth 100 (1.7 s at 60 Hz per topic) absorbs the
-  bursts of a slow subscriber or of --rate > 1 without blocking or dropping. Volatile because
-  a late joiner must not get stale frames out of time.
+- recorded topics: RELIABLE, KEEP_LAST depth 100 (--qos-depth), and the durability the bag
+  recorded as offered (metadata.yaml ``offered_qos_profiles``; TRANSIENT_LOCAL only when every
+  recorded publisher offered it, as ``ros2 bag play`` decides). Reliable so that a learner sees
+  every demonstration frame; depth 100 (1.7 s at 60 Hz per topic) absorbs the bursts of a slow
+  subscriber or of --rate > 1 without blocking or dropping. Frames are recorded VOLATILE: a
+  late joiner must not get stale frames out of time. Latched topics (the navigation bags'
+  /navigation/terrain and /learner/map, nav2's /map) stay latched, so a subscriber that asks
+  for TRANSIENT_LOCAL (the learner node's navigation port) gets the current one when it joins
+  late; a VOLATILE subscriber still matches them.
 - /clock: BEST_EFFORT, KEEP_LAST 1, like rosbag2 and rclcpp::ClockQoS: only the newest time
   matters, a lost sample is superseded by the next one; rclpy's time source subscribes with
   best effort too, and a reliable subscriber would not match (which is the intended signal
@@ -198,12 +203,17 @@ class BagPlayer(Node):
                     self.get_logger().warning(f'topics not in the bag: {sorted(missing)}')
             self._start_ns, self._end_ns = start_ns, info.end_ns
 
-            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=options.qos_depth,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
+            # Durability as the bag recorded it offered (ros2 bag play's rule): latched
+            # topics (a map) stay latched for a late joiner, the rest are volatile.
+            durability = {t.topic: t.durability for t in info.topics}
             self._pubs = {}
             types = {m.topic: m.msgtype for m in self._messages}
             for topic, msgtype in sorted(types.items()):
+                qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=options.qos_depth,
+                                 reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL
+                                 if durability.get(topic) == 'transient_local'
+                                 else DurabilityPolicy.VOLATILE)
                 try:
                     cls = message_class(msgtype)
                 except (ImportError, AttributeError, ValueError):

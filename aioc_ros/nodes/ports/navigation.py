@@ -11,17 +11,20 @@ subscribed                      type                             QoS
 =============================== ================================ =====================================
 /demonstrator/pose              geometry_msgs/PoseStamped        reliable, keep last 1000, volatile
 /demonstration/marker           std_msgs/String                  reliable, keep last 100, volatile
-/navigation/terrain             std_msgs/Float64MultiArray       reliable, keep last 10, volatile
-/learner/map                    nav_msgs/OccupancyGrid           reliable, keep last 10, volatile
+/navigation/terrain             std_msgs/Float64MultiArray       reliable, keep last 1, transient local
+/learner/map                    nav_msgs/OccupancyGrid           reliable, keep last 1, transient local
 /navigation/goal                geometry_msgs/PoseStamped        reliable, keep last 10, volatile
 /learner/pose (optional)        geometry_msgs/PoseStamped        best effort, keep last 5 (sensor)
 =============================== ================================ =====================================
 
-Terrain and map are latched by their publishers (a bag recorded them TRANSIENT_LOCAL, and a
-task's publisher should offer that); the node asks for VOLATILE durability, which matches both
-a latching publisher and the project's ``player`` (RELIABLE/VOLATILE, re-sending them at every
-task). The price: a latched map published before the node subscribed is not delivered; publish
-the setting after the node is up (the player and the main job do).
+Terrain and map are latched, as ROS does it for a map (nav2's map_server publishes /map
+TRANSIENT_LOCAL): the bags record them with TRANSIENT_LOCAL offered QoS, the ``player``
+republishes them so, and the node subscribes TRANSIENT_LOCAL, keep last 1 -- so a node that
+starts (or is configured) after the map was published still gets the current map and terrain.
+Only the current one matters: a new one replaces it. A subscription that asks for
+TRANSIENT_LOCAL does not match a VOLATILE publisher (DDS request-offered rule), so a map or
+terrain publisher must latch (``ros2 topic pub --qos-durability transient_local``). The goal
+stays VOLATILE (the bags record it so).
 
 =============================== ================================ =====================================
 published                       type                             QoS
@@ -64,6 +67,10 @@ MAP_FRAME = 'map'
 QOS_SETTING = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
+# Map and terrain: latched, only the current one matters (see the module docstring).
+QOS_LATCHED_SETTING = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                                 reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
 QOS_MARKERS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -91,8 +98,9 @@ class NavigationPort(TaskPort):
         from aioc_ros.nodes.learner import QOS_INPUT, QOS_MARKER, QOS_OUTPUT
         n.subscription(PoseStamped, '/demonstrator/pose', self.on_demonstrator, QOS_INPUT)
         n.subscription(String, '/demonstration/marker', self.on_marker, QOS_MARKER)
-        n.subscription(Float64MultiArray, '/navigation/terrain', self.on_terrain, QOS_SETTING)
-        n.subscription(OccupancyGrid, '/learner/map', self.on_map, QOS_SETTING)
+        n.subscription(Float64MultiArray, '/navigation/terrain', self.on_terrain,
+                       QOS_LATCHED_SETTING)
+        n.subscription(OccupancyGrid, '/learner/map', self.on_map, QOS_LATCHED_SETTING)
         n.subscription(PoseStamped, '/navigation/goal', self.on_goal, QOS_SETTING)
         n.subscription(PoseStamped, '/learner/pose', self.on_learner_pose,
                        qos_profile_sensor_data)
