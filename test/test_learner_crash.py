@@ -117,8 +117,15 @@ def _kill_cycles(tmp_path, kills, seed):
     data_rng = np.random.default_rng(seed)
     state = tmp_path / 'learner.npz'
     folder = journal_folder(str(state))
+    # The three selectable settings fixed (at the node's values before a selection): with
+    # 'auto', every restart's relearn began with a validation selection (24 fits, 10-60 CPU-s
+    # here) in the update process, which runs at nice 10 by design -- on a loaded machine it
+    # got 0.2 CPU-s per second and the last relearn overran its 300 s wait (2 failures in 17
+    # runs, both with four suites side by side). What is tested here is the journal and the
+    # restart, not the selection (test_online_selection.py).
     params = {'state_file': str(state), 'min_frames': 10, 'max_demonstrations': 40,
-              'horizon': 12, 'diagnostics_period': 0.2, 'lp_max_iter': 30}
+              'horizon': 12, 'diagnostics_period': 0.2, 'lp_max_iter': 30,
+              'game_state_window': 1, 'lp_bound': 10.0, 'game_forecast': 'hold'}
     operator = _Operator(DOMAIN)
     accepted = {}             # entry id -> (name, frames), as the node reported before a kill
     logs, moments, with_update_process, model_saves_cut, journal_writes_cut = [], [], 0, 0, 0
