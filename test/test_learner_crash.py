@@ -52,8 +52,19 @@ class _Operator(BackgroundNode):
         self.stamp = 1000.0
         self.start()
 
-    def matched(self) -> bool:
-        return all(p.get_subscription_count() >= 1
+    def subscribers(self) -> set:
+        """Endpoint ids of every subscription on the three topics (the graph's view)."""
+        return {bytes(i.endpoint_gid) for p in (self.game, self.operator, self.marker)
+                for i in self.node.get_subscriptions_info_by_topic(p.topic_name)}
+
+    def matched(self, stale: frozenset = frozenset()) -> bool:
+        """A subscription other than ``stale`` on each topic. A SIGKILLed node's
+        subscriptions stay matched until its DDS lease runs out (it never said goodbye), so a
+        count >= 1 was true at once after a restart and the stream went to the dead node for
+        seconds (a whole cycle accepted nothing in one run)."""
+        return all(any(bytes(i.endpoint_gid) not in stale
+                       for i in self.node.get_subscriptions_info_by_topic(p.topic_name))
+                   and p.get_subscription_count() >= 1
                    for p in (self.game, self.operator, self.marker))
 
     def stream(self, prefix, stop_event, rng):
@@ -129,6 +140,7 @@ def _kill_cycles(tmp_path, kills, seed):
     operator = _Operator(DOMAIN)
     accepted = {}             # entry id -> (name, frames), as the node reported before a kill
     logs, moments, with_update_process, model_saves_cut, journal_writes_cut = [], [], 0, 0, 0
+    dead = frozenset()        # subscriptions of the killed nodes
     try:
         for cycle in range(kills + 1):
             method = 'lp' if cycle % 2 == 0 else 'subgradient'
@@ -157,7 +169,7 @@ def _kill_cycles(tmp_path, kills, seed):
                 journal_writes_cut += 'a write that did not finish' in text
                 if cycle == kills:
                     break
-                assert wait_until(operator.matched, 30)
+                assert wait_until(lambda: operator.matched(dead), 30)
                 stop_stream = threading.Event()
                 streamer = threading.Thread(target=operator.stream,
                                             args=(f'c{cycle:02d}', stop_stream, data_rng))
@@ -169,6 +181,7 @@ def _kill_cycles(tmp_path, kills, seed):
                                            if c.is_running())
                 text = log.read_text()
                 moments.append(text.strip().splitlines()[-1][:120] if text.strip() else '')
+                dead |= operator.subscribers()      # this node's, about to die
                 proc.send_signal(signal.SIGKILL)
                 proc.wait(10)
                 stop_stream.set()
