@@ -52,8 +52,19 @@ class _Operator(BackgroundNode):
         self.stamp = 1000.0
         self.start()
 
-    def matched(self) -> bool:
-        return all(p.get_subscription_count() >= 1
+    def subscribers(self) -> set:
+        """Endpoint ids of every subscription on the three topics (the graph's view)."""
+        return {bytes(i.endpoint_gid) for p in (self.game, self.operator, self.marker)
+                for i in self.node.get_subscriptions_info_by_topic(p.topic_name)}
+
+    def matched(self, stale: frozenset = frozenset()) -> bool:
+        """A subscription other than ``stale`` on each topic. A SIGKILLed node's
+        subscriptions stay matched until its DDS lease runs out (it never said goodbye), so a
+        count >= 1 was true at once after a restart and the stream went to the dead node for
+        seconds (a whole cycle accepted nothing in one run)."""
+        return all(any(bytes(i.endpoint_gid) not in stale
+                       for i in self.node.get_subscriptions_info_by_topic(p.topic_name))
+                   and p.get_subscription_count() >= 1
                    for p in (self.game, self.operator, self.marker))
 
     def stream(self, prefix, stop_event, rng):
@@ -117,11 +128,19 @@ def _kill_cycles(tmp_path, kills, seed):
     data_rng = np.random.default_rng(seed)
     state = tmp_path / 'learner.npz'
     folder = journal_folder(str(state))
+    # The three selectable settings fixed (at the node's values before a selection): with
+    # 'auto', every restart's relearn began with a validation selection (24 fits, 10-60 CPU-s
+    # here) in the update process, which runs at nice 10 by design -- on a loaded machine it
+    # got 0.2 CPU-s per second and the last relearn overran its 300 s wait (2 failures in 17
+    # runs, both with four suites side by side). What is tested here is the journal and the
+    # restart, not the selection (test_online_selection.py).
     params = {'state_file': str(state), 'min_frames': 10, 'max_demonstrations': 40,
-              'horizon': 12, 'diagnostics_period': 0.2, 'lp_max_iter': 30}
+              'horizon': 12, 'diagnostics_period': 0.2, 'lp_max_iter': 30,
+              'game_state_window': 1, 'lp_bound': 10.0, 'game_forecast': 'hold'}
     operator = _Operator(DOMAIN)
     accepted = {}             # entry id -> (name, frames), as the node reported before a kill
     logs, moments, with_update_process, model_saves_cut, journal_writes_cut = [], [], 0, 0, 0
+    dead = frozenset()        # subscriptions of the killed nodes
     try:
         for cycle in range(kills + 1):
             method = 'lp' if cycle % 2 == 0 else 'subgradient'
@@ -150,7 +169,7 @@ def _kill_cycles(tmp_path, kills, seed):
                 journal_writes_cut += 'a write that did not finish' in text
                 if cycle == kills:
                     break
-                assert wait_until(operator.matched, 30)
+                assert wait_until(lambda: operator.matched(dead), 30)
                 stop_stream = threading.Event()
                 streamer = threading.Thread(target=operator.stream,
                                             args=(f'c{cycle:02d}', stop_stream, data_rng))
@@ -162,6 +181,7 @@ def _kill_cycles(tmp_path, kills, seed):
                                            if c.is_running())
                 text = log.read_text()
                 moments.append(text.strip().splitlines()[-1][:120] if text.strip() else '')
+                dead |= operator.subscribers()      # this node's, about to die
                 proc.send_signal(signal.SIGKILL)
                 proc.wait(10)
                 stop_stream.set()
