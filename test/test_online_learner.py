@@ -313,3 +313,37 @@ def test_game_state_window_is_applied_to_demonstrations_and_to_plans():
                                              with_start=True).feature_counts
     np.testing.assert_allclose(on.learner._demo(0).feature_counts, raw)
     assert not np.allclose(raw, want)
+
+
+def test_a_receive_stall_within_a_sequence_neither_cuts_it_nor_resets_the_camera():
+    """A loaded publisher or node delivers a sequence's frames late, after more than gap_s of
+    receive silence, with contiguous stamps (test_learner_node.py's DDS test saw it under
+    load: the camera was reset to the operator's pan mid-sequence, 0 -> -14 deg in 2 frames).
+    The stream was delayed, not ended: one sequence, and the commands across the stall stay
+    within the learner's speed per frame of stamps between them."""
+    c = _config(learn=False, gap_s=0.5)
+    on = OnlineAIOC(c)
+    T, pause_at = 90, 45
+    X = np.full((T, 14), 0.5)
+    pan = np.linspace(20.0, -20.0, T)          # the operator sweeps away from the start
+    stall = 0.51                               # just over gap_s, as measured
+    cmds = []
+    for k in range(T):
+        stamp = 100.0 + k / FR
+        recv = 10.0 + k / FR + (stall if k >= pause_at else 0.0)
+        on.on_game_state(X[k], recv)
+        on.on_operator(stamp, pan[k], recv)
+        if k in (pause_at - 1, pause_at):
+            cmds.append(on.control(recv))
+    assert len(on.demonstrations.started) == 1
+    assert on.tracker.anchor[0] == 100.0                      # the first frame's reset only
+    before, after = cmds
+    # The operator is far from the camera at the stall: a reset there would show.
+    assert abs(pan[pause_at] - before.pan_deg) > 4.0
+    frames = round((after.stamp - before.stamp) * FR)
+    assert abs(after.pan_deg - before.pan_deg) <= c.max_speed * (1 + abs(frames - 1))
+    assert [len(s) for s in on.finished_sequences(10.0 + T / FR + stall + 1.0)] == [T]
+    # A real silence still cuts: the stamps jump as well.
+    on.on_game_state(X[0], 20.0)
+    assert on.on_operator(200.0, 0.0, 20.0)
+    assert len(on.demonstrations.started) == 2

@@ -11,7 +11,10 @@ it; what a frame holds and what a closed sequence becomes is theirs):
 * A silence of ``gap_s`` in receive time closes it, and so does a jump of ``gap_s`` in header
   stamps. After a silence the stream may start over (a new bag, a loop), so its stamps may
   restart; otherwise stamps going backwards and bursts (closer than ``min_stamp_interval``)
-  are rejected.
+  are rejected. A frame that ends a receive silence but whose stamp continues the open
+  sequence (no stamp gap) stays in it: the stream was delayed (a loaded publisher or node
+  delivering queued frames late), not ended. :meth:`poll` still closes a sequence after
+  ``gap_s`` without frames, so that the last one of a stream is learned.
 * Sequences shorter than ``min_frames`` are dropped (``demonstration/short_sequence``).
 
 Rejections are counted in the shared :class:`~aioc_ros.online.rejections.Rejections` under the
@@ -61,7 +64,8 @@ class SequenceCutter:
         """The stamp and timing checks of one frame: a silence or a stamp gap closes the open
         sequence into ``finished``; False (counted) for stamps backwards and bursts."""
         c = self.config
-        if self._last_frame_recv is not None and recv - self._last_frame_recv > c.gap_s:
+        if self._last_frame_recv is not None and recv - self._last_frame_recv > c.gap_s \
+                and not self._continues(stamp):
             self._close(finished)
             self._last_stamp = None
         if self._last_stamp is not None:
@@ -74,6 +78,15 @@ class SequenceCutter:
             if stamp - self._last_stamp > c.gap_s:
                 self._close(finished)
         return True
+
+    def _continues(self, stamp: float) -> bool:
+        """The frame's stamp follows the open sequence's last one (no stamp gap, no restart):
+        a silence in receive time before it is a stall of the publisher or of this process
+        (frames queued, then delivered in a burst), not the end of the sequence. Cutting there
+        would start a new sequence mid-demonstration and reset the learner to the operator."""
+        last = self._last_stamp
+        return self._open is not None and bool(self._open.frames) and last is not None \
+            and self.config.min_stamp_interval <= stamp - last <= self.config.gap_s
 
     @property
     def _starting(self) -> bool:
