@@ -283,7 +283,16 @@ def test_player_to_learner_over_dds_commands_at_the_configured_rate(tmp_path):
     rate = 1.0 / np.median(within)
     assert 8.0 <= rate <= 12.5, rate
     pans = np.asarray([c.pan_deg for c in listener.commands])
-    assert np.all(np.abs(pans) <= 30) and np.all(np.abs(np.diff(pans)[d < 0.5]) <= 2 * 6 + 1e-6)
+    assert np.all(np.abs(pans) <= 30)
+    # The camera follows the plan between commands, at most max_speed (2 deg) per frame, and a
+    # command is one frame ahead of the state it answers: two commands k frames of stamps apart
+    # differ by at most 2 (1 + |k - 1|). Not 2 x 6: under load ticks are missed (a slow solve,
+    # /clock arriving late) and consecutive commands were seen 15 and 24 frames apart, 13 and
+    # 22 deg along their plan. Beyond the horizon (29 frames) the plan's last state holds.
+    frames = np.minimum(np.rint(d * 60.0), 29)
+    step = np.abs(np.diff(pans))
+    assert np.all((step <= 2 * (1 + np.abs(frames - 1)) + 1e-6)[d < 0.5]), \
+        [(s, p) for s, p in zip(stamps, pans)]
 
 
 @pytest.mark.slow
