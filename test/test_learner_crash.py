@@ -219,7 +219,7 @@ def _kill_cycles(tmp_path, kills, seed):
     assert model.learned_through == max(int(f[:8]) for f in os.listdir(folder)
                                         if re.fullmatch(r'\d{8}\.npz', f))
     for log in logs:
-        assert 'Traceback' not in log.read_text(), log.read_text()
+        assert 'Traceback' not in _our_output(log.read_text()), log.read_text()
     print(f'\n{kills} SIGKILLs: {len(accepted)} accepted demonstrations all restored; '
           f'{with_update_process} kills with the update process running, {model_saves_cut} '
           f'during a model save, {journal_writes_cut} during a journal write; last lines before '
@@ -230,6 +230,35 @@ def _kill_cycles(tmp_path, kills, seed):
 def test_sigkill_at_random_moments_loses_no_accepted_demonstration(tmp_path):
     accepted = _kill_cycles(tmp_path, kills=3, seed=1)
     assert len(accepted) >= 3          # something was accepted to be checked
+
+
+# What a spawned child prints when its parent is SIGKILLed after starting it and before
+# sending it its work: multiprocessing's own bootstrap finds the pipe closed and exits 1. No
+# line of ours runs in it (the kill tests check separately that no such child survives).
+_SPAWN_BOOTSTRAP_EOF = re.compile(
+    r'Traceback \(most recent call last\):\n'
+    r'  File "<string>", line 1, in <module>\n'
+    r'(?:  File "[^"]*multiprocessing/spawn\.py", line \d+, in \w+\n(?:    .*\n)*)+'
+    r'EOFError: Ran out of input\n')
+
+
+def _our_output(text: str) -> str:
+    """A log without the spawn-bootstrap report of a child whose parent was killed."""
+    return _SPAWN_BOOTSTRAP_EOF.sub('', text)
+
+
+def test_our_output_keeps_every_other_traceback():
+    boot = ('Traceback (most recent call last):\n  File "<string>", line 1, in <module>\n'
+            '  File "/x/multiprocessing/spawn.py", line 122, in spawn_main\n'
+            '    exitcode = _main(fd, parent_sentinel)\n               ^^^^^\n'
+            '  File "/x/multiprocessing/spawn.py", line 130, in _main\n'
+            '    preparation_data = reduction.pickle.load(from_parent)\n'
+            'EOFError: Ran out of input\n')
+    ours = ('Traceback (most recent call last):\n  File "/x/aioc_ros/online/learner.py", '
+            'line 5, in update\n    raise ValueError\nValueError\n')
+    assert 'Traceback' not in _our_output('a\n' + boot + 'b\n')
+    assert 'Traceback' in _our_output('a\n' + boot + ours)
+    assert 'Traceback' in _our_output(boot.replace('EOFError: Ran out of input', 'KeyError: 1'))
 
 
 @pytest.mark.slow
