@@ -39,6 +39,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 import msg_adapters as ma
 from aioc_ros.online import LearnerConfig, OnlineAIOC
+from ..qos import QOS_INPUT, QOS_MARKER, QOS_OUTPUT
 
 # name: (description, range (lo, hi) or None or 'auto', read_only). Defaults come from
 # LearnerConfig. 'auto': a number or the string 'auto' (dynamically typed, so that both
@@ -134,7 +135,6 @@ class CameraPort:
     # entities
     def create_entities(self) -> None:
         n = self.node
-        from aioc_ros.nodes.learner import QOS_INPUT, QOS_MARKER, QOS_OUTPUT
         n.subscription(Float64MultiArray, '/game/state', self.on_game_state, QOS_INPUT)
         n.subscription(JointState, '/operator/joint_states', self.on_operator, QOS_INPUT)
         n.subscription(String, '/demonstration/marker', self.on_marker, QOS_MARKER)

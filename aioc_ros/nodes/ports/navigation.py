@@ -54,27 +54,19 @@ import time
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Path
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
-                       qos_profile_sensor_data)
+from rclpy.qos import qos_profile_sensor_data
 from std_msgs.msg import Float64MultiArray, String
 from visualization_msgs.msg import MarkerArray
 
 import msg_adapters as ma
 from aioc_ros.tasks.navigation import cell_to_world
+from ..qos import QOS_INPUT, QOS_LATCHED, QOS_MARKER, QOS_OUTPUT, QOS_SETTING
 from .task import TaskPort
 
 MAP_FRAME = 'map'
-QOS_SETTING = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
-# Map and terrain: latched, only the current one matters (see the module docstring).
-QOS_LATCHED_SETTING = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                                 reliability=ReliabilityPolicy.RELIABLE,
-                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
-QOS_MARKERS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
+# Map and terrain are latched (only the current one matters: see the module docstring), and
+# so is the expected occupancy, for a visualiser that joins late.
+QOS_LATCHED_SETTING = QOS_MARKERS = QOS_LATCHED
 
 class NavigationPort(TaskPort):
     """Poses, goal, terrain and map in; path, waypoint and expected occupancy out."""
@@ -95,7 +87,6 @@ class NavigationPort(TaskPort):
     # entities
     def create_entities(self) -> None:
         n = self.node
-        from aioc_ros.nodes.learner import QOS_INPUT, QOS_MARKER, QOS_OUTPUT
         n.subscription(PoseStamped, '/demonstrator/pose', self.on_demonstrator, QOS_INPUT)
         n.subscription(String, '/demonstration/marker', self.on_marker, QOS_MARKER)
         n.subscription(Float64MultiArray, '/navigation/terrain', self.on_terrain,
