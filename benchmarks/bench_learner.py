@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -36,7 +35,6 @@ class Driver(BackgroundNode):
     """Publisher of frames + subscriber of commands and diagnostics, in this process."""
 
     def __init__(self, domain_id: int):
-        from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64MultiArray, String
         import msg_adapters as ma
@@ -50,10 +48,8 @@ class Driver(BackgroundNode):
         self.sent = {}                  # frame stamp -> wall time published
         self.latencies = []
         self.command_walls = []
-        self.diag = {}
-        self._lock = threading.Lock()
         self.node.create_subscription(JointState, '/camera/pan_command', self._on_cmd, QOS_OUTPUT)
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, QOS_OUTPUT)
+        self.watch_learner_diagnostics()
         self.start()
 
     def _on_cmd(self, msg):
@@ -64,10 +60,6 @@ class Driver(BackgroundNode):
             sent = self.sent.get(stamp)
             if sent is not None:
                 self.latencies.append(now - sent)
-
-    def _on_diag(self, msg):
-        with self._lock:
-            self.diag = self.ma.diagnostics_to_dict(msg).get('learner: aioc', {})
 
     def play(self, seqs, rate_hz: float, t0: float) -> float:
         """Publish the sequences' frames at rate_hz wall (stamps 1/60 s apart); returns the
@@ -111,7 +103,7 @@ def run(args) -> None:
     try:
         wait_for_log(log, 'learner up', 60)
         driver = Driver(args.domain_id)
-        if not wait_until(lambda: driver.diag, 60):
+        if not wait_until(lambda: driver.diag(), 60):
             raise RuntimeError('no diagnostics from the learner')
         time.sleep(2.0)      # let every endpoint match before the first frame
         ps = psutil.Process(proc.pid)
@@ -136,21 +128,21 @@ def run(args) -> None:
         with driver._lock:
             lat = np.asarray(driver.latencies)
             cmds = np.asarray(driver.command_walls)
-        wait_until(lambda: int(driver.diag.get('received/operator', 0)) >= n60, 10)
-        d60 = dict(driver.diag)
+        wait_until(lambda: int(driver.diag().get('received/operator', 0)) >= n60, 10)
+        d60 = driver.diag()
         # 1 kHz: the same frames 16.7x faster.
         t_start = time.perf_counter()
         driver.play(seqs, 1000.0, t + 10.0)
         wall_1k = time.perf_counter() - t_start
         cpu2 = cpu_seconds()
         cpu_1k = [100 * (b - a) / wall_1k for a, b in zip(cpu1, cpu2)]
-        wait_until(lambda: int(driver.diag.get('received/operator', 0)) >= 2 * n60, 20)
+        wait_until(lambda: int(driver.diag().get('received/operator', 0)) >= 2 * n60, 20)
         time.sleep(1.5)
-        d1k = dict(driver.diag)
+        d1k = driver.diag()
         # Learning caught up?
-        wait_until(lambda: int(driver.diag.get('pending_updates', 1)) == 0
-                   and int(driver.diag.get('updates', 0)) >= 2 * len(seqs), 120, 0.5)
-        dend = dict(driver.diag)
+        wait_until(lambda: int(driver.diag().get('pending_updates', 1)) == 0
+                   and int(driver.diag().get('updates', 0)) >= 2 * len(seqs), 120, 0.5)
+        dend = driver.diag()
     finally:
         stop(proc)
         if driver is not None:

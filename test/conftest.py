@@ -26,3 +26,52 @@ def all_policies(S, A, T, mask=None):
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+# -- the learner node in-process (ROS imported only by the tests that use these) -------------
+
+@pytest.fixture
+def context(request):
+    """An rclpy context of the test's own, in its module's ``DOMAIN`` (node tests use 50-69,
+    one domain per module, so that process tests of different modules cannot cross-talk)."""
+    import rclpy
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx, domain_id=request.module.DOMAIN)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
+@pytest.fixture
+def learner_node(context):
+    """``learner_node(name=value, ...)``: an in-process learner node with those parameters (its
+    callbacks are called directly; nothing spins). Every node made is destroyed when the test
+    ends, also when it fails; a test may destroy one earlier (destroying twice is harmless)."""
+    from rclpy.parameter import Parameter
+    from aioc_ros.nodes.learner import LearnerNode
+    made = []
+
+    def make(**parameters):
+        node = LearnerNode(context=context, parameter_overrides=[
+            Parameter(name, value=value) for name, value in parameters.items()])
+        made.append(node)
+        return node
+    yield make
+    for node in made:
+        node.destroy_node()
+
+
+@pytest.fixture
+def feed_camera_sequence():
+    """``feed(port, n=40, t0=100.0, pan=..., name='s1')``: one marked camera demonstration of
+    ``n`` frames at 60 Hz through a learner's port callbacks."""
+    import math
+    from std_msgs.msg import String
+    import msg_adapters as ma
+
+    def feed(port, n=40, t0=100.0, pan=lambda k: 5 * math.sin(k / 20), name='s1'):
+        port.on_marker(String(data=f'begin {name}'))
+        for k in range(n):
+            port.on_game_state(ma.game_state_to_msg(np.full(14, 0.2 + 0.01 * (k % 10))))
+            port.on_operator(ma.joint_state_from_pan(pan(k), 0.0, t0 + k / 60))
+        port.on_marker(String(data=f'end {name}'))
+    return feed

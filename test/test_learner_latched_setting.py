@@ -7,15 +7,13 @@ import pytest
 
 import rclpy  # noqa: F401  (ros/dev extras, installed by test.sh: missing, it fails, not skips)
 
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from nav_msgs.msg import OccupancyGrid  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
-import msg_adapters as ma  # noqa: E402
 from aioc_ros.experiments.flood import valid_setting  # noqa: E402
 from aioc_ros.experiments.replay import start_learner, wait_for_log, wait_until  # noqa: E402
 from aioc_ros.nodes.background import BackgroundNode  # noqa: E402
-from aioc_ros.nodes.learner import QOS_LATCHED, QOS_OUTPUT  # noqa: E402
+from aioc_ros.nodes.learner import QOS_LATCHED  # noqa: E402
 
 pytestmark = pytest.mark.ros
 DOMAIN = 61
@@ -29,12 +27,8 @@ class _MapServer(BackgroundNode):
         n = self.node
         self.terrain = n.create_publisher(Float64MultiArray, '/navigation/terrain', QOS_LATCHED)
         self.map = n.create_publisher(OccupancyGrid, '/learner/map', QOS_LATCHED)
-        self.diagnostics: dict = {}
-        n.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, QOS_OUTPUT)
+        self.watch_learner_diagnostics()
         self.start()
-
-    def _on_diag(self, msg):
-        self.diagnostics = ma.diagnostics_to_dict(msg).get('learner: aioc', {})
 
 
 def test_a_map_and_terrain_latched_before_the_node_started_are_received(tmp_path):
@@ -50,11 +44,11 @@ def test_a_map_and_terrain_latched_before_the_node_started_are_received(tmp_path
         assert wait_for_log(log, 'learner up', 60), log.read_text()
 
         def received():
-            d = server.diagnostics
+            d = server.diag()
             return d.get('setting_inputs') == 'map, terrain' \
                 and int(d.get('received/map', 0)) == 1 and int(d.get('received/terrain', 0)) == 1
-        assert wait_until(received, 30), (server.diagnostics, log.read_text())
-        d = server.diagnostics
+        assert wait_until(received, 30), (server.diag(), log.read_text())
+        d = server.diag()
         # Accepted, not refused; and the goal (volatile, never sent) is not there.
         assert not [k for k in d if k.startswith('rejected/')], d
         assert int(d.get('received/goal', 0)) == 0

@@ -3,27 +3,23 @@ each state does (inactive: demonstrations journaled, no commands, no updates).
 
 Process tests run ``python -m aioc_ros.nodes.learner`` over DDS on localhost (domains 55-58).
 """
-import math
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
-from rclpy.parameter import Parameter
-from std_msgs.msg import String
 
 import msg_adapters as ma
 from aioc_ros.experiments.replay import dds_env, wait_for_log, wait_until
 from aioc_ros.nodes.background import BackgroundNode
-from aioc_ros.nodes.learner import QOS_OUTPUT, LearnerNode
+from aioc_ros.nodes.learner import QOS_OUTPUT, STATUS_NAME
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.ros
@@ -40,7 +36,7 @@ class _Client(BackgroundNode):
         self.node.create_subscription(
             DiagnosticArray, '/diagnostics',
             lambda m: self.diagnostics.append(
-                (time.monotonic(), ma.diagnostics_to_dict(m).get('learner: aioc', {}))),
+                (time.monotonic(), ma.diagnostics_to_dict(m).get(STATUS_NAME, {}))),
             QOS_OUTPUT)
         self.start()
 
@@ -113,62 +109,41 @@ def test_transitions_through_the_lifecycle_services(tmp_path):
             proc.wait()
 
 
-@pytest.fixture
-def context():
-    ctx = rclpy.context.Context()
-    rclpy.init(context=ctx, domain_id=56)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
+DOMAIN = 56               # the in-process tests' context (conftest)
 
 
-def _feed(port, n=40, t0=100.0, name='s1'):
-    port.on_marker(String(data=f'begin {name}'))
-    for k in range(n):
-        port.on_game_state(ma.game_state_to_msg(np.full(14, 0.2 + 0.01 * (k % 10))))
-        port.on_operator(ma.joint_state_from_pan(5 * math.sin(k / 20), 0.0, t0 + k / 60))
-    port.on_marker(String(data=f'end {name}'))
-
-
-def test_inactive_journals_demonstrations_without_commands_or_updates(context, tmp_path):
+def test_inactive_journals_demonstrations_without_commands_or_updates(learner_node,
+                                                                     feed_camera_sequence,
+                                                                     tmp_path):
     state = tmp_path / 'learner.npz'
-    node = LearnerNode(context=context, parameter_overrides=[
-        Parameter('autostart', value=False), Parameter('state_file', value=str(state)),
-        Parameter('min_frames', value=20), Parameter('selection_from', value=100)])
-    try:
-        assert node.online is None                        # unconfigured: nothing made yet
-        assert node.trigger_configure() == rclpy.lifecycle.TransitionCallbackReturn.SUCCESS
-        assert not node.active
-        _feed(node.port)
-        time.sleep(0.4)                                   # past marker_grace_s
-        node._on_control()                                # closes the sequence, no tick
-        assert node._tick is None
-        assert node.online.status()['journal_entries'] == 1     # journaled while inactive
-        time.sleep(1.0)
-        assert node.online.learner.updates == 0                 # ... but not learned
-        node.trigger_activate()
-        assert node.active
-        assert wait_until(lambda: node.online.learner.updates == 1, 120)
-        node._on_control()
-        assert node._tick is not None                     # control ticks again
-        node.trigger_deactivate()
-        node.trigger_cleanup()
-        assert node.online is None
-        assert node.trigger_configure() == rclpy.lifecycle.TransitionCallbackReturn.SUCCESS
-        assert len(node.online.learner.sequences) == 1    # reloaded from the journal
-    finally:
-        node.destroy_node()
+    node = learner_node(autostart=False, state_file=str(state), min_frames=20,
+                        selection_from=100)
+    assert node.online is None                        # unconfigured: nothing made yet
+    assert node.trigger_configure() == rclpy.lifecycle.TransitionCallbackReturn.SUCCESS
+    assert not node.active
+    feed_camera_sequence(node.port)
+    time.sleep(0.4)                                   # past marker_grace_s
+    node._on_control()                                # closes the sequence, no tick
+    assert node._tick is None
+    assert node.online.status()['journal_entries'] == 1     # journaled while inactive
+    time.sleep(1.0)
+    assert node.online.learner.updates == 0                 # ... but not learned
+    node.trigger_activate()
+    assert node.active
+    assert wait_until(lambda: node.online.learner.updates == 1, 120)
+    node._on_control()
+    assert node._tick is not None                     # control ticks again
+    node.trigger_deactivate()
+    node.trigger_cleanup()
+    assert node.online is None
+    assert node.trigger_configure() == rclpy.lifecycle.TransitionCallbackReturn.SUCCESS
+    assert len(node.online.learner.sequences) == 1    # reloaded from the journal
 
 
-def test_a_configure_that_fails_leaves_the_node_unconfigured(context):
-    node = LearnerNode(context=context, parameter_overrides=[
-        Parameter('autostart', value=False), Parameter('pan_min', value=10),
-        Parameter('pan_max', value=5)])
-    try:
-        assert node.trigger_configure() == rclpy.lifecycle.TransitionCallbackReturn.FAILURE
-        assert node.online is None
-        assert 'pan_min' in str(node._configure_error)
-        with pytest.raises(ValueError, match='pan_min'):
-            LearnerNode(context=context, parameter_overrides=[
-                Parameter('pan_min', value=10), Parameter('pan_max', value=5)])
-    finally:
-        node.destroy_node()
+def test_a_configure_that_fails_leaves_the_node_unconfigured(learner_node):
+    node = learner_node(autostart=False, pan_min=10, pan_max=5)
+    assert node.trigger_configure() == rclpy.lifecycle.TransitionCallbackReturn.FAILURE
+    assert node.online is None
+    assert 'pan_min' in str(node._configure_error)
+    with pytest.raises(ValueError, match='pan_min'):
+        learner_node(pan_min=10, pan_max=5)

@@ -3,7 +3,6 @@
 In-process tests call the node's callbacks directly (no spinning needed for what they check);
 process tests run ``python -m aioc_ros.nodes.learner`` over DDS on localhost in domains 50-69.
 """
-import math
 import signal
 import subprocess
 import sys
@@ -23,170 +22,136 @@ from std_msgs.msg import Float64MultiArray, String  # noqa: E402
 from aioc_ros.experiments.replay import dds_env, stop, wait_for_log, wait_until  # noqa: E402
 from aioc_ros.nodes import learner as learner_mod  # noqa: E402
 from aioc_ros.nodes.background import BackgroundNode  # noqa: E402
-from aioc_ros.nodes.learner import LearnerNode, find_config  # noqa: E402
+from aioc_ros.nodes.learner import find_config  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.ros
 
 
-@pytest.fixture
-def context():
-    ctx = rclpy.context.Context()
-    rclpy.init(context=ctx, domain_id=50)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
+DOMAIN = 50               # the in-process tests' context (conftest)
 
 
-def _node(context, **params):
-    overrides = [Parameter(k, value=v) for k, v in params.items()]
-    return LearnerNode(context=context, parameter_overrides=overrides)
+def test_bad_inputs_are_counted_dropped_and_the_node_survives(learner_node):
+    node = learner_node()
+    bad_game = [Float64MultiArray(data=[0.0] * 3),
+                Float64MultiArray(data=[float('nan')] * 14)]
+    wrong_layout = ma.game_state_to_msg(np.zeros(14))
+    wrong_layout.layout.dim[0].label = 'rgb'
+    bad_game.append(wrong_layout)
+    for m in bad_game:
+        node.port.on_game_state(m)
+    node.port.on_game_state(ma.game_state_to_msg(np.full(14, 0.5)))
+    bad_joint = [JointState(name=['tilt'], position=[0.0]),
+                 JointState(name=['camera_pan'], position=[]),
+                 JointState(name=['camera_pan'], position=[float('inf')]),
+                 ma.joint_state_from_pan(50.0, 0.0, 10.0)]
+    for m in bad_joint:
+        node.port.on_operator(m)
+    node.port.on_operator(ma.joint_state_from_pan(1.0, 0.0, 10.0))
+    node.port.on_operator(ma.joint_state_from_pan(1.0, 0.0, 9.0))          # backwards
+    node.port.on_operator(ma.joint_state_from_pan(1.0, 0.0, 10.0001))      # burst
+    node.port.on_marker(String(data='rewind'))
+    node.port.on_camera(JointState(name=['camera_pan'], position=[0.0, 1.0]))
+    counts = node.online.rejections.snapshot()
+    assert counts == {'game_state/wrong_size': 1, 'game_state/non_finite': 1,
+                      'game_state/bad_layout': 1, 'operator/unknown_joint': 1,
+                      'operator/wrong_size': 1, 'operator/non_finite': 1,
+                      'operator/angle_out_of_range': 1, 'operator/timestamp_backwards': 1,
+                      'operator/burst': 1, 'marker/unknown_marker': 1,
+                      'camera/wrong_size': 1}
+    # Still alive: good frames are accepted and a command comes out.
+    node.port.on_operator(ma.joint_state_from_pan(1.0, 0.0, 10.0 + 1 / 60))
+    assert node.online.demonstrations.frames_accepted == 2
+    assert node.online.control(time.monotonic()) is not None
+    status = node.online.status()
+    assert status['rejected_total'] == 11
+    assert status['rejected/operator/burst'] == 1
 
 
-def _feed(node, n=40, t0=100.0, pan=lambda k: 5 * math.sin(k / 20), name='s1'):
-    node.port.on_marker(String(data=f'begin {name}'))
-    for k in range(n):
-        node.port.on_game_state(ma.game_state_to_msg(np.full(14, 0.2 + 0.01 * (k % 10))))
-        node.port.on_operator(ma.joint_state_from_pan(pan(k), 0.0, t0 + k / 60))
-    node.port.on_marker(String(data=f'end {name}'))
+def test_parameters_bad_values_refused_with_reason_good_ones_rebuild_the_model(learner_node):
+    node = learner_node()
+    r = node.set_parameters_atomically([Parameter('pan_min', value=10),
+                                        Parameter('pan_max', value=5)])  # crossed limits
+    assert not r.successful and 'pan_min' in r.reason
+    r = node.set_parameters([Parameter('control_rate', value=55.0),
+                             Parameter('frame_rate', value=30.0)])[1]
+    assert not r.successful                                          # read-only
+    r = node.set_parameters([Parameter('max_speed', value=7)])[0]   # outside its range
+    assert not r.successful
+    r = node.set_parameters([Parameter('learner_model', value='magic')])[0]
+    assert not r.successful and 'learner_model' in r.reason
+    r = node.set_parameters([Parameter('state_file', value='/tmp/x.npz')])[0]  # read-only
+    assert not r.successful
+    assert node.online.planner.learner_options['max_speed'] == 2
+    r = node.set_parameters([Parameter('max_speed', value=1), Parameter('slip', value=0.1),
+                             Parameter('pan_min', value=-20)])
+    assert all(x.successful for x in r)
+    opts = node.online.planner.learner_options
+    assert opts['max_speed'] == 1 and opts['slip'] == 0.1 and opts['pan_limits'] == (-20, 30)
+    r = node.set_parameters([Parameter('control_rate', value=20.0)])[0]
+    assert r.successful and node.control_timer.timer_period_ns == int(1e9 / 20.0)
 
 
-def test_bad_inputs_are_counted_dropped_and_the_node_survives(context):
-    node = _node(context)
-    try:
-        bad_game = [Float64MultiArray(data=[0.0] * 3),
-                    Float64MultiArray(data=[float('nan')] * 14)]
-        wrong_layout = ma.game_state_to_msg(np.zeros(14))
-        wrong_layout.layout.dim[0].label = 'rgb'
-        bad_game.append(wrong_layout)
-        for m in bad_game:
-            node.port.on_game_state(m)
-        node.port.on_game_state(ma.game_state_to_msg(np.full(14, 0.5)))
-        bad_joint = [JointState(name=['tilt'], position=[0.0]),
-                     JointState(name=['camera_pan'], position=[]),
-                     JointState(name=['camera_pan'], position=[float('inf')]),
-                     ma.joint_state_from_pan(50.0, 0.0, 10.0)]
-        for m in bad_joint:
-            node.port.on_operator(m)
-        node.port.on_operator(ma.joint_state_from_pan(1.0, 0.0, 10.0))
-        node.port.on_operator(ma.joint_state_from_pan(1.0, 0.0, 9.0))          # backwards
-        node.port.on_operator(ma.joint_state_from_pan(1.0, 0.0, 10.0001))      # burst
-        node.port.on_marker(String(data='rewind'))
-        node.port.on_camera(JointState(name=['camera_pan'], position=[0.0, 1.0]))
-        counts = node.online.rejections.snapshot()
-        assert counts == {'game_state/wrong_size': 1, 'game_state/non_finite': 1,
-                          'game_state/bad_layout': 1, 'operator/unknown_joint': 1,
-                          'operator/wrong_size': 1, 'operator/non_finite': 1,
-                          'operator/angle_out_of_range': 1, 'operator/timestamp_backwards': 1,
-                          'operator/burst': 1, 'marker/unknown_marker': 1,
-                          'camera/wrong_size': 1}
-        # Still alive: good frames are accepted and a command comes out.
-        node.port.on_operator(ma.joint_state_from_pan(1.0, 0.0, 10.0 + 1 / 60))
-        assert node.online.demonstrations.frames_accepted == 2
-        assert node.online.control(time.monotonic()) is not None
-        status = node.online.status()
-        assert status['rejected_total'] == 11
-        assert status['rejected/operator/burst'] == 1
-    finally:
-        node.destroy_node()
+def test_settings_take_auto_or_a_number_and_refuse_anything_else_with_the_reason(learner_node):
+    node = learner_node(game_state_window=60)         # -p game_state_window:=60
+    assert node.online.config.game_state_window == 60
+    assert node.online.learner.in_force()['game_state_window'] == 60
+    for name, value, message in [('game_state_window', 'often', "'auto' or a whole number"),
+                                 ('game_state_window', 2.5, "'auto' or a whole number"),
+                                 ('lp_bound', -3.0, "'auto' or a positive number"),
+                                 ('game_forecast', 'linear', "'auto', 'hold' or 'ridge'"),
+                                 ('selection_from', 1, None)]:
+        r = node.set_parameters([Parameter(name, value=value)])[0]
+        assert not r.successful and (message is None or message in r.reason), (name, r)
+    r = node.set_parameters([Parameter('game_state_window', value='auto'),
+                             Parameter('lp_bound', value=3),
+                             Parameter('game_forecast', value='ridge'),
+                             Parameter('selection_windows', value=[1, 30])])
+    assert all(x.successful for x in r), r
+    c = node.online.config
+    assert (c.game_state_window, c.lp_bound, c.game_forecast) == ('auto', 3.0, 'ridge')
+    assert c.candidates('game_state_window') == (1, 30)
+    values = node.online.status()
+    assert values['settings/game_state_window/source'] == 'not yet chosen'
+    assert values['settings/lp_bound'] == 3.0
+    assert values['settings/lp_bound/source'] == 'fixed'
 
 
-def test_parameters_bad_values_refused_with_reason_good_ones_rebuild_the_model(context):
-    node = _node(context)
-    try:
-        r = node.set_parameters_atomically([Parameter('pan_min', value=10),
-                                            Parameter('pan_max', value=5)])  # crossed limits
-        assert not r.successful and 'pan_min' in r.reason
-        r = node.set_parameters([Parameter('control_rate', value=55.0),
-                                 Parameter('frame_rate', value=30.0)])[1]
-        assert not r.successful                                          # read-only
-        r = node.set_parameters([Parameter('max_speed', value=7)])[0]   # outside its range
-        assert not r.successful
-        r = node.set_parameters([Parameter('learner_model', value='magic')])[0]
-        assert not r.successful and 'learner_model' in r.reason
-        r = node.set_parameters([Parameter('state_file', value='/tmp/x.npz')])[0]  # read-only
-        assert not r.successful
-        assert node.online.planner.learner_options['max_speed'] == 2
-        r = node.set_parameters([Parameter('max_speed', value=1), Parameter('slip', value=0.1),
-                                 Parameter('pan_min', value=-20)])
-        assert all(x.successful for x in r)
-        opts = node.online.planner.learner_options
-        assert opts['max_speed'] == 1 and opts['slip'] == 0.1 and opts['pan_limits'] == (-20, 30)
-        r = node.set_parameters([Parameter('control_rate', value=20.0)])[0]
-        assert r.successful and node.control_timer.timer_period_ns == int(1e9 / 20.0)
-    finally:
-        node.destroy_node()
-
-
-def test_settings_take_auto_or_a_number_and_refuse_anything_else_with_the_reason(context):
-    node = _node(context, game_state_window=60)         # -p game_state_window:=60
-    try:
-        assert node.online.config.game_state_window == 60
-        assert node.online.learner.in_force()['game_state_window'] == 60
-        for name, value, message in [('game_state_window', 'often', "'auto' or a whole number"),
-                                     ('game_state_window', 2.5, "'auto' or a whole number"),
-                                     ('lp_bound', -3.0, "'auto' or a positive number"),
-                                     ('game_forecast', 'linear', "'auto', 'hold' or 'ridge'"),
-                                     ('selection_from', 1, None)]:
-            r = node.set_parameters([Parameter(name, value=value)])[0]
-            assert not r.successful and (message is None or message in r.reason), (name, r)
-        r = node.set_parameters([Parameter('game_state_window', value='auto'),
-                                 Parameter('lp_bound', value=3),
-                                 Parameter('game_forecast', value='ridge'),
-                                 Parameter('selection_windows', value=[1, 30])])
-        assert all(x.successful for x in r), r
-        c = node.online.config
-        assert (c.game_state_window, c.lp_bound, c.game_forecast) == ('auto', 3.0, 'ridge')
-        assert c.candidates('game_state_window') == (1, 30)
-        values = node.online.status()
-        assert values['settings/game_state_window/source'] == 'not yet chosen'
-        assert values['settings/lp_bound'] == 3.0
-        assert values['settings/lp_bound/source'] == 'fixed'
-    finally:
-        node.destroy_node()
-
-
-def test_restart_reloads_persisted_state_and_sets_a_corrupt_file_aside(context, tmp_path):
+def test_restart_reloads_persisted_state_and_sets_a_corrupt_file_aside(learner_node,
+                                                                       feed_camera_sequence,
+                                                                       tmp_path):
     state = tmp_path / 'learner.npz'
-    node = _node(context, state_file=str(state), min_frames=20, steps_per_demonstration=1)
-    try:
-        _feed(node, 40)
-        node._on_control()            # the tick hands finished sequences to the worker
-        for s in node.online.finished_sequences(time.monotonic() + 10.0):
-            node._work.put(s)
-        assert wait_until(lambda: node.online.learner.updates >= 1 and state.exists(), 60)
-        w = node.online.learner.current_weights()
-    finally:
-        node.destroy_node()
-    again = _node(context, state_file=str(state))
-    try:
-        assert again.online.persistence['status'] == 'loaded'
-        np.testing.assert_array_equal(again.online.learner.current_weights(), w)
-        assert len(again.online.learner.sequences) == 1
-        assert again.online.status()['journal'] == '1 loaded, 0 relearned, 0 set aside'
-    finally:
-        again.destroy_node()
+    node = learner_node(state_file=str(state), min_frames=20, steps_per_demonstration=1)
+    feed_camera_sequence(node.port, 40)
+    node._on_control()            # the tick hands finished sequences to the worker
+    for s in node.online.finished_sequences(time.monotonic() + 10.0):
+        node._work.put(s)
+    assert wait_until(lambda: node.online.learner.updates >= 1 and state.exists(), 60)
+    w = node.online.learner.current_weights()
+    node.destroy_node()
+    again = learner_node(state_file=str(state))
+    assert again.online.persistence['status'] == 'loaded'
+    np.testing.assert_array_equal(again.online.learner.current_weights(), w)
+    assert len(again.online.learner.sequences) == 1
+    assert again.online.status()['journal'] == '1 loaded, 0 relearned, 0 set aside'
+    again.destroy_node()
     state.write_bytes(b'\x00garbage')
-    third = _node(context, state_file=str(state))
-    try:
-        assert third.online.persistence['status'] == 'corrupt'
-        assert list(tmp_path.glob('learner.npz.corrupt-*'))
-        # The demonstration is in the journal: back, to be relearned from w = 0.
-        assert len(third.online.learner.sequences) == 1 and third.online.relearn_pending == 1
-        third._on_diagnostics()       # reported as a warning, not a crash
-    finally:
-        third.destroy_node()
+    third = learner_node(state_file=str(state))
+    assert third.online.persistence['status'] == 'corrupt'
+    assert list(tmp_path.glob('learner.npz.corrupt-*'))
+    # The demonstration is in the journal: back, to be relearned from w = 0.
+    assert len(third.online.learner.sequences) == 1 and third.online.relearn_pending == 1
+    third._on_diagnostics()       # reported as a warning, not a crash
 
 
-def test_recording_is_readable_back(context, tmp_path):
+def test_recording_is_readable_back(learner_node, feed_camera_sequence, tmp_path):
     from mcap_ros2.reader import read_ros2_messages
     rec = tmp_path / 'rec.mcap'
-    node = _node(context, record=str(rec))
-    try:
-        _feed(node, 20)
-        node._control(time.monotonic(), None)
-        node._on_diagnostics()
-    finally:
-        node.destroy_node()
+    node = learner_node(record=str(rec))
+    feed_camera_sequence(node.port, 20)
+    node._control(time.monotonic(), None)
+    node._on_diagnostics()
+    node.destroy_node()
     assert rec.exists() and not Path(str(rec) + '.partial').exists()
     topics = {}
     for m in read_ros2_messages(str(rec)):

@@ -5,7 +5,6 @@ import time
 import numpy as np
 import pytest
 
-import rclpy
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
 
@@ -17,18 +16,7 @@ from aioc_ros.nodes.learner import LearnerNode
 pytestmark = pytest.mark.ros
 
 
-@pytest.fixture
-def context():
-    ctx = rclpy.context.Context()
-    rclpy.init(context=ctx, domain_id=68)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
-
-
-def _navigation(context, **params):
-    overrides = [Parameter('task', value='navigation')] + [
-        Parameter(k, value=v) for k, v in params.items()]
-    return LearnerNode(context=context, parameter_overrides=overrides)
+DOMAIN = 68               # the in-process tests' context (conftest)
 
 
 def _send_setting(node):
@@ -43,62 +31,58 @@ def test_unknown_task_is_refused_with_the_known_ones(context):
         LearnerNode(context=context, parameter_overrides=[Parameter('task', value='arm')])
 
 
-def test_navigation_parameters_are_prefixed_checked_and_rebuild_the_model(context):
-    node = _navigation(context, **{'navigation.p_learner': 0.8})
-    try:
-        assert node.online.task.parameters['p_learner'] == 0.8
-        r = node.set_parameters([Parameter('navigation.p_learner', value=1.5)])[0]
-        assert not r.successful and 'p_learner' in r.reason
-        r = node.set_parameters([Parameter('navigation.size', value=12)])[0]
-        assert not r.successful                                      # read-only
-        r = node.set_parameters([Parameter('task', value='camera')])[0]
-        assert not r.successful                                      # read-only
-        old = node.online.task
-        r = node.set_parameters([Parameter('navigation.p_learner', value=0.6)])[0]
-        assert r.successful
-        assert node.online.task is not old and node.online.task.parameters['p_learner'] == 0.6
-        r = node.set_parameters([Parameter('control_rate', value=5.0)])[0]
-        assert r.successful and node.control_timer.timer_period_ns == int(1e9 / 5.0)
-    finally:
-        node.destroy_node()
+def test_navigation_parameters_are_prefixed_checked_and_rebuild_the_model(learner_node):
+    node = learner_node(task='navigation', **{'navigation.p_learner': 0.8})
+    assert node.online.task.parameters['p_learner'] == 0.8
+    r = node.set_parameters([Parameter('navigation.p_learner', value=1.5)])[0]
+    assert not r.successful and 'p_learner' in r.reason
+    r = node.set_parameters([Parameter('navigation.size', value=12)])[0]
+    assert not r.successful                                      # read-only
+    r = node.set_parameters([Parameter('task', value='camera')])[0]
+    assert not r.successful                                      # read-only
+    old = node.online.task
+    r = node.set_parameters([Parameter('navigation.p_learner', value=0.6)])[0]
+    assert r.successful
+    assert node.online.task is not old and node.online.task.parameters['p_learner'] == 0.6
+    r = node.set_parameters([Parameter('control_rate', value=5.0)])[0]
+    assert r.successful and node.control_timer.timer_period_ns == int(1e9 / 5.0)
 
 
-def test_navigation_setting_and_pose_give_a_plan_path_waypoint_and_markers(context, tmp_path):
+def test_navigation_setting_and_pose_give_a_plan_path_waypoint_and_markers(learner_node,
+                                                                          tmp_path):
     rec = tmp_path / 'nav.mcap'
-    node = _navigation(context, record=str(rec))
-    try:
-        published = []
-        node.publish = lambda pub, msg: published.append((pub.topic_name, msg)) or True
-        _send_setting(node)
-        assert node.online.rejections.snapshot() == {}
-        cmd = node.online.control(time.monotonic())
-        assert cmd is not None and node.port.publish_command(cmd)
-        topics = dict(published)
-        path = ma.poses_from_path(topics['/learner/plan'])
-        H = node.online.task.horizon
-        assert path.shape == (H, 4)
-        np.testing.assert_allclose(path[0, 1:3], [0.5, 0.5])        # from the learner's cell
-        assert path[0, 0] == pytest.approx(1000.0)                   # stamped as its pose
-        assert np.all(np.diff(path[:, 0]) == pytest.approx(0.1))     # step_rate 10 Hz
-        steps = np.abs(np.diff(path[:, 1:3], axis=0)).sum(axis=1)
-        assert np.all(np.isin(steps, [0.0, 1.0]))                    # one cell per step at most
-        cells = (np.floor(path[:, 2]) * 9 + np.floor(path[:, 1])).astype(int)
-        assert 4 * 9 + 4 not in cells                                # never in the obstacle
-        wp = ma.pose_from_msg(topics['/learner/next_waypoint'], 'map')
-        np.testing.assert_allclose([wp.x, wp.y], path[1, 1:3])
-        markers = topics['/learner/expected_occupancy'].markers
-        assert len(markers) == H + 1 and markers[0].action == markers[0].DELETEALL
-        # A map that blocks the goal drops it: no plan until a new goal comes.
-        blocked = _obstacle_map(1001.0)
-        data = np.frombuffer(blocked.data, np.int8).copy()
-        data[8 * 9 + 8] = 100
-        import array
-        blocked.data = array.array('b', data.tobytes())
-        node.port.on_map(blocked)
-        node.port.on_learner_pose(_pose(0.5, 0.5, 1001.0))
-        assert node.online.control(time.monotonic()) is None
-    finally:
-        node.destroy_node()
+    node = learner_node(task='navigation', record=str(rec))
+    published = []
+    node.publish = lambda pub, msg: published.append((pub.topic_name, msg)) or True
+    _send_setting(node)
+    assert node.online.rejections.snapshot() == {}
+    cmd = node.online.control(time.monotonic())
+    assert cmd is not None and node.port.publish_command(cmd)
+    topics = dict(published)
+    path = ma.poses_from_path(topics['/learner/plan'])
+    H = node.online.task.horizon
+    assert path.shape == (H, 4)
+    np.testing.assert_allclose(path[0, 1:3], [0.5, 0.5])        # from the learner's cell
+    assert path[0, 0] == pytest.approx(1000.0)                   # stamped as its pose
+    assert np.all(np.diff(path[:, 0]) == pytest.approx(0.1))     # step_rate 10 Hz
+    steps = np.abs(np.diff(path[:, 1:3], axis=0)).sum(axis=1)
+    assert np.all(np.isin(steps, [0.0, 1.0]))                    # one cell per step at most
+    cells = (np.floor(path[:, 2]) * 9 + np.floor(path[:, 1])).astype(int)
+    assert 4 * 9 + 4 not in cells                                # never in the obstacle
+    wp = ma.pose_from_msg(topics['/learner/next_waypoint'], 'map')
+    np.testing.assert_allclose([wp.x, wp.y], path[1, 1:3])
+    markers = topics['/learner/expected_occupancy'].markers
+    assert len(markers) == H + 1 and markers[0].action == markers[0].DELETEALL
+    # A map that blocks the goal drops it: no plan until a new goal comes.
+    blocked = _obstacle_map(1001.0)
+    data = np.frombuffer(blocked.data, np.int8).copy()
+    data[8 * 9 + 8] = 100
+    import array
+    blocked.data = array.array('b', data.tobytes())
+    node.port.on_map(blocked)
+    node.port.on_learner_pose(_pose(0.5, 0.5, 1001.0))
+    assert node.online.control(time.monotonic()) is None
+    node.destroy_node()
     # What it received and published is recorded with the messages' own schemas.
     from mcap.reader import make_reader
     with open(rec, 'rb') as f:
@@ -110,23 +94,20 @@ def test_navigation_setting_and_pose_give_a_plan_path_waypoint_and_markers(conte
     assert kinds['/navigation/terrain'] == 'std_msgs/msg/Float64MultiArray'
 
 
-def test_navigation_demonstration_is_cut_and_learned(context):
-    node = _navigation(context)
-    try:
-        _send_setting(node)
-        node.port.on_marker(String(data='begin demo'))
-        for k in range(5):
-            node.port.on_demonstrator(_pose(0.5 + k, 0.5, 900.0 + 0.1 * k))
-        node.port.on_marker(String(data='end demo'))
-        time.sleep(0.4)                              # past marker_grace_s
-        node._on_control()                           # closes it and queues it for learning
-        from aioc_ros.experiments.replay import wait_until
-        assert wait_until(lambda: node.online.learner.updates == 1, 120)
-        seq = node.online.learner.sequences[0]
-        assert seq.name == 'demo' and len(seq) == 5
-        assert np.any(node.online.learner.current_weights() != 0)
-    finally:
-        node.destroy_node()
+def test_navigation_demonstration_is_cut_and_learned(learner_node):
+    node = learner_node(task='navigation')
+    _send_setting(node)
+    node.port.on_marker(String(data='begin demo'))
+    for k in range(5):
+        node.port.on_demonstrator(_pose(0.5 + k, 0.5, 900.0 + 0.1 * k))
+    node.port.on_marker(String(data='end demo'))
+    time.sleep(0.4)                              # past marker_grace_s
+    node._on_control()                           # closes it and queues it for learning
+    from aioc_ros.experiments.replay import wait_until
+    assert wait_until(lambda: node.online.learner.updates == 1, 120)
+    seq = node.online.learner.sequences[0]
+    assert seq.name == 'demo' and len(seq) == 5
+    assert np.any(node.online.learner.current_weights() != 0)
 
 
 def test_the_command_line_or_a_params_file_picks_the_tasks_yaml(tmp_path):
@@ -156,7 +137,8 @@ def _grid_port(node):
     return NavigationPort(node)
 
 
-def test_a_third_party_task_runs_on_the_node_through_its_registered_port(context, monkeypatch):
+def test_a_third_party_task_runs_on_the_node_through_its_registered_port(learner_node, context,
+                                                                         monkeypatch):
     from importlib.metadata import EntryPoint
     from aioc_ros.nodes import ports
     from aioc_ros.tasks import base
@@ -167,15 +149,12 @@ def test_a_third_party_task_runs_on_the_node_through_its_registered_port(context
                         lambda group: tasks if group == base.ENTRY_POINT_GROUP else [])
     monkeypatch.setattr(ports, 'entry_points',
                         lambda group: node_ports if group == ports.ENTRY_POINT_GROUP else [])
-    node = LearnerNode(context=context, parameter_overrides=[
-        Parameter('task', value='grid2'), Parameter('grid2.p_learner', value=0.9)])
-    try:
-        assert node.online.task.name == 'grid2'
-        assert node.online.task.parameters['p_learner'] == 0.9     # its prefix
-        _send_setting(node)
-        assert node.online.control(time.monotonic()) is not None
-    finally:
-        node.destroy_node()
+    node = learner_node(**{'task': 'grid2', 'grid2.p_learner': 0.9})
+    assert node.online.task.name == 'grid2'
+    assert node.online.task.parameters['p_learner'] == 0.9     # its prefix
+    _send_setting(node)
+    assert node.online.control(time.monotonic()) is not None
+    node.destroy_node()
     # Registered as a task but without a port: refused, naming the group to register in.
     monkeypatch.setattr(ports, 'entry_points', lambda group: [])
     with pytest.raises(ValueError, match='aioc_ros.node_ports'):

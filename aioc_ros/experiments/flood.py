@@ -136,7 +136,6 @@ class Flooder(BackgroundNode):
     weights and command/plan topic."""
 
     def __init__(self, task: str, domain_id: int):
-        from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
                                qos_profile_sensor_data)
         from std_msgs.msg import Float64MultiArray
@@ -144,8 +143,6 @@ class Flooder(BackgroundNode):
         from ..nodes.learner import QOS_INPUT, QOS_LATCHED, QOS_OUTPUT
         super().__init__(f'flood_{task}', domain_id)
         self.task, self._ma = task, ma
-        self._lock = threading.Lock()
-        self.diagnostics: dict = {}
         self.weights: List[np.ndarray] = []
         self.outputs = 0
         self.last_output = 0.0
@@ -163,7 +160,7 @@ class Flooder(BackgroundNode):
                 latched_input if topic in latched else QOS_INPUT
             self.pubs[topic] = self.node.create_publisher(type(sample[key]), topic, qos)
         n = self.node
-        n.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, QOS_OUTPUT)
+        self.watch_learner_diagnostics()
         n.create_subscription(Float64MultiArray, '/learner/weights', self._on_weights,
                               QOS_LATCHED)
         out_type = type(self._output_sample())
@@ -177,11 +174,6 @@ class Flooder(BackgroundNode):
         from sensor_msgs.msg import JointState
         return JointState()
 
-    def _on_diag(self, msg):
-        d = self._ma.diagnostics_to_dict(msg).get('learner: aioc', {})
-        with self._lock:
-            self.diagnostics = d
-
     def _on_weights(self, msg):
         w = self._ma.array_from_multiarray(msg)
         with self._lock:
@@ -191,10 +183,6 @@ class Flooder(BackgroundNode):
         with self._lock:
             self.outputs += 1
             self.last_output = time.monotonic()
-
-    def diag(self) -> dict:
-        with self._lock:
-            return dict(self.diagnostics)
 
     def publish(self, topic: str, msg) -> None:
         self.pubs[topic].publish(msg)

@@ -34,7 +34,6 @@ import argparse
 import shlex
 import shutil
 import sys
-import threading
 import time
 from pathlib import Path
 from typing import List, Optional, Sequence
@@ -55,7 +54,6 @@ class NavigationClient(BackgroundNode):
     diagnostics of the learner."""
 
     def __init__(self, domain_id: int):
-        from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PoseStamped
         from nav_msgs.msg import OccupancyGrid, Path as PathMsg
         from std_msgs.msg import Float64MultiArray
@@ -64,13 +62,11 @@ class NavigationClient(BackgroundNode):
         from ..nodes.ports.navigation import QOS_SETTING
         super().__init__('navigation_main_job', domain_id)
         self._ma = ma
-        self._lock = threading.Lock()
-        self.diagnostics: dict = {}
         self.plans: List[tuple] = []       # (receive time, stamp, (H, 4) poses)
         self.policies: List[tuple] = []    # (receive time, (H, S, A))
         self.weights: Optional[np.ndarray] = None
         n = self.node
-        n.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, QOS_OUTPUT)
+        self.watch_learner_diagnostics()
         n.create_subscription(PathMsg, '/learner/plan', self._on_plan, QOS_OUTPUT)
         n.create_subscription(Float64MultiArray, '/learner/policy', self._on_policy, QOS_LATCHED)
         n.create_subscription(Float64MultiArray, '/learner/weights', self._on_weights,
@@ -87,10 +83,6 @@ class NavigationClient(BackgroundNode):
                                                          QOS_SETTING)}
         self.start()
 
-    def _on_diag(self, msg):
-        with self._lock:
-            self.diagnostics = self._ma.diagnostics_to_dict(msg).get('learner: aioc', {})
-
     def _on_plan(self, msg):
         poses = self._ma.poses_from_path(msg)
         with self._lock:
@@ -106,10 +98,6 @@ class NavigationClient(BackgroundNode):
         w = self._ma.array_from_multiarray(msg)
         with self._lock:
             self.weights = w
-
-    def diag(self) -> dict:
-        with self._lock:
-            return dict(self.diagnostics)
 
     def publish(self, topic: str, msg) -> None:
         self.pubs[topic].publish(msg)
@@ -162,7 +150,6 @@ def run(out: Path, *, n_tasks: int = 100, n_obstacles: int = 40, seed: int = 0,
     """The whole job; returns the summary (with ``_extra``: counts, timings) and writes the
     files."""
     from rclpy.serialization import deserialize_message
-    from geometry_msgs.msg import PoseStamped
     from nav_msgs.msg import OccupancyGrid
     import msg_adapters as ma
     from ..data.navigation_bags import read_navigation_bag, generate_navigation_bags

@@ -37,7 +37,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import threading
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -178,26 +177,19 @@ class Monitor(BackgroundNode):
     """An rclpy node in this process: diagnostics, commands and plans of the learner."""
 
     def __init__(self, domain_id: int):
-        from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState
         from trajectory_msgs.msg import JointTrajectory
         import msg_adapters as ma
         from ..nodes.learner import QOS_OUTPUT
         super().__init__('replay_monitor', domain_id)
         self._ma = ma
-        self.diagnostics: dict = {}
         self.commands: List[tuple] = []      # (wall time, stamp, pan deg)
         self.plans: List[tuple] = []         # (stamp, offsets, pan)
-        self._lock = threading.Lock()
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, QOS_OUTPUT)
+        self.watch_learner_diagnostics()
         self.node.create_subscription(JointState, '/camera/pan_command', self._on_cmd, QOS_OUTPUT)
         self.node.create_subscription(JointTrajectory, '/camera/planned_trajectory',
                                       self._on_plan, QOS_OUTPUT)
         self.start()
-
-    def _on_diag(self, msg):
-        with self._lock:
-            self.diagnostics = self._ma.diagnostics_to_dict(msg).get('learner: aioc', {})
 
     def _on_cmd(self, msg):
         r = self._ma.pan_from_joint_state(msg)
@@ -209,13 +201,10 @@ class Monitor(BackgroundNode):
         with self._lock:
             self.plans.append((p.stamp, p.time_from_start, p.pan_deg))
 
-    def diag(self) -> dict:
-        with self._lock:
-            return dict(self.diagnostics)
-
     def clear(self):
         with self._lock:
-            self.commands, self.plans, self.diagnostics = [], [], {}
+            self.commands, self.plans = [], []
+        self.forget_diag()
 
 
 dds_env = local_dds_env

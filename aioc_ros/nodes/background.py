@@ -50,6 +50,32 @@ class BackgroundNode:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, name=f'{name}-spin', daemon=True)
+        self._lock = threading.Lock()       # callbacks run on the spin thread
+        self._learner_status: dict = {}
+
+    def watch_learner_diagnostics(self) -> None:
+        """Keep the learner's latest status from ``/diagnostics`` (read with :meth:`diag`)."""
+        from diagnostic_msgs.msg import DiagnosticArray
+        import msg_adapters as ma
+        from .learner import STATUS_NAME
+        from .qos import QOS_OUTPUT
+
+        def on_diagnostics(msg) -> None:
+            values = ma.diagnostics_to_dict(msg).get(STATUS_NAME)
+            if values is not None:          # another node's status
+                with self._lock:
+                    self._learner_status = values
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, QOS_OUTPUT)
+
+    def diag(self) -> dict:
+        """A copy of the learner's latest status values (empty before the first)."""
+        with self._lock:
+            return dict(self._learner_status)
+
+    def forget_diag(self) -> None:
+        """Forget the status seen so far (:meth:`diag` is empty until the next one)."""
+        with self._lock:
+            self._learner_status = {}
 
     def start(self) -> 'BackgroundNode':
         self._thread.start()

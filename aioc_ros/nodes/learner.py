@@ -65,6 +65,9 @@ from aioc_ros.nodes.ports import get_port
 # (re-exported: tests, benchmarks and the main jobs take the node's profiles from here)
 from aioc_ros.nodes.qos import QOS_INPUT, QOS_LATCHED, QOS_MARKER, QOS_OUTPUT  # noqa: F401
 
+# The name of the learner's status in /diagnostics (what clients look up).
+STATUS_NAME = 'learner: aioc'
+
 PACKAGE = 'aioc_ros'
 CONFIG_NAME = 'learner.yaml'          # the camera's; a port names its own (config_name)
 
@@ -434,7 +437,7 @@ class LearnerNode(LifecycleNode):
                   'pending_updates': self._work.unfinished_tasks, 'control_overruns': self._overruns,
                   **status}
         msg = ma.diagnostic_array(self.now(), [
-            ma.diagnostic_status('learner: aioc', level, message, values,
+            ma.diagnostic_status(STATUS_NAME, level, message, values,
                                  hardware_id=self.port.hardware_id)])
         if self.publish(self.diagnostics_pub, msg):
             self.record('/diagnostics', msg)
