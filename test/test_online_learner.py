@@ -84,6 +84,24 @@ def test_sequences_cut_at_markers_and_after_a_gap():
     assert on.rejections.snapshot() == {'demonstration/short_sequence': 1}
 
 
+def test_a_stream_without_markers_or_gaps_is_cut_into_parts_of_max_frames():
+    """An operator streaming for hours without markers or pauses: the open sequence would
+    grow without bound (memory, and one giant demonstration in the LP). It is cut every
+    max_frames into parts that keep every frame, in order; a short tail is dropped as ever."""
+    on = OnlineAIOC(_config(max_frames=50, min_frames=30))
+    seq = _sequence(170, 7, 'long')
+    t = _feed(on, seq, 0.0)                      # begin marker, then 170 frames, no end
+    done = on.finished_sequences(t)              # not silent yet: only the full parts
+    assert [(s.name, len(s)) for s in done] == [('long', 50), ('long+1', 50), ('long+2', 50)]
+    np.testing.assert_allclose(np.concatenate([s.pan_deg for s in done]), seq.pan_deg[:150])
+    assert on.demonstrations.open_frames == 20
+    assert on.status()['long_sequences_cut'] == 3
+    assert on.finished_sequences(t + 1.0) == []  # the 20-frame tail is short: dropped
+    assert on.rejections.snapshot() == {'demonstration/short_sequence': 1}
+    assert OnlineAIOC(_config()).config.max_frames >= 60 * 60     # the default: minutes
+    assert _config(max_frames=10, min_frames=30).validate().startswith('max_frames')
+
+
 def test_begin_marker_after_first_frames_keeps_them():
     on = OnlineAIOC(_config())
     seq = _sequence(30, 5, 'late')

@@ -69,6 +69,21 @@ def test_markers_cut_sequences_with_their_setting(bags):
     assert on.rejections.total == 0
 
 
+def test_a_long_sequence_is_cut_into_parts_in_the_same_setting(bags):
+    _, _, train, _ = bags
+    seq = train.sequences[0]
+    n = len(seq)
+    on = OnlineTaskAIOC(None, config(learn=False, max_frames=n // 2))
+    t = send_sequence(on, seq, 0.0) + 1.0
+    done = on.finished_sequences(t)
+    assert [s.name for s in done][:2] == [seq.name, f'{seq.name}+1']
+    np.testing.assert_array_equal(np.concatenate([d.observations for d in done]),
+                                  seq.observations[:sum(len(d) for d in done)])
+    assert all(d.setting.target == seq.setting.target for d in done)
+    assert on.status()['long_sequences_cut'] == n // (n // 2)
+    assert config(max_frames=1).validate().startswith('max_frames')
+
+
 def test_silence_and_stamp_gaps_close_without_markers(bags):
     _, _, train, _ = bags
     c = config(learn=False)

@@ -16,6 +16,10 @@ it; what a frame holds and what a closed sequence becomes is theirs):
   delivering queued frames late), not ended. :meth:`poll` still closes a sequence after
   ``gap_s`` without frames, so that the last one of a stream is learned.
 * Sequences shorter than ``min_frames`` are dropped (``demonstration/short_sequence``).
+* A sequence that reaches ``max_frames`` is closed there and the stream goes on as its next
+  part (``<name>+1``, ``<name>+2``, ...; counted in :attr:`SequenceCutter.long_sequences_cut`):
+  a stream without markers or gaps would otherwise grow one demonstration, in memory and in
+  the learner's LP, without bound.
 
 Rejections are counted in the shared :class:`~aioc_ros.online.rejections.Rejections` under the
 frame topic the subclass names.
@@ -44,7 +48,8 @@ class SequenceCutter:
     A subclass calls :meth:`_admit` for each frame it has validated, then :meth:`_append`;
     it implements :meth:`_build`, which turns a closed :class:`OpenSequence` into what
     :meth:`poll` returns (or None, counted by the subclass, when it is not a demonstration).
-    ``config`` needs ``gap_s``, ``marker_grace_s``, ``min_frames`` and ``min_stamp_interval``.
+    ``config`` needs ``gap_s``, ``marker_grace_s``, ``min_frames``, ``max_frames`` and
+    ``min_stamp_interval``.
     """
 
     frame_topic = 'frame'              # what rejections of frames are counted under
@@ -57,6 +62,7 @@ class SequenceCutter:
         self._last_stamp: Optional[float] = None
         self._last_frame_recv: Optional[float] = None
         self.frames_accepted = 0
+        self.long_sequences_cut = 0        # parts closed at max_frames
         self._finished: list = []
 
     # frames
@@ -109,8 +115,20 @@ class SequenceCutter:
         self._last_stamp = stamp
         self._last_frame_recv = recv
         self.frames_accepted += 1
+        if len(self._open.frames) >= self.config.max_frames:
+            self._cut_long_sequence(finished)
         self._finished.extend(finished)
         return status
+
+    def _cut_long_sequence(self, finished: list) -> None:
+        """Close the open sequence at ``max_frames``; its stream goes on as the next part,
+        under the same marker (an 'end' still pending applies to the part)."""
+        o = self._open
+        base, _, part = o.name.rpartition('+')
+        base, part = (base, int(part) + 1) if base and part.isdigit() else (o.name, 1)
+        self._close(finished)
+        self.long_sequences_cut += 1
+        self._open = OpenSequence(name=f'{base}+{part}', marked=o.marked, close_at=o.close_at)
 
     # markers
     def add_marker(self, text: str, recv: float) -> bool:

@@ -219,6 +219,7 @@ class JournaledLearning:
             'solver_failures': self.solver_failures,
             'frames_accepted': self.demonstrations.frames_accepted,
             'open_sequence_frames': self.demonstrations.open_frames,
+            'long_sequences_cut': self.demonstrations.long_sequences_cut,
         }
 
     def _learning_status(self) -> dict:

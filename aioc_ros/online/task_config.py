@@ -29,6 +29,8 @@ class TaskLearnerConfig:
     marker_grace_s: float = 0.25      # frames still accepted after an 'end' marker
     min_frames: int = 2               # shorter sequences are not demonstrations (a task's
     #                                   demonstration needs at least one move)
+    max_frames: int = 1200            # a longer one is cut here (2 min at 10 Hz): a stream
+    #                                   without markers or gaps stays a bounded demonstration
     max_demonstrations: int = 200     # the learning set keeps the newest
     min_stamp_interval: float = 0.002  # s; closer header stamps are a burst
     # learning (the one-LP fit, in the update process)
@@ -83,6 +85,8 @@ class TaskLearnerConfig:
             return 'marker_grace_s must be shorter than gap_s'
         if not (isinstance(self.min_frames, int) and self.min_frames >= 2):
             return f'min_frames: at least 2, got {self.min_frames!r}'
+        if not (isinstance(self.max_frames, int) and self.max_frames >= self.min_frames):
+            return f'max_frames: at least min_frames ({self.min_frames}), got {self.max_frames!r}'
         if not (isinstance(self.max_demonstrations, int) and self.max_demonstrations >= 1):
             return f'max_demonstrations: at least 1, got {self.max_demonstrations!r}'
         if not (isinstance(self.lp_max_iter, int) and self.lp_max_iter >= 1):

@@ -23,6 +23,7 @@ DESCRIPTIONS = {
     'gap_s': ('silence (s) that ends a demonstrated sequence', (0.02, 60.0)),
     'marker_grace_s': ("frames still accepted after an 'end' marker (s)", (0.0, 10.0)),
     'min_frames': ('shorter sequences are not used as demonstrations', (2, 100000)),
+    'max_frames': ('a longer sequence is cut into parts of this many frames', (2, 10000000)),
     'max_demonstrations': ('the demonstration set keeps the newest this many', (1, 100000)),
     'min_stamp_interval': ('header stamps closer than this (s) are a burst and rejected',
                            (0.0, 1.0)),
