@@ -8,7 +8,9 @@ import pytest
 
 from aioc_ros.data.bags import write_sequences
 from aioc_ros.data.basketball import simulate_dataset
-from aioc_ros.experiments.replay import learner_config, run_offline, stamped_sequences
+from aioc_ros.baselines import regression as reg
+from aioc_ros.experiments.replay import (baselines, learner_camera_limits, learner_config,
+                                        run_offline, stamped_sequences)
 
 NODE = 'Adv_SL (online node)'
 
@@ -39,6 +41,30 @@ def test_offline_replay_on_small_bags_writes_everything_and_plans_every_sixth_fr
     assert rows[0, 1] == np.clip(np.rint(rows[0, 0]), -30, 30)
     assert np.all(np.abs(np.diff(rows[:, 1])) <= 2 + 1e-9)
     assert stamped_sequences(test)[0].stamps.size == frames
+
+
+def test_the_baselines_get_the_nodes_learner_camera():
+    """The node run with another body (-p pan_min/pan_max/max_speed/max_accel) is compared with
+    regressions projected onto that body, not onto the human's camera."""
+    assert learner_camera_limits(learner_config()) is None          # the human's camera
+    narrow = learner_camera_limits(learner_config({'pan_min': '-15', 'pan_max': '15'}))
+    assert narrow == reg.CameraLimits(pan_limits=(-15.0, 15.0))
+    slow = learner_camera_limits(learner_config({'max_speed': '1', 'max_accel': '1'}))
+    assert (slow.max_speed, slow.max_accel) == (1.0, 1.0)
+    seqs = simulate_dataset(4, seed=6, mean_length=200, min_length=150, max_length=250)
+    test = [type(s)(s.game_state, s.pan_deg, name=s.name) for s in seqs[3:]]
+    human = baselines(seqs[:3], test)
+    for limits in (narrow, slow):
+        ours = baselines(seqs[:3], test, limits=limits)
+        for name in ('LS_C', 'LS_MI'):
+            pan = ours[name][0]
+            lo, hi = limits.pan_limits
+            assert pan.min() >= lo and pan.max() <= hi
+            assert np.all(np.abs(np.diff(pan)) <= limits.max_speed + 1e-9)
+            if limits.max_accel:
+                assert np.all(np.abs(np.diff(pan, 2)) <= limits.max_accel + 1e-9)
+    # The human's camera goes beyond +-15 deg here: the narrow body binds.
+    assert np.abs(np.concatenate(human['LS_C'])).max() > 15
 
 
 def test_learner_config_reads_the_yaml_and_converts_command_line_values():

@@ -115,12 +115,25 @@ def executed_pan(seq: StampedSequence, plans: Sequence[tuple]) -> np.ndarray:
     return out
 
 
+def learner_camera_limits(config) -> Optional[reg.CameraLimits]:
+    """The node's learner camera (a :class:`~aioc_ros.online.LearnerConfig`'s ``max_speed``,
+    ``max_accel``, ``pan_min``/``pan_max``) as the regressions' projection limits; None when
+    it is the human's camera. (Slip has no counterpart: a projection is deterministic.)"""
+    limits = reg.CameraLimits(max_speed=float(config.max_speed),
+                              max_accel=float(config.max_accel) if config.max_accel else None,
+                              pan_limits=(float(config.pan_min), float(config.pan_max)))
+    return None if limits == reg.CameraLimits() else limits
+
+
 def baselines(train: Sequence[CameraSequence], test: Sequence[StampedSequence],
-              window: int = 1) -> Dict[str, list]:
+              window: int = 1, limits: Optional[reg.CameraLimits] = None) -> Dict[str, list]:
     """LS_C and LS_MI fitted on the training bag, run causally on each test sequence.
 
     With ``window`` > 1 (the node's ``game_state_window``) also on the same causal window mean
-    of X the node's features use, so that the node is compared on equal input as well.
+    of X the node's features use, so that the node is compared on equal input as well. With
+    ``limits`` (the node's learner camera, :func:`learner_camera_limits`) both are projected
+    onto that camera, as the camera experiment does for its learner cameras: every method is
+    then scored against the human with the body the node has.
     """
     out = {}
     for K in ([1] if window <= 1 else [1, window]):
@@ -130,8 +143,9 @@ def baselines(train: Sequence[CameraSequence], test: Sequence[StampedSequence],
         out[f'LS_C{tag}'], out[f'LS_MI{tag}'] = [], []
         for s in test:
             X = camera.window_mean(s.game_state, K)
-            out[f'LS_C{tag}'].append(reg.predict_ls_c(ls, X, start_pan=s.pan_deg[0]))
-            out[f'LS_MI{tag}'].append(reg.predict_ls_mi(mi, X, s.pan_deg[0]))
+            out[f'LS_C{tag}'].append(reg.predict_ls_c(ls, X, limits or reg.CameraLimits(),
+                                                      start_pan=s.pan_deg[0]))
+            out[f'LS_MI{tag}'].append(reg.predict_ls_mi(mi, X, s.pan_deg[0], limits))
     return out
 
 
@@ -336,7 +350,8 @@ def run(out: Path, *, train_rate: float = 4.0, test_rate: float = 1.0, domain_id
             log(f'[replay] warning: learner exit status {rc} after the {name} phase')
 
     summary, preds = evaluate(train_seqs, test_seqs, plans,
-                              int(float(settings['settings/game_state_window'])))
+                              int(float(settings['settings/game_state_window'])),
+                              learner_camera_limits(learner_config(learner_params)))
     summary['_settings'] = settings
     # Achieved control rate in sim time: commands per second of bag time while frames flowed.
     stamps = np.asarray([c[1] for c in commands])
@@ -364,11 +379,13 @@ def settings_of(status: dict) -> dict:
 
 
 def evaluate(train: Sequence[CameraSequence], test: Sequence[StampedSequence],
-             plans: Sequence[tuple], window: int = 1):
-    """Loss per frame of the camera that follows ``plans`` and of the causal baselines:
+             plans: Sequence[tuple], window: int = 1,
+             limits: Optional[reg.CameraLimits] = None):
+    """Loss per frame of the camera that follows ``plans`` and of the causal baselines
+    (projected onto ``limits``, the node's learner camera, when given):
     ``(summary, predictions)``, summary[method] = {'squared': deg^2, 'absolute': deg}."""
     preds = {'Adv_SL (online node)': [executed_pan(s, plans) for s in test],
-             **baselines(train, test, window)}
+             **baselines(train, test, window, limits)}
     human = np.concatenate([s.pan_deg for s in test])
     summary = {}
     for name, p in preds.items():
@@ -422,7 +439,8 @@ def run_offline(out: Path, *, learner_params: Optional[dict] = None, tick_offset
                     commands.append(cmd)
             k += 1
         _feed(on, s, tick)
-    summary, preds = evaluate(train_seqs, test_seqs, plans, window)
+    summary, preds = evaluate(train_seqs, test_seqs, plans, window,
+                              learner_camera_limits(config))
     summary['_settings'] = settings_of(on.status())
     solve = np.asarray([c.plan.solve_time for c in commands])
     summary['_run'] = {'commands': len(commands), 'plans': len(plans),
