@@ -212,3 +212,50 @@ def test_fit_lp_result_pickles_without_its_lp_state(rng):
     assert res.lp_state is not None
     back = pickle.loads(pickle.dumps(res))
     assert back.lp_state is None and back.objective == res.objective
+
+
+def test_fit_lp_stabilised_fits_return_certified_weights_of_the_same_minimum(rng):
+    """Box step and smoothing change the path, not the answer: each returns a w whose F lies
+    within its certified gap of the plain fit's exact minimum."""
+    for _ in range(4):
+        demos = random_demos(rng, n=5, T=6)
+        plain = fit_lp(demos, bound=5.0, tol=1e-10, stabilisation=None)
+        assert plain.converged
+        for kw in (dict(stabilisation='box'), dict(stabilisation='box', smoothing=0.5),
+                   dict(stabilisation=None, smoothing=0.5),
+                   dict(stabilisation='box', trust_radius=0.01)):
+            res = fit_lp(demos, bound=5.0, tol=1e-10, **kw)
+            assert res.converged, (kw, res.message)
+            F = objective(demos, res.weights)
+            lower, upper = res.history['bounds']
+            assert lower <= plain.objective + 1e-8 and F <= upper + 1e-8
+            assert F == pytest.approx(plain.objective, abs=1e-7)
+            assert np.all(np.abs(res.weights) <= 5.0 + 1e-9)
+            # Stopped early, the returned w is still bounded by its gap.
+            early = fit_lp(demos, bound=5.0, max_iter=3, **kw)
+            if np.isfinite(early.gap):
+                assert plain.objective - 1e-7 <= objective(demos, early.weights) \
+                    <= plain.objective + early.gap + 1e-7
+
+
+def test_fit_lp_stabilised_resume_reaches_the_cold_optimum(rng):
+    demos = random_demos(rng, n=6)
+    first = fit_lp(demos[:4], bound=50.0, smoothing=0.5)
+    grown = fit_lp(demos[:5], bound=50.0, resume=first.lp_state, smoothing=0.5)
+    cold = fit_lp(demos[:5], bound=50.0, stabilisation=None, tol=1e-10)
+    assert grown.converged
+    assert objective(demos[:5], grown.weights) == pytest.approx(cold.objective, abs=1e-6)
+    boxed = fit_lp(demos[1:6], bound=0.05, resume=grown.lp_state)
+    assert objective(demos[1:6], boxed.weights) == pytest.approx(
+        fit_lp(demos[1:6], bound=0.05, stabilisation=None, tol=1e-10).objective, abs=1e-6)
+    assert np.all(np.abs(boxed.weights) <= 0.05 + 1e-12)
+
+
+def test_fit_lp_bad_stabilisation_arguments_name_themselves(rng):
+    demos = random_demos(rng, n=1)
+    with pytest.raises(ValueError, match='stabilisation'):
+        fit_lp(demos, stabilisation='bundle')
+    with pytest.raises(ValueError, match='smoothing'):
+        fit_lp(demos, smoothing=1.0)
+    with pytest.raises(ValueError, match='trust_radius'):
+        fit_lp(demos, trust_radius=0.0)

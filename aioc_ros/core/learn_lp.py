@@ -38,6 +38,7 @@ from .kernels import check_kernels
 from .learn import Demonstration, FitResult, _progress
 
 _INF = highspy.kHighsInf
+TAIL_ROUNDS = 5         # smoothing starts when the certified gap did not halve in this many
 _NONE_I, _NONE_V = np.empty(0, np.int32), np.empty(0)
 
 
@@ -55,6 +56,13 @@ class _Task:
     dropped: set = field(default_factory=set)     # digests of deleted policies
     priced_at: int = -1              # the LP solve at which it was last priced
     bounds: tuple = (np.nan, np.nan)  # (U_n, L_n) of that pricing
+    # Smoothing (``fit_lp(smoothing=)``): the adversary reward (with w) and learner cost at
+    # the best upper and lower bound so far, the feature expectation of that lower bound's
+    # adversary mixture, and those of the last pricing (taken over when they are better).
+    center_reward: Optional[np.ndarray] = None
+    center_cost: Optional[np.ndarray] = None
+    center_phi: Optional[np.ndarray] = None
+    pending: Optional[tuple] = None
 
 
 @dataclass(eq=False)
@@ -75,6 +83,14 @@ class LPState:
     max_strategies: Optional[int]
     rotation: int = 0                # where the next partial pricing round starts (task order)
     solves: int = 0                  # LP solves so far (all fits)
+    # Box-step stabilisation (``stabilisation='box'``): the centre of the trust box on w (the
+    # w with the best certified upper bound on F so far), that bound, the box's half-width,
+    # and the best lower bound on min F. Bounds are reset when the tasks or the bound change.
+    center: Optional[np.ndarray] = None
+    center_upper: float = np.inf
+    radius: float = np.nan
+    best_lower: float = -np.inf
+    box: Optional[tuple] = None      # (lo, hi) on w that the slack columns' costs now encode
 
     @property
     def n_tasks(self) -> int:
@@ -93,7 +109,9 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
            progress: bool = False, kernels: str = 'numba',
            max_strategies: Optional[int] = 16, workers: int = 1,
            resume: Optional[LPState] = None, price_limit: Optional[int] = None,
-           certify: bool = True, time_limit: Optional[float] = None) -> FitResult:
+           certify: bool = True, time_limit: Optional[float] = None,
+           stabilisation: Optional[str] = 'box', trust_radius: float = 0.1,
+           smoothing: float = 0.0) -> FitResult:
     """Fit w by solving the constrained game of Definition 3 directly as one LP.
 
     Parameters
@@ -152,6 +170,20 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         When the last round did not price every task at the final solution, price the rest
         (without re-solving) so that ``result.gap`` certifies the returned w. False: ``gap`` is
         NaN then.
+    stabilisation
+        ``'box'``: box-step dual stabilisation. Plain column generation lets the duals w jump
+        between corners of the restricted model (Kelley's cutting planes), so every round
+        prices in new policies and the bounds close slowly. Here w is kept in a box of
+        half-width ``trust_radius * bound`` around the centre, the w with the best certified
+        upper bound on F so far (in this LP a box on w is only the slack columns' costs). A
+        fully priced solution that lowers that bound becomes the centre (and widens the box
+        when it lay on its edge); one that does not shrinks the box. The fit returns the
+        centre, and its ``gap`` is the centre's upper bound minus the best lower bound of
+        the fit. It stops when that gap is within ``tol * max(1, |F|)`` or nothing prices
+        out inside a box that does not bind. None: plain column generation (the behaviour
+        before), returning the last solution's w.
+    trust_radius
+        The box's initial half-width as a fraction of ``bound`` (``'box'`` only).
 
     Returns a :class:`FitResult` whose ``objective`` is the LP optimum, equal to ``min F(w)``
     over the box at convergence, and whose ``feature_gap`` is
@@ -174,6 +206,12 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         raise ValueError(f'time_limit: None or positive seconds, got {time_limit!r}')
     if price_limit is not None and (int(price_limit) != price_limit or price_limit < 1):
         raise ValueError(f'price_limit: None or a positive integer, got {price_limit!r}')
+    if stabilisation not in (None, 'box'):
+        raise ValueError(f"stabilisation: None or 'box', got {stabilisation!r}")
+    if not 0 <= smoothing < 1:
+        raise ValueError(f'smoothing: a weight in [0, 1), got {smoothing!r}')
+    if not 0 < trust_radius <= 1:
+        raise ValueError(f'trust_radius: a fraction of bound in (0, 1], got {trust_radius!r}')
     if resume is not None and warm_start is not None:
         raise ValueError('warm_start: not with resume (the LP state has its strategy sets)')
     if resume is not None and not isinstance(resume, LPState):
@@ -204,16 +242,27 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
     for t in state.tasks:
         pending.setdefault(id(t.demo), []).append(t)
     matched = [pending[id(d)].pop(0) if pending.get(id(d)) else None for d in demos]
-    _remove_tasks(state, [t for ts in pending.values() for t in ts])
+    leaving = [t for ts in pending.values() for t in ts]
+    _remove_tasks(state, leaving)
     tasks: List[_Task] = [
         t if t is not None else
         _add_task(state, d, None if warm_start is None else warm_start[n], zero_w)
         for n, (d, t) in enumerate(zip(demos, matched))]
+    if bound != state.bound or leaving or any(t is None for t in matched):
+        # Another objective: the bounds of earlier fits speak of another F.
+        state.center_upper, state.best_lower = np.inf, -np.inf
     state.tasks = tasks
-    if bound != state.bound:
-        for k in range(2 * K):
-            h.changeColCost(k, bound)
-        state.bound = bound
+    state.bound = bound
+    stabilised = stabilisation == 'box'
+    tracked = stabilised or smoothing > 0     # keeps a centre and returns it
+    if state.center is None:
+        state.center = np.zeros(K)
+    state.center = np.clip(state.center, -bound, bound)
+    if stabilised:
+        if not np.isfinite(state.radius) or resume is None:
+            state.radius = trust_radius * bound
+        state.radius = min(state.radius, bound)
+    min_radius = 1e-6 * bound
     c_sum = np.sum([d.feature_counts for d in demos], axis=0)
     c_mean = c_sum / N
     for k in range(K):
@@ -223,7 +272,7 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
     pool = ThreadPoolExecutor(workers) if workers > 1 else None
     converged, message = False, f'max_iter={max_iter} reached'
     hist = {'objective': [], 'added': [], 'time': [], 'lp_time': [], 'dropped': [],
-            'largest_set': [], 'priced': [], 'lower': [], 'upper': [], 'lp_iterations': []}
+            'largest_set': [], 'priced': [], 'violation': [], 'lower': [], 'upper': [], 'lp_iterations': []}
     it = 0
     w = np.zeros(K)
     x = y = None
@@ -231,18 +280,93 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
     objective_value = np.nan
     scale = 1.0
     changed = True                        # the LP differs from its last solution
+    w_out = None                          # stabilised: the centre returned
+    mispriced = False
+    gaps: list = []                       # certified gap after each fully priced round
+    tailing = False                       # it stalled: smoothing from now on
+
+    def set_box() -> None:
+        # w_k in [lo_k, hi_k] is the cost -lo_k of u+_k and hi_k of u-_k (HiGHS minimises;
+        # the reduced costs -lo + w and hi - w of u+ and u- must stay >= 0).
+        if stabilised:
+            lo = np.maximum(-bound, state.center - state.radius)
+            hi = np.minimum(bound, state.center + state.radius)
+        else:
+            lo, hi = np.full(K, -bound), np.full(K, bound)
+        if state.box is not None and np.array_equal(state.box[0], lo) and \
+                np.array_equal(state.box[1], hi):
+            return
+        for k in range(K):
+            h.changeColCost(k, float(-lo[k]))
+            h.changeColCost(K + k, float(hi[k]))
+        state.box = (lo, hi)
+
+    def on_edge() -> bool:
+        lo, hi = state.box
+        return bool(np.any((w <= lo + 1e-9 * bound) & (lo > -bound)) or
+                    np.any((w >= hi - 1e-9 * bound) & (hi < bound)))
+
+    def bounds_now() -> tuple:
+        """(lower, upper, w at which upper holds) for this solution, NaN unless every task
+        was priced at it. Smoothed pricing bounds F at the smoothed w and min F through the
+        smoothed adversary mixtures, which are as feasible in the full LP as the LP's own."""
+        if any(t.priced_at != state.solves for t in tasks):
+            return np.nan, np.nan, w
+        a = alpha_now
+        w_eval = a * state.center + (1 - a) * w if a > 0 else w
+        slack = (np.mean([t.pending[2] for t in tasks], axis=0) - c_mean if a > 0
+                 else (x[:K] - x[K:2 * K]) / N)
+        lower, upper = _bounds(state, w_eval, slack, c_mean)
+        return lower, upper, w_eval
+
+    def step(lower: float, upper: float, w_eval: np.ndarray, edge: bool) -> None:
+        """Move the centres after a fully priced solution (stabilised or smoothed fits)."""
+        if lower > state.best_lower:
+            state.best_lower = lower
+            if smoothing > 0:
+                for t in tasks:
+                    t.center_cost, t.center_phi = t.pending[1], t.pending[2]
+        if upper < state.center_upper:
+            # Serious step: the centre moves here; widen the box if w was held by its edge.
+            state.center, state.center_upper = w_eval.copy(), upper
+            if smoothing > 0:
+                for t in tasks:
+                    t.center_reward = t.pending[0]
+            if stabilised and edge:
+                state.radius = min(2.0 * state.radius, bound)
+        elif stabilised:
+            # Null step: the new policies refine the model; a smaller box keeps w near the
+            # centre.
+            state.radius = max(0.5 * state.radius, min_radius)
 
     def price(n: int):
         t, (q, r) = tasks[n], mixtures[n]
         d, s = t.demo, t.sets
         T = d.demonstrator.horizon
+        reward = s.adversary_reward(q, plus=d.features.reward(w, T))
+        cost = s.learner_cost(r)
+        a = alpha_now
+        if a > 0:
+            # In-out smoothing: price between the best points so far and the LP's.
+            reward_p = a * t.center_reward + (1 - a) * reward
+            cost_p = a * t.center_cost + (1 - a) * cost
+        else:
+            reward_p, cost_p = reward, cost
         # Column: the adversary's best response to q_n, priced with w.
-        br = d.demonstrator.best_response(s.adversary_reward(q, plus=d.features.reward(w, T)),
-                                          maximize=True, kernels=kernels)
+        br = d.demonstrator.best_response(reward_p, maximize=True, kernels=kernels)
         in_set = float(np.max(q @ s.losses + s.adversary_features.view @ w))
         # Row: the learner's best response to r_n (both priced before either set grows).
-        brl = d.learner.best_response(s.learner_cost(r), maximize=False, kernels=kernels)
-        return br, in_set, brl
+        brl = d.learner.best_response(cost_p, maximize=False, kernels=kernels)
+        if a > 0:
+            # Whether they price out is decided at the LP's own point.
+            at_lp = (float(np.sum(d.demonstrator.marginals(br.policy, kernels=kernels) * reward)),
+                     float(np.sum(d.learner.marginals(brl.policy, kernels=kernels) * cost)))
+        else:
+            at_lp = (br.value, brl.value)
+        if smoothing > 0:
+            phi = r @ s.adversary_features.view
+            t.pending = (reward_p, cost_p, a * t.center_phi + (1 - a) * phi if a > 0 else phi)
+        return br, in_set, brl, at_lp
 
     def solve() -> bool:
         nonlocal x, y, w, objective_value, scale, mixtures
@@ -264,6 +388,8 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         mixtures = [(_normalise(-y[t.q_rows]), _normalise(x[t.r_cols])) for t in tasks]
         return True
 
+    set_box()
+    alpha_now = 0.0
     for it in range(1, max_iter + 1):
         n_lp = h.getNumCol() + h.getNumRow()
         if changed:
@@ -276,30 +402,72 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         hist['dropped'].append(n_lp - h.getNumCol() - h.getNumRow())
         hist['largest_set'].append(max(max(t.sets.sizes) for t in tasks))
         batch = _batch(state, price_limit)
+        # Smoothing needs the centres of every task, so only on full rounds after one full
+        # pricing with the tasks as they are.
+        alpha_now = smoothing if (smoothing > 0 and tailing and len(batch) == N and
+                                  np.isfinite(state.center_upper) and
+                                  np.isfinite(state.best_lower) and
+                                  all(t.center_reward is not None for t in tasks)
+                                  and not mispriced) else 0.0
+        mispriced = False
         added = 0
+        viol = np.zeros(2)
         # Tasks price independently (each its own sets); the LP is changed after all of them.
         priced = list(pool.map(price, batch)) if pool is not None else map(price, batch)
-        for n, (br, in_set, brl) in zip(batch, priced):
+        for n, (br, in_set, brl, at_lp) in zip(batch, priced):
             t = tasks[n]
             t.priced_at, t.bounds = state.solves, (br.value, brl.value)
-            if br.value > in_set + tol * scale:
+            viol += (at_lp[0] - in_set, x[t.v_col] - at_lp[1])
+            if at_lp[0] > in_set + tol * scale:
                 _add_column(state, t, br.policy)
                 added += 1
-            if brl.value < x[t.v_col] - tol * scale:
+            if at_lp[1] < x[t.v_col] - tol * scale:
                 _add_row(state, t, brl.policy)
                 added += 1
         changed = added > 0
-        lower, upper = _bounds(state, w, x, c_mean)
+        lower, upper, w_eval = bounds_now()
+        binding = False
+        if tracked and np.isfinite(lower):
+            binding = stabilised and on_edge()
+            step(lower, upper, w_eval, binding)
+            if stabilised:
+                set_box()
+                changed = True
+        if alpha_now > 0 and added == 0:
+            # Nothing prices out at the LP's point from the smoothed one (a mispricing):
+            # price this solution again at the LP's own point.
+            mispriced = True
+            for t in tasks:
+                t.priced_at = -1
         hist['objective'].append(objective_value)
         hist['added'].append(added)
         hist['priced'].append(len(batch))
+        # How far each side's best responses beat the restricted LP (mean over the priced
+        # tasks): what is left to gain on the adversary's and on the learner's side.
+        hist['violation'].append(viol / max(len(batch), 1))
         hist['lower'].append(lower)
         hist['upper'].append(upper)
         hist['time'].append(time.perf_counter() - start)
         if bar is not None:
             bar.update(1)
             bar.set_postfix(F=f'{objective_value:.5g}', added=added)
-        if added == 0 and np.isfinite(lower):
+        if tracked and np.isfinite(lower):
+            hist.setdefault('center_upper', []).append(state.center_upper)
+            hist.setdefault('best_lower', []).append(state.best_lower)
+            hist.setdefault('radius', []).append(state.radius)
+            hist.setdefault('alpha', []).append(alpha_now)
+            gaps.append(state.center_upper - state.best_lower)
+            # Smooth once the column generation tails off: the gap has not halved over the
+            # last TAIL_ROUNDS fully priced rounds (before, the centre is too poor to help).
+            tailing = tailing or (len(gaps) > TAIL_ROUNDS and
+                                  gaps[-1] > 0.5 * gaps[-1 - TAIL_ROUNDS])
+            if state.center_upper - state.best_lower <= tol * scale:
+                converged, message = True, 'certified gap within tol'
+                break
+            if added == 0 and not binding and alpha_now == 0:
+                converged, message = True, 'no column or row prices out'
+                break
+        elif added == 0 and np.isfinite(lower):
             converged, message = True, 'no column or row prices out'
             break
         if time_limit is not None and time.perf_counter() - start > time_limit:
@@ -311,13 +479,14 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
             break
     if bar is not None:
         bar.close()
-    lower, upper = (_bounds(state, w, x, c_mean) if x is not None else (np.nan, np.nan))
+    lower, upper, w_eval = bounds_now() if x is not None else (np.nan, np.nan, w)
+    alpha_now = 0.0
     if certify and x is not None and not np.isfinite(lower):
         # Price the tasks not yet priced at this solution, so that the gap speaks of this w.
         # What prices out joins the LP for a later resume; w stays the one certified.
         rest = [n for n, t in enumerate(tasks) if t.priced_at != state.solves]
         priced = list(pool.map(price, rest)) if pool is not None else map(price, rest)
-        for n, (br, in_set, brl) in zip(rest, priced):
+        for n, (br, in_set, brl, _) in zip(rest, priced):
             t = tasks[n]
             t.priced_at, t.bounds = state.solves, (br.value, brl.value)
             if br.value > in_set + tol * scale:
@@ -325,7 +494,13 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
             if brl.value < x[t.v_col] - tol * scale:
                 _add_row(state, t, brl.policy)
         hist['certify_priced'] = [len(rest)]
-        lower, upper = _bounds(state, w, x, c_mean)
+        lower, upper, w_eval = bounds_now()
+        if tracked and np.isfinite(lower):
+            step(lower, upper, w_eval, stabilised and on_edge())
+    if tracked and np.isfinite(state.center_upper):
+        # The centre is the best certified w of the fit (the last solution's w may be worse).
+        w_out = state.center.copy()
+        lower, upper = state.best_lower, state.center_upper
     hist['bounds'] = [lower, upper]
     if pool is not None:
         pool.shutdown()
@@ -333,7 +508,7 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
     if x is not None:
         # Keep each task's support (and its newest policy) for the next warm start or resume.
         _shrink_to_support(state, x, y)
-    return FitResult(weights=w, objective=objective_value, gradient_norm=float(np.linalg.norm(slack)),
+    return FitResult(weights=w if w_out is None else w_out, objective=objective_value, gradient_norm=float(np.linalg.norm(slack)),
                      iterations=it, converged=converged, message=message, feature_gap=slack,
                      history={k: np.asarray(v) for k, v in hist.items()},
                      fit_time=time.perf_counter() - start, strategies=[t.sets for t in tasks],
@@ -426,15 +601,11 @@ def _batch(state: LPState, price_limit: Optional[int]) -> list:
     return batch
 
 
-def _bounds(state: LPState, w: np.ndarray, x: np.ndarray, c_mean: np.ndarray) -> tuple:
-    """(lower, upper) on min F over the box, when every task was priced at this solution."""
-    tasks, K = state.tasks, state.n_features
-    if any(t.priced_at != state.solves for t in tasks):
-        return np.nan, np.nan
-    N = len(tasks)
+def _bounds(state: LPState, w: np.ndarray, slack: np.ndarray, c_mean: np.ndarray) -> tuple:
+    """(lower on min F over the box, upper on F(w)) from every task's last pricing."""
+    tasks = state.tasks
     U = np.mean([t.bounds[0] for t in tasks])
     L = np.mean([t.bounds[1] for t in tasks])
-    slack = (x[:K] - x[K:2 * K]) / N
     return float(L - state.bound * np.abs(slack).sum()), float(U - w @ c_mean)
 
 
