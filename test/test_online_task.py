@@ -382,3 +382,27 @@ def test_the_offline_main_job_meets_the_bar(tmp_path):
         p = summary['paired'][f'Node - {b}']
         assert p['mean'] + p['ci95'] < 0, (b, p)
     assert summary['node_vs_adv']['relative'] <= nr.WITHIN_ADV, summary['node_vs_adv']
+
+
+def test_task_fit_job_resumes_its_lp_and_prices_at_most_price_limit_per_round(bags):
+    """The task learner's update continues the previous update's LP (as the camera's does):
+    a new demonstration joins, and the resumed fit reaches the cold fit's minimum."""
+    from aioc_ros.core import objective
+    from aioc_ros.online import update_process as up
+    _, _, train, _ = bags
+    task, seqs = train.task, list(train.sequences)
+    kw = dict(price_limit=2, details=True)
+    first = up.task_fit_job(task, seqs[:4], 1.0, 300, 'token-a', [0, 1, 2, 3], **kw)[4]
+    w, rounds, _, _, d = up.task_fit_job(task, seqs[:5], 1.0, 300, 'token-a',
+                                         [0, 1, 2, 3, 4], **kw)
+    assert not first['resumed'] and np.isfinite(first['gap'])
+    assert d['resumed'] and d['joined'] == 1 and d['left'] == 0 and d['converged']
+    assert d['priced'] <= 2 * rounds + 5            # its rounds, then one certifying pricing
+    demos = [task.demonstration(s) for s in seqs[:5]]
+    cold = up.task_fit_job(task, seqs[:5], 1.0, 300)            # no token: a cold fit
+    assert objective(demos, w) == pytest.approx(objective(demos, cold[0]), abs=1e-6)
+    # The oldest leaves, and another token (a new task object) starts cold.
+    d = up.task_fit_job(task, seqs[1:5], 1.0, 300, 'token-a', [1, 2, 3, 4], **kw)[4]
+    assert d['resumed'] and d['left'] == 1 and d['joined'] == 0
+    assert not up.task_fit_job(task, seqs[1:5], 1.0, 300, 'token-b', [1, 2, 3, 4], **kw)[4][
+        'resumed']

@@ -1,8 +1,12 @@
 """A task's Lagrange weights w, re-fitted by the one-LP fit after each new demonstration.
 
 Every update runs :func:`aioc_ros.core.fit_lp` over the whole learning set (the newest
-``max_demonstrations``) in the update process (never the node's), warm-started from the
-previous update's support strategies (one set per demonstration; a new one starts empty). The
+``max_demonstrations``) in the update process (never the node's), continuing the previous
+update's LP there as the camera learner's update does (new demonstrations join it, those
+that left the set leave it), and bounded as that one is: at most ``NODE_PRICE_LIMIT``
+demonstrations priced per round, no round started after ``NODE_TIME_LIMIT`` seconds, and one
+pricing of every demonstration at the returned w (the report's ``max_gap`` is its certified
+gap). The
 box bound is fixed by ``lp_bound`` or, with ``'auto'``, chosen by validation
 (:mod:`.task_selection`) at ``selection_from`` demonstrations and again each time the set
 doubles (3, 6, 12, ...), or at the next update when the candidates or the task changed. Until
@@ -11,6 +15,7 @@ starts too).
 """
 from __future__ import annotations
 
+import functools
 import threading
 import time
 import uuid
@@ -22,7 +27,8 @@ from ..tasks import DemonstrationSequence, Task
 from .learner import UpdateReport
 from .selection import selection_due
 from .task_config import TaskLearnerConfig
-from .update_process import UpdateProcessClient, task_fit_job, task_select_job
+from .update_process import (NODE_PRICE_LIMIT, NODE_TIME_LIMIT, UpdateProcessClient,
+                             task_fit_job, task_select_job)
 
 
 class TaskLearner(UpdateProcessClient):
@@ -39,8 +45,9 @@ class TaskLearner(UpdateProcessClient):
         self.entry_ids: List[Optional[int]] = []
         self.settings: Dict = {}
         self.dropped = 0
-        # Warm starts live in the update process, named by this token and a key per sequence;
-        # a new task object (new parameters) gets a new token: its games are other games.
+        # The live fit is kept in the update process, named by this token and a key per
+        # sequence; a new task object (new parameters) gets a new token: its games are
+        # other games, and its fit starts cold.
         self._token = uuid.uuid4().hex
         self._keys: List[int] = []
         self._next_key = 0
@@ -125,11 +132,13 @@ class TaskLearner(UpdateProcessClient):
             settings = selection
         C = c.fixed_bound() if c.fixed_bound() is not None else float(
             settings.get('lp_bound', self.in_force()['lp_bound']))
-        w, rounds, objective, gnorm = self._in_process(
-            task_fit_job, self.task, seqs, C, c.lp_max_iter, self._token, list(self._keys))
+        job = functools.partial(task_fit_job, price_limit=NODE_PRICE_LIMIT,
+                                time_limit=NODE_TIME_LIMIT, details=True)
+        w, rounds, objective, gnorm, info = self._in_process(
+            job, self.task, seqs, C, c.lp_max_iter, self._token, list(self._keys))
         with self._lock:
             self.weights = np.asarray(w, float).copy()
             self.settings = settings
             self.updates += 1
-        return UpdateReport(rounds, n, n, objective, gnorm, float('nan'), rounds,
+        return UpdateReport(rounds, n, n, objective, gnorm, info['gap'], rounds,
                             time.perf_counter() - start, selection)

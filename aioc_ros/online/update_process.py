@@ -12,7 +12,7 @@ import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from typing import Optional, Sequence, Tuple
+from typing import Callable, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -20,9 +20,10 @@ from ..data.sequences import CameraSequence
 from .demonstrations import node_demonstration
 
 
-# The node's one-LP fit, kept in the update process between updates (the process lives as
-# long as the node): the next update continues its column and row generation instead of
-# restarting (``fit_lp(resume=)``). Lost with the process, then the next update starts cold.
+# The node's one-LP fit (the camera learner's or a task learner's: one learner per update
+# process), kept in the update process between updates (the process lives as long as the
+# node): the next update continues its column and row generation instead of restarting
+# (``fit_lp(resume=)``). Lost with the process, then the next update starts cold.
 _LIVE: dict = {'key': None, 'state': None, 'demos': {}, 'updates': 0}
 # What the node's updates price per round (with its lp_max_iter rounds): the work of an update
 # stays bounded however many demonstrations the set holds (benchmarks/bench_online_update.py).
@@ -36,36 +37,55 @@ def fit_lp_job(sequences: Sequence[CameraSequence], learner_options: dict, windo
                bound: float, max_iter: int, *, resume: bool = False,
                price_limit: Optional[int] = None, certify_every: int = 1,
                time_limit: Optional[float] = None, details: bool = False) -> tuple:
-    """One one-LP update (run in the update process): ``(w, rounds, objective, |g|)``, and a
-    dict of what it did as a fifth entry when ``details``.
+    """One one-LP update of the camera learner (run in the update process):
+    ``(w, rounds, objective, |g|)``, and a dict of what it did as a fifth entry when
+    ``details``.
 
     ``resume``: continue from the previous ``resume`` call's LP when the learner options and
     window are the same (sequences are matched by content; new ones join, missing ones leave);
-    otherwise start cold. ``price_limit``: tasks priced per round (``fit_lp``); with
-    ``max_iter`` it bounds the pricing work of an update whatever the number of
-    demonstrations; ``time_limit`` (seconds, before certifying) bounds the LP re-solves too.
-    ``certify_every``: price every task at the returned w (the certified gap) on every k-th
-    resumed update, and always when starting cold.
+    otherwise start cold. The other arguments are :func:`resumed_fit`'s.
+    """
+    key = ('camera', repr(sorted(learner_options.items())), int(window))
+    return resumed_fit(key, [_digest(s) for s in sequences],
+                       lambda i: node_demonstration(sequences[i], learner_options, window),
+                       bound, max_iter, resume=resume, price_limit=price_limit,
+                       certify_every=certify_every, time_limit=time_limit, details=details)
+
+
+def resumed_fit(key, ids: Sequence, build: Callable[[int], object], bound: float,
+                max_iter: int, *, resume: bool = False, price_limit: Optional[int] = None,
+                certify_every: int = 1, time_limit: Optional[float] = None,
+                details: bool = False) -> tuple:
+    """The one-LP update of any learner (run in the update process), resumed and bounded.
+
+    ``key`` names the model (a learner's embodiment and window, a task object): a
+    ``resume`` call with the key of the previous one continues its LP (``fit_lp(resume=)``),
+    another key starts cold. ``ids`` name the demonstrations (equal ids: the same
+    demonstration, kept with its part of the LP; new ones join, missing ones leave);
+    ``build(i)`` makes the i-th demonstration when it is new. ``price_limit``: tasks priced
+    per round (``fit_lp``); with ``max_iter`` it bounds the pricing work of an update
+    whatever the number of demonstrations; ``time_limit`` (seconds, before certifying)
+    bounds the LP re-solves too. ``certify_every``: price every task at the returned w (the
+    certified gap) on every k-th resumed update, and always when starting cold.
     The details: ``gap`` (certified bound on F(w) - min F over the box, NaN when not
     certified), ``lower``/``upper`` (on min F / F(w)), ``resumed``, ``joined``, ``left``,
-    ``priced`` (best-response pairs), ``lp_time``, ``fit_time`` (seconds).
+    ``priced`` (best-response pairs), ``lp_time``, ``fit_time`` (seconds), ``converged``.
     """
     from ..core.learn_lp import fit_lp
-    key = (repr(sorted(learner_options.items())), int(window))
-    cache = _LIVE['demos'] if resume and _LIVE['key'] == key else {}
-    digests = [_digest(s) for s in sequences]
-    demos = [cache.get(g) or node_demonstration(s, learner_options, window)
-             for g, s in zip(digests, sequences)]
-    previous = _LIVE['state'] if resume and _LIVE['key'] == key else None
-    joined = sum(g not in cache for g in digests)
-    left = len(set(cache) - set(digests))
+    ids = list(ids)
+    same = resume and _LIVE['key'] == key
+    cache = _LIVE['demos'] if same else {}
+    demos = [cache.get(g) or build(i) for i, g in enumerate(ids)]
+    previous = _LIVE['state'] if same else None
+    joined = sum(g not in cache for g in ids)
+    left = len(set(cache) - set(ids))
     certify = previous is None or _LIVE['updates'] % max(1, int(certify_every)) == 0
     if resume:
         _LIVE.update(key=None, state=None, demos={})     # until this fit has finished
     res = fit_lp(demos, bound=bound, max_iter=max_iter, resume=previous,
                  price_limit=price_limit, certify=certify, time_limit=time_limit)
     if resume:
-        _LIVE.update(key=key, state=res.lp_state, demos=dict(zip(digests, demos)),
+        _LIVE.update(key=key, state=res.lp_state, demos=dict(zip(ids, demos)),
                      updates=_LIVE['updates'] + 1 if previous is not None else 1)
     out = (np.asarray(res.weights, float), int(res.iterations), float(res.objective),
            float(res.gradient_norm))
@@ -96,26 +116,22 @@ def select_job(sequences: Sequence[CameraSequence], config) -> dict:
     return res.settings(len(sequences))
 
 
-# Warm starts of the task learners' fits, kept here in the update process (strategy sets hold
-# HiGHS objects, which do not pickle): learner token -> {sequence key: StrategySets}. Only the
-# current learning set's are kept; a process that dies loses them, which costs time, not w.
-_WARM_STARTS: dict = {}
-
-
 def task_fit_job(task, sequences: Sequence, bound: float, max_iter: int,
-                 warm_token: Optional[str] = None, keys: Optional[Sequence] = None) -> tuple:
+                 warm_token: Optional[str] = None, keys: Optional[Sequence] = None, *,
+                 price_limit: Optional[int] = None, certify_every: int = 1,
+                 time_limit: Optional[float] = None, details: bool = False) -> tuple:
     """One one-LP update of a task's learner (run in the update process):
-    ``(w, rounds, objective, |g|)``, warm-started from the previous update of the same
-    ``warm_token`` for the sequences of the same ``keys``."""
-    from ..core.learn_lp import fit_lp
-    demos = [task.demonstration(s) for s in sequences]
-    cache = _WARM_STARTS.get(warm_token, {}) if warm_token is not None else {}
-    warm = [cache.get(k) for k in keys] if keys is not None else None
-    res = fit_lp(demos, bound=bound, max_iter=max_iter, warm_start=warm)
-    if warm_token is not None and keys is not None and res.strategies is not None:
-        _WARM_STARTS[warm_token] = dict(zip(keys, res.strategies))
-    return (np.asarray(res.weights, float), int(res.iterations), float(res.objective),
-            float(res.gradient_norm))
+    ``(w, rounds, objective, |g|)`` (and the details, as :func:`resumed_fit`).
+
+    With a ``warm_token`` (the learner's name for its task object) and ``keys`` (one per
+    sequence, equal for the same sequence) it continues the previous update's LP of the
+    same token (:func:`resumed_fit`); without, it fits cold.
+    """
+    resume = warm_token is not None and keys is not None
+    ids = list(keys) if resume else list(range(len(sequences)))
+    return resumed_fit(('task', warm_token), ids, lambda i: task.demonstration(sequences[i]),
+                       bound, max_iter, resume=resume, price_limit=price_limit,
+                       certify_every=certify_every, time_limit=time_limit, details=details)
 
 
 def task_select_job(task, sequences: Sequence, bounds: Sequence[float], max_iter: int,
