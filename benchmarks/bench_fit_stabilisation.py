@@ -20,7 +20,10 @@ before); ``box:R`` is ``stabilisation='box', trust_radius=R``; ``smooth:A`` is
 ``smoothing=A`` without the box; ``box:R:A`` both. Columns: seconds, rounds, converged,
 the certified gap of the returned w (``F(w) - min F <= gap``) absolute and relative to the
 lower bound, the time and round at which the certified gap first fell below 1% and 0.1% of
-the lower bound (for ``none``: of its solution then), and the ratio of ``none``'s time.
+the lower bound (for ``none``: of its solution then) and below the first variant's final
+gap (the same certificate: for the camera fit, which converges in no variant, the time to
+certify w as well as plain column generation does in its rounds), and the ratio of the first
+variant's time.
 """
 from __future__ import annotations
 
@@ -96,8 +99,9 @@ def _navigation():
 SETS = {'camera': _camera, 'grid': _grid, 'navigation': _navigation}
 
 
-def _first_below(res, rel: float):
-    """(seconds, round) at which the certified gap first fell below ``rel`` x |lower|."""
+def _first_below(res, rel: float = 0.0, gap: float = -1.0):
+    """(seconds, round) at which the certified gap first fell below ``rel`` x |lower| (or
+    below ``gap``)."""
     h = res.history
     if 'center_upper' in h:
         up, lo = h['center_upper'], h['best_lower']
@@ -106,7 +110,7 @@ def _first_below(res, rel: float):
     # Only rounds that priced every task carry bounds; map them back to their rounds.
     rounds = np.flatnonzero(np.isfinite(h['lower']))
     for i, (u, l) in enumerate(zip(up, lo)):
-        if np.isfinite(l) and u - l <= rel * max(1.0, abs(l)):
+        if np.isfinite(l) and u - l <= max(rel * max(1.0, abs(l)), gap):
             r = rounds[i] if 'center_upper' in h else i
             return float(h['time'][r]), int(r + 1)
     return None
@@ -122,23 +126,25 @@ def main(argv=None) -> None:
     cases = [c for s in args.sets.split(',') for c in SETS[s]()]
     fit_lp(cases[0][1][:1], bound=1.0, max_iter=2)               # kernels loaded, not timed
     print('| data set | variant | time s | rounds | converged | gap | gap / lower | '
-          'to 1% s (round) | to 0.1% s (round) | ratio |')
-    print('|---|---|---|---|---|---|---|---|---|---|')
+          'to 1% s (round) | to 0.1% s (round) | to the first variant\'s gap s (round) | '
+          'ratio |')
+    print('|---|---|---|---|---|---|---|---|---|---|---|')
     t0 = time.perf_counter()
     for label, demos, bound in cases:
         kw = dict(tol=1e-4, max_iter=args.camera_rounds) if label.startswith('camera') else {}
-        ref = None
+        ref = ref_gap = None
         for v in variants:
             res = fit_lp(demos, bound=bound, **kw, **_variant(v))
             lower = res.history['bounds'][0]
             ref = res.fit_time if ref is None else ref
+            ref_gap = res.gap if ref_gap is None else ref_gap
             marks = []
-            for rel in (1e-2, 1e-3):
-                m = _first_below(res, rel)
+            for m in (_first_below(res, 1e-2), _first_below(res, 1e-3),
+                      _first_below(res, gap=ref_gap)):
                 marks.append('-' if m is None else f'{m[0]:.2f} ({m[1]})')
             print(f'| {label} | {v} | {res.fit_time:.2f} | {res.iterations} | {res.converged} | '
                   f'{res.gap:.2e} | {res.gap / max(1.0, abs(lower)):.2e} | {marks[0]} | '
-                  f'{marks[1]} | {ref / res.fit_time:.2f}x |', flush=True)
+                  f'{marks[1]} | {marks[2]} | {ref / res.fit_time:.2f}x |', flush=True)
     print(f'\nsuite time {time.perf_counter() - t0:.0f} s')
 
 

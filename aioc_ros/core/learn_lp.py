@@ -111,7 +111,7 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
            resume: Optional[LPState] = None, price_limit: Optional[int] = None,
            certify: bool = True, time_limit: Optional[float] = None,
            stabilisation: Optional[str] = 'box', trust_radius: float = 0.1,
-           smoothing: float = 0.0) -> FitResult:
+           smoothing: float = 0.5) -> FitResult:
     """Fit w by solving the constrained game of Definition 3 directly as one LP.
 
     Parameters
@@ -180,10 +180,23 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         when it lay on its edge); one that does not shrinks the box. The fit returns the
         centre, and its ``gap`` is the centre's upper bound minus the best lower bound of
         the fit. It stops when that gap is within ``tol * max(1, |F|)`` or nothing prices
-        out inside a box that does not bind. None: plain column generation (the behaviour
-        before), returning the last solution's w.
+        out inside a box that does not bind. None: no box; with ``smoothing=0`` too, plain
+        column generation (the behaviour before), returning the last solution's w. Default
+        ``'box'`` (``benchmarks/bench_fit_stabilisation.py``, docs/solver.md).
     trust_radius
         The box's initial half-width as a fraction of ``bound`` (``'box'`` only).
+    smoothing
+        In-out (Wentges) smoothing of the pricing point, once the column generation tails
+        off (the certified gap did not halve over ``TAIL_ROUNDS`` fully priced rounds):
+        each task's best responses are priced at ``smoothing`` x the point of the best bounds
+        so far (the adversary reward with w at the best upper bound, the learner cost at the
+        best lower bound) + ``1 - smoothing`` x the LP's, and join the LP when they price out
+        at the LP's own point; a round where none does prices again at the LP's point. The
+        smoothed points give the bounds (both stay valid certificates). Only in rounds that
+        price every task (not with a ``price_limit`` below the number of tasks); it keeps
+        four (T, S) arrays per task. 0: off. Default 0.5 (``bench_fit_stabilisation.py``: the
+        camera fit's gap after 60 rounds 0.057 instead of 0.154; the grid and navigation fits
+        converge before it starts).
 
     Returns a :class:`FitResult` whose ``objective`` is the LP optimum, equal to ``min F(w)``
     over the box at convergence, and whose ``feature_gap`` is
