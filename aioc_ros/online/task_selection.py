@@ -92,8 +92,10 @@ def select_bound(task: Task, sequences: Sequence[DemonstrationSequence],
     warm = None
     for C in bounds:
         # Warm-started from the previous candidate's support: the columns stay valid
-        # policies whatever the box.
-        res = fit_lp(train, bound=C, max_iter=max_iter, warm_start=warm)
+        # policies whatever the box. Plain column generation, as before the stabilised
+        # default: another minimiser of F could change the choice (not checked).
+        res = fit_lp(train, bound=C, max_iter=max_iter, warm_start=warm, stabilisation=None,
+                     smoothing=0.0)
         warm = res.strategies
         losses[label(C)] = float(np.mean([validation_loss(task, demos[i], seqs[i], res.weights,
                                                           solve_tol) for i in val_idx]))

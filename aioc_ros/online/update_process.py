@@ -44,18 +44,24 @@ def fit_lp_job(sequences: Sequence[CameraSequence], learner_options: dict, windo
     ``resume``: continue from the previous ``resume`` call's LP when the learner options and
     window are the same (sequences are matched by content; new ones join, missing ones leave);
     otherwise start cold. The other arguments are :func:`resumed_fit`'s.
+
+    Without ``resume`` (selection's validation fits) the fit is plain column generation as
+    before the stabilised default (``fit_lp(stabilisation=None, smoothing=0)``): a changed fit
+    could change what selection chooses, which was not checked on the operators.
     """
     key = ('camera', repr(sorted(learner_options.items())), int(window))
+    plain = {} if resume else dict(stabilisation=None, smoothing=0.0)
     return resumed_fit(key, [_digest(s) for s in sequences],
                        lambda i: node_demonstration(sequences[i], learner_options, window),
                        bound, max_iter, resume=resume, price_limit=price_limit,
-                       certify_every=certify_every, time_limit=time_limit, details=details)
+                       certify_every=certify_every, time_limit=time_limit, details=details,
+                       **plain)
 
 
 def resumed_fit(key, ids: Sequence, build: Callable[[int], object], bound: float,
                 max_iter: int, *, resume: bool = False, price_limit: Optional[int] = None,
                 certify_every: int = 1, time_limit: Optional[float] = None,
-                details: bool = False) -> tuple:
+                details: bool = False, **fit_options) -> tuple:
     """The one-LP update of any learner (run in the update process), resumed and bounded.
 
     ``key`` names the model (a learner's embodiment and window, a task object): a
@@ -70,6 +76,7 @@ def resumed_fit(key, ids: Sequence, build: Callable[[int], object], bound: float
     The details: ``gap`` (certified bound on F(w) - min F over the box, NaN when not
     certified), ``lower``/``upper`` (on min F / F(w)), ``resumed``, ``joined``, ``left``,
     ``priced`` (best-response pairs), ``lp_time``, ``fit_time`` (seconds), ``converged``.
+    ``fit_options`` go to ``fit_lp`` as they are.
     """
     from ..core.learn_lp import fit_lp
     ids = list(ids)
@@ -83,7 +90,7 @@ def resumed_fit(key, ids: Sequence, build: Callable[[int], object], bound: float
     if resume:
         _LIVE.update(key=None, state=None, demos={})     # until this fit has finished
     res = fit_lp(demos, bound=bound, max_iter=max_iter, resume=previous,
-                 price_limit=price_limit, certify=certify, time_limit=time_limit)
+                 price_limit=price_limit, certify=certify, time_limit=time_limit, **fit_options)
     if resume:
         _LIVE.update(key=key, state=res.lp_state, demos=dict(zip(ids, demos)),
                      updates=_LIVE['updates'] + 1 if previous is not None else 1)
