@@ -267,6 +267,12 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
     state.tasks = tasks
     state.bound = bound
     stabilised = stabilisation == 'box'
+    # Smoothing needs every task priced at one solution, and keeps (T, S) arrays per task:
+    # not with a price limit below the number of tasks (the node's updates at scale).
+    smoothing = smoothing if price_limit is None or price_limit >= N else 0.0
+    if smoothing == 0:
+        for t in tasks:
+            t.center_reward = t.center_cost = t.center_phi = t.pending = None
     tracked = stabilised or smoothing > 0     # keeps a centre and returns it
     if state.center is None:
         state.center = np.zeros(K)
