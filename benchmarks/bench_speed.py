@@ -147,24 +147,27 @@ def _camera_fit_demos(seqs, window: int = 1, learner_options=None):
     return out
 
 
+_PLAIN = dict(stabilisation=None, smoothing=0.0)    # column generation as before session 3
 FIT_VARIANTS = {
-    'reference': dict(kernels='numpy', max_strategies=None),   # before issue 10
-    'compiled': dict(max_strategies=None),                     # kernels only
-    'default': dict(),                                         # kernels + column deletion
-    'default_2_threads': dict(workers=2),                      # + pricing on 2 threads
+    'reference': dict(kernels='numpy', max_strategies=None, **_PLAIN),   # before issue 10
+    'compiled': dict(max_strategies=None, **_PLAIN),                     # kernels only
+    'plain': dict(_PLAIN),                          # kernels + column deletion (session 2)
+    'default': dict(),                              # + box step and smoothing (session 3)
+    'default_2_threads': dict(workers=2),           # + pricing on 2 threads
 }
 
 
 def _fit_table(title, rows):
     print(f'\n## {title}')
-    print('| variant | time s | LP s | rounds | objective | converged | ratio to reference |')
-    print('|---|---|---|---|---|---|---|')
+    print('| variant | time s | LP s | rounds | objective | converged | certified gap | '
+          'ratio to reference |')
+    print('|---|---|---|---|---|---|---|---|')
     ref = rows.get('reference')
     for name, res in rows.items():
         ratio = f'{ref.fit_time / res.fit_time:.1f}x' if ref is not None else '-'
         print(f'| {name} | {res.fit_time:.2f} | {sum(res.history["lp_time"]):.2f} | '
               f'{res.iterations} | {res.objective:.6f} | '
-              f'{res.converged} | {ratio} |', flush=True)
+              f'{res.converged} | {res.gap:.3g} | {ratio} |', flush=True)
 
 
 def bench_fit(args) -> None:
