@@ -277,10 +277,7 @@ def test_lp_updates_certify_every_kth_resumed_update():
     second = update_process.fit_lp_job(seqs, *args, **kw)[4]
     third = update_process.fit_lp_job(seqs, *args, **kw)[4]
     assert not first['resumed'] and np.isfinite(first['gap'])
-    # Not certified: one task priced. The stabilised fit returns its centre, the best w
-    # certified so far for these same demonstrations (the first update's), with that gap.
-    assert second['resumed'] and second['priced'] == 1
-    assert second['gap'] <= first['gap'] + 1e-12
+    assert second['resumed'] and np.isnan(second['gap']) and second['priced'] == 1
     assert third['resumed'] and np.isfinite(third['gap']) and third['priced'] == 4
 
 

@@ -182,7 +182,9 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         the fit. It stops when that gap is within ``tol * max(1, |F|)`` or nothing prices
         out inside a box that does not bind. None: no box; with ``smoothing=0`` too, plain
         column generation (the behaviour before), returning the last solution's w. Default
-        ``'box'`` (``benchmarks/bench_fit_stabilisation.py``, docs/solver.md).
+        ``'box'`` (``benchmarks/bench_fit_stabilisation.py``, docs/solver.md). Like
+        ``smoothing``, only when every round prices every task: with a ``price_limit``
+        below the number of tasks the fit is plain column generation.
     trust_radius
         The box's initial half-width as a fraction of ``bound`` (``'box'`` only).
     smoothing
@@ -266,10 +268,14 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         state.center_upper, state.best_lower = np.inf, -np.inf
     state.tasks = tasks
     state.bound = bound
-    stabilised = stabilisation == 'box'
-    # Smoothing needs every task priced at one solution, and keeps (T, S) arrays per task:
-    # not with a price limit below the number of tasks (the node's updates at scale).
-    smoothing = smoothing if price_limit is None or price_limit >= N else 0.0
+    # Both move their centre only at solutions where every task was priced. With a price
+    # limit below the number of tasks (the node's updates at scale) that is only the
+    # certification, so the box would just hold w (with a poor lower bound from the slack
+    # it forces: measured -454 instead of 1.59 at 73 node demonstrations), and smoothing
+    # never starts but would keep (T, S) arrays per task. So neither runs there.
+    full_rounds = price_limit is None or price_limit >= N
+    stabilised = stabilisation == 'box' and full_rounds
+    smoothing = smoothing if full_rounds else 0.0
     if smoothing == 0:
         for t in tasks:
             t.center_reward = t.center_cost = t.center_phi = t.pending = None
