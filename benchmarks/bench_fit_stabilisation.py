@@ -116,11 +116,29 @@ def _first_below(res, rel: float = 0.0, gap: float = -1.0):
     return None
 
 
+def _print_history(res, every: int) -> None:
+    h = res.history
+    best = 'center_upper' in h
+    rounds = np.flatnonzero(np.isfinite(h['lower']))
+    print('  round: lower / upper of that solution [best lower / best upper]; mean violation '
+          'adversary, learner')
+    for i, r in enumerate(rounds):
+        if (r + 1) % every and r != rounds[-1]:
+            continue
+        extra = f' [{h["best_lower"][i]:.4f} / {h["center_upper"][i]:.4f}]' if best else ''
+        v = h['violation'][r]
+        print(f'  {r + 1}: {h["lower"][r]:.4f} / {h["upper"][r]:.4f}{extra}; '
+              f'{v[0]:.4f}, {v[1]:.4f}')
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--sets', default='camera,grid,navigation')
     ap.add_argument('--variants', default='none,box:0.1,smooth:0.5,box:0.1:0.5')
     ap.add_argument('--camera-rounds', type=int, default=60)
+    ap.add_argument('--history', type=int, default=0,
+                    help='also print every k-th round of each fit: its bounds (lower, upper, '
+                         'the best so far) and the mean violation on each side')
     args = ap.parse_args(argv)
     variants = args.variants.split(',')
     cases = [c for s in args.sets.split(',') for c in SETS[s]()]
@@ -145,6 +163,8 @@ def main(argv=None) -> None:
             print(f'| {label} | {v} | {res.fit_time:.2f} | {res.iterations} | {res.converged} | '
                   f'{res.gap:.2e} | {res.gap / max(1.0, abs(lower)):.2e} | {marks[0]} | '
                   f'{marks[1]} | {marks[2]} | {ref / res.fit_time:.2f}x |', flush=True)
+            if args.history:
+                _print_history(res, args.history)
     print(f'\nsuite time {time.perf_counter() - t0:.0f} s')
 
 
