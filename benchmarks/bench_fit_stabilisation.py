@@ -11,6 +11,10 @@ process, so load hits them alike; only the ratios mean anything on a shared mach
 * grid: the Adv-LP fits of Figure 4 runs (``aioc-grid``'s tasks for a sweep point, seed 0;
   ``bound=1``, the defaults ``tol=1e-7, max_iter=500``): the base 9x9 setting, 15x15, a
   slippery learner (p_m 0.5) and 40 learner-only obstacles.
+* node: the camera node's update over the 23 training bags as ``fit_lp_job`` makes it
+  (60-frame window, the node's learner camera, ``bound=10``, 60 rounds, every task priced:
+  23 <= its ``price_limit`` 32), without its time limit, so that every variant has its 60
+  rounds.
 * navigation: the navigation task's demonstrations as the node builds them from bags
   (``aioc-bags navigation``: 9x9, 20 learner-only obstacles, seed 1) at 23 and 100
   demonstrations, ``bound=1`` as the navigation experiment's Adv-LP.
@@ -96,7 +100,17 @@ def _navigation():
     return [(f'navigation, {n} demonstrations', demos[:n], bound) for n in (23, 100)]
 
 
-SETS = {'camera': _camera, 'grid': _grid, 'navigation': _navigation}
+def _node():
+    import bench_speed
+    # The camera node's demonstrations and defaults (60-frame window of X, the operator's
+    # camera with max_speed 2 as learner, bound 10): its update over 23 prices every task.
+    options = dict(max_speed=2, max_accel=None, slip=0.0, pan_limits=(-30, 30))
+    demos = bench_speed._camera_fit_demos(bench_speed._training_sequences(), window=60,
+                                          learner_options=options)
+    return [('camera node update, 23 demonstrations', demos, 10.0)]
+
+
+SETS = {'camera': _camera, 'grid': _grid, 'navigation': _navigation, 'node': _node}
 
 
 def _first_below(res, rel: float = 0.0, gap: float = -1.0):
@@ -149,7 +163,8 @@ def main(argv=None) -> None:
     print('|---|---|---|---|---|---|---|---|---|---|---|')
     t0 = time.perf_counter()
     for label, demos, bound in cases:
-        kw = dict(tol=1e-4, max_iter=args.camera_rounds) if label.startswith('camera') else {}
+        kw = ({'max_iter': 60} if label.startswith('camera node') else
+              dict(tol=1e-4, max_iter=args.camera_rounds) if label.startswith('camera') else {})
         ref = ref_gap = None
         for v in variants:
             res = fit_lp(demos, bound=bound, **kw, **_variant(v))
