@@ -201,7 +201,8 @@ def test_update_process_ends_when_its_parent_is_killed(mode):
                               text=True)
     try:
         child = psutil.Process(int(parent.stdout.readline()))
-        assert child.ppid() == parent.pid and child.nice() == 10
+        # Ten steps nicer than its parent (capped at 19: the suite itself may run niced).
+        assert child.ppid() == parent.pid and child.nice() == min(19, os.nice(0) + 10)
         parent.send_signal(signal.SIGKILL)
         parent.wait(10)
         gone, alive = psutil.wait_procs([child], timeout=15)
