@@ -16,7 +16,7 @@ def test_bundled_is_the_default_simulator():
 
 
 def test_unknown_name_lists_the_known_ones():
-    with pytest.raises(ValueError, match='known: bundled, ball_watcher, anticipator'):
+    with pytest.raises(ValueError, match='known: bundled, ball_watcher, anticipator, held_out'):
         get_operator('nobody')
     assert operator_names()[0] == 'bundled' and len(operator_names()) >= 3
 

@@ -70,6 +70,25 @@ OPERATORS: dict[str, OperatorModel] = {m.name: m for m in (
                        dead_band_deg=(8.0, 12.0), settle_deg=1.5, gain_per_s=14.0,
                        max_speed_deg=1.4, max_accel_deg=0.12, hold_decay=0.7,
                        offset_sd_deg=2.5, offset_tau_s=6.0, jitter_sd_deg=0.04)),
+    OperatorModel(
+        # The held-out model (issue 11's "data nobody has seen"): written before any method was
+        # run on it and never used to choose anything. Frames mostly the players with a
+        # moderate lead, reacts at a medium lag with a dead band that varies widely from one
+        # sequence to the next, pans at a medium speed, with a large quick-drifting offset and
+        # more hand jitter. A game of medium pace; a detector with long occlusions and a
+        # moderate false-positive rate.
+        'held_out',
+        'follows 0.3 ball + 0.7 players\' centroid with a 0.8 s lead, 0.3-0.55 s lag, '
+        '3-10 deg dead band (wide spread between sequences), up to 1.7 deg/frame, accel 0.2, '
+        'offset 1.8 deg drifting over 2 s, jitter 0.1; medium game, long occlusions',
+        GameParams(pass_rate=1.1, shot_rate=0.3, min_set_s=2.0, steal_rate=0.06,
+                   fast_break_prob=0.4, sprint_speed=7.2, jog_speed=4.8, set_speed=2.7,
+                   miss_start_prob=0.012, miss_end_prob=0.08, false_positive_rate=0.4,
+                   position_noise_m=0.4),
+        OperatorParams(ball_weight=0.3, lead_s=0.8, lag_s=(0.3, 0.55),
+                       dead_band_deg=(3.0, 10.0), settle_deg=1.0, gain_per_s=18.0,
+                       max_speed_deg=1.7, max_accel_deg=0.2, hold_decay=0.6,
+                       offset_sd_deg=1.8, offset_tau_s=2.0, jitter_sd_deg=0.1)),
 )}
 
 
