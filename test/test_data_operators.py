@@ -59,3 +59,23 @@ def test_cli_simulate(tmp_path, capsys):
     err = capsys.readouterr().err
     assert 'unknown operator model' in err and 'ball_watcher' in err
     assert not (tmp_path / 'x').exists()
+
+
+def test_cli_export_import_round_trip(tmp_path, capsys):
+    # simulate -> export (one text file) -> import --split: the path a user's data takes.
+    assert cli_main(['simulate', str(tmp_path / 'sim'), '--operator', 'held_out',
+                     '--n-sequences', '4', '--seed', '1']) == 0
+    text = tmp_path / 'held_out.txt'
+    assert cli_main(['export', str(tmp_path / 'sim' / 'basketball_train'),
+                     str(tmp_path / 'sim' / 'basketball_test'), str(text)]) == 0
+    assert cli_main(['export', str(tmp_path / 'sim' / 'basketball_train'), str(text)]) == 2
+    assert 'exists already' in capsys.readouterr().err
+    assert cli_main(['import', str(text), str(tmp_path / 'mine'), '--split', '3']) == 0
+    want = get_operator('held_out').simulate(4, seed=1)
+    got = (read_sequences(tmp_path / 'mine' / 'basketball_train')
+           + read_sequences(tmp_path / 'mine' / 'basketball_test'))
+    assert [len(s) for s in got] == [len(s) for s in want] and len(got[3:]) == 1
+    for g, w in zip(got, want):
+        # (bags store the pan in radians: equal to rounding)
+        assert np.allclose(g.pan_deg, w.pan_deg, rtol=0, atol=1e-9)
+        assert np.array_equal(g.game_state, w.game_state)

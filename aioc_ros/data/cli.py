@@ -6,6 +6,7 @@
     aioc-bags import FILE.txt OUT_BAG [--rate 60] [--force]
     aioc-bags import FILE.txt OUT --split N         OUT/basketball_train (first N sequences)
                                                   and OUT/basketball_test (the rest)
+    aioc-bags export BAG [BAG ...] FILE.txt        the bags' sequences, in order, as one text file
     aioc-bags navigation OUT --tasks N --obstacles K --seed S   OUT/navigation_train/, _test/
     aioc-bags info BAG
 
@@ -75,6 +76,22 @@ def _import(args) -> int:
     sequences = text_to_bag(args.file, args.bag, rate_hz=args.rate, overwrite=args.force)
     frames = sum(len(s) for s in sequences)
     print(f'{args.bag}: {len(sequences)} sequences, {frames} frames from {args.file}')
+    return 0
+
+
+def _export(args) -> int:
+    from aioc_ros.data.bags import read_sequences
+    from aioc_ros.data.text_import import write_text
+
+    # The inverse of import: simulated or recorded bags in the text layout a user's data comes
+    # in, so that a held-out data set can take the user's path (export, then import --split).
+    out = Path(args.file)
+    if out.exists() and not args.force:
+        raise FileExistsError(f'{out}: exists already (use --force)')
+    sequences = [s for bag in args.bags for s in read_sequences(bag)]
+    write_text(out, sequences)
+    print(f'{out}: {len(sequences)} sequences, {sum(len(s) for s in sequences)} frames from '
+          f'{len(args.bags)} bag(s)')
     return 0
 
 
@@ -154,6 +171,12 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument('--rate', type=float, default=60.0, help='frame rate in Hz (default: 60)')
     i.add_argument('--force', action='store_true', help='replace an existing output bag')
     i.set_defaults(func=_import)
+    e = sub.add_parser('export', help='write camera-demonstration bags as one text file '
+                                      '(the layout import reads)')
+    e.add_argument('bags', nargs='+', metavar='BAG', help='bags to export, in this order')
+    e.add_argument('file', help='output text file')
+    e.add_argument('--force', action='store_true', help='replace an existing output file')
+    e.set_defaults(func=_export)
     v = sub.add_parser('navigation', help='draw grid navigation tasks (Figure 4) and write '
                                           'the navigation train/test bags')
     v.add_argument('out', help='output directory (navigation_train/ and navigation_test/)')
