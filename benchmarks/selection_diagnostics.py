@@ -34,7 +34,7 @@ from aioc_ros.data.operators import get_operator  # noqa: E402
 from aioc_ros.experiments.replay import learner_config  # noqa: E402
 from aioc_ros.online.forecast import fit_forecast, hold_forecast  # noqa: E402
 from aioc_ros.online.planner import RecedingHorizonPlanner  # noqa: E402
-from aioc_ros.online.selection import _forecast_ridge, executed_pan, folds  # noqa: E402
+from aioc_ros.online.selection import _forecast_structure, executed_pan, folds  # noqa: E402
 from aioc_ros.online.update_process import fit_lp_job  # noqa: E402
 from aioc_ros.online.validation import aggregate  # noqa: E402
 
@@ -63,10 +63,11 @@ def diagnose(name: str, windows, bound: float, val_rounds, log=print) -> dict:
     planner = RecedingHorizonPlanner(config)
     splits = folds(len(train))
     games = [s.game_state for s in train]
-    ridge = _forecast_ridge(games, splits, H)
+    lags, advect, ridge = _forecast_structure(games, splits, H)
     fold_fc = [{'hold': hold_forecast(H),
-                'ridge': fit_forecast([games[i] for i in a], H, ridge)} for a, _ in splits]
-    final_fc = {'hold': hold_forecast(H), 'ridge': fit_forecast(games, H, ridge)}
+                'ridge': fit_forecast([games[i] for i in a], H, ridge, lags, advect)}
+               for a, _ in splits]
+    final_fc = {'hold': hold_forecast(H), 'ridge': fit_forecast(games, H, ridge, lags, advect)}
     opts = config.learner_options()
     res = {'operator': name, 'bound': bound, 'ridge': ridge, 'splits': splits,
            'lp_max_iter': config.lp_max_iter, 'candidates': {}}

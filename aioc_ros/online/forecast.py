@@ -9,9 +9,19 @@ The planner needs X over the next H frames; the node sees only the past. Two pre
   sequences' game states. Regressing the change (not X itself) makes the shrinkage pull towards
   ``hold``: with a large ridge penalty the forecast *is* hold, so the penalty moves the
   forecast continuously between the two. The differences over geometric lags (1, 2, 4, 8, 16
-  frames: 1/60 s to 1/4 s) give the recent drift of play at a few time scales with few inputs.
+  frames: 1/60 s to 1/4 s; optionally 32 and 64) give the recent drift of play at a few time
+  scales with few inputs.
+  With ``advect`` > 0 each step h also regresses on ``A_h(X_t) - X_t``: X_t shifted along the
+  court's zones by h times the drift per frame of the presence centroid over the last
+  ``advect`` frames. Players move along the court, so the presence profile travels; a linear
+  model of X cannot move a profile by a distance it has to estimate (that is a product of the
+  drift and the profile's slope), and this one regressor per zone gives it that.
+  The lags, the advection and the penalty are chosen by the forecast error of X on held-out
+  demonstrations (``fit_forecast_validated``, and the node's folds in
+  :mod:`aioc_ros.online.selection`).
 
-Pure numpy; :mod:`aioc_ros.online.selection` chooses between them by validation.
+Pure numpy on one BLAS thread (the products are small and many: a multi-threaded OpenBLAS on
+the shared 2 cores made the validation of the forecasts about 100x slower); :mod:`aioc_ros.online.selection` chooses between them by validation.
 """
 from __future__ import annotations
 
@@ -20,8 +30,14 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from ..core._blas import one_blas_thread
+
 LAGS = (1, 2, 4, 8, 16)
 KINDS = ('hold', 'ridge')
+# The structures the validation chooses from: the lags (longest 16, 32 or 64 frames), each with
+# and without the advection over its longest lag.
+LAG_SETS = ((1, 2, 4, 8, 16), (1, 2, 4, 8, 16, 32), (1, 2, 4, 8, 16, 32, 64))
+STRUCTURES = tuple((lags, a) for lags in LAG_SETS for a in (0, max(lags)))
 
 
 @dataclass(frozen=True)
@@ -32,27 +48,31 @@ class GameForecast:
     horizon: int
     lags: tuple = LAGS
     ridge: float = 0.0              # penalty per training frame (scale-free in the data size)
-    coef: Optional[np.ndarray] = None   # (1 + n (1 + len(lags)), (H - 1) n); None for hold
+    coef: Optional[np.ndarray] = None   # (H - 1, q, n) per step; None for hold
+    advect: int = 0                 # frames of the centroid drift (0: no advection regressors)
 
     @property
     def history_frames(self) -> int:
         """Frames of history a prediction uses (fewer at a sequence start: the first is
         repeated, as in the fit)."""
-        return 1 + (max(self.lags) if self.kind == 'ridge' else 0)
+        if self.kind != 'ridge':
+            return 1
+        return 1 + max(max(self.lags), self.advect)
 
+    @one_blas_thread
     def predict(self, history: np.ndarray) -> np.ndarray:
         """X over the next ``horizon`` frames (H, n) from ``history`` (oldest first, >= 1
         frame); row 0 is the latest X itself."""
         hist = np.asarray(history, dtype=float)
         if hist.ndim != 2 or hist.shape[0] == 0:
             raise ValueError(f'history: expected (frames >= 1, n), got {hist.shape}')
-        H, n = self.horizon, hist.shape[1]
+        H = self.horizon
         held = np.repeat(hist[-1:], H, axis=0)
         if self.kind == 'hold':
             return held
-        z = _regressors(hist, np.array([hist.shape[0] - 1]), self.lags)      # (1, p)
-        change = (z @ self.coef).reshape(H - 1, n)
-        held[1:] += change
+        t = np.array([hist.shape[0] - 1])
+        z = _step_regressors(hist, t, self.lags, self.advect, H)           # (H-1, 1, q)
+        held[1:] += (z @ self.coef)[:, 0]
         # X are presence fractions: keep the forecast where the features were fitted.
         return np.clip(held, 0.0, 1.0)
 
@@ -66,36 +86,109 @@ def _regressors(X: np.ndarray, t: np.ndarray, lags: Sequence[int]) -> np.ndarray
     return np.hstack(cols)
 
 
-def _design(game_states: Sequence[np.ndarray], horizon: int, lags: Sequence[int]):
-    """Regressors (N, p) and the changes X_{t+h} - X_t (N, (H-1) n) of every frame t with a
-    whole horizon after it."""
-    Z, Y = [], []
+def _centroid(X: np.ndarray) -> np.ndarray:
+    """Presence-weighted mean zone index per frame (the middle when nothing is detected)."""
+    total = X.sum(axis=1)
+    mid = 0.5 * (X.shape[1] - 1)
+    return np.where(total > 1e-9, X @ np.arange(X.shape[1]) / np.maximum(total, 1e-9), mid)
+
+
+def _advected(X: np.ndarray, t: np.ndarray, lag: int, horizon: int) -> np.ndarray:
+    """(H-1, N, n): A_h(X_t) - X_t for h = 1..H-1, X_t shifted by h times the centroid's drift
+    per frame over the last ``lag`` frames (linear interpolation between zones, the end
+    zones held)."""
+    c = _centroid(X)
+    v = (c[t] - c[np.maximum(t - lag, 0)]) / lag                          # zones per frame
+    n = X.shape[1]
+    h = np.arange(1, horizon)[:, None, None]
+    src = np.clip(np.arange(n)[None, None, :] - h * v[None, :, None], 0.0, n - 1.0)
+    lo = np.floor(src).astype(int)
+    hi = np.minimum(lo + 1, n - 1)
+    a = src - lo
+    rows = X[t][None]                                                      # (1, N, n)
+    rows = np.broadcast_to(rows, src.shape)
+    shifted = (np.take_along_axis(rows, lo, 2) * (1 - a)
+               + np.take_along_axis(rows, hi, 2) * a)
+    return shifted - X[t][None]
+
+
+def _step_regressors(X: np.ndarray, t: np.ndarray, lags: Sequence[int], advect: int,
+                     horizon: int) -> np.ndarray:
+    """(H-1, N, q): the regressors of each step (the same for every step without advection)."""
+    base = _regressors(X, t, lags)
+    z = np.broadcast_to(base[None], (horizon - 1,) + base.shape)
+    if advect:
+        z = np.concatenate([z, _advected(X, t, int(advect), horizon)], axis=2)
+    return z
+
+
+def _design(game_states: Sequence[np.ndarray], horizon: int, lags: Sequence[int],
+            advect: int = 0):
+    """For every frame t with a whole horizon after it: the regressors shared by all steps
+    B (N, p), the advection regressors A (H-1, N, n) or None, and the changes
+    X_{t+h} - X_t (H-1, N, n). (B is not repeated per step: the Gram matrices are built
+    from its blocks.)"""
+    B, A, Y = [], [], []
     for X in game_states:
         X = np.asarray(X, dtype=float)
         T = X.shape[0]
         t = np.arange(T - horizon + 1)
         if t.size == 0:
             continue
-        Z.append(_regressors(X, t, lags))
-        ahead = np.stack([X[t + h] - X[t] for h in range(1, horizon)], axis=1)   # (N, H-1, n)
-        Y.append(ahead.reshape(t.size, -1))
-    if not Z:
+        B.append(_regressors(X, t, lags))
+        if advect:
+            A.append(_advected(X, t, int(advect), horizon))
+        Y.append(np.stack([X[t + h] - X[t] for h in range(1, horizon)]))
+    if not B:
         raise ValueError(f'game_states: no sequence is longer than the horizon ({horizon})')
-    return np.vstack(Z), np.vstack(Y)
+    return (np.vstack(B), np.concatenate(A, axis=1) if advect else None,
+            np.concatenate(Y, axis=1))
+
+
+def _grams(B: np.ndarray, A: Optional[np.ndarray], Y: np.ndarray):
+    """Per step: Z'Z (H-1, q, q) and Z'Y (H-1, q, n) of Z = [B, A_h]."""
+    steps = Y.shape[0]
+    BB = np.broadcast_to(B.T @ B, (steps,) + (B.shape[1],) * 2)
+    BY = B.T[None] @ Y
+    if A is None:
+        return BB, BY
+    At = np.swapaxes(A, 1, 2)
+    AB = At @ B
+    G = np.concatenate([np.concatenate([BB, np.swapaxes(AB, 1, 2)], axis=2),
+                        np.concatenate([AB, At @ A], axis=2)], axis=1)
+    return G, np.concatenate([BY, At @ Y], axis=1)
+
+
+def _predicted_change(coef: np.ndarray, B: np.ndarray, A: Optional[np.ndarray]) -> np.ndarray:
+    """(H-1, N, n): the unclipped change of each step."""
+    p = B.shape[1]
+    out = B[None] @ coef[:, :p]
+    if A is not None:
+        out += A @ coef[:, p:]
+    return out
 
 
 def hold_forecast(horizon: int) -> GameForecast:
     return GameForecast('hold', int(horizon))
 
 
+@one_blas_thread
 def fit_forecast(game_states: Sequence[np.ndarray], horizon: int, ridge: float,
-                 lags: Sequence[int] = LAGS) -> GameForecast:
+                 lags: Sequence[int] = LAGS, advect: int = 0) -> GameForecast:
     """The ridge forecast fitted on the sequences' game states (each (T, n))."""
     if not ridge >= 0:
         raise ValueError(f'ridge: must be >= 0, got {ridge}')
-    Z, Y = _design(game_states, int(horizon), lags)
-    return GameForecast('ridge', int(horizon), tuple(int(l) for l in lags), float(ridge),
-                        _ridge_solve(Z.T @ Z, Z.T @ Y, Z.shape[0], ridge))
+    if not (int(advect) == advect and advect >= 0):
+        raise ValueError(f'advect: a whole number of frames >= 0, got {advect}')
+    B, A, Y = _design(game_states, int(horizon), lags, int(advect))
+    G, ZY = _grams(B, A, Y)
+    return _model(int(horizon), lags, int(advect), ridge, G, ZY, B.shape[0])
+
+
+def _model(horizon, lags, advect, ridge, G, ZY, N) -> GameForecast:
+    coef = np.stack([_ridge_solve(G[h], ZY[h], N, ridge) for h in range(G.shape[0])])
+    return GameForecast('ridge', int(horizon), tuple(int(l) for l in lags), float(ridge), coef,
+                        int(advect))
 
 
 def _ridge_solve(G: np.ndarray, ZY: np.ndarray, N: int, ridge: float) -> np.ndarray:
@@ -111,34 +204,70 @@ def _ridge_solve(G: np.ndarray, ZY: np.ndarray, N: int, ridge: float) -> np.ndar
     return coef / scale[:, None]
 
 
-def forecast_error(model: GameForecast, game_states: Sequence[np.ndarray]) -> float:
+def _sq_errors(model: GameForecast, game_states: Sequence[np.ndarray]):
+    """Per sequence with a whole horizon: (sum of squared forecast errors, values)."""
+    sums, counts = [], []
+    for X in game_states:
+        X = np.asarray(X, dtype=float)
+        if X.shape[0] < model.horizon:
+            continue
+        B, A, Y = _design([X], model.horizon, model.lags, model.advect)
+        if model.kind == 'ridge':
+            X0 = B[:, 1:1 + Y.shape[2]]                       # X_t
+            Y = np.clip(X0[None] + _predicted_change(model.coef, B, A), 0.0, 1.0) \
+                - X0[None] - Y
+        sums.append(float(np.sum(Y ** 2)))
+        counts.append(Y.size)
+    if not sums:
+        raise ValueError(f'game_states: no sequence is longer than the horizon '
+                         f'({model.horizon})')
+    return np.array(sums), np.array(counts)
+
+
+@one_blas_thread
+def forecast_error(model: GameForecast, game_states: Sequence[np.ndarray],
+                   rule: str = 'frames') -> float:
     """Mean squared error of the forecast X over the horizon (every step, every frame with a
-    whole horizon after it) on held-out sequences."""
-    lags = model.lags
-    Z, Y = _design(game_states, model.horizon, lags)
-    if model.kind == 'hold':
-        return float(np.mean(Y ** 2))
-    n = Y.shape[1] // (model.horizon - 1)
-    X0 = np.tile(Z[:, 1:1 + n], model.horizon - 1)          # X_t for every step
-    pred = np.clip(X0 + Z @ model.coef, 0.0, 1.0) - X0       # the change predict() makes
-    return float(np.mean((pred - Y) ** 2))
+    whole horizon after it) on held-out sequences; ``rule='geometric'``: the geometric mean
+    over the sequences of each one's mean (validation.aggregate)."""
+    from .validation import aggregate
+    return aggregate(*_sq_errors(model, game_states), rule)
 
 
 RIDGE_GRID = (1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0)
 
 
+@one_blas_thread
+def validated_errors(train: Sequence[np.ndarray], validation: Sequence[np.ndarray],
+                     horizon: int, ridges: Sequence[float] = RIDGE_GRID,
+                     structures: Sequence[tuple] = STRUCTURES) -> dict:
+    """Per (lags, advect, ridge): the per-sequence (error sums, counts) on ``validation`` of
+    the model fitted on ``train``; one design per structure, one linear solve per penalty and
+    step, no planning."""
+    out = {}
+    for lags, advect in structures:
+        B, A, Y = _design(train, int(horizon), lags, advect)
+        G, ZY = _grams(B, A, Y)
+        N = B.shape[0]
+        del B, A, Y
+        for r in ridges:
+            m = _model(horizon, lags, advect, r, G, ZY, N)
+            out[tuple(lags), int(advect), float(r)] = _sq_errors(m, validation)
+    return out
+
+
+@one_blas_thread
 def fit_forecast_validated(train: Sequence[np.ndarray], validation: Sequence[np.ndarray],
                            horizon: int, ridges: Sequence[float] = RIDGE_GRID,
-                           lags: Sequence[int] = LAGS) -> GameForecast:
-    """The ridge forecast fitted on ``train`` with the penalty of least forecast error on
-    ``validation`` (cheap: one linear solve per penalty, no planning)."""
-    Z, Y = _design(train, int(horizon), lags)
-    G, ZY = Z.T @ Z, Z.T @ Y
-    best = None
-    for r in ridges:
-        m = GameForecast('ridge', int(horizon), tuple(int(l) for l in lags), float(r),
-                         _ridge_solve(G, ZY, Z.shape[0], r))
-        e = forecast_error(m, validation)
-        if best is None or e < best[0]:
-            best = (e, m)
-    return best[1]
+                           lags: Optional[Sequence[int]] = None,
+                           structures: Sequence[tuple] = STRUCTURES,
+                           rule: str = 'geometric') -> GameForecast:
+    """The ridge forecast fitted on ``train`` with the structure (lags, advection) and penalty
+    of least forecast error on ``validation`` (by ``rule`` over its sequences, as the node's
+    settings are chosen); ``lags`` given: only those lags, no advection."""
+    from .validation import aggregate
+    if lags is not None:
+        structures = ((tuple(lags), 0),)
+    errors = validated_errors(train, validation, horizon, ridges, structures)
+    (lg, a, r) = min(errors, key=lambda k: aggregate(*errors[k], rule))
+    return fit_forecast(train, horizon, r, lg, a)

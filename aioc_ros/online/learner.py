@@ -14,7 +14,7 @@ from ..data.sequences import CameraSequence
 from ..tasks import camera
 from .config import LearnerConfig
 from .demonstrations import node_demonstration
-from .forecast import GameForecast, fit_forecast, fit_forecast_validated, hold_forecast
+from .forecast import LAGS, GameForecast, fit_forecast, fit_forecast_validated, hold_forecast
 from .selection import selection_due
 from .update_process import (NODE_PRICE_LIMIT, NODE_TIME_LIMIT, UpdateAbandoned,
                              UpdateProcessClient, fit_lp_job, select_job)
@@ -143,12 +143,16 @@ class OnlineLearner(UpdateProcessClient):
         if c.resolve(settings)['forecast'] != 'ridge' or not games:
             return hold_forecast(H)
         ridge = settings.get('forecast_ridge')
+        # (state files from before the structure was chosen have no advection: the old model)
+        lags = tuple(settings.get('forecast_lags', LAGS))
+        advect = settings.get('forecast_advect', 0)
         if ridge is None:           # 'ridge' fixed and no selection yet: its own validation
             if len(games) < 2:
                 return hold_forecast(H)
             cut = len(games) - max(1, len(games) // 3)
-            ridge = fit_forecast_validated(games[:cut], games[cut:], H).ridge
-        return fit_forecast(games, H, ridge)
+            m = fit_forecast_validated(games[:cut], games[cut:], H)
+            ridge, lags, advect = m.ridge, m.lags, m.advect
+        return fit_forecast(games, H, ridge, lags, int(advect))
 
     def _install(self, settings: dict, weights: Optional[np.ndarray] = None) -> None:
         """New settings (and the w fitted with them) in force together."""
