@@ -47,3 +47,36 @@ def test_the_plans_see_the_forecast_through_the_window():
     # Holding is the old predictor exactly.
     np.testing.assert_allclose(game_state_ahead(hist, 8, hold_forecast(12)),
                                camera.forecast_window_mean(hist[-8:], 8, 12))
+
+
+def _travelling_games(n, T=240, seed=5):
+    """A presence bump that travels along the 14 zones at a speed of its own per sequence
+    (either way, bouncing at the ends): players moving along the court."""
+    rng = np.random.default_rng(seed)
+    zones = np.arange(14)
+    games = []
+    for _ in range(n):
+        v = rng.uniform(0.03, 0.12) * rng.choice([-1, 1])      # zones per frame
+        pos = rng.uniform(3, 10) + v * np.arange(T)
+        pos = 13 - np.abs(13 - np.mod(pos, 26))                 # bounce between 0 and 13
+        X = 0.5 * np.exp(-0.5 * ((zones[None] - pos[:, None]) / 1.5) ** 2)
+        games.append(np.clip(X + rng.normal(0, 0.01, X.shape), 0, 1))
+    return games
+
+
+def test_advection_forecasts_a_travelling_profile_and_is_chosen_for_it():
+    games = _travelling_games(8)
+    H = 30
+    plain = fit_forecast(games[:6], H, 1e-3, (1, 2, 4, 8, 16, 32))
+    advected = fit_forecast(games[:6], H, 1e-3, (1, 2, 4, 8, 16, 32), advect=32)
+    e_plain, e_adv = forecast_error(plain, games[6:]), forecast_error(advected, games[6:])
+    assert e_adv < 0.7 * e_plain
+    assert advected.history_frames == 33
+    hist = games[6][:80]
+    ahead = advected.predict(hist)
+    assert ahead.shape == (H, 14)
+    np.testing.assert_array_equal(ahead[0], hist[-1])
+    chosen = fit_forecast_validated(games[:6], games[6:], H)
+    assert chosen.advect > 0
+    # Without advection the per-step model is the one joint regression it was before.
+    assert fit_forecast(games[:6], H, 1e-3).advect == 0

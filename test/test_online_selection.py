@@ -181,3 +181,23 @@ def test_chosen_settings_survive_a_restart(tmp_path):
     again.reconfigure(replace(config, selection_windows=(1, 30)))
     assert again.learner.selection_due()
     again.close()
+
+
+def test_the_forecast_penalty_is_chosen_by_the_executed_error_too():
+    from aioc_ros.online.selection import ridge_candidates
+    assert ridge_candidates(1.0) == [1.0, 0.1, 0.01]
+    assert ridge_candidates(1e-3) == [1e-3, 1e-4, 1e-5, 1e-2]
+    seqs = _operator(6, 10, T=150, seed=9)
+    res = select_settings(seqs, _config(lp_max_iter=10), windows=(1, 10), bounds=(10.0,),
+                          forecasts=('ridge',))
+    plain = {n for n in res.losses if 'ridge=' not in n}
+    others = {n for n in res.losses if 'ridge=' in n}
+    assert plain == {'K=1 C=10 ridge', 'K=10 C=10 ridge'}
+    # the other penalties, at the chosen window: two below the one of least forecast error
+    # and one above (fewer at the ends of the grid)
+    assert 2 <= len(others) <= 3
+    assert all(n.startswith(f'K={res.game_state_window} C=10 ridge=') for n in others)
+    assert res.loss == min(res.losses.values())
+    st = res.settings(len(seqs))
+    assert st['forecast_advect'] == res.forecast_advect and st['forecast_ridge'] > 0
+    assert st['validation']['loss'] == res.loss

@@ -105,7 +105,7 @@ def label(window: int, bound: float, forecast: str, ridge: float = None) -> str:
     """The candidate's key in the losses; ``ridge``: a forecast penalty other than the one of
     least forecast error."""
     return f'K={int(window)} C={float(bound):g} {forecast}' + (
-        '' if ridge is None else f' ridge={float(ridge):g}')
+        '' if ridge is None else f'={float(ridge):g}')
 
 
 def ridge_candidates(ridge: float) -> list:
