@@ -183,21 +183,27 @@ def test_chosen_settings_survive_a_restart(tmp_path):
     again.close()
 
 
-def test_the_forecast_penalty_is_chosen_by_the_executed_error_too():
-    from aioc_ros.online.selection import ridge_candidates
-    assert ridge_candidates(1.0) == [1.0, 0.1, 0.01]
-    assert ridge_candidates(1e-3) == [1e-3, 1e-4, 1e-5, 1e-2]
+def test_the_forecast_structure_is_chosen_and_kept_in_the_settings():
     seqs = _operator(6, 10, T=150, seed=9)
     res = select_settings(seqs, _config(lp_max_iter=10), windows=(1, 10), bounds=(10.0,),
-                          forecasts=('ridge',))
-    plain = {n for n in res.losses if 'ridge=' not in n}
-    others = {n for n in res.losses if 'ridge=' in n}
-    assert plain == {'K=1 C=10 ridge', 'K=10 C=10 ridge'}
-    # the other penalties, at the chosen window: two below the one of least forecast error
-    # and one above (fewer at the ends of the grid)
-    assert 2 <= len(others) <= 3
-    assert all(n.startswith(f'K={res.game_state_window} C=10 ridge=') for n in others)
-    assert res.loss == min(res.losses.values())
+                          forecasts=('hold', 'ridge'))
+    assert set(res.losses) == {'K=1 C=10 hold', 'K=1 C=10 ridge', 'K=10 C=10 hold',
+                               'K=10 C=10 ridge'}
+    assert res.forecast_lags in [(1, 2, 4, 8, 16), (1, 2, 4, 8, 16, 32),
+                                 (1, 2, 4, 8, 16, 32, 64)]
+    assert res.forecast_advect in (0, max(res.forecast_lags))
     st = res.settings(len(seqs))
     assert st['forecast_advect'] == res.forecast_advect and st['forecast_ridge'] > 0
-    assert st['validation']['loss'] == res.loss
+    assert st['forecast_lags'] == list(res.forecast_lags)
+    # The learner builds the forecast the settings name; an older state file's settings (no
+    # 'forecast_advect') give the model without advection it was chosen with.
+    on = OnlineAIOC(_config(learn=False, game_state_window='auto', game_forecast='auto'))
+    w = np.zeros(len(camera.FEATURE_NAMES))
+    chosen = {'game_state_window': 10, 'lp_bound': 10.0, 'forecast': 'ridge',
+              'forecast_ridge': 1e-3, 'forecast_lags': [1, 2, 4, 8, 16, 32],
+              'forecast_advect': 32, 'selected_at': 6}
+    on.learner.set_state(w, np.zeros_like(w), 1, seqs, settings=chosen)
+    assert (on.learner.forecast.lags, on.learner.forecast.advect) == ((1, 2, 4, 8, 16, 32), 32)
+    old = {k: v for k, v in chosen.items() if k not in ('forecast_advect', 'forecast_lags')}
+    on.learner.set_state(w, np.zeros_like(w), 1, seqs, settings=old)
+    assert (on.learner.forecast.lags, on.learner.forecast.advect) == ((1, 2, 4, 8, 16), 0)

@@ -21,7 +21,8 @@ The planner needs X over the next H frames; the node sees only the past. Two pre
   :mod:`aioc_ros.online.selection`).
 
 Pure numpy on one BLAS thread (the products are small and many: a multi-threaded OpenBLAS on
-the shared 2 cores made the validation of the forecasts about 100x slower); :mod:`aioc_ros.online.selection` chooses between them by validation.
+the shared 2 cores made them 100-350x slower, measured on the Gram products and 113 x 113
+solves); :mod:`aioc_ros.online.selection` chooses between hold and ridge by validation.
 """
 from __future__ import annotations
 

@@ -41,8 +41,7 @@ import numpy as np
 from ..data.sequences import CameraSequence
 from ..tasks import camera
 from .config import LearnerConfig
-from .forecast import (LAGS, RIDGE_GRID, GameForecast, fit_forecast, hold_forecast,
-                       validated_errors)
+from .forecast import LAGS, GameForecast, fit_forecast, hold_forecast, validated_errors
 from .planner import RecedingHorizonPlanner, game_state_ahead
 from .update_process import fit_lp_job
 from .validation import aggregate, block_folds, choose_coordinatewise
@@ -66,12 +65,10 @@ class SelectionResult:
     rule: str = 'geometric'        # how per-demonstration losses became one (validation.py)
     frame_losses: Dict[str, float] = None   # candidate label -> loss per scored frame
     forecast_advect: int = 0       # the ridge forecast's advection lag (0: none; forecast.py)
-    chosen_label: str = None       # the chosen candidate's key in ``losses``
 
     @property
     def loss(self) -> float:
-        return self.losses[self.chosen_label or
-                           label(self.game_state_window, self.lp_bound, self.forecast)]
+        return self.losses[label(self.game_state_window, self.lp_bound, self.forecast)]
 
     def settings(self, demonstrations: int) -> dict:
         """As JSON for the learner's ``settings`` (the state file keeps it verbatim)."""
@@ -101,23 +98,8 @@ def selection_due(n: int, settings: dict, selection_from: int, context: dict) ->
     return done == 0 or n >= 2 * done or settings.get('selected_for') != context
 
 
-def label(window: int, bound: float, forecast: str, ridge: float = None) -> str:
-    """The candidate's key in the losses; ``ridge``: a forecast penalty other than the one of
-    least forecast error."""
-    return f'K={int(window)} C={float(bound):g} {forecast}' + (
-        '' if ridge is None else f'={float(ridge):g}')
-
-
-def ridge_candidates(ridge: float) -> list:
-    """The forecast penalties the control validation tries at the chosen window and bound:
-    the one of least forecast error and its neighbours in RIDGE_GRID, two below and one above.
-    Below more: the validation's forecasts are fitted on two thirds of the demonstrations and
-    the node's on all of them, which wants less shrinkage (measured on the anticipator:
-    forecast error chose 1.0, the executed pan error on the test bag 0.1)."""
-    grid = list(RIDGE_GRID)
-    i = min(range(len(grid)), key=lambda j: abs(np.log(grid[j] / ridge)))
-    return [ridge] + [grid[j] for j in (i - 1, i - 2, i + 1) if 0 <= j < len(grid)
-                      and not np.isclose(grid[j], ridge)]
+def label(window: int, bound: float, forecast: str) -> str:
+    return f'K={int(window)} C={float(bound):g} {forecast}'
 
 
 def folds(n: int, k: int = 3):
@@ -197,60 +179,34 @@ def select_settings(sequences: Sequence[CameraSequence], config: LearnerConfig,
     games = [s.game_state for s in seqs]
     lags, advect, ridge = (_forecast_structure(games, splits, H) if 'ridge' in forecasts
                            else (LAGS, 0, 1e-3))
-    # Per fit set (the sequences' identities): its forecasts (per penalty), and w per (K, C).
-    keys = [tuple(id(seqs[i]) for i in fit_idx) for fit_idx, _ in splits]
-    trains = {key: [games[i] for i in fit_idx if len(games[i]) >= H]
-              for key, (fit_idx, _) in zip(keys, splits)}
-    forecast_models: dict = {}
-
-    def forecast_of(key, f, r):
-        if f != 'ridge' or not trains[key]:
-            return hold_forecast(H)
-        if (key, r) not in forecast_models:
-            forecast_models[key, r] = fit_forecast(trains[key], H, r, lags, advect)
-        return forecast_models[key, r]
-
+    # Per fit set (the sequences' identities): its forecasts, and w per (K, C).
+    models = {}
+    for fit_idx, _ in splits:
+        train = [games[i] for i in fit_idx if len(games[i]) >= H]
+        models[tuple(id(seqs[i]) for i in fit_idx)] = {
+            'hold': hold_forecast(H),
+            'ridge': fit_forecast(train, H, ridge, lags, advect) if train else hold_forecast(H)}
     rounds = max(1, config.lp_max_iter // 2)
     weights: dict = {}
-    scored: dict = {}
 
     def score(params, fit, val):
         (K, f), C = params['model'], params['lp_bound']
-        r = params['forecast_ridge'] if f == 'ridge' else None
         key = tuple(id(s) for s in fit)
-        if (K, f, C, r, key) in scored:          # (hold ignores the penalty: simulated once)
-            return scored[K, f, C, r, key]
         if (K, C, key) not in weights:
             weights[K, C, key] = fit_lp_job(fit, config.learner_options(), K, C, rounds)[0]
         planner = RecedingHorizonPlanner(config)
-        errors = [(executed_pan(s, planner, weights[K, C, key], K, forecast_of(key, f, r))
+        errors = [(executed_pan(s, planner, weights[K, C, key], K, models[key][f])
                    - s.pan_deg) ** 2 for s in val]
-        scored[K, f, C, r, key] = [float(e.sum()) for e in errors], [e.size for e in errors]
-        return scored[K, f, C, r, key]
+        return [float(e.sum()) for e in errors], [e.size for e in errors]
 
-    axes = {'model': [(k, g) for k in windows for g in forecasts], 'lp_bound': bounds}
-    if 'ridge' in forecasts:
-        axes['forecast_ridge'] = ridge_candidates(ridge)
     sel = choose_coordinatewise(
-        axes, {'model': (windows[0], forecasts[0]), 'lp_bound': bounds[len(bounds) // 2],
-               'forecast_ridge': ridge},
+        {'model': [(k, g) for k in windows for g in forecasts], 'lp_bound': bounds},
+        {'model': (windows[0], forecasts[0]), 'lp_bound': bounds[len(bounds) // 2]},
         seqs, score, scheme='blocks', n_folds=3, rule=rule)
-    # Only the candidates that were simulated (hold with another penalty is the same one).
-    seen, lab, losses, frame_losses = set(), [], [], []
-    for c, loss, fl in zip(sel.candidates, sel.losses, sel.frame_losses):
-        (k, g), b, r = c['model'], c['lp_bound'], c['forecast_ridge']
-        name = label(k, b, g, None if g != 'ridge' or np.isclose(r, ridge) else r)
-        if name not in seen:
-            seen.add(name)
-            lab.append(name)
-            losses.append(loss)
-            frame_losses.append(fl)
+    lab = [label(c['model'][0], c['lp_bound'], c['model'][1]) for c in sel.candidates]
     (K, f), C = sel.chosen['model'], sel.chosen['lp_bound']
-    chosen_ridge = float(sel.chosen['forecast_ridge']) if f == 'ridge' else ridge
-    chosen = label(K, C, f, None if f != 'ridge' or np.isclose(chosen_ridge, ridge)
-                   else chosen_ridge)
-    return SelectionResult(K, C, f, chosen_ridge, tuple(lags),
-                           dict(zip(lab, losses)), len(splits),
+    return SelectionResult(K, C, f, ridge, tuple(lags),
+                           dict(zip(lab, sel.losses)), len(splits),
                            min(len(a) for a, _ in splits), len(seqs), len(weights),
-                           time.perf_counter() - start, rule, dict(zip(lab, frame_losses)),
-                           int(advect), chosen)
+                           time.perf_counter() - start, rule, dict(zip(lab, sel.frame_losses)),
+                           int(advect))
