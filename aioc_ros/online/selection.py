@@ -27,8 +27,8 @@ bound at the chosen window and forecast (one fit per further bound and fold). Va
 stop at half the final fit's pricing rounds (neither is converged at the cap; measured on three
 operators, fits at the full rounds changed the validation losses by up to 3 deg^2 but not which
 window the rule chooses on two of them, and on the third chose a worse one: not worth twice the
-cost). The ridge penalty of the forecast is chosen on the same folds by its forecast error of X
-(no planning needed).
+cost). The ridge forecast's lags, advection and penalty are chosen on the same folds by its
+forecast error of X (no planning needed), by the same geometric rule.
 """
 from __future__ import annotations
 
@@ -41,11 +41,10 @@ import numpy as np
 from ..data.sequences import CameraSequence
 from ..tasks import camera
 from .config import LearnerConfig
-from .forecast import (RIDGE_GRID, GameForecast, fit_forecast, forecast_error,
-                       hold_forecast)
+from .forecast import LAGS, GameForecast, fit_forecast, hold_forecast, validated_errors
 from .planner import RecedingHorizonPlanner, game_state_ahead
 from .update_process import fit_lp_job
-from .validation import block_folds, choose_coordinatewise
+from .validation import aggregate, block_folds, choose_coordinatewise
 
 
 @dataclass(frozen=True)
@@ -65,6 +64,7 @@ class SelectionResult:
     seconds: float
     rule: str = 'geometric'        # how per-demonstration losses became one (validation.py)
     frame_losses: Dict[str, float] = None   # candidate label -> loss per scored frame
+    forecast_advect: int = 0       # the ridge forecast's advection lag (0: none; forecast.py)
 
     @property
     def loss(self) -> float:
@@ -76,6 +76,7 @@ class SelectionResult:
                 'lp_bound': float(self.lp_bound), 'forecast': self.forecast,
                 'forecast_ridge': float(self.forecast_ridge),
                 'forecast_lags': [int(l) for l in self.forecast_lags],
+                'forecast_advect': int(self.forecast_advect),
                 'selected_at': int(demonstrations),
                 'validation': {'loss': float(self.loss), 'n_folds': int(self.n_folds),
                                'n_train': int(self.n_train),
@@ -143,20 +144,23 @@ def control_errors(validation: Sequence[CameraSequence], config: LearnerConfig, 
                            for s in validation]) ** 2
 
 
-def _forecast_ridge(games, splits, horizon: int) -> float:
-    """The ridge penalty of least forecast error of X over the folds."""
-    def error(r):
-        total = frames = 0.0
-        for fit_idx, val_idx in splits:
-            val = [games[i] for i in val_idx if len(games[i]) >= horizon]
-            train = [games[i] for i in fit_idx if len(games[i]) >= horizon]
-            if not (val and train):
-                continue
-            n = sum(len(g) - horizon + 1 for g in val)
-            total += n * forecast_error(fit_forecast(train, horizon, r), val)
-            frames += n
-        return total / frames if frames else 0.0
-    return float(min(RIDGE_GRID, key=error))
+def _forecast_structure(games, splits, horizon: int) -> tuple:
+    """The ridge forecast's (lags, advect, penalty) of least forecast error of X over the
+    folds, by the geometric mean over the scored sequences (the rule the settings are chosen
+    by: a block with one erratic sequence does not decide the penalty alone)."""
+    per: dict = {}
+    for fit_idx, val_idx in splits:
+        val = [games[i] for i in val_idx if len(games[i]) >= horizon]
+        train = [games[i] for i in fit_idx if len(games[i]) >= horizon]
+        if not (val and train):
+            continue
+        for key, (sums, counts) in validated_errors(train, val, horizon).items():
+            s, c = per.setdefault(key, ([], []))
+            s.extend(sums)
+            c.extend(counts)
+    if not per:
+        return LAGS, 0, 1e-3
+    return min(per, key=lambda k: (aggregate(*per[k], 'geometric'), k[1], len(k[0])))
 
 
 def select_settings(sequences: Sequence[CameraSequence], config: LearnerConfig,
@@ -173,14 +177,15 @@ def select_settings(sequences: Sequence[CameraSequence], config: LearnerConfig,
     splits = folds(len(seqs))
     H = config.horizon
     games = [s.game_state for s in seqs]
-    ridge = _forecast_ridge(games, splits, H) if 'ridge' in forecasts else RIDGE_GRID[0]
+    lags, advect, ridge = (_forecast_structure(games, splits, H) if 'ridge' in forecasts
+                           else (LAGS, 0, 1e-3))
     # Per fit set (the sequences' identities): its forecasts, and w per (K, C).
     models = {}
     for fit_idx, _ in splits:
         train = [games[i] for i in fit_idx if len(games[i]) >= H]
         models[tuple(id(seqs[i]) for i in fit_idx)] = {
             'hold': hold_forecast(H),
-            'ridge': fit_forecast(train, H, ridge) if train else hold_forecast(H)}
+            'ridge': fit_forecast(train, H, ridge, lags, advect) if train else hold_forecast(H)}
     rounds = max(1, config.lp_max_iter // 2)
     weights: dict = {}
 
@@ -200,7 +205,8 @@ def select_settings(sequences: Sequence[CameraSequence], config: LearnerConfig,
         seqs, score, scheme='blocks', n_folds=3, rule=rule)
     lab = [label(c['model'][0], c['lp_bound'], c['model'][1]) for c in sel.candidates]
     (K, f), C = sel.chosen['model'], sel.chosen['lp_bound']
-    return SelectionResult(K, C, f, ridge, models[next(iter(models))]['ridge'].lags,
+    return SelectionResult(K, C, f, ridge, tuple(lags),
                            dict(zip(lab, sel.losses)), len(splits),
                            min(len(a) for a, _ in splits), len(seqs), len(weights),
-                           time.perf_counter() - start, rule, dict(zip(lab, sel.frame_losses)))
+                           time.perf_counter() - start, rule, dict(zip(lab, sel.frame_losses)),
+                           int(advect))
