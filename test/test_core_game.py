@@ -95,6 +95,29 @@ def test_factored_loss_and_product_features_equal_their_dense_forms(rng):
     np.testing.assert_allclose(feats.counts(states), Features(feats.dense()).counts(states))
 
 
+def test_low_rank_loss_payoffs_from_moments_keep_the_full_payoff_matrix_value(rng):
+    """A grouped loss of low rank (squared distance between 12 positions: rank 3) is used
+    through its factors U V^T (r moments per time instead of 12 group marginals); the value
+    stays that of the full payoff matrix over all deterministic policies, and that of the
+    reference (numpy, group sums)."""
+    for _ in range(15):
+        d, l, _, phi, w = random_game(rng)
+        x = rng.normal(size=12)
+        loss = StateLoss((x[:, None] - x[None, :]) ** 2,
+                         rng.integers(0, 12, d.n_states), rng.integers(0, 12, l.n_states))
+        U, V = loss.factors()
+        assert U.shape == V.shape == (12, 3)
+        res = solve_game(d, l, loss, phi, w, tol=1e-10)
+        assert res.strategies.factored and res.converged
+        exact = full_game_value(d, l, loss.dense(), phi, w)
+        assert res.lower - 1e-9 <= exact <= res.upper + 1e-9
+        assert res.value == pytest.approx(exact, abs=1e-8)
+        ref = solve_game(d, l, loss, phi, w, tol=1e-10, kernels='numpy')
+        assert not ref.strategies.factored
+        assert res.value == pytest.approx(ref.value, abs=1e-8)
+    assert StateLoss(rng.random((12, 12))).factors() is None       # full rank: group path
+
+
 def test_theorem_1_rich_features_make_the_learner_the_loss_minimiser(rng):
     """Indicator features of (t, s) pin the demonstrator's marginals: the equilibrium learner
     is then the best response to the true demonstrator (Fisher consistency)."""

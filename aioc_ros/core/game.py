@@ -62,6 +62,44 @@ class _Stack:
         self.n = k
 
 
+class _Payoffs:
+    """The growable (J, K) payoff matrix ``l[j, k]``: rows and columns are written in place
+    into a buffer grown geometrically in each dimension, instead of a ``vstack``/``hstack``
+    copy of the whole matrix per new strategy."""
+
+    def __init__(self):
+        self._data = np.zeros((8, 8))
+        self.J = self.K = 0
+
+    def _fit(self, J: int, K: int) -> None:
+        cj, ck = self._data.shape
+        if J > cj or K > ck:
+            grown = np.zeros((max(J, cj + cj // 2), max(K, ck + ck // 2)))
+            grown[: self.J, : self.K] = self._data[: self.J, : self.K]
+            self._data = grown
+
+    def add_row(self, row: np.ndarray) -> None:
+        self._fit(self.J + 1, self.K)
+        self._data[self.J, : self.K] = row
+        self.J += 1
+
+    def add_column(self, col: np.ndarray) -> None:
+        self._fit(self.J, self.K + 1)
+        self._data[: self.J, self.K] = col
+        self.K += 1
+
+    def keep(self, keep_j: np.ndarray, keep_k: np.ndarray) -> None:
+        kept = self._data[np.ix_(keep_j, keep_k)]
+        self._data = np.zeros((max(8, kept.shape[0] + kept.shape[0] // 2),
+                               max(8, kept.shape[1] + kept.shape[1] // 2)))
+        self.J, self.K = kept.shape
+        self._data[: self.J, : self.K] = kept
+
+    @property
+    def view(self) -> np.ndarray:
+        return self._data[: self.J, : self.K]
+
+
 _banner_shown = False
 
 
@@ -178,15 +216,29 @@ class StrategySets:
         T = demonstrator.horizon
         Gd, Gl = loss.matrix.shape
         # Only what the payoffs need is kept per strategy: the policy (compact integers) and
-        # marginals reduced to loss groups. Full (T, S) marginals are recomputed at the end for
-        # the few strategies in the support; keeping them cost 0.6-1.3 GB per camera fit.
+        # its "moments": the marginals reduced to loss groups or, when the loss has a low-rank
+        # factorisation L = U V^T (StateLoss.factors), to the r columns of U or V. Full (T, S)
+        # marginals are recomputed at the end for the few strategies in the support; keeping
+        # them cost 0.6-1.3 GB per camera fit.
+        # The numpy reference keeps the arithmetic of the code before issue 10 (group sums).
+        factors = loss.factors() if self.kernels == 'numba' else None
+        if factors is not None:
+            U, V = factors
+            # Per-state factors, so that moments and rewards are one product with the (T, S)
+            # marginals or the (T, r) mixture moments, without a group sum or expansion.
+            self._u = U if loss.demonstrator_groups is None else U[loss.demonstrator_groups]
+            self._v = V if loss.learner_groups is None else V[loss.learner_groups]
+            rd = rl = U.shape[1]
+        else:
+            self._u = self._v = None
+            rd, rl = Gd, Gl
         self.learner_policies = _Stack((T, learner.n_states), _action_dtype(learner.n_actions))
-        self.learner_reduced = _Stack((T * Gl,))
+        self.learner_reduced = _Stack((T * rl,))
         self.adversary_policies = _Stack((T, demonstrator.n_states),
                                          _action_dtype(demonstrator.n_actions))
-        self.adversary_reduced = _Stack((T * Gd,))
+        self.adversary_reduced = _Stack((T * rd,))
         self.adversary_features = _Stack((features.n_features,))
-        self.losses = np.zeros((0, 0))       # l[j, k]
+        self._payoffs = _Payoffs()           # l[j, k]
         self.age_learner: list = []          # insertion counter, to keep the newest on pruning
         self.age_adversary: list = []
         self._clock = 0
@@ -198,20 +250,36 @@ class StrategySets:
     def sizes(self) -> tuple:
         return self.learner_policies.n, self.adversary_policies.n
 
+    @property
+    def losses(self) -> np.ndarray:
+        """The (J, K) loss part of the payoffs, ``l[j, k]`` (a view: copy to keep it)."""
+        return self._payoffs.view
+
+    @property
+    def factored(self) -> bool:
+        return self._u is not None
+
     def adversary_reward(self, learner_mixture: np.ndarray,
                          plus: Optional[np.ndarray] = None) -> np.ndarray:
         """Expected loss of each demonstrator state against a learner mixture: (T, S_d).
 
         ``plus`` (T, S_d) is added (the feature reward), fused with the expansion to states.
         """
-        T, (Gd, Gl) = self.demonstrator.horizon, self.loss.matrix.shape
-        mlg = _mix(learner_mixture, self.learner_reduced.view).reshape(T, Gl)
+        T = self.demonstrator.horizon
+        mix = _mix(learner_mixture, self.learner_reduced.view)
+        if self._u is not None:
+            x = mix.reshape(T, -1) @ self._u.T
+            return x if plus is None else x + plus
+        mlg = mix.reshape(T, self.loss.matrix.shape[1])
         return self._expand(mlg @ self.loss.matrix.T, self.loss.demonstrator_groups, plus)
 
     def learner_cost(self, adversary_mixture: np.ndarray) -> np.ndarray:
         """Expected loss of each learner state against an adversary mixture: (T, S_l)."""
-        T, (Gd, Gl) = self.demonstrator.horizon, self.loss.matrix.shape
-        mdg = _mix(adversary_mixture, self.adversary_reduced.view).reshape(T, Gd)
+        T = self.demonstrator.horizon
+        mix = _mix(adversary_mixture, self.adversary_reduced.view)
+        if self._v is not None:
+            return mix.reshape(T, -1) @ self._v.T
+        mdg = mix.reshape(T, self.loss.matrix.shape[0])
         return self._expand(mdg @ self.loss.matrix, self.loss.learner_groups, None)
 
     def _expand(self, x: np.ndarray, groups: Optional[np.ndarray],
@@ -223,7 +291,9 @@ class StrategySets:
         return x if plus is None else x + plus
 
     def _reduce(self, m: np.ndarray, learner_side: bool) -> np.ndarray:
-        """(T, S) marginals of one side -> (T, G) loss-group marginals."""
+        """(T, S) marginals of one side -> (T, G) loss-group marginals, or (T, r) moments."""
+        if self._u is not None:
+            return m @ (self._v if learner_side else self._u)
         loss = self.loss
         groups = loss.learner_groups if learner_side else loss.demonstrator_groups
         if groups is not None and self.kernels == 'numba':
@@ -233,11 +303,13 @@ class StrategySets:
     def add_learner(self, policy: np.ndarray) -> None:
         m = self.learner.marginals(policy, kernels=self.kernels)
         mlg = self._reduce(m, True)
-        # l[j, k] for the new row: <Lg^T mdg_k, mlg_j> over all columns at once.
-        row = self.adversary_reduced.view @ (mlg @ self.loss.matrix.T).ravel()
+        # l[j, k] for the new row: <Lg^T mdg_k, mlg_j> (or <U^T mdg_k, V^T mlg_j>) over all
+        # columns at once.
+        partner = mlg if self._u is not None else mlg @ self.loss.matrix.T
+        row = self.adversary_reduced.view @ partner.ravel()
         self.learner_policies.append(policy)
         self.learner_reduced.append(mlg.ravel())
-        self.losses = np.vstack([self.losses, row[None, :]])
+        self._payoffs.add_row(row)
         if self.lp is not None:
             self.lp.add_learner(row)
         self.age_learner.append(self._tick())
@@ -245,12 +317,13 @@ class StrategySets:
     def add_adversary(self, policy: np.ndarray, weights: np.ndarray) -> None:
         m = self.demonstrator.marginals(policy, kernels=self.kernels)
         mdg = self._reduce(m, False)
-        col = self.learner_reduced.view @ (mdg @ self.loss.matrix).ravel()
+        partner = mdg if self._u is not None else mdg @ self.loss.matrix
+        col = self.learner_reduced.view @ partner.ravel()
         phi = self.features.expectation(m)
         self.adversary_policies.append(policy)
         self.adversary_reduced.append(mdg.ravel())
         self.adversary_features.append(phi)
-        self.losses = np.hstack([self.losses, col[:, None]])
+        self._payoffs.add_column(col)
         if self.lp is not None:
             self.lp.add_adversary(col, float(phi @ weights))
         self.age_adversary.append(self._tick())
@@ -280,7 +353,7 @@ class StrategySets:
             s.keep(keep_j)
         for s in (self.adversary_policies, self.adversary_reduced, self.adversary_features):
             s.keep(keep_k)
-        self.losses = self.losses[np.ix_(keep_j, keep_k)]
+        self._payoffs.keep(keep_j, keep_k)
         self.age_learner = [self.age_learner[i] for i in keep_j]
         self.age_adversary = [self.age_adversary[i] for i in keep_k]
         if rebuild_lp and self.lp is not None:
@@ -535,13 +608,22 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         value=float(value), lower=float(lower), upper=float(upper),
         gap=float(max(upper - lower, 0.0)), iterations=it, converged=converged,
         learner_mixture=q, adversary_mixture=r,
-        learner_policies=lp_.copy(), adversary_policies=sets.adversary_policies.view[:K].copy(),
+        learner_policies=_frozen(lp_), adversary_policies=_frozen(sets.adversary_policies.view[:K]),
         learner_marginals=learner_marginals, adversary_marginals=adversary_marginals,
         learner_policy=learner_policy,
         feature_expectation=r @ sets.adversary_features.view[:K],
         expected_loss=float(q @ sets.losses[:J, :K] @ r),
         strategies=sets, solve_time=time.perf_counter() - start, message=message)
     return result
+
+
+def _frozen(view: np.ndarray) -> np.ndarray:
+    """A read-only view of stored policies: the stacks only ever append behind it or move to
+    a new buffer, so it stays valid, and it saves copying up to J x T x S (tens of MB for a
+    hard camera game) per solve."""
+    out = view.view()
+    out.flags.writeable = False
+    return out
 
 
 def q_pad(x: np.ndarray, n: int) -> np.ndarray:

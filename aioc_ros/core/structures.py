@@ -53,6 +53,19 @@ class StateLoss:
     def shape(self) -> tuple:
         return self.n_demonstrator_states, self.n_learner_states
 
+    def factors(self) -> Optional[tuple]:
+        """``(U, V)`` with ``matrix = U @ V.T`` to rounding, when the group matrix has a rank
+        r small enough to pay (r <= min(G_d, G_l) / 4); else None.
+
+        The payoffs then need only r moments per time of each strategy's group marginals
+        (the camera's squared pan loss ``(p - p')^2 = p^2 - 2 p p' + p'^2`` has r = 3 of 61):
+        ``l[j, k] = sum_t (mdg_k[t] U) . (mlg_j[t] V)``. Kept only when the reconstruction
+        is exact to 1e-13 of the largest entry, so the game's values move by rounding only.
+        """
+        if not hasattr(self, '_factors'):
+            self._factors = _low_rank(self.matrix)
+        return self._factors
+
     def dense(self) -> np.ndarray:
         """The full (S_d, S_l) matrix (for tests and small problems)."""
         L = self.matrix
@@ -89,6 +102,19 @@ class StateLoss:
         """``sum_t md[t] . (L ml[t])``: the exact expected total loss of two marginals."""
         return float(np.sum(self.reduce_demonstrator(demonstrator_marginals)
                             * (self.reduce_learner(learner_marginals) @ self.matrix.T)))
+
+
+def _low_rank(L: np.ndarray) -> Optional[tuple]:
+    if min(L.shape) < 8 or not np.any(L):
+        return None
+    u, sv, vt = np.linalg.svd(L, full_matrices=False)
+    r = int(np.sum(sv > 1e-12 * sv[0]))
+    if 4 * r > min(L.shape):
+        return None
+    U, V = u[:, :r] * sv[:r], vt[:r].T
+    if np.max(np.abs(U @ V.T - L)) > 1e-13 * np.max(np.abs(L)):
+        return None
+    return np.ascontiguousarray(U), np.ascontiguousarray(V)
 
 
 def _groups(name: str, groups, n_groups: int) -> Optional[np.ndarray]:
