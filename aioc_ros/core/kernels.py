@@ -40,55 +40,61 @@ def _jit(func):
 
 
 @_jit
-def _backward(succ, prob, tv, reward, sign, mask, policy, value_out):
+def _backward(succ, prob, tv, reward, sign, mask_t, policy, value_out):
     """Value iteration for ``sign * reward`` (maximised); fills policy (T, S), value_out (S,).
 
-    Ties go to the lowest feasible action (strict ``>``), as in the numpy reference. With one
-    successor per action (K = 1) the probability is 1 and is not multiplied in, as the
-    reference's gather does not either (2x faster on the camera).
+    ``mask_t`` is the (A, S) transposed mask. Each step runs over actions, then states, so
+    every inner loop streams over one contiguous (S,) row of successors (25% faster on the
+    camera than states outer); the Q-value of each (s, a) is the same sum as before. Ties go
+    to the lowest feasible action (strict ``>`` in ascending a), as in the numpy reference.
+    With one successor per action (K = 1) the probability is 1 and is not multiplied in, as
+    the reference's gather does not either (2x faster on the camera).
     """
     T, S = reward.shape
     A, K = succ.shape[1], succ.shape[3]
     value = np.empty(S)
-    nxt = np.empty(S)
+    best = np.empty(S)
     for s in range(S):
         value[s] = sign * reward[T - 1, s]
         a0 = 0
-        while not mask[s, a0]:
+        while not mask_t[a0, s]:
             a0 += 1
         policy[T - 1, s] = a0
     for t in range(T - 2, -1, -1):
         st = t if tv else 0
+        pol = policy[t]
         for s in range(S):
-            best = -np.inf
-            arg = 0
-            for a in range(A):
-                if not mask[s, a]:
-                    continue
+            best[s] = -np.inf
+            pol[s] = 0
+        for a in range(A):
+            sa, pa, ma = succ[st, a], prob[st, a], mask_t[a]
+            for s in range(S):
                 if K == 1:
-                    q = value[succ[st, a, s, 0]]
+                    q = value[sa[s, 0]]
                 else:
                     q = 0.0
                     for k in range(K):
-                        q += prob[st, a, s, k] * value[succ[st, a, s, k]]
-                if q > best:
-                    best = q
-                    arg = a
-            policy[t, s] = arg
-            nxt[s] = best + sign * reward[t, s]
-        value[:] = nxt
+                        q += pa[s, k] * value[sa[s, k]]
+                b = best[s]
+                up = ma[s] & (q > b)          # branch-free: the comparison is unpredictable
+                best[s] = q if up else b
+                pol[s] = a if up else pol[s]
+        for s in range(S):
+            value[s] = best[s] + sign * reward[t, s]
     value_out[:] = value
 
 
 def best_response(succ: np.ndarray, prob: np.ndarray, tv: bool, reward: np.ndarray,
-                  maximize: bool, mask: np.ndarray, policy_dtype=np.intp):
-    """Compiled backward pass: ``(policy (T, S), values at t = 0 (S,))`` in the reward's sign."""
+                  maximize: bool, mask_t: np.ndarray, policy_dtype=np.intp):
+    """Compiled backward pass: ``(policy (T, S), values at t = 0 (S,))`` in the reward's sign.
+
+    ``mask_t``: the (A, S) feasibility mask, transposed and contiguous."""
     T, S = reward.shape
     policy = np.empty((T, S), dtype=policy_dtype)
     values = np.empty(S)
     sign = 1.0 if maximize else -1.0
     reward = np.ascontiguousarray(reward, dtype=np.float64)
-    _backward(succ, prob, tv, reward, sign, mask, policy, values)
+    _backward(succ, prob, tv, reward, sign, mask_t, policy, values)
     return policy, sign * values
 
 
@@ -212,8 +218,7 @@ def warm_up() -> None:
     this machine, and in the learner node it delayed the first plan by that much."""
     succ = np.zeros((1, 1, 1, 1), dtype=np.intp)
     prob = np.ones((1, 1, 1, 1))
-    mask = np.ones((1, 1), dtype=bool)
-    best_response(succ, prob, False, np.zeros((2, 1)), True, mask)
+    best_response(succ, prob, False, np.zeros((2, 1)), True, np.ones((1, 1), dtype=bool))
     for dtype in (np.intp, np.int8):           # best responses, and the strategy stacks
         marginals(succ, prob, False, np.ones(1), np.zeros((2, 1), dtype=dtype))
         mixture(succ, prob, False, np.ones(1), np.zeros((1, 2, 1), dtype=dtype), np.ones(1), 1,

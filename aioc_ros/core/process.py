@@ -126,6 +126,7 @@ class DecisionProcess:
         self.successors = np.ascontiguousarray(succ, dtype=np.intp)
         self.probabilities = np.ascontiguousarray(prob, dtype=float)
         self.mask = feasible
+        self._mask_t = np.ascontiguousarray(feasible.T)     # (A, S), for the compiled pass
         self._any_masked = not feasible.all()
         self._penalty = np.where(feasible.T, 0.0, -np.inf)  # (A, S), added to Q when maximising
         self._deterministic = self.successors.shape[-1] == 1
@@ -212,7 +213,7 @@ class DecisionProcess:
         if reward.shape != (T, S):
             raise ValueError(f'reward: expected shape (T, S) = {(T, S)}, got {reward.shape}')
         if _k.check_kernels(kernels) == 'numba':
-            policy, values = _k.best_response(*self._kernel_args, reward, maximize, self.mask)
+            policy, values = _k.best_response(*self._kernel_args, reward, maximize, self._mask_t)
             return BestResponse(policy, float(self.initial @ values), values)
         sign = 1.0 if maximize else -1.0
         r = reward if maximize else -reward
