@@ -1,6 +1,6 @@
 """Solver speed suite (issue 10): prints figures, asserts nothing (speed targets are not tests).
 
-    python benchmarks/bench_speed.py [--sections camera,grid,fit,online] [--quick]
+    python benchmarks/bench_speed.py [--sections camera,grid,fit,online,planner] [--quick]
 
 Every figure is measured against the previous implementation IN THE SAME RUN (the machine's
 speed varies by 50% with load; only same-run ratios mean anything): each case is solved by
@@ -15,6 +15,8 @@ every variant back to back, so load changes hit all of them alike.
   sequences.
 * online: the node's one-LP update (``fit_lp`` as ``fit_lp_job`` calls it) over 23, 100 and
   400 demonstrations (the training bags, then simulated sequences).
+
+* planner: the node's receding-horizon plans replayed on bags, cold and warm-started.
 
 Variants: ``reference`` is the code before issue 10 (``method='double_oracle',
 kernels='numpy'``); the others are the methods of :func:`aioc_ros.core.solve_game`.
@@ -38,6 +40,7 @@ GAME_VARIANTS = {
     'reference': dict(method='double_oracle', kernels='numpy'),
     'double_oracle': dict(method='double_oracle'),
     'multi_oracle': dict(method='multi_oracle'),
+    'stabilized': dict(method='stabilized'),
 }
 
 
@@ -203,6 +206,66 @@ def bench_online(args) -> None:
                    rows)
 
 
+def bench_planner(args) -> None:
+    """The node's receding-horizon plans (``RecedingHorizonPlanner.plan``) replayed as the node
+    makes them on bags (``online.selection.executed_pan``: a plan per control tick from the
+    state the last plan reached), with w from a short one-LP fit of node demonstrations;
+    cold (every plan from scratch, as before) and warm (the last plan's support shifted)."""
+    import inspect
+
+    from aioc_ros.online import LearnerConfig
+    from aioc_ros.online.forecast import GameForecast
+    from aioc_ros.online.planner import RecedingHorizonPlanner
+    from aioc_ros.online.selection import executed_pan
+    from aioc_ros.online.update_process import fit_lp_job
+    seqs = _training_sequences()
+    config = LearnerConfig()
+    opts = config.learner_options()
+    window = 60                       # the node's usual selected window (docs/learner-node.md)
+    w = np.asarray(fit_lp_job(seqs[:6], opts, window, 10.0, 10)[0], float)
+    forecast = GameForecast('hold', config.horizon)
+    n_seq = 2 if args.quick else 6
+    test = seqs[6: 6 + n_seq]
+    variants = {'cold': False, 'warm': True}
+    if 'warm_start' not in inspect.signature(RecedingHorizonPlanner).parameters:
+        variants = {'cold': None}                     # older code: cold only
+    rows = {}
+    for name, warm in variants.items():
+        planner = (RecedingHorizonPlanner(config) if warm is None
+                   else RecedingHorizonPlanner(config, warm_start=warm))
+        times, its = [], []
+        original = planner.plan
+
+        def timed(*a, **k):
+            t = time.perf_counter()
+            plan = original(*a, **k)
+            times.append(time.perf_counter() - t)
+            its.append(plan.iterations)
+            return plan
+
+        planner.plan = timed
+        executed_pan(test[0], planner, w, window, forecast)  # warm-up
+        times.clear(), its.clear()
+        pans = [executed_pan(s, planner, w, window, forecast) for s in test]
+        rows[name] = (times, its, np.concatenate(pans))
+    print(f'\n## planner.plan replayed on {len(test)} bags (H={config.horizon}, '
+          f'tol {config.plan_tol}, a plan every {config.frame_rate / config.control_rate:g} '
+          f'frames), |w| = {np.linalg.norm(w):.3g}')
+    print('| variant | plans | median ms | p95 ms | p99 ms | max ms | median it | p99 it | '
+          'max it | total s |')
+    print('|---|---|---|---|---|---|---|---|---|---|')
+    for name, (t, it, _) in rows.items():
+        t = np.asarray(t) * 1e3
+        print(f'| {name} | {t.size} | {np.median(t):.2f} | {np.percentile(t, 95):.2f} | '
+              f'{np.percentile(t, 99):.2f} | {t.max():.2f} | {np.median(it):.0f} | '
+              f'{np.percentile(it, 99):.0f} | {max(it)} | {t.sum() / 1e3:.2f} |', flush=True)
+    if 'warm' in rows:
+        d = np.abs(rows['warm'][2] - rows['cold'][2])
+        print(f'executed pan, warm vs cold: {np.mean(d > 0):.1%} of frames differ, '
+              f'max {d.max():.1f} deg (both plans are certified to tol; the equilibria differ '
+              f'where the game has several)')
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--sections', default='camera,grid,fit,online')
@@ -217,7 +280,7 @@ def main(argv=None) -> None:
     t0 = time.perf_counter()
     for section in args.sections.split(','):
         {'camera': bench_camera, 'grid': bench_grid, 'fit': bench_fit,
-         'online': bench_online}[section](args)
+         'online': bench_online, 'planner': bench_planner}[section](args)
     print(f'\nsuite time {time.perf_counter() - t0:.0f} s')
 
 

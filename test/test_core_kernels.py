@@ -94,6 +94,7 @@ def test_methods_agree_on_larger_games_with_small_weights(rng):
     (dict(method='simplex'), 'method'),
     (dict(kernels='fortran'), 'kernels'),
     (dict(responses=0), 'responses'),
+    (dict(smoothing=1.0), 'smoothing'),
 ])
 def test_bad_solver_options_name_the_argument(rng, kwargs, match):
     d, l, L, phi, w = random_game(rng)
@@ -161,3 +162,47 @@ def test_fit_lp_bad_max_strategies_names_the_argument(rng):
         fit_lp(random_demos(rng, n=1), kernels='gpu')
     with pytest.raises(ValueError, match='workers'):
         fit_lp(random_demos(rng, n=1), workers=0)
+
+
+def test_stabilized_bounds_hold_at_every_iteration_and_with_pruning(rng):
+    """The smoothed method keeps the best bounds found: each must bracket the exact value at
+    every iteration, with pruning and when stopped by max_iter the returned mixtures still
+    carry their bounds (value inside the bracket)."""
+    for _ in range(10):
+        d, l, L, phi, w = random_game(rng)
+        exact = full_game_value(d, l, L, phi, w)
+        trace = []
+        res = solve_game(d, l, L, phi, w, tol=1e-10, method='stabilized', smoothing=0.7,
+                         callback=lambda *a: trace.append(a))
+        assert res.converged
+        for _, lower, _, upper in trace:
+            assert lower - 1e-9 <= exact <= upper + 1e-9
+        pruned = solve_game(d, l, L, phi, w, tol=1e-10, method='stabilized', max_strategies=2)
+        assert pruned.value == pytest.approx(exact, abs=1e-8)
+    for _ in range(5):
+        T, S = 6, 8
+        d, l = random_process(rng, S, 3, T), random_process(rng, S, 3, T)
+        L, phi, w = rng.random((S, S)), rng.normal(size=(T, S, 3)), 0.05 * rng.normal(size=3)
+        for max_iter in (2, 3, 5):
+            res = solve_game(d, l, L, phi, w, tol=1e-12, max_iter=max_iter, method='stabilized',
+                             max_strategies=3)
+            assert res.lower - 1e-9 <= res.value <= res.upper + 1e-9
+            loss = float(np.sum(res.adversary_marginals * (res.learner_marginals @ L.T)))
+            assert loss == pytest.approx(res.expected_loss, abs=1e-9)
+
+
+def test_initial_strategies_join_the_sets_and_keep_the_value(rng):
+    """Policies passed in (of another length, e.g. a shifted previous plan) only add
+    candidates: same value, and they are in the sets before the first best response."""
+    for _ in range(8):
+        d, l, L, phi, w = random_game(rng)
+        cold = solve_game(d, l, L, phi, w, tol=1e-10)
+        T = d.horizon
+        seeds = (cold.learner_policies[:, 1:], cold.adversary_policies[:, :1])
+        warm = solve_game(d, l, L, phi, w, tol=1e-10, initial_strategies=seeds)
+        assert warm.value == pytest.approx(cold.value, abs=1e-8)
+        J0, K0 = seeds[0].shape[0], seeds[1].shape[0]
+        assert warm.strategies.sizes[0] >= J0 and warm.strategies.sizes[1] >= K0
+        assert warm.strategies.learner_policies.view.shape[1] == T
+    with pytest.raises(ValueError, match='initial_strategies'):
+        solve_game(d, l, L, phi, w, initial_strategies=seeds, warm_start=cold.strategies)

@@ -119,6 +119,25 @@ def test_plan_is_feasible_for_the_learner_dynamics_and_starts_at_its_state():
     np.testing.assert_allclose(plan.policy.sum(axis=2), 1.0)
 
 
+def test_warm_started_planner_seeds_with_the_last_support_shifted_and_stays_certified():
+    from aioc_ros.online.planner import shift_policies
+    p = np.arange(2 * 4 * 3).reshape(2, 4, 3)
+    s = shift_policies(p, 1)
+    np.testing.assert_array_equal(s[:, :3], p[:, 1:])
+    np.testing.assert_array_equal(s[:, 3], p[:, 3])
+    cfg = _config(horizon=20)
+    w = np.random.default_rng(1).normal(0, 0.05, len(camera.FEATURE_NAMES))
+    cold, warm = RecedingHorizonPlanner(cfg), RecedingHorizonPlanner(cfg, warm_start=True)
+    start = int(camera.state_index(8, 0))
+    for k in range(4):
+        stamp = 3.0 + k * 6 / FR
+        a = cold.plan(stamp, start, np.full(14, 0.3 + 0.01 * k), w)
+        b = warm.plan(stamp, start, np.full(14, 0.3 + 0.01 * k), w)
+        assert b.gap <= cfg.plan_tol * max(1.0, abs(b.value))
+        assert b.value == pytest.approx(a.value, rel=2 * cfg.plan_tol)
+        assert (warm._seeds(stamp + 6 / FR, FR, 20) is not None) and cold._seeds(stamp, FR, 20) is None
+
+
 def test_control_follows_the_plan_and_keeps_the_last_good_policy_on_failure():
     on = OnlineAIOC(_config())
     seq = _sequence(30, 7, 'x')

@@ -395,7 +395,7 @@ def _keep(weights: np.ndarray, ages: list, keep_recent: int) -> np.ndarray:
     return np.flatnonzero(mask)
 
 
-METHODS = ('double_oracle', 'multi_oracle')
+METHODS = ('double_oracle', 'multi_oracle', 'stabilized')
 
 
 @dataclass
@@ -429,7 +429,8 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
                markov_policy: bool = True,
                callback: Optional[Callable[[int, float, float, float], None]] = None,
                method: str = 'double_oracle', kernels: str = 'numba',
-               responses: int = 3) -> GameResult:
+               responses: int = 3, smoothing: float = 0.5,
+               initial_strategies: Optional[tuple] = None) -> GameResult:
     """Equilibrium of the AIOC game for fixed Lagrange weights, by double oracle (Algorithm 1).
 
     The learner (rows) minimises and the adversary (columns) maximises
@@ -474,6 +475,15 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         reference implementation (same values to rounding; kept to test and benchmark against).
     responses
         ``'multi_oracle'`` only: best responses per side and iteration (>= 1).
+    smoothing
+        ``'stabilized'`` only: weight in [0, 1) of the best-bound mixtures in the points where
+        best responses are computed (0: the subgame's mixtures, the plain double oracle with
+        the best bounds kept).
+    initial_strategies
+        ``(learner_policies, adversary_policies)``: deterministic policies, arrays (n, T', S)
+        of any length T' (cut or extended by their last step, infeasible actions replaced),
+        that join the strategy sets before the first iteration, e.g. the support of the
+        previous receding-horizon plan shifted by the steps since. Not with ``warm_start``.
     """
     start = time.perf_counter()
     if method not in METHODS:
@@ -481,6 +491,10 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
     check_kernels(kernels)
     if int(responses) != responses or responses < 1:
         raise ValueError(f'responses: must be a positive integer, got {responses!r}')
+    if not 0.0 <= smoothing < 1.0:
+        raise ValueError(f'smoothing: must be in [0, 1), got {smoothing!r}')
+    if initial_strategies is not None and warm_start is not None:
+        raise ValueError('initial_strategies: not together with warm_start')
     loss = as_loss(loss)
     features = as_features(features)
     _check_game(demonstrator, learner, loss, features)
@@ -500,6 +514,12 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         sets = _transfer(sets, demonstrator, learner, loss, features, w, kernels)
     if sets is None:
         sets = StrategySets(demonstrator, learner, loss, features, kernels)
+        if initial_strategies is not None:
+            learners, adversaries = initial_strategies
+            for p in adversaries:
+                sets.add_adversary(_fit_horizon(np.asarray(p), T, demonstrator), w)
+            for p in learners:
+                sets.add_learner(_fit_horizon(np.asarray(p), T, learner))
     sets.kernels = kernels
     if sets.adversary_policies.n == 0:
         # Seed: the adversary that ignores the loss, then the learner's answer to it.
@@ -535,7 +555,12 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
     q = r = None
     pruned_since_solve = False
     it = 0
-    for it in range(1, max_iter + 1):
+    if method == 'stabilized':
+        value, q, r, lower, upper, it, converged, message = _stabilized(
+            sets, w, adversary_response, learner_response, tol, max_iter, max_strategies,
+            smoothing, callback)
+        out = True
+    for it in range(it + 1, max_iter + 1) if method != 'stabilized' else ():
         out = certify()
         pruned_since_solve = False
         if out is None:
@@ -615,6 +640,102 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         expected_loss=float(q @ sets.losses[:J, :K] @ r),
         strategies=sets, solve_time=time.perf_counter() - start, message=message)
     return result
+
+
+def _stabilized(sets: StrategySets, w: np.ndarray, adversary_response, learner_response,
+                tol: float, max_iter: int, max_strategies: Optional[int], smoothing: float,
+                callback) -> tuple:
+    """The double oracle with smoothed separation points and the best bounds kept.
+
+    Every best response certifies: the adversary's response to ANY learner mixture bounds
+    the game value from above, the learner's to any adversary mixture from below. So the
+    best bound of either side found so far holds, with the mixture that gave it (the
+    "centre"). Responses are computed not at the subgame's mixtures but between them and the
+    centres (Wentges' smoothing of column generation's duals: ``alpha centre + (1 - alpha)
+    subgame``), which damps the subgame mixtures' oscillation that makes the plain double
+    oracle's bounds creep together for hundreds of iterations. A response that does not
+    improve the subgame at its own mixture (a mispricing) is followed by the plain response
+    there, so the method cannot stall before the gap closes. Returns the centres: the
+    learner mixture is certified to lose at most ``upper``, the adversary's to gain at least
+    ``lower``, and ``value`` is their payoff (inside the bracket).
+    """
+    alpha = smoothing
+    best_lo, best_up = -np.inf, np.inf
+    q_c = r_c = None
+    converged, message = False, ''
+    it = 0
+
+    def psi():
+        return sets.adversary_features.view @ w
+
+    for it in range(1, max_iter + 1):
+        out = sets.subgame_lp().solve()
+        if out is None:
+            message = 'subgame LP failed'
+            break
+        v, q_lp, r_lp = out
+        J, K = q_lp.size, r_lp.size
+        scale = max(1.0, abs(v))
+        eps = 0.25 * tol * scale
+        q_s = q_lp if q_c is None else alpha * q_pad(q_c, J) + (1.0 - alpha) * q_lp
+        r_s = r_lp if r_c is None else alpha * q_pad(r_c, K) + (1.0 - alpha) * r_lp
+        br_adv, br_learner = adversary_response(q_s), learner_response(r_s)
+        p = psi()
+        lo = br_learner.value + float(r_s @ p)
+        if br_adv.value < best_up:
+            best_up, q_c = br_adv.value, q_s
+        if lo > best_lo:
+            best_lo, r_c = lo, r_s
+        if callback is not None:
+            callback(it, best_lo, v, best_up)
+        if best_up - best_lo <= tol * scale:
+            converged, message = True, 'certified gap below tolerance'
+            break
+        added = False
+        if best_up - v > eps:
+            sets.add_adversary(br_adv.policy, w)
+            # Its payoff against the subgame's learner mixture: does it cut the subgame?
+            if float(sets.losses[:J, -1] @ q_lp) + float(sets.adversary_features.view[-1] @ w) > v + eps:
+                added = True
+            elif q_s is not q_lp:
+                br = adversary_response(q_pad(q_lp, sets.sizes[0]))
+                if br.value < best_up:
+                    best_up, q_c = br.value, q_lp
+                if br.value > v + eps:
+                    sets.add_adversary(br.policy, w)
+                    added = True
+        if v - best_lo > eps:
+            sets.add_learner(br_learner.policy)
+            if float(sets.losses[-1, :K] @ r_lp) + float(r_lp @ p[:K]) < v - eps:
+                added = True
+            elif r_s is not r_lp:
+                br = learner_response(q_pad(r_lp, sets.sizes[1]))
+                lo = br.value + float(r_lp @ p[:K])
+                if lo > best_lo:
+                    best_lo, r_c = lo, r_lp
+                if lo < v - eps:
+                    sets.add_learner(br.policy)
+                    added = True
+        if best_up - best_lo <= tol * scale:
+            converged, message = True, 'certified gap below tolerance'
+            break
+        if not added:
+            message = 'no best response improves the subgame (LP accuracy limit)'
+            break
+        if max_strategies is not None:
+            Jn, Kn = sets.sizes
+            if sets.prune(q_pad(q_lp, Jn) + q_pad(q_c, Jn), q_pad(r_lp, Kn) + q_pad(r_c, Kn),
+                          max_strategies):
+                keep_j, keep_k = sets.kept
+                q_c, r_c = q_pad(q_c, Jn)[keep_j], q_pad(r_c, Kn)[keep_k]
+                sets.subgame_lp().set_psi(psi())
+    else:
+        message = f'max_iter={max_iter} reached'
+    if q_c is None:
+        return np.nan, None, None, np.nan, np.nan, it, False, message
+    p = psi()
+    value = float(q_c @ sets.losses[: q_c.size, : r_c.size] @ r_c + r_c @ p[: r_c.size])
+    return value, q_c, r_c, best_lo, best_up, it, converged, message
 
 
 def _frozen(view: np.ndarray) -> np.ndarray:

@@ -53,8 +53,13 @@ class RecedingHorizonPlanner:
     Loss: the normalised squared pan loss of the fit.
     """
 
-    def __init__(self, config: LearnerConfig, slip: Optional[float] = None):
+    def __init__(self, config: LearnerConfig, slip: Optional[float] = None,
+                 warm_start: bool = False):
         self.config = config
+        # Consecutive plans solve almost the same game (one tick later): the support of the
+        # last equilibrium, shifted by the frames since, starts the next solve's strategy sets.
+        self.warm_start = bool(warm_start)
+        self._previous = None          # (stamp, learner policies, adversary policies)
         H = config.horizon
         opts = config.learner_options()
         if slip is not None:
@@ -82,7 +87,11 @@ class RecedingHorizonPlanner:
                              f'{N_GAME_FEATURES}), got {X.shape}')
         features = camera.camera_features(X)
         res: GameResult = solve_game(demonstrator, learner, self._loss, features, weights,
-                                     tol=c.plan_tol)
+                                     tol=c.plan_tol,
+                                     initial_strategies=self._seeds(stamp, c.frame_rate, H))
+        if self.warm_start:
+            self._previous = (float(stamp), res.learner_policies[res.learner_mixture > 0],
+                              res.adversary_policies[res.adversary_mixture > 0])
         pi = res.learner_policy
         states = np.empty(H, dtype=np.intp)
         states[0] = state
@@ -95,3 +104,22 @@ class RecedingHorizonPlanner:
         vel = camera.state_velocity(states) * c.frame_rate
         return Plan(stamp, states, pan, vel, camera.expected_pan(res.learner_marginals), pi,
                     float(res.gap), int(res.iterations), float(res.solve_time), float(res.value))
+
+    def _seeds(self, stamp: float, frame_rate: float, horizon: int) -> Optional[tuple]:
+        """The previous plan's support advanced by the frames since it (None: no usable plan)."""
+        prev = self._previous
+        if not self.warm_start or prev is None:
+            return None
+        k = int(round((float(stamp) - prev[0]) * frame_rate))
+        if not 0 <= k < horizon:
+            return None
+        return shift_policies(prev[1], k), shift_policies(prev[2], k)
+
+
+def shift_policies(policies: np.ndarray, steps: int) -> np.ndarray:
+    """Policies (n, T, S) advanced by ``steps``: step t becomes their step t + steps; the last
+    ``steps`` steps repeat their last one."""
+    if steps == 0:
+        return policies
+    return np.concatenate([policies[:, steps:], np.repeat(policies[:, -1:], steps, axis=1)],
+                          axis=1)
