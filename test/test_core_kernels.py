@@ -95,6 +95,7 @@ def test_methods_agree_on_larger_games_with_small_weights(rng):
     (dict(kernels='fortran'), 'kernels'),
     (dict(responses=0), 'responses'),
     (dict(smoothing=1.0), 'smoothing'),
+    (dict(smooth_after=-1), 'smooth_after'),
 ])
 def test_bad_solver_options_name_the_argument(rng, kwargs, match):
     d, l, L, phi, w = random_game(rng)
@@ -173,11 +174,14 @@ def test_stabilized_bounds_hold_at_every_iteration_and_with_pruning(rng):
         exact = full_game_value(d, l, L, phi, w)
         trace = []
         res = solve_game(d, l, L, phi, w, tol=1e-10, method='stabilized', smoothing=0.7,
-                         callback=lambda *a: trace.append(a))
-        assert res.converged
+                         smooth_after=0, callback=lambda *a: trace.append(a))
+        assert res.converged and res.value == pytest.approx(exact, abs=1e-8)
+        np.testing.assert_allclose(l.marginals(res.learner_policy), res.learner_marginals,
+                                   atol=1e-12)
         for _, lower, _, upper in trace:
             assert lower - 1e-9 <= exact <= upper + 1e-9
-        pruned = solve_game(d, l, L, phi, w, tol=1e-10, method='stabilized', max_strategies=2)
+        pruned = solve_game(d, l, L, phi, w, tol=1e-10, method='stabilized', smooth_after=1,
+                            max_strategies=2)
         assert pruned.value == pytest.approx(exact, abs=1e-8)
     for _ in range(5):
         T, S = 6, 8
@@ -185,7 +189,7 @@ def test_stabilized_bounds_hold_at_every_iteration_and_with_pruning(rng):
         L, phi, w = rng.random((S, S)), rng.normal(size=(T, S, 3)), 0.05 * rng.normal(size=3)
         for max_iter in (2, 3, 5):
             res = solve_game(d, l, L, phi, w, tol=1e-12, max_iter=max_iter, method='stabilized',
-                             max_strategies=3)
+                             smooth_after=0, max_strategies=3)
             assert res.lower - 1e-9 <= res.value <= res.upper + 1e-9
             loss = float(np.sum(res.adversary_marginals * (res.learner_marginals @ L.T)))
             assert loss == pytest.approx(res.expected_loss, abs=1e-9)

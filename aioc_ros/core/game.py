@@ -429,7 +429,7 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
                markov_policy: bool = True,
                callback: Optional[Callable[[int, float, float, float], None]] = None,
                method: str = 'double_oracle', kernels: str = 'numba',
-               responses: int = 3, smoothing: float = 0.5,
+               responses: int = 3, smoothing: float = 0.5, smooth_after: int = 20,
                initial_strategies: Optional[tuple] = None) -> GameResult:
     """Equilibrium of the AIOC game for fixed Lagrange weights, by double oracle (Algorithm 1).
 
@@ -469,16 +469,21 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         ``'multi_oracle'``: also the best responses to the mixtures of the ``responses - 1``
         previous subgame solutions (each one compiled backward and forward pass), which adds
         several strategies per LP solve when the subgame support keeps moving (small w).
+        ``'stabilized'``: the double oracle that keeps the best bound of each side found so
+        far (with the mixture that gave it) and, after ``smooth_after`` iterations, computes
+        best responses at ``smoothing * best-bound mixture + (1 - smoothing) * subgame
+        mixture`` (Wentges' smoothing), which damps the tail in which the plain double
+        oracle's bounds creep together for hundreds of iterations (small w). Before that it
+        follows the plain double oracle, so easy games cost the same.
         Every method certifies with the same bounds.
     kernels
         ``'numba'``: the compiled passes of :mod:`aioc_ros.core.kernels`; ``'numpy'``: the
         reference implementation (same values to rounding; kept to test and benchmark against).
     responses
         ``'multi_oracle'`` only: best responses per side and iteration (>= 1).
-    smoothing
-        ``'stabilized'`` only: weight in [0, 1) of the best-bound mixtures in the points where
-        best responses are computed (0: the subgame's mixtures, the plain double oracle with
-        the best bounds kept).
+    smoothing, smooth_after
+        ``'stabilized'`` only: weight in [0, 1) of the best-bound mixtures (0: never smooth),
+        and the iterations of plain double oracle before smoothing starts.
     initial_strategies
         ``(learner_policies, adversary_policies)``: deterministic policies, arrays (n, T', S)
         of any length T' (cut or extended by their last step, infeasible actions replaced),
@@ -493,6 +498,8 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         raise ValueError(f'responses: must be a positive integer, got {responses!r}')
     if not 0.0 <= smoothing < 1.0:
         raise ValueError(f'smoothing: must be in [0, 1), got {smoothing!r}')
+    if int(smooth_after) != smooth_after or smooth_after < 0:
+        raise ValueError(f'smooth_after: must be a non-negative integer, got {smooth_after!r}')
     if initial_strategies is not None and warm_start is not None:
         raise ValueError('initial_strategies: not together with warm_start')
     loss = as_loss(loss)
@@ -558,7 +565,7 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
     if method == 'stabilized':
         value, q, r, lower, upper, it, converged, message = _stabilized(
             sets, w, adversary_response, learner_response, tol, max_iter, max_strategies,
-            smoothing, callback)
+            smoothing, smooth_after, callback)
         out = True
     for it in range(it + 1, max_iter + 1) if method != 'stabilized' else ():
         out = certify()
@@ -644,7 +651,7 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
 
 def _stabilized(sets: StrategySets, w: np.ndarray, adversary_response, learner_response,
                 tol: float, max_iter: int, max_strategies: Optional[int], smoothing: float,
-                callback) -> tuple:
+                smooth_after: int, callback) -> tuple:
     """The double oracle with smoothed separation points and the best bounds kept.
 
     Every best response certifies: the adversary's response to ANY learner mixture bounds
@@ -677,8 +684,9 @@ def _stabilized(sets: StrategySets, w: np.ndarray, adversary_response, learner_r
         J, K = q_lp.size, r_lp.size
         scale = max(1.0, abs(v))
         eps = 0.25 * tol * scale
-        q_s = q_lp if q_c is None else alpha * q_pad(q_c, J) + (1.0 - alpha) * q_lp
-        r_s = r_lp if r_c is None else alpha * q_pad(r_c, K) + (1.0 - alpha) * r_lp
+        smooth = q_c is not None and r_c is not None and it > smooth_after and alpha > 0
+        q_s = alpha * q_pad(q_c, J) + (1.0 - alpha) * q_lp if smooth else q_lp
+        r_s = alpha * q_pad(r_c, K) + (1.0 - alpha) * r_lp if smooth else r_lp
         br_adv, br_learner = adversary_response(q_s), learner_response(r_s)
         p = psi()
         lo = br_learner.value + float(r_s @ p)
