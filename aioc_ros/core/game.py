@@ -428,7 +428,7 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
                warm_start: Optional[StrategySets] = None, max_strategies: Optional[int] = None,
                markov_policy: bool = True,
                callback: Optional[Callable[[int, float, float, float], None]] = None,
-               method: str = 'double_oracle', kernels: str = 'numba',
+               method: str = 'stabilized', kernels: str = 'numba',
                responses: int = 3, smoothing: float = 0.5, smooth_after: int = 20,
                initial_strategies: Optional[tuple] = None) -> GameResult:
     """Equilibrium of the AIOC game for fixed Lagrange weights, by double oracle (Algorithm 1).
