@@ -31,7 +31,10 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+# --code DIR: benchmark another checkout's code (e.g. `git archive REV | tar -x -C DIR`), for
+# old-vs-new figures of sections the old benchmark does not have.
+_code = sys.argv[sys.argv.index('--code') + 1] if '--code' in sys.argv else None
+sys.path.insert(0, str(Path(_code).resolve() if _code else Path(__file__).resolve().parents[1]))
 
 from aioc_ros.core import fit_lp, solve_game  # noqa: E402
 from aioc_ros.tasks import camera, gridworld  # noqa: E402
@@ -41,6 +44,8 @@ GAME_VARIANTS = {
     'double_oracle': dict(method='double_oracle'),
     'multi_oracle': dict(method='multi_oracle'),
     'stabilized': dict(method='stabilized'),
+    # Smoothing from the first iteration: why the default waits 20 iterations.
+    'stabilized_from_1': dict(method='stabilized', smooth_after=0),
 }
 
 
@@ -74,13 +79,32 @@ def _table(title: str, rows: dict, reference: str = 'reference') -> None:
 
 
 def _solve_all(games, variants, tol=1e-6, detail=None):
+    """Each game by every variant back to back; also counts the best responses (backward
+    passes) each solve computed, the unit of work the methods trade against LP solves."""
+    from aioc_ros.core.process import DecisionProcess
     rows = {name: [] for name in variants}
-    for g, w, label in games:
-        for name, kw in variants.items():
-            res = solve_game(*g, w, tol=tol, **kw)
-            rows[name].append((res.solve_time, res.iterations, res.value))
-            if detail is not None:
-                detail.setdefault(label, {})[name] = (res.solve_time, res.iterations)
+    passes = {name: 0 for name in variants}
+    original = DecisionProcess.best_response
+    count = [0]
+
+    def counted(self, *a, **k):
+        count[0] += 1
+        return original(self, *a, **k)
+
+    DecisionProcess.best_response = counted
+    try:
+        for g, w, label in games:
+            for name, kw in variants.items():
+                count[0] = 0
+                res = solve_game(*g, w, tol=tol, **kw)
+                passes[name] += count[0]
+                rows[name].append((res.solve_time, res.iterations, res.value))
+                if detail is not None:
+                    detail.setdefault(label, {})[name] = (res.solve_time, res.iterations)
+    finally:
+        DecisionProcess.best_response = original
+    print('backward passes (best responses) in total: '
+          + ', '.join(f'{n} {p}' for n, p in passes.items()))
     return rows
 
 
@@ -216,7 +240,6 @@ def bench_planner(args) -> None:
     from aioc_ros.online import LearnerConfig
     from aioc_ros.online.forecast import GameForecast
     from aioc_ros.online.planner import RecedingHorizonPlanner
-    from aioc_ros.online.selection import executed_pan
     from aioc_ros.online.update_process import fit_lp_job
     seqs = _training_sequences()
     config = LearnerConfig()
@@ -229,6 +252,16 @@ def bench_planner(args) -> None:
     variants = {'cold': False, 'warm': True}
     if 'warm_start' not in inspect.signature(RecedingHorizonPlanner).parameters:
         variants = {'cold': None}                     # older code: cold only
+    import aioc_ros
+    print(f'\ncode: {Path(aioc_ros.__file__).parent.parent}')
+    for scale in (float(x) for x in args.planner_scales.split(',')):
+        _replay_plans(config, w * scale, window, forecast, test, variants,
+                      f'{scale:g} x fitted w' if scale != 1 else 'fitted w')
+
+
+def _replay_plans(config, w, window, forecast, test, variants, label) -> None:
+    from aioc_ros.online.planner import RecedingHorizonPlanner
+    from aioc_ros.online.selection import executed_pan
     rows = {}
     for name, warm in variants.items():
         planner = (RecedingHorizonPlanner(config) if warm is None
@@ -250,7 +283,7 @@ def bench_planner(args) -> None:
         rows[name] = (times, its, np.concatenate(pans))
     print(f'\n## planner.plan replayed on {len(test)} bags (H={config.horizon}, '
           f'tol {config.plan_tol}, a plan every {config.frame_rate / config.control_rate:g} '
-          f'frames), |w| = {np.linalg.norm(w):.3g}')
+          f'frames), {label}, |w| = {np.linalg.norm(w):.3g}')
     print('| variant | plans | median ms | p95 ms | p99 ms | max ms | median it | p99 it | '
           'max it | total s |')
     print('|---|---|---|---|---|---|---|---|---|---|')
@@ -270,6 +303,11 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--sections', default='camera,grid,fit,online')
     ap.add_argument('--quick', action='store_true', help='fewer cases (a smoke run)')
+    ap.add_argument('--code', default=None,
+                    help='import aioc_ros from this directory instead of this checkout')
+    ap.add_argument('--planner-scales', default='1',
+                    help='planner section: factors applied to the fitted w (small: early '
+                         'learning)')
     ap.add_argument('--online-counts', default='23,100,400',
                     help='demonstration counts of the online section')
     ap.add_argument('--reference-max-demos', type=int, default=23,
