@@ -135,7 +135,8 @@ def test_warm_started_planner_seeds_with_the_last_support_shifted_and_stays_cert
         b = warm.plan(stamp, start, np.full(14, 0.3 + 0.01 * k), w)
         assert b.gap <= cfg.plan_tol * max(1.0, abs(b.value))
         assert b.value == pytest.approx(a.value, rel=2 * cfg.plan_tol)
-        assert (warm._seeds(stamp + 6 / FR, FR, 20) is not None) and cold._seeds(stamp, FR, 20) is None
+        assert warm._seeds(stamp + 6 / FR, FR, 20) is not None
+        assert cold._seeds(stamp, FR, 20) is None
 
 
 def test_control_follows_the_plan_and_keeps_the_last_good_policy_on_failure():

@@ -703,7 +703,8 @@ def _stabilized(sets: StrategySets, w: np.ndarray, adversary_response, learner_r
         if best_up - v > eps:
             sets.add_adversary(br_adv.policy, w)
             # Its payoff against the subgame's learner mixture: does it cut the subgame?
-            if float(sets.losses[:J, -1] @ q_lp) + float(sets.adversary_features.view[-1] @ w) > v + eps:
+            cut = float(sets.losses[:J, -1] @ q_lp) + float(sets.adversary_features.view[-1] @ w)
+            if cut > v + eps:
                 added = True
             elif q_s is not q_lp:
                 br = adversary_response(q_pad(q_lp, sets.sizes[0]))
