@@ -1,6 +1,6 @@
 """Solver speed suite (issue 10): prints figures, asserts nothing (speed targets are not tests).
 
-    python benchmarks/bench_speed.py [--sections camera,grid,fit,online] [--quick]
+    python benchmarks/bench_speed.py [--sections camera,grid,fit,online,planner] [--quick]
 
 Every figure is measured against the previous implementation IN THE SAME RUN (the machine's
 speed varies by 50% with load; only same-run ratios mean anything): each case is solved by
@@ -16,6 +16,8 @@ every variant back to back, so load changes hit all of them alike.
 * online: the node's one-LP update (``fit_lp`` as ``fit_lp_job`` calls it) over 23, 100 and
   400 demonstrations (the training bags, then simulated sequences).
 
+* planner: the node's receding-horizon plans replayed on bags, cold and warm-started.
+
 Variants: ``reference`` is the code before issue 10 (``method='double_oracle',
 kernels='numpy'``); the others are the methods of :func:`aioc_ros.core.solve_game`.
 """
@@ -29,7 +31,10 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+# --code DIR: benchmark another checkout's code (e.g. `git archive REV | tar -x -C DIR`), for
+# old-vs-new figures of sections the old benchmark does not have.
+_code = sys.argv[sys.argv.index('--code') + 1] if '--code' in sys.argv else None
+sys.path.insert(0, str(Path(_code).resolve() if _code else Path(__file__).resolve().parents[1]))
 
 from aioc_ros.core import fit_lp, solve_game  # noqa: E402
 from aioc_ros.tasks import camera, gridworld  # noqa: E402
@@ -38,6 +43,9 @@ GAME_VARIANTS = {
     'reference': dict(method='double_oracle', kernels='numpy'),
     'double_oracle': dict(method='double_oracle'),
     'multi_oracle': dict(method='multi_oracle'),
+    'stabilized': dict(method='stabilized'),
+    # Smoothing from the first iteration: why the default waits 20 iterations.
+    'stabilized_from_1': dict(method='stabilized', smooth_after=0),
 }
 
 
@@ -71,13 +79,32 @@ def _table(title: str, rows: dict, reference: str = 'reference') -> None:
 
 
 def _solve_all(games, variants, tol=1e-6, detail=None):
+    """Each game by every variant back to back; also counts the best responses (backward
+    passes) each solve computed, the unit of work the methods trade against LP solves."""
+    from aioc_ros.core.process import DecisionProcess
     rows = {name: [] for name in variants}
-    for g, w, label in games:
-        for name, kw in variants.items():
-            res = solve_game(*g, w, tol=tol, **kw)
-            rows[name].append((res.solve_time, res.iterations, res.value))
-            if detail is not None:
-                detail.setdefault(label, {})[name] = (res.solve_time, res.iterations)
+    passes = {name: 0 for name in variants}
+    original = DecisionProcess.best_response
+    count = [0]
+
+    def counted(self, *a, **k):
+        count[0] += 1
+        return original(self, *a, **k)
+
+    DecisionProcess.best_response = counted
+    try:
+        for g, w, label in games:
+            for name, kw in variants.items():
+                count[0] = 0
+                res = solve_game(*g, w, tol=tol, **kw)
+                passes[name] += count[0]
+                rows[name].append((res.solve_time, res.iterations, res.value))
+                if detail is not None:
+                    detail.setdefault(label, {})[name] = (res.solve_time, res.iterations)
+    finally:
+        DecisionProcess.best_response = original
+    print('backward passes (best responses) in total: '
+          + ', '.join(f'{n} {p}' for n, p in passes.items()))
     return rows
 
 
@@ -206,10 +233,84 @@ def bench_online(args) -> None:
                    rows)
 
 
+def bench_planner(args) -> None:
+    """The node's receding-horizon plans (``RecedingHorizonPlanner.plan``) replayed as the node
+    makes them on bags (``online.selection.executed_pan``: a plan per control tick from the
+    state the last plan reached), with w from a short one-LP fit of node demonstrations;
+    cold (every plan from scratch, as before) and warm (the last plan's support shifted)."""
+    import inspect
+
+    from aioc_ros.online import LearnerConfig
+    from aioc_ros.online.forecast import GameForecast
+    from aioc_ros.online.planner import RecedingHorizonPlanner
+    from aioc_ros.online.update_process import fit_lp_job
+    seqs = _training_sequences()
+    config = LearnerConfig()
+    opts = config.learner_options()
+    window = 60                       # the node's usual selected window (docs/learner-node.md)
+    w = np.asarray(fit_lp_job(seqs[:6], opts, window, 10.0, 10)[0], float)
+    forecast = GameForecast('hold', config.horizon)
+    n_seq = 2 if args.quick else 6
+    test = seqs[6: 6 + n_seq]
+    variants = {'cold': False, 'warm': True}
+    if 'warm_start' not in inspect.signature(RecedingHorizonPlanner).parameters:
+        variants = {'cold': None}                     # older code: cold only
+    import aioc_ros
+    print(f'\ncode: {Path(aioc_ros.__file__).parent.parent}')
+    for scale in (float(x) for x in args.planner_scales.split(',')):
+        _replay_plans(config, w * scale, window, forecast, test, variants,
+                      f'{scale:g} x fitted w' if scale != 1 else 'fitted w')
+
+
+def _replay_plans(config, w, window, forecast, test, variants, label) -> None:
+    from aioc_ros.online.planner import RecedingHorizonPlanner
+    from aioc_ros.online.selection import executed_pan
+    rows = {}
+    for name, warm in variants.items():
+        planner = (RecedingHorizonPlanner(config) if warm is None
+                   else RecedingHorizonPlanner(config, warm_start=warm))
+        times, its = [], []
+        original = planner.plan
+
+        def timed(*a, **k):
+            t = time.perf_counter()
+            plan = original(*a, **k)
+            times.append(time.perf_counter() - t)
+            its.append(plan.iterations)
+            return plan
+
+        planner.plan = timed
+        executed_pan(test[0], planner, w, window, forecast)  # warm-up
+        times.clear(), its.clear()
+        pans = [executed_pan(s, planner, w, window, forecast) for s in test]
+        rows[name] = (times, its, np.concatenate(pans))
+    print(f'\n## planner.plan replayed on {len(test)} bags (H={config.horizon}, '
+          f'tol {config.plan_tol}, a plan every {config.frame_rate / config.control_rate:g} '
+          f'frames), {label}, |w| = {np.linalg.norm(w):.3g}')
+    print('| variant | plans | median ms | p95 ms | p99 ms | max ms | median it | p99 it | '
+          'max it | total s |')
+    print('|---|---|---|---|---|---|---|---|---|---|')
+    for name, (t, it, _) in rows.items():
+        t = np.asarray(t) * 1e3
+        print(f'| {name} | {t.size} | {np.median(t):.2f} | {np.percentile(t, 95):.2f} | '
+              f'{np.percentile(t, 99):.2f} | {t.max():.2f} | {np.median(it):.0f} | '
+              f'{np.percentile(it, 99):.0f} | {max(it)} | {t.sum() / 1e3:.2f} |', flush=True)
+    if 'warm' in rows:
+        d = np.abs(rows['warm'][2] - rows['cold'][2])
+        print(f'executed pan, warm vs cold: {np.mean(d > 0):.1%} of frames differ, '
+              f'max {d.max():.1f} deg (both plans are certified to tol; the equilibria differ '
+              f'where the game has several)')
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--sections', default='camera,grid,fit,online')
     ap.add_argument('--quick', action='store_true', help='fewer cases (a smoke run)')
+    ap.add_argument('--code', default=None,
+                    help='import aioc_ros from this directory instead of this checkout')
+    ap.add_argument('--planner-scales', default='1',
+                    help='planner section: factors applied to the fitted w (small: early '
+                         'learning)')
     ap.add_argument('--online-counts', default='23,100,400',
                     help='demonstration counts of the online section')
     ap.add_argument('--reference-max-demos', type=int, default=23,
@@ -220,7 +321,7 @@ def main(argv=None) -> None:
     t0 = time.perf_counter()
     for section in args.sections.split(','):
         {'camera': bench_camera, 'grid': bench_grid, 'fit': bench_fit,
-         'online': bench_online}[section](args)
+         'online': bench_online, 'planner': bench_planner}[section](args)
     print(f'\nsuite time {time.perf_counter() - t0:.0f} s')
 
 

@@ -62,6 +62,44 @@ class _Stack:
         self.n = k
 
 
+class _Payoffs:
+    """The growable (J, K) payoff matrix ``l[j, k]``: rows and columns are written in place
+    into a buffer grown geometrically in each dimension, instead of a ``vstack``/``hstack``
+    copy of the whole matrix per new strategy."""
+
+    def __init__(self):
+        self._data = np.zeros((8, 8))
+        self.J = self.K = 0
+
+    def _fit(self, J: int, K: int) -> None:
+        cj, ck = self._data.shape
+        if J > cj or K > ck:
+            grown = np.zeros((max(J, cj + cj // 2), max(K, ck + ck // 2)))
+            grown[: self.J, : self.K] = self._data[: self.J, : self.K]
+            self._data = grown
+
+    def add_row(self, row: np.ndarray) -> None:
+        self._fit(self.J + 1, self.K)
+        self._data[self.J, : self.K] = row
+        self.J += 1
+
+    def add_column(self, col: np.ndarray) -> None:
+        self._fit(self.J, self.K + 1)
+        self._data[: self.J, self.K] = col
+        self.K += 1
+
+    def keep(self, keep_j: np.ndarray, keep_k: np.ndarray) -> None:
+        kept = self._data[np.ix_(keep_j, keep_k)]
+        self._data = np.zeros((max(8, kept.shape[0] + kept.shape[0] // 2),
+                               max(8, kept.shape[1] + kept.shape[1] // 2)))
+        self.J, self.K = kept.shape
+        self._data[: self.J, : self.K] = kept
+
+    @property
+    def view(self) -> np.ndarray:
+        return self._data[: self.J, : self.K]
+
+
 _banner_shown = False
 
 
@@ -178,15 +216,29 @@ class StrategySets:
         T = demonstrator.horizon
         Gd, Gl = loss.matrix.shape
         # Only what the payoffs need is kept per strategy: the policy (compact integers) and
-        # marginals reduced to loss groups. Full (T, S) marginals are recomputed at the end for
-        # the few strategies in the support; keeping them cost 0.6-1.3 GB per camera fit.
+        # its "moments": the marginals reduced to loss groups or, when the loss has a low-rank
+        # factorisation L = U V^T (StateLoss.factors), to the r columns of U or V. Full (T, S)
+        # marginals are recomputed at the end for the few strategies in the support; keeping
+        # them cost 0.6-1.3 GB per camera fit.
+        # The numpy reference keeps the arithmetic of the code before issue 10 (group sums).
+        factors = loss.factors() if self.kernels == 'numba' else None
+        if factors is not None:
+            U, V = factors
+            # Per-state factors, so that moments and rewards are one product with the (T, S)
+            # marginals or the (T, r) mixture moments, without a group sum or expansion.
+            self._u = U if loss.demonstrator_groups is None else U[loss.demonstrator_groups]
+            self._v = V if loss.learner_groups is None else V[loss.learner_groups]
+            rd = rl = U.shape[1]
+        else:
+            self._u = self._v = None
+            rd, rl = Gd, Gl
         self.learner_policies = _Stack((T, learner.n_states), _action_dtype(learner.n_actions))
-        self.learner_reduced = _Stack((T * Gl,))
+        self.learner_reduced = _Stack((T * rl,))
         self.adversary_policies = _Stack((T, demonstrator.n_states),
                                          _action_dtype(demonstrator.n_actions))
-        self.adversary_reduced = _Stack((T * Gd,))
+        self.adversary_reduced = _Stack((T * rd,))
         self.adversary_features = _Stack((features.n_features,))
-        self.losses = np.zeros((0, 0))       # l[j, k]
+        self._payoffs = _Payoffs()           # l[j, k]
         self.age_learner: list = []          # insertion counter, to keep the newest on pruning
         self.age_adversary: list = []
         self._clock = 0
@@ -198,20 +250,36 @@ class StrategySets:
     def sizes(self) -> tuple:
         return self.learner_policies.n, self.adversary_policies.n
 
+    @property
+    def losses(self) -> np.ndarray:
+        """The (J, K) loss part of the payoffs, ``l[j, k]`` (a view: copy to keep it)."""
+        return self._payoffs.view
+
+    @property
+    def factored(self) -> bool:
+        return self._u is not None
+
     def adversary_reward(self, learner_mixture: np.ndarray,
                          plus: Optional[np.ndarray] = None) -> np.ndarray:
         """Expected loss of each demonstrator state against a learner mixture: (T, S_d).
 
         ``plus`` (T, S_d) is added (the feature reward), fused with the expansion to states.
         """
-        T, (Gd, Gl) = self.demonstrator.horizon, self.loss.matrix.shape
-        mlg = _mix(learner_mixture, self.learner_reduced.view).reshape(T, Gl)
+        T = self.demonstrator.horizon
+        mix = _mix(learner_mixture, self.learner_reduced.view)
+        if self._u is not None:
+            x = mix.reshape(T, -1) @ self._u.T
+            return x if plus is None else x + plus
+        mlg = mix.reshape(T, self.loss.matrix.shape[1])
         return self._expand(mlg @ self.loss.matrix.T, self.loss.demonstrator_groups, plus)
 
     def learner_cost(self, adversary_mixture: np.ndarray) -> np.ndarray:
         """Expected loss of each learner state against an adversary mixture: (T, S_l)."""
-        T, (Gd, Gl) = self.demonstrator.horizon, self.loss.matrix.shape
-        mdg = _mix(adversary_mixture, self.adversary_reduced.view).reshape(T, Gd)
+        T = self.demonstrator.horizon
+        mix = _mix(adversary_mixture, self.adversary_reduced.view)
+        if self._v is not None:
+            return mix.reshape(T, -1) @ self._v.T
+        mdg = mix.reshape(T, self.loss.matrix.shape[0])
         return self._expand(mdg @ self.loss.matrix, self.loss.learner_groups, None)
 
     def _expand(self, x: np.ndarray, groups: Optional[np.ndarray],
@@ -223,7 +291,9 @@ class StrategySets:
         return x if plus is None else x + plus
 
     def _reduce(self, m: np.ndarray, learner_side: bool) -> np.ndarray:
-        """(T, S) marginals of one side -> (T, G) loss-group marginals."""
+        """(T, S) marginals of one side -> (T, G) loss-group marginals, or (T, r) moments."""
+        if self._u is not None:
+            return m @ (self._v if learner_side else self._u)
         loss = self.loss
         groups = loss.learner_groups if learner_side else loss.demonstrator_groups
         if groups is not None and self.kernels == 'numba':
@@ -233,11 +303,13 @@ class StrategySets:
     def add_learner(self, policy: np.ndarray) -> None:
         m = self.learner.marginals(policy, kernels=self.kernels)
         mlg = self._reduce(m, True)
-        # l[j, k] for the new row: <Lg^T mdg_k, mlg_j> over all columns at once.
-        row = self.adversary_reduced.view @ (mlg @ self.loss.matrix.T).ravel()
+        # l[j, k] for the new row: <Lg^T mdg_k, mlg_j> (or <U^T mdg_k, V^T mlg_j>) over all
+        # columns at once.
+        partner = mlg if self._u is not None else mlg @ self.loss.matrix.T
+        row = self.adversary_reduced.view @ partner.ravel()
         self.learner_policies.append(policy)
         self.learner_reduced.append(mlg.ravel())
-        self.losses = np.vstack([self.losses, row[None, :]])
+        self._payoffs.add_row(row)
         if self.lp is not None:
             self.lp.add_learner(row)
         self.age_learner.append(self._tick())
@@ -245,12 +317,13 @@ class StrategySets:
     def add_adversary(self, policy: np.ndarray, weights: np.ndarray) -> None:
         m = self.demonstrator.marginals(policy, kernels=self.kernels)
         mdg = self._reduce(m, False)
-        col = self.learner_reduced.view @ (mdg @ self.loss.matrix).ravel()
+        partner = mdg if self._u is not None else mdg @ self.loss.matrix
+        col = self.learner_reduced.view @ partner.ravel()
         phi = self.features.expectation(m)
         self.adversary_policies.append(policy)
         self.adversary_reduced.append(mdg.ravel())
         self.adversary_features.append(phi)
-        self.losses = np.hstack([self.losses, col[:, None]])
+        self._payoffs.add_column(col)
         if self.lp is not None:
             self.lp.add_adversary(col, float(phi @ weights))
         self.age_adversary.append(self._tick())
@@ -280,7 +353,7 @@ class StrategySets:
             s.keep(keep_j)
         for s in (self.adversary_policies, self.adversary_reduced, self.adversary_features):
             s.keep(keep_k)
-        self.losses = self.losses[np.ix_(keep_j, keep_k)]
+        self._payoffs.keep(keep_j, keep_k)
         self.age_learner = [self.age_learner[i] for i in keep_j]
         self.age_adversary = [self.age_adversary[i] for i in keep_k]
         if rebuild_lp and self.lp is not None:
@@ -322,7 +395,7 @@ def _keep(weights: np.ndarray, ages: list, keep_recent: int) -> np.ndarray:
     return np.flatnonzero(mask)
 
 
-METHODS = ('double_oracle', 'multi_oracle')
+METHODS = ('double_oracle', 'multi_oracle', 'stabilized')
 
 
 @dataclass
@@ -355,8 +428,9 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
                warm_start: Optional[StrategySets] = None, max_strategies: Optional[int] = None,
                markov_policy: bool = True,
                callback: Optional[Callable[[int, float, float, float], None]] = None,
-               method: str = 'double_oracle', kernels: str = 'numba',
-               responses: int = 3) -> GameResult:
+               method: str = 'stabilized', kernels: str = 'numba',
+               responses: int = 3, smoothing: float = 0.5, smooth_after: int = 20,
+               initial_strategies: Optional[tuple] = None) -> GameResult:
     """Equilibrium of the AIOC game for fixed Lagrange weights, by double oracle (Algorithm 1).
 
     The learner (rows) minimises and the adversary (columns) maximises
@@ -395,12 +469,26 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         ``'multi_oracle'``: also the best responses to the mixtures of the ``responses - 1``
         previous subgame solutions (each one compiled backward and forward pass), which adds
         several strategies per LP solve when the subgame support keeps moving (small w).
+        ``'stabilized'``: the double oracle that keeps the best bound of each side found so
+        far (with the mixture that gave it) and, after ``smooth_after`` iterations, computes
+        best responses at ``smoothing * best-bound mixture + (1 - smoothing) * subgame
+        mixture`` (Wentges' smoothing), which damps the tail in which the plain double
+        oracle's bounds creep together for hundreds of iterations (small w). Before that it
+        follows the plain double oracle, so easy games cost the same.
         Every method certifies with the same bounds.
     kernels
         ``'numba'``: the compiled passes of :mod:`aioc_ros.core.kernels`; ``'numpy'``: the
         reference implementation (same values to rounding; kept to test and benchmark against).
     responses
         ``'multi_oracle'`` only: best responses per side and iteration (>= 1).
+    smoothing, smooth_after
+        ``'stabilized'`` only: weight in [0, 1) of the best-bound mixtures (0: never smooth),
+        and the iterations of plain double oracle before smoothing starts.
+    initial_strategies
+        ``(learner_policies, adversary_policies)``: deterministic policies, arrays (n, T', S)
+        of any length T' (cut or extended by their last step, infeasible actions replaced),
+        that join the strategy sets before the first iteration, e.g. the support of the
+        previous receding-horizon plan shifted by the steps since. Not with ``warm_start``.
     """
     start = time.perf_counter()
     if method not in METHODS:
@@ -408,6 +496,12 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
     check_kernels(kernels)
     if int(responses) != responses or responses < 1:
         raise ValueError(f'responses: must be a positive integer, got {responses!r}')
+    if not 0.0 <= smoothing < 1.0:
+        raise ValueError(f'smoothing: must be in [0, 1), got {smoothing!r}')
+    if int(smooth_after) != smooth_after or smooth_after < 0:
+        raise ValueError(f'smooth_after: must be a non-negative integer, got {smooth_after!r}')
+    if initial_strategies is not None and warm_start is not None:
+        raise ValueError('initial_strategies: not together with warm_start')
     loss = as_loss(loss)
     features = as_features(features)
     _check_game(demonstrator, learner, loss, features)
@@ -427,6 +521,12 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         sets = _transfer(sets, demonstrator, learner, loss, features, w, kernels)
     if sets is None:
         sets = StrategySets(demonstrator, learner, loss, features, kernels)
+        if initial_strategies is not None:
+            learners, adversaries = initial_strategies
+            for p in adversaries:
+                sets.add_adversary(_fit_horizon(np.asarray(p), T, demonstrator), w)
+            for p in learners:
+                sets.add_learner(_fit_horizon(np.asarray(p), T, learner))
     sets.kernels = kernels
     if sets.adversary_policies.n == 0:
         # Seed: the adversary that ignores the loss, then the learner's answer to it.
@@ -462,7 +562,12 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
     q = r = None
     pruned_since_solve = False
     it = 0
-    for it in range(1, max_iter + 1):
+    if method == 'stabilized':
+        value, q, r, lower, upper, it, converged, message = _stabilized(
+            sets, w, adversary_response, learner_response, tol, max_iter, max_strategies,
+            smoothing, smooth_after, callback)
+        out = True
+    for it in range(it + 1, max_iter + 1) if method != 'stabilized' else ():
         out = certify()
         pruned_since_solve = False
         if out is None:
@@ -535,13 +640,120 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         value=float(value), lower=float(lower), upper=float(upper),
         gap=float(max(upper - lower, 0.0)), iterations=it, converged=converged,
         learner_mixture=q, adversary_mixture=r,
-        learner_policies=lp_.copy(), adversary_policies=sets.adversary_policies.view[:K].copy(),
+        learner_policies=_frozen(lp_), adversary_policies=_frozen(sets.adversary_policies.view[:K]),
         learner_marginals=learner_marginals, adversary_marginals=adversary_marginals,
         learner_policy=learner_policy,
         feature_expectation=r @ sets.adversary_features.view[:K],
         expected_loss=float(q @ sets.losses[:J, :K] @ r),
         strategies=sets, solve_time=time.perf_counter() - start, message=message)
     return result
+
+
+def _stabilized(sets: StrategySets, w: np.ndarray, adversary_response, learner_response,
+                tol: float, max_iter: int, max_strategies: Optional[int], smoothing: float,
+                smooth_after: int, callback) -> tuple:
+    """The double oracle with smoothed separation points and the best bounds kept.
+
+    Every best response certifies: the adversary's response to ANY learner mixture bounds
+    the game value from above, the learner's to any adversary mixture from below. So the
+    best bound of either side found so far holds, with the mixture that gave it (the
+    "centre"). Responses are computed not at the subgame's mixtures but between them and the
+    centres (Wentges' smoothing of column generation's duals: ``alpha centre + (1 - alpha)
+    subgame``), which damps the subgame mixtures' oscillation that makes the plain double
+    oracle's bounds creep together for hundreds of iterations. A response that does not
+    improve the subgame at its own mixture (a mispricing) is followed by the plain response
+    there, so the method cannot stall before the gap closes. Returns the centres: the
+    learner mixture is certified to lose at most ``upper``, the adversary's to gain at least
+    ``lower``, and ``value`` is their payoff (inside the bracket).
+    """
+    alpha = smoothing
+    best_lo, best_up = -np.inf, np.inf
+    q_c = r_c = None
+    converged, message = False, ''
+    it = 0
+
+    def psi():
+        return sets.adversary_features.view @ w
+
+    for it in range(1, max_iter + 1):
+        out = sets.subgame_lp().solve()
+        if out is None:
+            message = 'subgame LP failed'
+            break
+        v, q_lp, r_lp = out
+        J, K = q_lp.size, r_lp.size
+        scale = max(1.0, abs(v))
+        eps = 0.25 * tol * scale
+        smooth = q_c is not None and r_c is not None and it > smooth_after and alpha > 0
+        q_s = alpha * q_pad(q_c, J) + (1.0 - alpha) * q_lp if smooth else q_lp
+        r_s = alpha * q_pad(r_c, K) + (1.0 - alpha) * r_lp if smooth else r_lp
+        br_adv, br_learner = adversary_response(q_s), learner_response(r_s)
+        p = psi()
+        lo = br_learner.value + float(r_s @ p)
+        if br_adv.value < best_up:
+            best_up, q_c = br_adv.value, q_s
+        if lo > best_lo:
+            best_lo, r_c = lo, r_s
+        if callback is not None:
+            callback(it, best_lo, v, best_up)
+        if best_up - best_lo <= tol * scale:
+            converged, message = True, 'certified gap below tolerance'
+            break
+        added = False
+        if best_up - v > eps:
+            sets.add_adversary(br_adv.policy, w)
+            # Its payoff against the subgame's learner mixture: does it cut the subgame?
+            cut = float(sets.losses[:J, -1] @ q_lp) + float(sets.adversary_features.view[-1] @ w)
+            if cut > v + eps:
+                added = True
+            elif q_s is not q_lp:
+                br = adversary_response(q_pad(q_lp, sets.sizes[0]))
+                if br.value < best_up:
+                    best_up, q_c = br.value, q_lp
+                if br.value > v + eps:
+                    sets.add_adversary(br.policy, w)
+                    added = True
+        if v - best_lo > eps:
+            sets.add_learner(br_learner.policy)
+            if float(sets.losses[-1, :K] @ r_lp) + float(r_lp @ p[:K]) < v - eps:
+                added = True
+            elif r_s is not r_lp:
+                br = learner_response(q_pad(r_lp, sets.sizes[1]))
+                lo = br.value + float(r_lp @ p[:K])
+                if lo > best_lo:
+                    best_lo, r_c = lo, r_lp
+                if lo < v - eps:
+                    sets.add_learner(br.policy)
+                    added = True
+        if best_up - best_lo <= tol * scale:
+            converged, message = True, 'certified gap below tolerance'
+            break
+        if not added:
+            message = 'no best response improves the subgame (LP accuracy limit)'
+            break
+        if max_strategies is not None:
+            Jn, Kn = sets.sizes
+            if sets.prune(q_pad(q_lp, Jn) + q_pad(q_c, Jn), q_pad(r_lp, Kn) + q_pad(r_c, Kn),
+                          max_strategies):
+                keep_j, keep_k = sets.kept
+                q_c, r_c = q_pad(q_c, Jn)[keep_j], q_pad(r_c, Kn)[keep_k]
+                sets.subgame_lp().set_psi(psi())
+    else:
+        message = f'max_iter={max_iter} reached'
+    if q_c is None:
+        return np.nan, None, None, np.nan, np.nan, it, False, message
+    p = psi()
+    value = float(q_c @ sets.losses[: q_c.size, : r_c.size] @ r_c + r_c @ p[: r_c.size])
+    return value, q_c, r_c, best_lo, best_up, it, converged, message
+
+
+def _frozen(view: np.ndarray) -> np.ndarray:
+    """A read-only view of stored policies: the stacks only ever append behind it or move to
+    a new buffer, so it stays valid, and it saves copying up to J x T x S (tens of MB for a
+    hard camera game) per solve."""
+    out = view.view()
+    out.flags.writeable = False
+    return out
 
 
 def q_pad(x: np.ndarray, n: int) -> np.ndarray:
