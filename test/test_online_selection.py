@@ -99,6 +99,23 @@ def test_validation_simulates_the_node_control_as_replay_offline_does():
     assert len(plans) == 16 and np.ptp(node) > 0
 
 
+def test_the_chosen_forecast_structure_is_reported_with_the_settings():
+    """Lags, advection and penalty of the ridge forecast go on /diagnostics (and from there
+    into the replay summary) beside the window, box and forecast kind; not for 'hold'."""
+    train = _operator(3, 10, T=150, seed=5)
+    w = np.zeros(len(camera.FEATURE_NAMES))
+    on = OnlineAIOC(_config(learn=False, game_state_window='auto', game_forecast='auto'))
+    settings = {'game_state_window': 10, 'lp_bound': 3.0, 'forecast': 'ridge',
+                'forecast_ridge': 0.1, 'forecast_lags': [1, 2, 4], 'forecast_advect': 4,
+                'selected_at': 3}
+    on.learner.set_state(w, np.zeros_like(w), 1, train, settings=settings)
+    st = on.status()
+    assert (st['settings/forecast/lags'], st['settings/forecast/advect'],
+            st['settings/forecast/ridge']) == ('1 2 4', 4, 0.1)
+    on.learner.set_state(w, np.zeros_like(w), 1, train, settings={**settings, 'forecast': 'hold'})
+    assert 'settings/forecast/lags' not in on.status()
+
+
 # -- 'auto', numbers, refusals -----------------------------------------------------------------
 
 def test_a_number_overrides_auto_and_the_rest_is_still_chosen():

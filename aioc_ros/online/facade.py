@@ -184,6 +184,11 @@ class OnlineAIOC(JournaledLearning):
             out[f'settings/{key}'] = self.learner.in_force()[key]
             out[f'settings/{key}/source'] = 'fixed' if self.config.fixed(name) is not None \
                 else ('chosen' if key in st else 'not yet chosen')
+        if self.learner.in_force()['forecast'] == 'ridge' and 'forecast_lags' in st:
+            # The structure validation chose for the ridge forecast of X (forecast.py).
+            out['settings/forecast/lags'] = ' '.join(str(int(l)) for l in st['forecast_lags'])
+            out['settings/forecast/advect'] = int(st.get('forecast_advect', 0))
+            out['settings/forecast/ridge'] = float(st.get('forecast_ridge', float('nan')))
         v = st.get('validation')
         out['selection/demonstrations'] = int(st.get('selected_at', 0))
         if v:
