@@ -5,7 +5,8 @@ from this process with demonstration frames, as a bag player would:
 
 * command latency from the triggering input: each command is stamped with the frame it
   answers; latency = arrival of the command here - the moment that frame was published here
-  (median, p99), at the configured control rate (default 10 Hz);
+  (median, p99), at the configured control rate (default 10 Hz); and the part of it inside the
+  node (the triggering input's callback to the command's publish, from /diagnostics);
 * achieved control rate, plan solve time (the node's /diagnostics), CPU use of the node
   and of its w-update process (psutil, % of one core) while online learning runs in the
   background (each sequence's end triggers an update);
@@ -153,7 +154,11 @@ def run(args) -> None:
           f'{args.control_rate:g} Hz, learning in the background')
     print(f'  command latency from the triggering frame: median {1e3 * np.median(lat):.1f} ms, '
           f'p99 {1e3 * np.percentile(lat, 99):.1f} ms, max {1e3 * lat.max():.1f} ms '
-          f'({lat.size} commands matched; target p99 < 50 ms)')
+          f'({lat.size} commands matched; issue 10 target p99 <= 20 ms)')
+    print(f'  of which in the node (input callback -> command published): median '
+          f'{float(d60.get("command_latency_median_ms")):.1f} ms, p99 '
+          f'{float(d60.get("command_latency_p99_ms")):.1f} ms; control_trigger '
+          f'{dict(kv.split(":=", 1) for kv in args.param).get("control_trigger", "input")}')
     print(f'  achieved control rate {rate:.2f} Hz over {wall_60:.1f} s of 60 Hz input '
           f'(overruns {d60.get("control_overruns")})')
     print(f'  plan solve time (node): median {float(d60.get("solve_time_median_ms")):.1f} ms, '

@@ -8,6 +8,7 @@
     autostart: true               # configure and activate at start; false: wait for /learner/change_state
     # control: receding-horizon plans of the learner camera
     control_rate: 10.0            # Hz: commands on /camera/pan_command, plans on /camera/planned_trajectory
+    control_trigger: input        # a tick starts on the first input when due (every 1/control_rate s); 'timer': free-running timer
     horizon: 30                   # frames planned ahead (0.5 s at 60 Hz)
     frame_rate: 60.0              # Hz of the learner's decision steps (the data's frames), read-only
     plan_tol: 0.01                # relative certified gap of each plan (1e-3: the same commands, 5x the solve time)

@@ -21,6 +21,7 @@
     step_rate: 10.0               # Hz of the task steps (the bags' pose rate): stamps of plan poses
     # control: receding-horizon plans from the learner's pose (/learner/pose)
     control_rate: 10.0            # Hz: /learner/plan, /learner/next_waypoint
+    control_trigger: input        # a tick on the first input when due; 'timer': free-running timer
     horizon: 0                    # steps planned ahead; 0 = the task's horizon
     plan_tol: 0.001
     stale_s: 0.5

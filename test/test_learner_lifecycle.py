@@ -124,6 +124,7 @@ def test_inactive_journals_demonstrations_without_commands_or_updates(learner_no
     feed_camera_sequence(node.port)
     time.sleep(0.4)                                   # past marker_grace_s
     node._on_control()                                # closes the sequence, no tick
+    node.input_arrived()
     assert node._tick is None
     assert node.online.status()['journal_entries'] == 1     # journaled while inactive
     time.sleep(1.0)
@@ -131,7 +132,7 @@ def test_inactive_journals_demonstrations_without_commands_or_updates(learner_no
     node.trigger_activate()
     assert node.active
     assert wait_until(lambda: node.online.learner.updates == 1, 120)
-    node._on_control()
+    node.input_arrived()
     assert node._tick is not None                     # control ticks again
     node.trigger_deactivate()
     node.trigger_cleanup()

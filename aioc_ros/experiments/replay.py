@@ -181,8 +181,10 @@ def learner_config(params: Optional[dict] = None):
     return config
 
 
+# Parameters of the node's glue only. The offline path ticks on frames, as the node's
+# 'input' trigger does.
 _NODE_ONLY_PARAMETERS = {'use_sim_time', 'state_file', 'record', 'policy_period',
-                         'diagnostics_period'}
+                         'diagnostics_period', 'control_trigger'}
 
 
 # -- processes over DDS ------------------------------------------------------------------------

@@ -34,9 +34,13 @@ node before it was managed.
 
 Threads: the executor (single-threaded: rclpy's multi-threaded one costs more per message than
 the callbacks themselves) only runs light callbacks -- input conversion and validation, and a
-control tick that hands the current time to the planning thread. Planning (a receding-horizon
-solve) runs on its own thread and publishes from there; a tick that finds it still busy is
-counted as an overrun and skipped, so input callbacks never wait for a solve. w updates run on
+control tick that hands the current time to the planning thread. A tick starts on the first
+control input at or after it is due (``control_trigger`` 'input', the default: due every
+1/control_rate s of the node clock, so the plan answers that input at once; measured in
+docs/learner-node.md) or on a free-running timer ('timer': the latest input then waits up to one
+input period for it). Planning (a receding-horizon solve) runs on its own thread and publishes
+from there; a tick that finds it still busy is counted as an overrun and skipped, so input
+callbacks never wait for a solve. w updates run on
 a third thread fed by a queue, so learning never blocks the executor or the control loop.
 """
 from __future__ import annotations
@@ -61,6 +65,7 @@ from std_msgs.msg import Float64MultiArray
 
 import msg_adapters as ma
 from aioc_ros.online import UpdateAbandoned
+from aioc_ros.online.ticks import InputTicks
 from aioc_ros.nodes.ports import get_port
 # (re-exported: tests, benchmarks and the main jobs take the node's profiles from here)
 from aioc_ros.nodes.qos import QOS_INPUT, QOS_LATCHED, QOS_MARKER, QOS_OUTPUT  # noqa: F401
@@ -94,8 +99,22 @@ COMMON_PARAMETERS = {
     'policy_period': (1.0, 'seconds between /learner/policy messages (a policy is H x S x A '
                       'values)', (0.0, 3600.0), False),
     'diagnostics_period': (1.0, 'seconds between /diagnostics messages', (0.05, 3600.0), False),
+    'control_trigger': ('input', "what starts a control tick: 'input' (the first control input "
+                        "at or after the tick is due, every 1/control_rate s of the node clock: "
+                        "the plan answers that input at once) or 'timer' (a free-running timer "
+                        "at control_rate: the latest input waits up to one input period)",
+                        None, False),
 }
+CONTROL_TRIGGERS = ('input', 'timer')
 _OK, _FAIL = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
+
+
+def _check_common(changes: dict) -> Optional[str]:
+    """The reason a change of the common parameters is refused, or None."""
+    trigger = changes.get('control_trigger', CONTROL_TRIGGERS[0])
+    if trigger not in CONTROL_TRIGGERS:
+        return f'control_trigger: expected one of {CONTROL_TRIGGERS}, got {trigger!r}'
+    return None
 
 
 def find_config(name: str = CONFIG_NAME) -> Optional[str]:
@@ -118,6 +137,9 @@ class LearnerNode(LifecycleNode):
         super().__init__('learner', **kwargs)
         for name, (default, description, bounds, read_only) in COMMON_PARAMETERS.items():
             self.declare_described(name, default, description, bounds, read_only)
+        reason = _check_common({'control_trigger': self._param('control_trigger')})
+        if reason is not None:
+            raise ValueError(f'learner: {reason}')
         self.task_name = self._param('task')
         self.port = get_port(self.task_name)(self)      # declares the task's parameters
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -165,6 +187,7 @@ class LearnerNode(LifecycleNode):
             self.recorder = McapRecorder(record)
         self._received = {k: 0 for k in self.port.received_keys}
         self._last_input_wall: Optional[float] = None
+        self._input_ticks = InputTicks()
         self._last_policy_time = -1e18
         self._overruns = 0
         self.callback_group = MutuallyExclusiveCallbackGroup()   # one executor thread anyway
@@ -303,7 +326,7 @@ class LearnerNode(LifecycleNode):
     def _on_set_parameters(self, params) -> SetParametersResult:
         """Refuse a change that makes the configuration inconsistent (with the reason)."""
         changes = {p.name: p.value for p in params}
-        reason = self.port.check_parameters(changes)
+        reason = _check_common(changes) or self.port.check_parameters(changes)
         return SetParametersResult(successful=reason is None, reason=reason or '')
 
     def _after_set_parameters(self, params) -> None:
@@ -342,22 +365,36 @@ class LearnerNode(LifecycleNode):
             self.online.reject(key, e.reason)
             return None
 
-    def input_arrived(self) -> None:
-        """A control input arrived (the command latency is measured from here)."""
-        self._last_input_wall = time.perf_counter()
+    def input_arrived(self, tick: bool = True) -> None:
+        """A control input arrived (the command latency is measured from here).
+
+        With ``control_trigger`` 'input', it starts the control tick when one is due
+        (``tick``: the port's say whether this input completes what a plan needs, e.g. the
+        camera's game state waits for the operator's frame of the same instant when the
+        operator streams)."""
+        wall = time.perf_counter()
+        self._last_input_wall = wall
+        if tick and self._param('control_trigger') == 'input' and \
+                self._input_ticks.due(self.now(), 1.0 / self.online.config.control_rate):
+            self._request_tick(time.monotonic(), wall)
 
     # -- control ---------------------------------------------------------------------------
 
     def _on_control(self) -> None:
-        """Control tick (executor thread): hand the time to the planning thread."""
+        """Control timer (executor thread): close finished sequences, and with
+        ``control_trigger`` 'timer' hand the time to the planning thread."""
         now = time.monotonic()
         self._queue_finished(now)
+        if self._param('control_trigger') == 'timer':
+            self._request_tick(now, self._last_input_wall)
+
+    def _request_tick(self, now: float, input_wall: Optional[float]) -> None:
         if not self.active:
             return
         with self._tick_lock:
             if self._tick is not None:
                 self._overruns += 1       # the previous plan is still being solved
-            self._tick = (now, self._last_input_wall)
+            self._tick = (now, input_wall)
         self._tick_event.set()
 
     def _plan_loop(self) -> None:

@@ -2,6 +2,7 @@
 
 One module each: ``config`` (LearnerConfig), ``rejections``, ``demonstrations``, ``learner``,
 ``update_process``, ``forecast`` (X over the horizon), ``selection`` (settings by validation),
+``ticks`` (when an input starts a control tick),
 ``planner``, ``tracker``, ``journal``, ``store``, and ``facade`` (OnlineAIOC).
 
 What the node does, in the paper's terms (section 5.2 and Algorithm 2):

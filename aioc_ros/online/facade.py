@@ -103,6 +103,17 @@ class OnlineAIOC(JournaledLearning):
                 self.tracker.reset(stamp, pan_deg)
             return status is not None
 
+    def operator_streaming(self, now: float, within_s: float = 5.0) -> bool:
+        """Whether an operator is streaming frames (the latest within ``within_s`` of ``now``,
+        on the steady clock of ``recv``): then an instant is complete with its operator frame,
+        which follows its game state. Seconds rather than ``stale_s``: between two sequences
+        the operator pauses (the bags: 1 s), and the next sequence's first game state must
+        still wait for its frame, or its command answers the game state's arrival time
+        instead of the frame's stamp."""
+        with self._lock:
+            frame = self.demonstrations.latest_frame
+        return frame is not None and now - frame[1] <= max(within_s, self.config.stale_s)
+
     def on_marker(self, text: str, recv: float) -> bool:
         with self._lock:
             return self.demonstrations.add_marker(text, recv)

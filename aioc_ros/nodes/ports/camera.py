@@ -147,14 +147,16 @@ class CameraPort:
     # inputs
     def on_game_state(self, msg: Float64MultiArray) -> None:
         x = self.node.received_as('game_state', '/game/state', msg, ma.game_state_from_msg)
-        if x is not None and self.node.online.on_game_state(x, time.monotonic(),
-                                                            self.node.now()):
-            self.node.input_arrived()
+        recv = time.monotonic()
+        if x is not None and self.node.online.on_game_state(x, recv, self.node.now()):
+            # While the operator streams, its frame of this instant (which follows) completes
+            # the input a plan answers; without an operator the game state does.
+            self.node.input_arrived(tick=not self.node.online.operator_streaming(recv))
 
     def on_operator(self, msg: JointState) -> None:
         r = self.node.received_as('operator', '/operator/joint_states', msg, self._pan_reading)
-        if r is not None:
-            self.node.online.on_operator(r.stamp, r.pan_deg, time.monotonic())
+        if r is not None and self.node.online.on_operator(r.stamp, r.pan_deg, time.monotonic()):
+            self.node.input_arrived()
 
     def on_marker(self, msg: String) -> None:
         self.node.count('marker')
