@@ -635,11 +635,13 @@ def _bounds(state: LPState, w: np.ndarray, slack: np.ndarray, c_mean: np.ndarray
 
 
 def _key(policy: np.ndarray) -> bytes:
-    # A 16-byte digest: the policies themselves are 100 kB each in the camera fit. Hashed as
-    # int16, half the bytes of int32 (hashing was 17% of a camera update); beyond 32767
-    # actions wrapped values only merge digests: a spurious doubling of a limit, no wrong result.
-    return hashlib.blake2b(np.ascontiguousarray(policy, dtype=np.int16).tobytes(),
-                           digest_size=16).digest()
+    # A digest: the policies themselves are 100 kB each in the camera fit. Hashed as int8
+    # (the strategy sets' own dtype up to 127 actions) with SHA-1, 3-4x faster than BLAKE2b
+    # over int16, which was 13% of a camera fit (measured: 0.12-0.17 against 0.54 ms per
+    # policy). Not for security; beyond 127 actions wrapped values only merge digests: a
+    # spurious doubling of a limit, no wrong result.
+    return hashlib.sha1(np.ascontiguousarray(policy, dtype=np.int8),
+                        usedforsecurity=False).digest()
 
 
 def _delete(state: LPState, dead_cols: list, dead_rows: list) -> None:
