@@ -96,6 +96,7 @@ def test_methods_agree_on_larger_games_with_small_weights(rng):
     (dict(responses=0), 'responses'),
     (dict(smoothing=1.0), 'smoothing'),
     (dict(smooth_after=-1), 'smooth_after'),
+    (dict(subgame='glpk'), 'subgame'),
 ])
 def test_bad_solver_options_name_the_argument(rng, kwargs, match):
     d, l, L, phi, w = random_game(rng)

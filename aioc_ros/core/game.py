@@ -24,6 +24,7 @@ import numpy as np
 from . import kernels as _k
 from ._blas import one_blas_thread
 from .kernels import check_kernels
+from .matrix_game import OPTIMAL as _OPTIMAL, _simplex
 from .policy import mixture_policy
 from .process import DecisionProcess
 from .structures import Features, StateLoss, as_features, as_loss
@@ -200,6 +201,58 @@ def solve_matrix_game(payoff: np.ndarray):
     if out is None:
         raise RuntimeError('solve_matrix_game: HiGHS did not reach an optimal solution')
     return out
+
+
+SUBGAMES = ('auto', 'compiled', 'highs')
+# 'auto': the compiled simplex while the subgame has at most this many payoff entries, HiGHS
+# above (where its sparse LU and warm basis beat a cold dense tableau). Chosen by measurement
+# (docs/solver.md, "The subgame").
+COMPILED_MAX_ENTRIES = 40 * 40
+
+
+class _Subgame:
+    """The subgame of a :class:`StrategySets` at fixed w, solved by HiGHS (incremental: rows
+    and columns join the model, each re-solve starts from the last basis) or by the compiled
+    dense simplex of :mod:`aioc_ros.core.matrix_game` (from scratch, on the stored payoffs).
+
+    The compiled solver's solution is checked (its mixtures' best replies bracket its value);
+    on a failure the subgame falls back to HiGHS for that solve (``fallbacks`` counts them).
+    """
+
+    def __init__(self, sets: 'StrategySets', w: np.ndarray, mode: str):
+        self.sets, self.w, self.mode = sets, w, mode
+        self.fallbacks = 0
+        self.compiled_solves = self.highs_solves = 0
+        if mode == 'highs':
+            sets.subgame_lp().set_psi(self.psi())
+        else:
+            # Nothing keeps a HiGHS model up to date until one is needed (auto: a large
+            # subgame; a fallback): it is built then from the stored payoffs.
+            sets.lp = None
+
+    def psi(self) -> np.ndarray:
+        return self.sets.adversary_features.view @ self.w
+
+    def reset_psi(self) -> None:
+        """After pruning (the HiGHS model, if any, was rebuilt with psi = 0)."""
+        if self.sets.lp is not None:
+            self.sets.lp.set_psi(self.psi())
+
+    def solve(self):
+        sets = self.sets
+        J, K = sets.sizes
+        if self.mode == 'compiled' or (self.mode == 'auto' and J * K <= COMPILED_MAX_ENTRIES):
+            q, r = np.empty(J), np.empty(K)
+            status, value, _ = _simplex(sets.losses, self.psi(), 50 * (J + K), 1e-12, 1e-9,
+                                        q, r)
+            if status == _OPTIMAL:
+                self.compiled_solves += 1
+                return float(value), q, r
+            self.fallbacks += 1
+        if sets.lp is None:
+            sets.subgame_lp().set_psi(self.psi())
+        self.highs_solves += 1
+        return sets.lp.solve()
 
 
 class StrategySets:
@@ -430,7 +483,8 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
                callback: Optional[Callable[[int, float, float, float], None]] = None,
                method: str = 'stabilized', kernels: str = 'numba',
                responses: int = 3, smoothing: float = 0.5, smooth_after: int = 20,
-               initial_strategies: Optional[tuple] = None) -> GameResult:
+               initial_strategies: Optional[tuple] = None,
+               subgame: str = 'auto') -> GameResult:
     """Equilibrium of the AIOC game for fixed Lagrange weights, by double oracle (Algorithm 1).
 
     The learner (rows) minimises and the adversary (columns) maximises
@@ -489,6 +543,12 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         of any length T' (cut or extended by their last step, infeasible actions replaced),
         that join the strategy sets before the first iteration, e.g. the support of the
         previous receding-horizon plan shifted by the steps since. Not with ``warm_start``.
+    subgame
+        How the subgame (the matrix game over the strategy sets) is solved: ``'highs'``
+        (HiGHS, incremental), ``'compiled'`` (the compiled dense simplex of
+        :mod:`aioc_ros.core.matrix_game`, from scratch each iteration; HiGHS when its check
+        fails) or ``'auto'`` (compiled up to ``COMPILED_MAX_ENTRIES`` payoff entries, HiGHS
+        above). The certificate does not depend on it: the bounds come from best responses.
     """
     start = time.perf_counter()
     if method not in METHODS:
@@ -500,6 +560,8 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         raise ValueError(f'smoothing: must be in [0, 1), got {smoothing!r}')
     if int(smooth_after) != smooth_after or smooth_after < 0:
         raise ValueError(f'smooth_after: must be a non-negative integer, got {smooth_after!r}')
+    if subgame not in SUBGAMES:
+        raise ValueError(f'subgame: expected one of {SUBGAMES}, got {subgame!r}')
     if initial_strategies is not None and warm_start is not None:
         raise ValueError('initial_strategies: not together with warm_start')
     loss = as_loss(loss)
@@ -520,7 +582,8 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
                                  and sets.loss is loss and sets.features is features):
         sets = _transfer(sets, demonstrator, learner, loss, features, w, kernels)
     if sets is None:
-        sets = StrategySets(demonstrator, learner, loss, features, kernels)
+        sets = StrategySets(demonstrator, learner, loss, features, kernels,
+                            subgame=subgame == 'highs')
         if initial_strategies is not None:
             learners, adversaries = initial_strategies
             for p in adversaries:
@@ -534,8 +597,7 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
     if sets.learner_policies.n == 0:
         sets.add_learner(learner.best_response(sets.learner_cost(np.array([1.0])),
                                                maximize=False, kernels=kernels).policy)
-    psi = sets.adversary_features.view @ w
-    sets.subgame_lp().set_psi(psi)
+    sub = _Subgame(sets, w, subgame)
 
     def adversary_response(q):
         return demonstrator.best_response(sets.adversary_reward(q, plus=feature_reward),
@@ -546,7 +608,7 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
 
     def certify():
         """Solve the subgame; both best responses and the bounds they give."""
-        out = sets.subgame_lp().solve()
+        out = sub.solve()
         if out is None:
             return None
         value, q, r = out
@@ -564,7 +626,7 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
     it = 0
     if method == 'stabilized':
         value, q, r, lower, upper, it, converged, message = _stabilized(
-            sets, w, adversary_response, learner_response, tol, max_iter, max_strategies,
+            sets, sub, w, adversary_response, learner_response, tol, max_iter, max_strategies,
             smoothing, smooth_after, callback)
         out = True
     for it in range(it + 1, max_iter + 1) if method != 'stabilized' else ():
@@ -604,7 +666,7 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
             recent = ([(q, r)] + recent)[: responses - 1]
         if max_strategies is not None and sets.prune(q_pad(q, sets.sizes[0]),
                                                      q_pad(r, sets.sizes[1]), max_strategies):
-            sets.subgame_lp().set_psi(sets.adversary_features.view @ w)
+            sub.reset_psi()
             pruned_since_solve = True
             recent = []                # their indices no longer match the sets
     else:
@@ -649,7 +711,7 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
     return result
 
 
-def _stabilized(sets: StrategySets, w: np.ndarray, adversary_response, learner_response,
+def _stabilized(sets: StrategySets, sub: _Subgame, w: np.ndarray, adversary_response, learner_response,
                 tol: float, max_iter: int, max_strategies: Optional[int], smoothing: float,
                 smooth_after: int, callback) -> tuple:
     """The double oracle with smoothed separation points and the best bounds kept.
@@ -676,7 +738,7 @@ def _stabilized(sets: StrategySets, w: np.ndarray, adversary_response, learner_r
         return sets.adversary_features.view @ w
 
     for it in range(1, max_iter + 1):
-        out = sets.subgame_lp().solve()
+        out = sub.solve()
         if out is None:
             message = 'subgame LP failed'
             break
@@ -737,7 +799,7 @@ def _stabilized(sets: StrategySets, w: np.ndarray, adversary_response, learner_r
                           max_strategies):
                 keep_j, keep_k = sets.kept
                 q_c, r_c = q_pad(q_c, Jn)[keep_j], q_pad(r_c, Kn)[keep_k]
-                sets.subgame_lp().set_psi(psi())
+                sub.reset_psi()
     else:
         message = f'max_iter={max_iter} reached'
     if q_c is None:
@@ -788,7 +850,7 @@ def _transfer(old: StrategySets, demonstrator, learner, loss, features, w,
     if (old.demonstrator.n_states, old.learner.n_states) != (demonstrator.n_states, learner.n_states):
         raise ValueError('warm_start: strategy sets come from processes with other state sets')
     T = demonstrator.horizon
-    new = StrategySets(demonstrator, learner, loss, features, kernels)
+    new = StrategySets(demonstrator, learner, loss, features, kernels, subgame=False)
     for p in old.adversary_policies.view:
         new.add_adversary(_fit_horizon(p, T, demonstrator), w)
     for p in old.learner_policies.view:
