@@ -40,13 +40,38 @@ from aioc_ros.core import fit_lp, solve_game  # noqa: E402
 from aioc_ros.tasks import camera, gridworld  # noqa: E402
 
 GAME_VARIANTS = {
-    'reference': dict(method='double_oracle', kernels='numpy'),
+    'reference': dict(method='double_oracle', kernels='numpy', subgame='highs'),
     'double_oracle': dict(method='double_oracle'),
     'multi_oracle': dict(method='multi_oracle'),
     'stabilized': dict(method='stabilized'),
     # Smoothing from the first iteration: why the default waits 20 iterations.
     'stabilized_from_1': dict(method='stabilized', smooth_after=0),
+    # The subgame solvers (fourth session; the default is subgame='auto').
+    'double_oracle_highs': dict(method='double_oracle', subgame='highs'),
+    'stabilized_highs': dict(method='stabilized', subgame='highs'),
+    'stabilized_compiled': dict(method='stabilized', subgame='compiled'),
 }
+
+
+_IMPLICIT = {'subgame': 'highs'}       # what code before an option did
+
+
+def _game_variants(args) -> dict:
+    """The variants asked for (--variants) that the imported code's solve_game accepts (an
+    older checkout under --code lacks the newer options)."""
+    import inspect
+    params = inspect.signature(solve_game).parameters
+    names = args.variants.split(',') if args.variants else list(GAME_VARIANTS)
+    out = {}
+    for name in names:
+        # An option the code lacks is dropped where its value is what that code does anyway.
+        kw = {k: v for k, v in GAME_VARIANTS[name].items()
+              if k in params or _IMPLICIT.get(k, object()) != v}
+        if all(k in params for k in kw):
+            out[name] = kw
+        else:
+            print(f'(variant {name} skipped: this code has no {sorted(set(kw) - set(params))})')
+    return out
 
 
 def _p95(x):
@@ -78,33 +103,58 @@ def _table(title: str, rows: dict, reference: str = 'reference') -> None:
               f'{extra} |', flush=True)
 
 
-def _solve_all(games, variants, tol=1e-6, detail=None):
+def _solve_all(games, variants, tol=1e-6, detail=None, repeat=1):
     """Each game by every variant back to back; also counts the best responses (backward
     passes) each solve computed, the unit of work the methods trade against LP solves."""
+    import aioc_ros.core.game as game_module
     from aioc_ros.core.process import DecisionProcess
     rows = {name: [] for name in variants}
     passes = {name: 0 for name in variants}
+    sub_time = {name: 0.0 for name in variants}
+    sub_calls = {name: 0 for name in variants}
     original = DecisionProcess.best_response
+    # The subgame solves: _Subgame.solve (HiGHS or compiled) where it exists, else HiGHS.
+    sub_cls = getattr(game_module, '_Subgame', game_module._SubgameLP)
+    original_solve = sub_cls.solve
     count = [0]
+    clock = [0.0, 0]
 
     def counted(self, *a, **k):
         count[0] += 1
         return original(self, *a, **k)
 
+    def timed_solve(self):
+        t = time.perf_counter()
+        out = original_solve(self)
+        clock[0] += time.perf_counter() - t
+        clock[1] += 1
+        return out
+
     DecisionProcess.best_response = counted
+    sub_cls.solve = timed_solve
     try:
         for g, w, label in games:
             for name, kw in variants.items():
-                count[0] = 0
-                res = solve_game(*g, w, tol=tol, **kw)
+                times = []
+                for _ in range(repeat):     # the median of repeats: robust to load spikes
+                    count[0] = 0
+                    clock[:] = [0.0, 0]
+                    res = solve_game(*g, w, tol=tol, **kw)
+                    times.append(res.solve_time)
                 passes[name] += count[0]
-                rows[name].append((res.solve_time, res.iterations, res.value))
+                sub_time[name] += clock[0]
+                sub_calls[name] += clock[1]
+                rows[name].append((statistics.median(times), res.iterations, res.value))
                 if detail is not None:
                     detail.setdefault(label, {})[name] = (res.solve_time, res.iterations)
     finally:
         DecisionProcess.best_response = original
+        sub_cls.solve = original_solve
     print('backward passes (best responses) in total: '
           + ', '.join(f'{n} {p}' for n, p in passes.items()))
+    print('subgame solves, total s (calls, mean us): '
+          + ', '.join(f'{n} {sub_time[n]:.3f} ({sub_calls[n]}, '
+                      f'{1e6 * sub_time[n] / max(sub_calls[n], 1):.0f})' for n in variants))
     return rows
 
 
@@ -131,19 +181,20 @@ def bench_camera(args) -> None:
             for scale in scales:
                 w = scale * rng.normal(size=dm.features.n_features)
                 games.append((g, w, (s.name, start, scale)))
+    variants = _game_variants(args)
     # The first call of each variant pays compilation / cache loading: not part of a solve.
-    for kw in GAME_VARIANTS.values():
+    for kw in variants.values():
         solve_game(*games[0][0], games[0][1], **kw)
     print(f'camera games: {len(games)} (S=305, A=5, T={games[0][0][0].horizon}..), '
           f'scales {scales}')
     detail: dict = {}
-    rows = _solve_all(games, GAME_VARIANTS, detail=detail)
+    rows = _solve_all(games, variants, detail=detail)
     _table(f'camera games ({len(games)}: {n_seq} sequences x starts x 6 w scales), tol 1e-6', rows)
     print('\nper w scale, median ms / max iterations:')
     for scale in scales:
         keys = [k for k in detail if k[2] == scale]
         cells = []
-        for name in GAME_VARIANTS:
+        for name in variants:
             t = [detail[k][name][0] for k in keys]
             it = [detail[k][name][1] for k in keys]
             cells.append(f'{name} {statistics.median(t) * 1e3:.0f} ms / {max(it)} it')
@@ -158,10 +209,12 @@ def bench_grid(args) -> None:
                                      p_learner=0.7)
         games = [((t.demonstrator, t.learner, t.loss, t.features),
                   rng.normal(size=t.features.n_features), i) for i, t in enumerate(tasks)]
-        for kw in GAME_VARIANTS.values():
+        variants = _game_variants(args)
+        for kw in variants.values():
             solve_game(*games[0][0], games[0][1], **kw)
-        rows = _solve_all(games, GAME_VARIANTS)
-        _table(f'{size}x{size} grid games, w ~ N(0, 1), T={games[0][0][0].horizon}, tol 1e-6',
+        rows = _solve_all(games, variants, repeat=args.repeat)
+        _table(f'{size}x{size} grid games, w ~ N(0, 1), T={games[0][0][0].horizon}, tol 1e-6'
+               + (f', median of {args.repeat} solves per game' if args.repeat > 1 else ''),
                rows)
 
 
@@ -306,6 +359,11 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--sections', default='camera,grid,fit,online')
     ap.add_argument('--quick', action='store_true', help='fewer cases (a smoke run)')
+    ap.add_argument('--repeat', type=int, default=1,
+                    help='grid section: solves per game and variant, the median counted')
+    ap.add_argument('--variants', default=None,
+                    help='camera and grid sections: comma-separated game variants '
+                         f'(default all: {",".join(GAME_VARIANTS)})')
     ap.add_argument('--code', default=None,
                     help='import aioc_ros from this directory instead of this checkout')
     ap.add_argument('--planner-scales', default='1',

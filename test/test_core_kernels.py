@@ -6,8 +6,8 @@ import sys
 import numpy as np
 import pytest
 
-from aioc_ros.core import DecisionProcess, ProductFeatures, StateLoss, solve_game
-from aioc_ros.core.game import METHODS
+from aioc_ros.core import DecisionProcess, ProductFeatures, StateLoss, StrategySets, solve_game
+from aioc_ros.core.game import METHODS, SUBGAMES
 
 from conftest import random_process
 from test_core_game import full_game_value, random_game
@@ -48,7 +48,12 @@ def test_compiled_passes_equal_the_numpy_reference(rng, time_varying, K):
 
 
 def test_compiled_game_equals_the_numpy_game(rng):
-    """Grouped loss, product features, masks: the whole solve agrees with the reference."""
+    """Grouped loss, product features, masks: the whole solve agrees with the reference.
+
+    The compiled path sums the rewards against a mixture from stored loss products (and may
+    solve the subgame by the compiled simplex), so it adds in another order: where the
+    equilibrium is not unique the mixtures may differ by a vertex, so the game is compared by
+    its certified value, and the rewards it is built from to rounding."""
     for _ in range(6):
         T, S, A = int(rng.integers(3, 12)), 12, 3
         d = random_masked_process(rng, S, A, T, int(rng.integers(1, 3)), rng.random() < 0.5)
@@ -56,14 +61,30 @@ def test_compiled_game_equals_the_numpy_game(rng):
         loss = StateLoss(rng.random((4, 4)), groups, groups)
         feats = ProductFeatures(rng.normal(size=(T, 2)), rng.normal(size=(S, 3)))
         w = rng.normal(size=feats.n_features)
-        a = solve_game(d, d, loss, feats, w, tol=1e-10, kernels='numba')
         b = solve_game(d, d, loss, feats, w, tol=1e-10, kernels='numpy')
-        assert a.value == pytest.approx(b.value, abs=1e-9)
-        assert a.iterations == b.iterations
-        np.testing.assert_allclose(a.learner_marginals, b.learner_marginals, atol=1e-9)
-        np.testing.assert_allclose(a.adversary_marginals, b.adversary_marginals, atol=1e-9)
-        np.testing.assert_allclose(a.learner_policy, b.learner_policy, atol=1e-9)
-        np.testing.assert_allclose(a.feature_expectation, b.feature_expectation, atol=1e-9)
+        for subgame in SUBGAMES:
+            a = solve_game(d, d, loss, feats, w, tol=1e-10, kernels='numba', subgame=subgame)
+            assert a.converged and b.converged
+            assert a.value == pytest.approx(b.value, abs=1e-9)
+            assert a.lower - 1e-9 <= b.value <= a.upper + 1e-9
+            np.testing.assert_allclose(d.marginals(a.learner_policy), a.learner_marginals,
+                                       atol=1e-12)
+        # The same strategies, both arithmetics: the rewards against mixtures agree.
+        sets = {k: StrategySets(d, d, loss, feats, kernels=k) for k in ('numba', 'numpy')}
+        for p in a.adversary_policies:
+            for s in sets.values():
+                s.add_adversary(p, w)
+        for p in a.learner_policies:
+            for s in sets.values():
+                s.add_learner(p)
+        q = rng.dirichlet(np.ones(len(a.learner_policies)))
+        r = rng.dirichlet(np.ones(len(a.adversary_policies)))
+        plus = feats.reward(w, T)
+        np.testing.assert_allclose(sets['numba'].adversary_reward(q, plus=plus),
+                                   sets['numpy'].adversary_reward(q, plus=plus), atol=1e-12)
+        np.testing.assert_allclose(sets['numba'].learner_cost(r),
+                                   sets['numpy'].learner_cost(r), atol=1e-12)
+        np.testing.assert_allclose(sets['numba'].losses, sets['numpy'].losses, atol=1e-12)
 
 
 @pytest.mark.parametrize('method', METHODS)

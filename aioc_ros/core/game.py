@@ -291,6 +291,18 @@ class StrategySets:
                                          _action_dtype(demonstrator.n_actions))
         self.adversary_reduced = _Stack((T * rd,))
         self.adversary_features = _Stack((features.n_features,))
+        # Without factors (a full-rank loss, e.g. the grid's cell distance) each strategy also
+        # keeps its loss product in group space, ``L mlg_j`` or ``L^T mdg_k`` (computed anyway
+        # for its payoff row or column): a best response's reward against a mixture is then a
+        # weighted sum of stored rows (one compiled call) instead of a mixture and a (T, G) x
+        # (G, G) product per iteration and side. Twice the per-strategy memory of the reduced
+        # marginals; the numpy reference keeps the old arithmetic.
+        self._partners = self.kernels == 'numba' and self._u is None
+        if self._partners:
+            self.learner_partner = _Stack((T * Gd,))
+            self.adversary_partner = _Stack((T * Gl,))
+            self._groups_d = _groups_arg(loss.demonstrator_groups)
+            self._groups_l = _groups_arg(loss.learner_groups)
         self._payoffs = _Payoffs()           # l[j, k]
         self.age_learner: list = []          # insertion counter, to keep the newest on pruning
         self.age_adversary: list = []
@@ -312,6 +324,14 @@ class StrategySets:
     def factored(self) -> bool:
         return self._u is not None
 
+    def stored_marginals(self) -> tuple:
+        """(learner, adversary) stacks of the strategies' full (T * S) marginals where the
+        reduced ones are the marginals themselves (no groups, no factors), else None."""
+        if self._u is not None:
+            return None, None
+        return (self.learner_reduced.view if self.loss.learner_groups is None else None,
+                self.adversary_reduced.view if self.loss.demonstrator_groups is None else None)
+
     def adversary_reward(self, learner_mixture: np.ndarray,
                          plus: Optional[np.ndarray] = None) -> np.ndarray:
         """Expected loss of each demonstrator state against a learner mixture: (T, S_d).
@@ -319,6 +339,11 @@ class StrategySets:
         ``plus`` (T, S_d) is added (the feature reward), fused with the expansion to states.
         """
         T = self.demonstrator.horizon
+        if self._partners:
+            g = self._groups_d
+            return _k.mix_expand(np.asarray(learner_mixture, float), self.learner_partner.view,
+                                 T, g, g.size > 0, _NO_BASE if plus is None else plus,
+                                 plus is not None)
         mix = _mix(learner_mixture, self.learner_reduced.view)
         if self._u is not None:
             x = mix.reshape(T, -1) @ self._u.T
@@ -329,6 +354,10 @@ class StrategySets:
     def learner_cost(self, adversary_mixture: np.ndarray) -> np.ndarray:
         """Expected loss of each learner state against an adversary mixture: (T, S_l)."""
         T = self.demonstrator.horizon
+        if self._partners:
+            g = self._groups_l
+            return _k.mix_expand(np.asarray(adversary_mixture, float),
+                                 self.adversary_partner.view, T, g, g.size > 0, _NO_BASE, False)
         mix = _mix(adversary_mixture, self.adversary_reduced.view)
         if self._v is not None:
             return mix.reshape(T, -1) @ self._v.T
@@ -354,7 +383,7 @@ class StrategySets:
         return loss.reduce_learner(m) if learner_side else loss.reduce_demonstrator(m)
 
     def add_learner(self, policy: np.ndarray) -> None:
-        m = self.learner.marginals(policy, kernels=self.kernels)
+        m = _marginals(self.learner, policy, self.kernels)
         mlg = self._reduce(m, True)
         # l[j, k] for the new row: <Lg^T mdg_k, mlg_j> (or <U^T mdg_k, V^T mlg_j>) over all
         # columns at once.
@@ -362,19 +391,23 @@ class StrategySets:
         row = self.adversary_reduced.view @ partner.ravel()
         self.learner_policies.append(policy)
         self.learner_reduced.append(mlg.ravel())
+        if self._partners:
+            self.learner_partner.append(partner.ravel())
         self._payoffs.add_row(row)
         if self.lp is not None:
             self.lp.add_learner(row)
         self.age_learner.append(self._tick())
 
     def add_adversary(self, policy: np.ndarray, weights: np.ndarray) -> None:
-        m = self.demonstrator.marginals(policy, kernels=self.kernels)
+        m = _marginals(self.demonstrator, policy, self.kernels)
         mdg = self._reduce(m, False)
         partner = mdg if self._u is not None else mdg @ self.loss.matrix
         col = self.learner_reduced.view @ partner.ravel()
         phi = self.features.expectation(m)
         self.adversary_policies.append(policy)
         self.adversary_reduced.append(mdg.ravel())
+        if self._partners:
+            self.adversary_partner.append(partner.ravel())
         self.adversary_features.append(phi)
         self._payoffs.add_column(col)
         if self.lp is not None:
@@ -402,9 +435,12 @@ class StrategySets:
         if keep_j.size == J and keep_k.size == K:
             return False
         self.kept = (keep_j, keep_k)
-        for s in (self.learner_policies, self.learner_reduced):
+        partners = ((self.learner_partner,), (self.adversary_partner,)) if self._partners \
+            else ((), ())
+        for s in (self.learner_policies, self.learner_reduced) + partners[0]:
             s.keep(keep_j)
-        for s in (self.adversary_policies, self.adversary_reduced, self.adversary_features):
+        for s in (self.adversary_policies, self.adversary_reduced,
+                  self.adversary_features) + partners[1]:
             s.keep(keep_k)
         self._payoffs.keep(keep_j, keep_k)
         self.age_learner = [self.age_learner[i] for i in keep_j]
@@ -434,6 +470,20 @@ def _mix(weights: np.ndarray, stack: np.ndarray) -> np.ndarray:
     if 2 * support.size > weights.size:
         return weights @ stack
     return weights[support] @ stack[support]
+
+
+def _marginals(process: DecisionProcess, policy: np.ndarray, kernels: str) -> np.ndarray:
+    """A strategy's marginals; a (T, S) integer policy (a best response, or one fitted to the
+    horizon) goes to the compiled pass without the public method's checks."""
+    if kernels == 'numba' and policy.shape == (process.horizon, process.n_states) \
+            and policy.dtype.kind in 'iu':
+        return _k.marginals(*process._kernel_args, process.initial, policy)
+    return process.marginals(policy, kernels=kernels)
+
+
+def _groups_arg(groups: Optional[np.ndarray]) -> np.ndarray:
+    """Groups for the compiled kernels: an empty array stands for 'no groups'."""
+    return np.zeros(0, dtype=np.intp) if groups is None else groups
 
 
 def _action_dtype(n_actions: int):
@@ -684,11 +734,13 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
     lp_ = sets.learner_policies.view[:J]
     if kernels == 'numba':
         # One (T, S, A) accumulator instead of the support's stacked (J, T, S) marginals.
+        stored_l, stored_d = sets.stored_marginals()
         learner_marginals, learner_policy = _k.mixture(
-            *learner._kernel_args, learner.initial, lp_, q, learner.n_actions, markov_policy)
+            *learner._kernel_args, learner.initial, lp_, q, learner.n_actions, markov_policy,
+            stored_l)
         adversary_marginals, _ = _k.mixture(
             *demonstrator._kernel_args, demonstrator.initial, sets.adversary_policies.view[:K], r,
-            demonstrator.n_actions, False)
+            demonstrator.n_actions, False, stored_d)
     else:
         support_j, support_k = np.flatnonzero(q > 0), np.flatnonzero(r > 0)
         lm = np.array([learner.marginals(lp_[j], kernels=kernels) for j in support_j])

@@ -167,6 +167,29 @@ def expand_add(x, groups, base, has_base):
 
 
 @_jit
+def mix_expand(weights, stack, T, groups, grouped, plus, has_plus):
+    """``sum_j weights[j] stack[j]`` over the strategies with weight, as (T, G) values spread
+    to (T, S) states by ``groups`` (when ``grouped``), plus a (T, S) reward (``has_plus``):
+    a best response's reward against a mixture, from the strategies' stored loss products."""
+    n = stack.shape[1]
+    G = n // T
+    acc = np.zeros(n)
+    for j in range(weights.shape[0]):
+        wj = weights[j]
+        if wj != 0.0:
+            row = stack[j]
+            for i in range(n):
+                acc[i] += wj * row[i]
+    S = groups.shape[0] if grouped else G
+    out = np.empty((T, S))
+    for t in range(T):
+        for s in range(S):
+            x = acc[t * G + (groups[s] if grouped else s)]
+            out[t, s] = x + plus[t, s] if has_plus else x
+    return out
+
+
+@_jit
 def _accumulate(policy, m, weight, total, numerator, fallback, markov):
     """Add one deterministic policy of a mixture: marginals to ``total``, and for the Markov
     policy its state-action mass to ``numerator`` and its weight to ``fallback``."""
@@ -196,15 +219,20 @@ def _normalise_mixture(total, numerator, fallback):
                 numerator[t, s, a] = src[t, s, a] / z
 
 
-def mixture(succ, prob, tv, initial, policies, weights, n_actions: int, markov: bool):
+def mixture(succ, prob, tv, initial, policies, weights, n_actions: int, markov: bool,
+            stored=None):
     """Marginals (T, S) of a mixture of deterministic policies and, with ``markov``, the Markov
-    policy (T, S, A) with the same marginals (see :func:`aioc_ros.core.mixture_policy`)."""
+    policy (T, S, A) with the same marginals (see :func:`aioc_ros.core.mixture_policy`).
+
+    ``stored``: the policies' marginals, (J, T * S), when the caller keeps them (the strategy
+    sets of a loss without groups or factors do): no forward pass then."""
     T, S = policies.shape[1:]
     total = np.zeros((T, S))
     shape = (T, S, n_actions) if markov else (1, 1, 1)
     numerator, fallback = np.zeros(shape), np.zeros(shape)
     for j in np.flatnonzero(weights > 0):
-        m = marginals(succ, prob, tv, initial, policies[j])
+        m = (marginals(succ, prob, tv, initial, policies[j]) if stored is None
+             else stored[j].reshape(T, S))
         _accumulate(policies[j], m, float(weights[j]), total, numerator, fallback, markov)
     if not markov:
         return total, None
@@ -226,6 +254,9 @@ def warm_up() -> None:
     marginals(succ, prob, False, np.ones(1), np.ones((2, 1, 1)))
     group_sum(np.zeros((1, 1)), np.zeros(1, dtype=np.intp), 1)
     expand_add(np.zeros((1, 1)), np.zeros(1, dtype=np.intp), np.zeros((1, 1)), True)
+    plus = np.zeros((1, 1))
+    for p in (plus, np.broadcast_to(np.zeros(1), (1, 1))):     # dense and stationary rewards
+        mix_expand(np.ones(1), np.zeros((1, 1)), 1, np.zeros(1, dtype=np.intp), False, p, True)
 
 
 warm_up()

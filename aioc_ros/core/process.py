@@ -246,7 +246,7 @@ class DecisionProcess:
         T, S, A = self.horizon, self.n_states, self.n_actions
         policy = np.asarray(policy)
         if _k.check_kernels(kernels) == 'numba' and policy.shape in ((T, S), (T, S, A)):
-            if policy.ndim == 2 and not np.issubdtype(policy.dtype, np.integer):
+            if policy.ndim == 2 and policy.dtype.kind not in 'iu':   # issubdtype costs 2 us
                 raise ValueError('policy: a deterministic policy must hold integer actions')
             return _k.marginals(*self._kernel_args, self.initial, policy)
         m = np.empty((T, S))
