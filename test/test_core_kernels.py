@@ -232,3 +232,27 @@ def test_initial_strategies_join_the_sets_and_keep_the_value(rng):
         assert warm.strategies.learner_policies.view.shape[1] == T
     with pytest.raises(ValueError, match='initial_strategies'):
         solve_game(d, l, L, phi, w, initial_strategies=seeds, warm_start=cold.strategies)
+
+
+@pytest.mark.parametrize('stored', [False, True])
+def test_compiled_mixture_equals_the_numpy_mixture_policy(rng, stored):
+    """Marginals and Markov policy of a mixture, also where no policy of the support reaches a
+    state (a deterministic start and masks leave states unreached): the weights decide there."""
+    from aioc_ros.core import kernels as _k
+    from aioc_ros.core.policy import mixture_policy
+    for _ in range(10):
+        S, A, T = int(rng.integers(5, 30)), int(rng.integers(2, 5)), int(rng.integers(2, 15))
+        p = random_masked_process(rng, S, A, T, int(rng.integers(1, 3)), rng.random() < 0.5)
+        p = p.with_initial(int(rng.integers(0, S)))
+        J = int(rng.integers(1, 6))
+        policies = np.array([p.best_response(rng.normal(size=(T, S))).policy for _ in range(J)])
+        weights = rng.dirichlet(np.ones(J))
+        weights[rng.random(J) < 0.3] = 0.0
+        if not weights.any():
+            weights[0] = 1.0
+        weights /= weights.sum()
+        m = np.array([p.marginals(x, kernels='numpy') for x in policies])
+        total, pi = _k.mixture(*p._kernel_args, p.initial, policies, weights, A, True,
+                               m.reshape(J, -1) if stored else None)
+        np.testing.assert_allclose(total, np.tensordot(weights, m, axes=1), atol=1e-12)
+        np.testing.assert_allclose(pi, mixture_policy(policies, m, weights, A), atol=1e-12)

@@ -190,33 +190,39 @@ def mix_expand(weights, stack, T, groups, grouped, plus, has_plus):
 
 
 @_jit
-def _accumulate(policy, m, weight, total, numerator, fallback, markov):
-    """Add one deterministic policy of a mixture: marginals to ``total``, and for the Markov
-    policy its state-action mass to ``numerator`` and its weight to ``fallback``."""
+def _accumulate(policy, m, weight, total, numerator, markov):
+    """Add one deterministic policy of a mixture: marginals to ``total`` and, for the Markov
+    policy, its state-action mass to ``numerator``."""
     T, S = m.shape
     for t in range(T):
         for s in range(S):
             wm = weight * m[t, s]
             total[t, s] += wm
             if markov:
-                a = policy[t, s]
-                numerator[t, s, a] += wm
-                fallback[t, s, a] += weight
+                numerator[t, s, policy[t, s]] += wm
 
 
 @_jit
-def _normalise_mixture(total, numerator, fallback):
+def _normalise_mixture(total, numerator, policies, weights):
     """In place: numerator (T, S, A) -> the Markov policy, per (t, s) the state-action mass over
-    the state mass where the mixture reaches s, the weights (``fallback``) elsewhere."""
+    the state mass where the mixture reaches s, else the mixture weights of the support's
+    actions there (``policies`` (J, T, S), ``weights`` (J,)). The weights are summed only for
+    the unreached states: a second (T, S, A) array for them cost more than the camera game's
+    last iterations (two 4.6 MB arrays zeroed and written per solve)."""
     T, S, A = numerator.shape
     for t in range(T):
         for s in range(S):
-            src = numerator if total[t, s] > 1e-300 else fallback
+            nts = numerator[t, s]
+            if not total[t, s] > 1e-300:
+                for a in range(A):
+                    nts[a] = 0.0
+                for j in range(weights.shape[0]):
+                    nts[policies[j, t, s]] += weights[j]
             z = 0.0
             for a in range(A):
-                z += src[t, s, a]
+                z += nts[a]
             for a in range(A):
-                numerator[t, s, a] = src[t, s, a] / z
+                nts[a] = nts[a] / z
 
 
 def mixture(succ, prob, tv, initial, policies, weights, n_actions: int, markov: bool,
@@ -228,15 +234,15 @@ def mixture(succ, prob, tv, initial, policies, weights, n_actions: int, markov: 
     sets of a loss without groups or factors do): no forward pass then."""
     T, S = policies.shape[1:]
     total = np.zeros((T, S))
-    shape = (T, S, n_actions) if markov else (1, 1, 1)
-    numerator, fallback = np.zeros(shape), np.zeros(shape)
-    for j in np.flatnonzero(weights > 0):
+    numerator = np.zeros((T, S, n_actions) if markov else (1, 1, 1))
+    support = np.flatnonzero(weights > 0)
+    for j in support:
         m = (marginals(succ, prob, tv, initial, policies[j]) if stored is None
              else stored[j].reshape(T, S))
-        _accumulate(policies[j], m, float(weights[j]), total, numerator, fallback, markov)
+        _accumulate(policies[j], m, float(weights[j]), total, numerator, markov)
     if not markov:
         return total, None
-    _normalise_mixture(total, numerator, fallback)
+    _normalise_mixture(total, numerator, policies[support], np.ascontiguousarray(weights[support]))
     return total, numerator
 
 
