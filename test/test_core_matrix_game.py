@@ -102,7 +102,7 @@ def test_subgame_solvers_agree_on_larger_games_with_pruning_and_warm_starts(rng)
 
 
 def test_a_failed_compiled_solve_falls_back_to_highs(rng, monkeypatch):
-    def failing(A, psi, max_pivots, pivot_tol, check_tol, q, r):
+    def failing(A, psi, max_pivots, pivot_tol, check_tol, q, r, warm, rows, basis):
         return PIVOT_LIMIT, np.nan, max_pivots
     monkeypatch.setattr(game_module, '_simplex', failing)
     for _ in range(5):
@@ -110,3 +110,23 @@ def test_a_failed_compiled_solve_falls_back_to_highs(rng, monkeypatch):
         res = solve_game(d, l, L, phi, w, tol=1e-10, subgame='compiled')
         assert res.converged
         assert res.value == pytest.approx(full_game_value(d, l, L, phi, w), abs=1e-8)
+
+
+def test_compiled_matrix_game_warm_starts_give_the_same_solution(rng):
+    """A warm start from the game before a row and a column joined (as in the double oracle),
+    or any list of rows at all, changes the pivots, never the solution."""
+    for trial in range(200):
+        J, K = (int(x) for x in rng.integers(2, 40, 2))
+        A = rng.normal(size=(J, K)) if trial % 2 else np.round(rng.normal(size=(J, K)))
+        offset = rng.normal(size=K)
+        before = solve_small_game(A[:-1, :-1], offset[:-1])
+        cold = solve_small_game(A, offset)
+        warm = solve_small_game(A, offset, warm_start=before.basic_rows)
+        junk = solve_small_game(A, offset, warm_start=rng.integers(-3, J + 3, 6))
+        value = solve_matrix_game(A + offset[None, :])[0]
+        for res in (cold, warm, junk):
+            assert res.success
+            assert res.value == pytest.approx(value, abs=1e-9 * max(1.0, np.abs(A).max()))
+            M = A + offset[None, :]
+            assert np.max(res.learner_mixture @ M) <= res.value + 1e-9
+            assert np.min(M @ res.adversary_mixture) >= res.value - 1e-9

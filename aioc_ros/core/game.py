@@ -30,6 +30,7 @@ from .process import DecisionProcess
 from .structures import Features, StateLoss, as_features, as_loss
 
 _INF = highspy.kHighsInf
+_NO_WARM = np.empty(0, np.int64)
 _NO_BASE = np.zeros((1, 1))
 
 
@@ -205,9 +206,10 @@ def solve_matrix_game(payoff: np.ndarray):
 
 SUBGAMES = ('auto', 'compiled', 'highs')
 # 'auto': the compiled simplex while the subgame has at most this many payoff entries, HiGHS
-# above (where its sparse LU and warm basis beat a cold dense tableau). Chosen by measurement
-# (docs/solver.md, "The subgame").
-COMPILED_MAX_ENTRIES = 40 * 40
+# above. Warm-started, the compiled solver beat HiGHS at every subgame size the camera suite
+# reaches (0.57 against 3.3 ms at 80 x 80; docs/solver.md, "The subgame"); beyond, a dense
+# tableau's O(J K) per pivot is left to HiGHS's sparse LU.
+COMPILED_MAX_ENTRIES = 160 * 160
 
 
 class _Subgame:
@@ -223,6 +225,7 @@ class _Subgame:
         self.sets, self.w, self.mode = sets, w, mode
         self.fallbacks = 0
         self.compiled_solves = self.highs_solves = 0
+        self._basis = None       # the last compiled solve's basis and its J (warm starts)
         if mode == 'highs':
             sets.subgame_lp().set_psi(self.psi())
         else:
@@ -235,6 +238,7 @@ class _Subgame:
 
     def reset_psi(self) -> None:
         """After pruning (the HiGHS model, if any, was rebuilt with psi = 0)."""
+        self._basis = None                   # indices moved
         if self.sets.lp is not None:
             self.sets.lp.set_psi(self.psi())
 
@@ -243,11 +247,25 @@ class _Subgame:
         J, K = sets.sizes
         if self.mode == 'compiled' or (self.mode == 'auto' and J * K <= COMPILED_MAX_ENTRIES):
             q, r = np.empty(J), np.empty(K)
-            status, value, _ = _simplex(sets.losses, self.psi(), 50 * (J + K), 1e-12, 1e-9,
-                                        q, r)
+            # Warm start: the last basis, rebuilt by pivoting its learner columns in on the
+            # rows whose slack it had left (strategies only join between solves here).
+            rows = np.zeros(K, np.bool_)
+            if self._basis is None:
+                warm = _NO_WARM
+            else:
+                old, J0 = self._basis
+                warm = old[old < J0]
+                rows[: old.size] = True
+                rows[old[old >= J0] - J0] = False
+            basis = np.empty(K, np.int64)
+            status, value, self.pivots = _simplex(sets.losses, self.psi(), 50 * (J + K), 1e-12,
+                                                  1e-9, q, r, warm, rows, basis)
+            self.status = status
             if status == _OPTIMAL:
                 self.compiled_solves += 1
+                self._basis = (basis, J)
                 return float(value), q, r
+            self._basis = None
             self.fallbacks += 1
         if sets.lp is None:
             sets.subgame_lp().set_psi(self.psi())
