@@ -217,8 +217,10 @@ class _Subgame:
     and columns join the model, each re-solve starts from the last basis) or by the compiled
     dense simplex of :mod:`aioc_ros.core.matrix_game` (from scratch, on the stored payoffs).
 
-    The compiled solver's solution is checked (its mixtures' best replies bracket its value);
-    on a failure the subgame falls back to HiGHS for that solve (``fallbacks`` counts them).
+    The compiled solver's solution is checked (its mixtures' best replies bracket its value)
+    and its pivots are limited; after a failure the game's remaining solves go to HiGHS
+    (built then from the stored payoffs, and warm from there on), since a cold re-solve of
+    a large degenerate subgame is where the dense tableau is slow.
     """
 
     def __init__(self, sets: 'StrategySets', w: np.ndarray, mode: str):
@@ -245,7 +247,8 @@ class _Subgame:
     def solve(self):
         sets = self.sets
         J, K = sets.sizes
-        if self.mode == 'compiled' or (self.mode == 'auto' and J * K <= COMPILED_MAX_ENTRIES):
+        if not self.fallbacks and (self.mode == 'compiled' or
+                                   (self.mode == 'auto' and J * K <= COMPILED_MAX_ENTRIES)):
             q, r = np.empty(J), np.empty(K)
             # Warm start: the last basis, rebuilt by pivoting its learner columns in on the
             # rows whose slack it had left (strategies only join between solves here).
@@ -258,8 +261,10 @@ class _Subgame:
                 rows[: old.size] = True
                 rows[old[old >= J0] - J0] = False
             basis = np.empty(K, np.int64)
-            status, value, self.pivots = _simplex(sets.losses, self.psi(), 50 * (J + K), 1e-12,
-                                                  1e-9, q, r, warm, rows, basis)
+            # The double oracle's re-solves take a few dozen pivots (at most 178 in the camera
+            # suite at J + K = 170); a solve that needs many more is stalling: HiGHS then.
+            status, value, self.pivots = _simplex(sets.losses, self.psi(), 4 * (J + K) + 100,
+                                                  1e-12, 1e-9, q, r, warm, rows, basis)
             self.status = status
             if status == _OPTIMAL:
                 self.compiled_solves += 1
