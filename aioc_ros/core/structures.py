@@ -224,7 +224,10 @@ class ProductFeatures(Features):
         return (self.time_features @ self._scatter(weights)) @ self.state_features.T
 
     def expectation(self, marginals: np.ndarray) -> np.ndarray:
-        E = self.time_features.T @ marginals @ self.state_features      # (I, J)
+        # States first: (T, S) x (S, J) then (I, T) x (T, J) is T S J + I T J multiplications
+        # against I T S + I S J the other way round (the camera: 0.54 M against 1.9 M, once
+        # per new adversary strategy).
+        E = self.time_features.T @ (marginals @ self.state_features)   # (I, J)
         return E[self.pairs[:, 0], self.pairs[:, 1]]
 
     def counts(self, states: np.ndarray) -> np.ndarray:
