@@ -256,3 +256,25 @@ def test_compiled_mixture_equals_the_numpy_mixture_policy(rng, stored):
                                m.reshape(J, -1) if stored else None)
         np.testing.assert_allclose(total, np.tensordot(weights, m, axes=1), atol=1e-12)
         np.testing.assert_allclose(pi, mixture_policy(policies, m, weights, A), atol=1e-12)
+
+
+def test_mix_expand_equals_the_numpy_weighted_sum(rng):
+    """The rewards against a mixture from stored loss products: with and without groups, with
+    a dense, a broadcast (stationary) or no added reward, zero weights skipped."""
+    from aioc_ros.core import kernels as _k
+    for _ in range(20):
+        T, G, S, J = (int(x) for x in rng.integers(1, 12, 4))
+        stack = rng.normal(size=(J + 2, T * G))          # more rows stored than weighted
+        weights = rng.random(J) * (rng.random(J) < 0.7)
+        groups = rng.integers(0, G, S)
+        expected = (weights @ stack[:J]).reshape(T, G)
+        for grouped in (False, True):
+            base = expected[:, groups] if grouped else expected
+            n = base.shape[1]
+            g = groups if grouped else np.zeros(0, dtype=np.intp)
+            for plus in (None, rng.normal(size=(T, n)),
+                         np.broadcast_to(rng.normal(size=n), (T, n))):
+                out = _k.mix_expand(weights, stack, T, g, grouped,
+                                    np.zeros((1, 1)) if plus is None else plus, plus is not None)
+                np.testing.assert_allclose(out, base if plus is None else base + plus,
+                                           atol=1e-12)

@@ -207,7 +207,7 @@ def solve_matrix_game(payoff: np.ndarray):
 SUBGAMES = ('auto', 'compiled', 'highs')
 # 'auto': the compiled simplex while the subgame has at most this many payoff entries, HiGHS
 # above. Warm-started, the compiled solver beat HiGHS at every subgame size the camera suite
-# reaches (0.57 against 3.3 ms at 80 x 80; docs/solver.md, "The subgame"); beyond, a dense
+# reaches (0.67 against 1.9 ms at 80 x 80; docs/solver.md, fourth session); beyond, a dense
 # tableau's O(J K) per pivot is left to HiGHS's sparse LU.
 COMPILED_MAX_ENTRIES = 160 * 160
 
@@ -215,7 +215,8 @@ COMPILED_MAX_ENTRIES = 160 * 160
 class _Subgame:
     """The subgame of a :class:`StrategySets` at fixed w, solved by HiGHS (incremental: rows
     and columns join the model, each re-solve starts from the last basis) or by the compiled
-    dense simplex of :mod:`aioc_ros.core.matrix_game` (from scratch, on the stored payoffs).
+    dense simplex of :mod:`aioc_ros.core.matrix_game` (on the stored payoffs, warm-started
+    from the last compiled solve's basis).
 
     The compiled solver's solution is checked (its mixtures' best replies bracket its value)
     and its pivots are limited; after a failure the game's remaining solves go to HiGHS
