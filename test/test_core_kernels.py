@@ -6,8 +6,8 @@ import sys
 import numpy as np
 import pytest
 
-from aioc_ros.core import DecisionProcess, ProductFeatures, StateLoss, solve_game
-from aioc_ros.core.game import METHODS
+from aioc_ros.core import DecisionProcess, ProductFeatures, StateLoss, StrategySets, solve_game
+from aioc_ros.core.game import METHODS, SUBGAMES
 
 from conftest import random_process
 from test_core_game import full_game_value, random_game
@@ -48,7 +48,12 @@ def test_compiled_passes_equal_the_numpy_reference(rng, time_varying, K):
 
 
 def test_compiled_game_equals_the_numpy_game(rng):
-    """Grouped loss, product features, masks: the whole solve agrees with the reference."""
+    """Grouped loss, product features, masks: the whole solve agrees with the reference.
+
+    The compiled path sums the rewards against a mixture from stored loss products (and may
+    solve the subgame by the compiled simplex), so it adds in another order: where the
+    equilibrium is not unique the mixtures may differ by a vertex, so the game is compared by
+    its certified value, and the rewards it is built from to rounding."""
     for _ in range(6):
         T, S, A = int(rng.integers(3, 12)), 12, 3
         d = random_masked_process(rng, S, A, T, int(rng.integers(1, 3)), rng.random() < 0.5)
@@ -56,14 +61,30 @@ def test_compiled_game_equals_the_numpy_game(rng):
         loss = StateLoss(rng.random((4, 4)), groups, groups)
         feats = ProductFeatures(rng.normal(size=(T, 2)), rng.normal(size=(S, 3)))
         w = rng.normal(size=feats.n_features)
-        a = solve_game(d, d, loss, feats, w, tol=1e-10, kernels='numba')
         b = solve_game(d, d, loss, feats, w, tol=1e-10, kernels='numpy')
-        assert a.value == pytest.approx(b.value, abs=1e-9)
-        assert a.iterations == b.iterations
-        np.testing.assert_allclose(a.learner_marginals, b.learner_marginals, atol=1e-9)
-        np.testing.assert_allclose(a.adversary_marginals, b.adversary_marginals, atol=1e-9)
-        np.testing.assert_allclose(a.learner_policy, b.learner_policy, atol=1e-9)
-        np.testing.assert_allclose(a.feature_expectation, b.feature_expectation, atol=1e-9)
+        for subgame in SUBGAMES:
+            a = solve_game(d, d, loss, feats, w, tol=1e-10, kernels='numba', subgame=subgame)
+            assert a.converged and b.converged
+            assert a.value == pytest.approx(b.value, abs=1e-9)
+            assert a.lower - 1e-9 <= b.value <= a.upper + 1e-9
+            np.testing.assert_allclose(d.marginals(a.learner_policy), a.learner_marginals,
+                                       atol=1e-12)
+        # The same strategies, both arithmetics: the rewards against mixtures agree.
+        sets = {k: StrategySets(d, d, loss, feats, kernels=k) for k in ('numba', 'numpy')}
+        for p in a.adversary_policies:
+            for s in sets.values():
+                s.add_adversary(p, w)
+        for p in a.learner_policies:
+            for s in sets.values():
+                s.add_learner(p)
+        q = rng.dirichlet(np.ones(len(a.learner_policies)))
+        r = rng.dirichlet(np.ones(len(a.adversary_policies)))
+        plus = feats.reward(w, T)
+        np.testing.assert_allclose(sets['numba'].adversary_reward(q, plus=plus),
+                                   sets['numpy'].adversary_reward(q, plus=plus), atol=1e-12)
+        np.testing.assert_allclose(sets['numba'].learner_cost(r),
+                                   sets['numpy'].learner_cost(r), atol=1e-12)
+        np.testing.assert_allclose(sets['numba'].losses, sets['numpy'].losses, atol=1e-12)
 
 
 @pytest.mark.parametrize('method', METHODS)
@@ -96,6 +117,7 @@ def test_methods_agree_on_larger_games_with_small_weights(rng):
     (dict(responses=0), 'responses'),
     (dict(smoothing=1.0), 'smoothing'),
     (dict(smooth_after=-1), 'smooth_after'),
+    (dict(subgame='glpk'), 'subgame'),
 ])
 def test_bad_solver_options_name_the_argument(rng, kwargs, match):
     d, l, L, phi, w = random_game(rng)
@@ -210,3 +232,49 @@ def test_initial_strategies_join_the_sets_and_keep_the_value(rng):
         assert warm.strategies.learner_policies.view.shape[1] == T
     with pytest.raises(ValueError, match='initial_strategies'):
         solve_game(d, l, L, phi, w, initial_strategies=seeds, warm_start=cold.strategies)
+
+
+@pytest.mark.parametrize('stored', [False, True])
+def test_compiled_mixture_equals_the_numpy_mixture_policy(rng, stored):
+    """Marginals and Markov policy of a mixture, also where no policy of the support reaches a
+    state (a deterministic start and masks leave states unreached): the weights decide there."""
+    from aioc_ros.core import kernels as _k
+    from aioc_ros.core.policy import mixture_policy
+    for _ in range(10):
+        S, A, T = int(rng.integers(5, 30)), int(rng.integers(2, 5)), int(rng.integers(2, 15))
+        p = random_masked_process(rng, S, A, T, int(rng.integers(1, 3)), rng.random() < 0.5)
+        p = p.with_initial(int(rng.integers(0, S)))
+        J = int(rng.integers(1, 6))
+        policies = np.array([p.best_response(rng.normal(size=(T, S))).policy for _ in range(J)])
+        weights = rng.dirichlet(np.ones(J))
+        weights[rng.random(J) < 0.3] = 0.0
+        if not weights.any():
+            weights[0] = 1.0
+        weights /= weights.sum()
+        m = np.array([p.marginals(x, kernels='numpy') for x in policies])
+        total, pi = _k.mixture(*p._kernel_args, p.initial, policies, weights, A, True,
+                               m.reshape(J, -1) if stored else None)
+        np.testing.assert_allclose(total, np.tensordot(weights, m, axes=1), atol=1e-12)
+        np.testing.assert_allclose(pi, mixture_policy(policies, m, weights, A), atol=1e-12)
+
+
+def test_mix_expand_equals_the_numpy_weighted_sum(rng):
+    """The rewards against a mixture from stored loss products: with and without groups, with
+    a dense, a broadcast (stationary) or no added reward, zero weights skipped."""
+    from aioc_ros.core import kernels as _k
+    for _ in range(20):
+        T, G, S, J = (int(x) for x in rng.integers(1, 12, 4))
+        stack = rng.normal(size=(J + 2, T * G))          # more rows stored than weighted
+        weights = rng.random(J) * (rng.random(J) < 0.7)
+        groups = rng.integers(0, G, S)
+        expected = (weights @ stack[:J]).reshape(T, G)
+        for grouped in (False, True):
+            base = expected[:, groups] if grouped else expected
+            n = base.shape[1]
+            g = groups if grouped else np.zeros(0, dtype=np.intp)
+            for plus in (None, rng.normal(size=(T, n)),
+                         np.broadcast_to(rng.normal(size=n), (T, n))):
+                out = _k.mix_expand(weights, stack, T, g, grouped,
+                                    np.zeros((1, 1)) if plus is None else plus, plus is not None)
+                np.testing.assert_allclose(out, base if plus is None else base + plus,
+                                           atol=1e-12)

@@ -24,11 +24,13 @@ import numpy as np
 from . import kernels as _k
 from ._blas import one_blas_thread
 from .kernels import check_kernels
+from .matrix_game import OPTIMAL as _OPTIMAL, _simplex
 from .policy import mixture_policy
 from .process import DecisionProcess
 from .structures import Features, StateLoss, as_features, as_loss
 
 _INF = highspy.kHighsInf
+_NO_WARM = np.empty(0, np.int64)
 _NO_BASE = np.zeros((1, 1))
 
 
@@ -202,6 +204,81 @@ def solve_matrix_game(payoff: np.ndarray):
     return out
 
 
+SUBGAMES = ('auto', 'compiled', 'highs')
+# 'auto': the compiled simplex while the subgame has at most this many payoff entries, HiGHS
+# above. Warm-started, the compiled solver beat HiGHS at every subgame size the camera suite
+# reaches (0.67 against 1.9 ms at 80 x 80; docs/solver.md, fourth session); beyond, a dense
+# tableau's O(J K) per pivot is left to HiGHS's sparse LU.
+COMPILED_MAX_ENTRIES = 160 * 160
+
+
+class _Subgame:
+    """The subgame of a :class:`StrategySets` at fixed w, solved by HiGHS (incremental: rows
+    and columns join the model, each re-solve starts from the last basis) or by the compiled
+    dense simplex of :mod:`aioc_ros.core.matrix_game` (on the stored payoffs, warm-started
+    from the last compiled solve's basis).
+
+    The compiled solver's solution is checked (its mixtures' best replies bracket its value)
+    and its pivots are limited; after a failure the game's remaining solves go to HiGHS
+    (built then from the stored payoffs, and warm from there on), since a cold re-solve of
+    a large degenerate subgame is where the dense tableau is slow.
+    """
+
+    def __init__(self, sets: 'StrategySets', w: np.ndarray, mode: str):
+        self.sets, self.w, self.mode = sets, w, mode
+        self.fallbacks = 0
+        self.compiled_solves = self.highs_solves = 0
+        self._basis = None       # the last compiled solve's basis and its J (warm starts)
+        if mode == 'highs':
+            sets.subgame_lp().set_psi(self.psi())
+        else:
+            # Nothing keeps a HiGHS model up to date until one is needed (auto: a large
+            # subgame; a fallback): it is built then from the stored payoffs.
+            sets.lp = None
+
+    def psi(self) -> np.ndarray:
+        return self.sets.adversary_features.view @ self.w
+
+    def reset_psi(self) -> None:
+        """After pruning (the HiGHS model, if any, was rebuilt with psi = 0)."""
+        self._basis = None                   # indices moved
+        if self.sets.lp is not None:
+            self.sets.lp.set_psi(self.psi())
+
+    def solve(self):
+        sets = self.sets
+        J, K = sets.sizes
+        if not self.fallbacks and (self.mode == 'compiled' or
+                                   (self.mode == 'auto' and J * K <= COMPILED_MAX_ENTRIES)):
+            q, r = np.empty(J), np.empty(K)
+            # Warm start: the last basis, rebuilt by pivoting its learner columns in on the
+            # rows whose slack it had left (strategies only join between solves here).
+            rows = np.zeros(K, np.bool_)
+            if self._basis is None:
+                warm = _NO_WARM
+            else:
+                old, J0 = self._basis
+                warm = old[old < J0]
+                rows[: old.size] = True
+                rows[old[old >= J0] - J0] = False
+            basis = np.empty(K, np.int64)
+            # The double oracle's re-solves take a few dozen pivots (at most 178 in the camera
+            # suite at J + K = 170); a solve that needs many more is stalling: HiGHS then.
+            status, value, self.pivots = _simplex(sets.losses, self.psi(), 4 * (J + K) + 100,
+                                                  1e-12, 1e-9, q, r, warm, rows, basis)
+            self.status = status
+            if status == _OPTIMAL:
+                self.compiled_solves += 1
+                self._basis = (basis, J)
+                return float(value), q, r
+            self._basis = None
+            self.fallbacks += 1
+        if sets.lp is None:
+            sets.subgame_lp().set_psi(self.psi())
+        self.highs_solves += 1
+        return sets.lp.solve()
+
+
 class StrategySets:
     """The deterministic policies found so far for one (demonstrator, learner, loss, features).
 
@@ -238,6 +315,18 @@ class StrategySets:
                                          _action_dtype(demonstrator.n_actions))
         self.adversary_reduced = _Stack((T * rd,))
         self.adversary_features = _Stack((features.n_features,))
+        # Without factors (a full-rank loss, e.g. the grid's cell distance) each strategy also
+        # keeps its loss product in group space, ``L mlg_j`` or ``L^T mdg_k`` (computed anyway
+        # for its payoff row or column): a best response's reward against a mixture is then a
+        # weighted sum of stored rows (one compiled call) instead of a mixture and a (T, G) x
+        # (G, G) product per iteration and side. Twice the per-strategy memory of the reduced
+        # marginals; the numpy reference keeps the old arithmetic.
+        self._partners = self.kernels == 'numba' and self._u is None
+        if self._partners:
+            self.learner_partner = _Stack((T * Gd,))
+            self.adversary_partner = _Stack((T * Gl,))
+            self._groups_d = _groups_arg(loss.demonstrator_groups)
+            self._groups_l = _groups_arg(loss.learner_groups)
         self._payoffs = _Payoffs()           # l[j, k]
         self.age_learner: list = []          # insertion counter, to keep the newest on pruning
         self.age_adversary: list = []
@@ -259,6 +348,14 @@ class StrategySets:
     def factored(self) -> bool:
         return self._u is not None
 
+    def stored_marginals(self) -> tuple:
+        """(learner, adversary) stacks of the strategies' full (T * S) marginals where the
+        reduced ones are the marginals themselves (no groups, no factors), else None."""
+        if self._u is not None:
+            return None, None
+        return (self.learner_reduced.view if self.loss.learner_groups is None else None,
+                self.adversary_reduced.view if self.loss.demonstrator_groups is None else None)
+
     def adversary_reward(self, learner_mixture: np.ndarray,
                          plus: Optional[np.ndarray] = None) -> np.ndarray:
         """Expected loss of each demonstrator state against a learner mixture: (T, S_d).
@@ -266,6 +363,11 @@ class StrategySets:
         ``plus`` (T, S_d) is added (the feature reward), fused with the expansion to states.
         """
         T = self.demonstrator.horizon
+        if self._partners:
+            g = self._groups_d
+            return _k.mix_expand(np.asarray(learner_mixture, float), self.learner_partner.view,
+                                 T, g, g.size > 0, _NO_BASE if plus is None else plus,
+                                 plus is not None)
         mix = _mix(learner_mixture, self.learner_reduced.view)
         if self._u is not None:
             x = mix.reshape(T, -1) @ self._u.T
@@ -276,6 +378,10 @@ class StrategySets:
     def learner_cost(self, adversary_mixture: np.ndarray) -> np.ndarray:
         """Expected loss of each learner state against an adversary mixture: (T, S_l)."""
         T = self.demonstrator.horizon
+        if self._partners:
+            g = self._groups_l
+            return _k.mix_expand(np.asarray(adversary_mixture, float),
+                                 self.adversary_partner.view, T, g, g.size > 0, _NO_BASE, False)
         mix = _mix(adversary_mixture, self.adversary_reduced.view)
         if self._v is not None:
             return mix.reshape(T, -1) @ self._v.T
@@ -301,7 +407,7 @@ class StrategySets:
         return loss.reduce_learner(m) if learner_side else loss.reduce_demonstrator(m)
 
     def add_learner(self, policy: np.ndarray) -> None:
-        m = self.learner.marginals(policy, kernels=self.kernels)
+        m = _marginals(self.learner, policy, self.kernels)
         mlg = self._reduce(m, True)
         # l[j, k] for the new row: <Lg^T mdg_k, mlg_j> (or <U^T mdg_k, V^T mlg_j>) over all
         # columns at once.
@@ -309,19 +415,23 @@ class StrategySets:
         row = self.adversary_reduced.view @ partner.ravel()
         self.learner_policies.append(policy)
         self.learner_reduced.append(mlg.ravel())
+        if self._partners:
+            self.learner_partner.append(partner.ravel())
         self._payoffs.add_row(row)
         if self.lp is not None:
             self.lp.add_learner(row)
         self.age_learner.append(self._tick())
 
     def add_adversary(self, policy: np.ndarray, weights: np.ndarray) -> None:
-        m = self.demonstrator.marginals(policy, kernels=self.kernels)
+        m = _marginals(self.demonstrator, policy, self.kernels)
         mdg = self._reduce(m, False)
         partner = mdg if self._u is not None else mdg @ self.loss.matrix
         col = self.learner_reduced.view @ partner.ravel()
         phi = self.features.expectation(m)
         self.adversary_policies.append(policy)
         self.adversary_reduced.append(mdg.ravel())
+        if self._partners:
+            self.adversary_partner.append(partner.ravel())
         self.adversary_features.append(phi)
         self._payoffs.add_column(col)
         if self.lp is not None:
@@ -349,9 +459,12 @@ class StrategySets:
         if keep_j.size == J and keep_k.size == K:
             return False
         self.kept = (keep_j, keep_k)
-        for s in (self.learner_policies, self.learner_reduced):
+        partners = ((self.learner_partner,), (self.adversary_partner,)) if self._partners \
+            else ((), ())
+        for s in (self.learner_policies, self.learner_reduced) + partners[0]:
             s.keep(keep_j)
-        for s in (self.adversary_policies, self.adversary_reduced, self.adversary_features):
+        for s in (self.adversary_policies, self.adversary_reduced,
+                  self.adversary_features) + partners[1]:
             s.keep(keep_k)
         self._payoffs.keep(keep_j, keep_k)
         self.age_learner = [self.age_learner[i] for i in keep_j]
@@ -381,6 +494,20 @@ def _mix(weights: np.ndarray, stack: np.ndarray) -> np.ndarray:
     if 2 * support.size > weights.size:
         return weights @ stack
     return weights[support] @ stack[support]
+
+
+def _marginals(process: DecisionProcess, policy: np.ndarray, kernels: str) -> np.ndarray:
+    """A strategy's marginals; a (T, S) integer policy (a best response, or one fitted to the
+    horizon) goes to the compiled pass without the public method's checks."""
+    if kernels == 'numba' and policy.shape == (process.horizon, process.n_states) \
+            and policy.dtype.kind in 'iu':
+        return _k.marginals(*process._kernel_args, process.initial, policy)
+    return process.marginals(policy, kernels=kernels)
+
+
+def _groups_arg(groups: Optional[np.ndarray]) -> np.ndarray:
+    """Groups for the compiled kernels: an empty array stands for 'no groups'."""
+    return np.zeros(0, dtype=np.intp) if groups is None else groups
 
 
 def _action_dtype(n_actions: int):
@@ -430,7 +557,8 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
                callback: Optional[Callable[[int, float, float, float], None]] = None,
                method: str = 'stabilized', kernels: str = 'numba',
                responses: int = 3, smoothing: float = 0.5, smooth_after: int = 20,
-               initial_strategies: Optional[tuple] = None) -> GameResult:
+               initial_strategies: Optional[tuple] = None,
+               subgame: str = 'auto') -> GameResult:
     """Equilibrium of the AIOC game for fixed Lagrange weights, by double oracle (Algorithm 1).
 
     The learner (rows) minimises and the adversary (columns) maximises
@@ -489,6 +617,12 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         of any length T' (cut or extended by their last step, infeasible actions replaced),
         that join the strategy sets before the first iteration, e.g. the support of the
         previous receding-horizon plan shifted by the steps since. Not with ``warm_start``.
+    subgame
+        How the subgame (the matrix game over the strategy sets) is solved: ``'highs'``
+        (HiGHS, incremental), ``'compiled'`` (the compiled dense simplex of
+        :mod:`aioc_ros.core.matrix_game`, from scratch each iteration; HiGHS when its check
+        fails) or ``'auto'`` (compiled up to ``COMPILED_MAX_ENTRIES`` payoff entries, HiGHS
+        above). The certificate does not depend on it: the bounds come from best responses.
     """
     start = time.perf_counter()
     if method not in METHODS:
@@ -500,6 +634,8 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         raise ValueError(f'smoothing: must be in [0, 1), got {smoothing!r}')
     if int(smooth_after) != smooth_after or smooth_after < 0:
         raise ValueError(f'smooth_after: must be a non-negative integer, got {smooth_after!r}')
+    if subgame not in SUBGAMES:
+        raise ValueError(f'subgame: expected one of {SUBGAMES}, got {subgame!r}')
     if initial_strategies is not None and warm_start is not None:
         raise ValueError('initial_strategies: not together with warm_start')
     loss = as_loss(loss)
@@ -520,7 +656,8 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
                                  and sets.loss is loss and sets.features is features):
         sets = _transfer(sets, demonstrator, learner, loss, features, w, kernels)
     if sets is None:
-        sets = StrategySets(demonstrator, learner, loss, features, kernels)
+        sets = StrategySets(demonstrator, learner, loss, features, kernels,
+                            subgame=subgame == 'highs')
         if initial_strategies is not None:
             learners, adversaries = initial_strategies
             for p in adversaries:
@@ -534,8 +671,7 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
     if sets.learner_policies.n == 0:
         sets.add_learner(learner.best_response(sets.learner_cost(np.array([1.0])),
                                                maximize=False, kernels=kernels).policy)
-    psi = sets.adversary_features.view @ w
-    sets.subgame_lp().set_psi(psi)
+    sub = _Subgame(sets, w, subgame)
 
     def adversary_response(q):
         return demonstrator.best_response(sets.adversary_reward(q, plus=feature_reward),
@@ -546,7 +682,7 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
 
     def certify():
         """Solve the subgame; both best responses and the bounds they give."""
-        out = sets.subgame_lp().solve()
+        out = sub.solve()
         if out is None:
             return None
         value, q, r = out
@@ -564,7 +700,7 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
     it = 0
     if method == 'stabilized':
         value, q, r, lower, upper, it, converged, message = _stabilized(
-            sets, w, adversary_response, learner_response, tol, max_iter, max_strategies,
+            sets, sub, w, adversary_response, learner_response, tol, max_iter, max_strategies,
             smoothing, smooth_after, callback)
         out = True
     for it in range(it + 1, max_iter + 1) if method != 'stabilized' else ():
@@ -604,7 +740,7 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
             recent = ([(q, r)] + recent)[: responses - 1]
         if max_strategies is not None and sets.prune(q_pad(q, sets.sizes[0]),
                                                      q_pad(r, sets.sizes[1]), max_strategies):
-            sets.subgame_lp().set_psi(sets.adversary_features.view @ w)
+            sub.reset_psi()
             pruned_since_solve = True
             recent = []                # their indices no longer match the sets
     else:
@@ -622,11 +758,13 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
     lp_ = sets.learner_policies.view[:J]
     if kernels == 'numba':
         # One (T, S, A) accumulator instead of the support's stacked (J, T, S) marginals.
+        stored_l, stored_d = sets.stored_marginals()
         learner_marginals, learner_policy = _k.mixture(
-            *learner._kernel_args, learner.initial, lp_, q, learner.n_actions, markov_policy)
+            *learner._kernel_args, learner.initial, lp_, q, learner.n_actions, markov_policy,
+            stored_l)
         adversary_marginals, _ = _k.mixture(
             *demonstrator._kernel_args, demonstrator.initial, sets.adversary_policies.view[:K], r,
-            demonstrator.n_actions, False)
+            demonstrator.n_actions, False, stored_d)
     else:
         support_j, support_k = np.flatnonzero(q > 0), np.flatnonzero(r > 0)
         lm = np.array([learner.marginals(lp_[j], kernels=kernels) for j in support_j])
@@ -649,7 +787,7 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
     return result
 
 
-def _stabilized(sets: StrategySets, w: np.ndarray, adversary_response, learner_response,
+def _stabilized(sets: StrategySets, sub: _Subgame, w: np.ndarray, adversary_response, learner_response,
                 tol: float, max_iter: int, max_strategies: Optional[int], smoothing: float,
                 smooth_after: int, callback) -> tuple:
     """The double oracle with smoothed separation points and the best bounds kept.
@@ -676,7 +814,7 @@ def _stabilized(sets: StrategySets, w: np.ndarray, adversary_response, learner_r
         return sets.adversary_features.view @ w
 
     for it in range(1, max_iter + 1):
-        out = sets.subgame_lp().solve()
+        out = sub.solve()
         if out is None:
             message = 'subgame LP failed'
             break
@@ -737,7 +875,7 @@ def _stabilized(sets: StrategySets, w: np.ndarray, adversary_response, learner_r
                           max_strategies):
                 keep_j, keep_k = sets.kept
                 q_c, r_c = q_pad(q_c, Jn)[keep_j], q_pad(r_c, Kn)[keep_k]
-                sets.subgame_lp().set_psi(psi())
+                sub.reset_psi()
     else:
         message = f'max_iter={max_iter} reached'
     if q_c is None:
@@ -788,7 +926,7 @@ def _transfer(old: StrategySets, demonstrator, learner, loss, features, w,
     if (old.demonstrator.n_states, old.learner.n_states) != (demonstrator.n_states, learner.n_states):
         raise ValueError('warm_start: strategy sets come from processes with other state sets')
     T = demonstrator.horizon
-    new = StrategySets(demonstrator, learner, loss, features, kernels)
+    new = StrategySets(demonstrator, learner, loss, features, kernels, subgame=False)
     for p in old.adversary_policies.view:
         new.add_adversary(_fit_horizon(p, T, demonstrator), w)
     for p in old.learner_policies.view:
