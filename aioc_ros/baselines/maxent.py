@@ -6,8 +6,9 @@ Ours (:func:`fit_maxent`): for the cost ``c_t(s) = phi_t(s) . w`` the soft backw
     V_{T-1}(s) = -c_{T-1}(s),   Q_t(s, a) = -c_t(s) + sum_s' P(s'|s, a) V_{t+1}(s'),
     V_t(s) = logsumexp_a Q_t(s, a),   pi_t(a|s) = exp(Q_t(s, a) - V_t(s))
 
-(infeasible actions masked out), vectorised over states and actions with the process's successor
-lists (:meth:`DecisionProcess.expected_next`); forward marginals give ``Phi(pi)``. The
+(infeasible actions masked out), a compiled loop over the process's successor lists
+(:mod:`aioc_ros.core.soft_kernels`; ``kernels='numpy'`` runs the vectorised numpy reference over
+:meth:`DecisionProcess.expected_next`); forward marginals give ``Phi(pi)``. The
 state-only negative log-likelihood of a demonstration is ``w . c_n + V_0(s_n,0)`` (exact for
 deterministic dynamics; for stochastic dynamics it differs from the causal likelihood of the
 unobserved actions by a term that does not depend on w in expectation), its gradient is
@@ -39,7 +40,9 @@ from scipy.special import logsumexp
 
 from ._common import per_task
 from ..core import DecisionProcess, Features, as_features
+from ..core import soft_kernels as _sk
 from ..core.descent import adagrad_minimize
+from ..core.kernels import check_kernels
 
 
 @dataclass
@@ -51,12 +54,22 @@ class SoftPolicy:
     value: float         # initial . V_0
 
 
-def soft_backward(process: DecisionProcess, cost: np.ndarray) -> SoftPolicy:
-    """Finite-horizon soft value iteration for a state cost (T, S)."""
+def soft_backward(process: DecisionProcess, cost: np.ndarray, *,
+                  kernels: str = 'numba') -> SoftPolicy:
+    """Finite-horizon soft value iteration for a state cost (T, S).
+
+    ``kernels='numpy'`` runs the numpy reference instead of the compiled loop (same result to
+    rounding)."""
     T, S, A = process.horizon, process.n_states, process.n_actions
     cost = np.asarray(cost, dtype=float)
     if cost.shape != (T, S):
         raise ValueError(f'cost: expected shape (T, S) = {(T, S)}, got {cost.shape}')
+    if check_kernels(kernels) == 'numba':
+        tv = process.time_varying
+        succ, prob = process.successors, process.probabilities
+        pi, v = _sk.soft_backward(succ if tv else succ[None], prob if tv else prob[None], tv,
+                                  cost, process.mask.T)
+        return SoftPolicy(pi, v, float(process.initial @ v))
     mask = process.mask.T                                  # (A, S)
     pi = np.empty((T, S, A))
     # The last step's action has no effect: uniform over feasible actions.
@@ -85,22 +98,24 @@ class MaxEntResult:
 
 
 def maxent_terms(weights: np.ndarray, process: DecisionProcess, features: Features,
-                 counts: np.ndarray, start: int) -> tuple:
+                 counts: np.ndarray, start: int, *, kernels: str = 'numba') -> tuple:
     """NLL ``w . c + V_0(s_0)`` and ``Phi(pi)`` of one demonstration."""
-    sp = soft_backward(process, features.reward(weights, process.horizon))
-    phi = features.expectation(process.marginals(sp.policy))
+    sp = soft_backward(process, features.reward(weights, process.horizon), kernels=kernels)
+    phi = features.expectation(process.marginals(sp.policy, kernels=kernels))
     return float(weights @ counts + sp.values[start]), phi
 
 
 def fit_maxent(processes: Sequence[DecisionProcess], features: Union[Features, Sequence[Features]],
                states: Sequence[np.ndarray], *, l2: float = 1e-3, step_size: float = 0.5,
                max_iter: int = 100, weights0: Optional[np.ndarray] = None, gtol: float = 1e-4,
-               ftol: float = 1e-7, patience: int = 20) -> MaxEntResult:
+               ftol: float = 1e-7, patience: int = 20, kernels: str = 'numba') -> MaxEntResult:
     """Maximum causal entropy IRL by AdaGrad on the mean state-only NLL.
 
     Each process's initial distribution is replaced by its demonstration's first state for
-    the expected features (MaxEnt conditions on the observed start).
+    the expected features (MaxEnt conditions on the observed start). ``kernels='numpy'`` runs
+    the passes' numpy reference (same weights to rounding).
     """
+    check_kernels(kernels)
     procs = list(processes)
     N = len(procs)
     if N == 0:
@@ -126,7 +141,7 @@ def fit_maxent(processes: Sequence[DecisionProcess], features: Union[Features, S
     c_mean = np.mean(counts, axis=0)
 
     def nll_and_gradient(w: np.ndarray):
-        nll, phis = zip(*(maxent_terms(w, p, f, c, s0)
+        nll, phis = zip(*(maxent_terms(w, p, f, c, s0, kernels=kernels)
                           for p, f, c, s0 in zip(procs, feats, counts, starts)))
         gap = np.mean(phis, axis=0) - c_mean
         # The gradient of the NLL is c - Phi(pi).
@@ -140,12 +155,14 @@ def fit_maxent(processes: Sequence[DecisionProcess], features: Union[Features, S
                         history=res.history, fit_time=res.time)
 
 
-def maxent_policy(weights: np.ndarray, process: DecisionProcess, features) -> SoftPolicy:
+def maxent_policy(weights: np.ndarray, process: DecisionProcess, features, *,
+                  kernels: str = 'numba') -> SoftPolicy:
     """MaxEnt's prediction under ``process`` (the learner's dynamics): the soft policy of
     cost ``phi . w``."""
     features = as_features(features)
     features.check(process.horizon, process.n_states)
-    return soft_backward(process, features.reward(np.asarray(weights, float), process.horizon))
+    return soft_backward(process, features.reward(np.asarray(weights, float), process.horizon),
+                         kernels=kernels)
 
 
 # -- the PyPI irl-maxent package, side by side -------------------------------------------------
