@@ -1,7 +1,9 @@
 """The Figure 4 command end to end (--quick), and the parallel backend layer."""
 import csv
 import os
+from dataclasses import asdict, replace
 
+import numpy as np
 import pytest
 
 from aioc_ros.experiments import grid
@@ -53,3 +55,34 @@ def test_backend_errors():
         run_jobs(_square, [], backend='joblib', scheduler='tcp://x:1')
     with pytest.raises(SystemExit):
         grid.main(['--seeds', '0'])
+
+
+def _tiny_job(sweep, value):
+    base = replace(grid.base_settings(True), n_train=4, n_test=4, adv_iter=3, mmp_iter=5,
+                        maxent_iter=4, pkg_iter=3)
+    return dict(sweep=sweep, value=value, seed=0,
+                settings=asdict(grid.settings_for(base, sweep, value)))
+
+
+def test_runs_do_not_depend_on_dispatch_order():
+    a, b = _tiny_job('size', 5), _tiny_job('learner_p', 0.5)
+    first = run_jobs(grid.run_point, [a, b], backend='serial', progress=False)
+    second = run_jobs(grid.run_point, [b, a], backend='serial', progress=False)[::-1]
+    for x, y in zip(first, second):
+        assert x['methods'].keys() == y['methods'].keys()
+        for name in x['methods']:
+            mx, my = x['methods'][name], y['methods'][name]
+            assert np.array_equal(mx['losses'], my['losses']), name
+            assert mx.get('weights') == my.get('weights'), name
+
+
+def test_dispatch_order_puts_the_big_grids_first():
+    base = grid.base_settings(False)
+    values = grid.sweep_values(False)
+    jobs = [dict(sweep=s, value=v, seed=0, settings=asdict(grid.settings_for(base, s, v)))
+            for s in grid.SWEEPS for v in values[s]]
+    order = grid.dispatch_order(jobs)
+    assert sorted(order) == list(range(len(jobs)))
+    first = [(jobs[i]['sweep'], jobs[i]['value']) for i in order[:4]]
+    assert first == [('size', 15), ('size', 13), ('n_tasks', 200), ('size', 11)]
+    assert (jobs[order[-1]]['sweep'], jobs[order[-1]]['value']) == ('n_tasks', 10)

@@ -41,6 +41,7 @@ from scipy.special import logsumexp
 from ._common import per_task
 from ..core import DecisionProcess, Features, as_features
 from ..core import soft_kernels as _sk
+from ..core._blas import one_blas_thread
 from ..core.descent import adagrad_minimize
 from ..core.kernels import check_kernels
 
@@ -188,6 +189,12 @@ def truncate_at(states: np.ndarray, terminal: int) -> np.ndarray:
     return states[: hit[0] + 1] if hit.size else states
 
 
+# The package's passes are dense (S, S) mat-vecs (A per sweep; 2 S sweeps backward, forward until
+# the visitation frequencies settle). They run on one BLAS thread whatever the backend: joblib's
+# workers already have one (loky sets OPENBLAS_NUM_THREADS to cores / jobs), and a second thread
+# bought nothing on a 2-core machine (size 15: 119 vs 118 ms a pass) while it would compete with
+# the other worker wherever the limit is not set (--jobs 1 next to other work, a custom cluster).
+@one_blas_thread
 def fit_maxent_package(processes: Sequence[DecisionProcess], features: Sequence[Features],
                        states: Sequence[np.ndarray], terminals: Sequence[int], *,
                        lr0: float = 0.2, max_iter: int = 50, eps: float = 1e-4,
@@ -252,6 +259,7 @@ def fit_maxent_package(processes: Sequence[DecisionProcess], features: Sequence[
                         fit_time=time.perf_counter() - t0)
 
 
+@one_blas_thread
 def maxent_package_policy(weights: np.ndarray, process: DecisionProcess, features,
                           terminal: int) -> np.ndarray:
     """The package's stationary MaxEnt policy of cost ``phi . w`` under ``process``, as a

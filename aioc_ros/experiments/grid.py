@@ -121,6 +121,23 @@ def _ci95(x: np.ndarray) -> float:
     return float(1.96 * np.std(x, ddof=1) / np.sqrt(x.size)) if x.size > 1 else float('nan')
 
 
+def point_cost(settings: dict) -> float:
+    """Relative cost of one run, for the dispatch order: tasks x states x horizon.
+
+    Every method's passes are O(S T) per task and pass (the package's dense ones more, which only
+    widens the gap between the grid sizes), so this ranks the points as measured."""
+    size = int(settings['size'])
+    return float((settings['n_train'] + settings['n_test']) * size * size * (2 * size - 1))
+
+
+def dispatch_order(jobs: Sequence[dict]) -> np.ndarray:
+    """Job indices, most expensive first (longest-processing-time order): on a few workers the
+    run then does not end with one worker busy on a big grid and the others idle. Each run seeds
+    itself, so results do not depend on the order."""
+    cost = np.array([point_cost(j['settings']) for j in jobs])
+    return np.argsort(-cost, kind='stable')
+
+
 def run_point(sweep: str, value, seed: int, settings: dict) -> dict:
     """One run: tasks, every method's fit and test losses. Returns plain data (picklable)."""
     from ..baselines.bc import bc_policy, fit_bc
@@ -403,11 +420,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     jobs = [dict(sweep=s, value=v, seed=args.seed0 + k,
                  settings=asdict(settings_for(base, s, v)))
             for s in args.sweeps for v in values[s] for k in range(args.seeds)]
-    # Longest runs first, so the last worker is not left with a big grid alone.
-    cost = [j['settings']['size'] ** 3 * (j['settings']['n_train'] + j['settings']['n_test'])
-            for j in jobs]
-    order = np.argsort(cost, kind='stable')[::-1]
+    order = dispatch_order(jobs)
     os.makedirs(args.out, exist_ok=True)
+    # Load (or compile into numba's cache) the compiled passes here once, rather than in every
+    # worker at the same time on a fresh checkout.
+    from ..baselines import maxent  # noqa: F401
     t0 = time.perf_counter()
     done = run_jobs(run_point, [jobs[i] for i in order], backend=args.backend,
                     n_jobs=args.jobs, scheduler=args.scheduler, progress=not args.no_progress,
