@@ -124,8 +124,10 @@ def _ci95(x: np.ndarray) -> float:
 def point_cost(settings: dict) -> float:
     """Relative cost of one run, for the dispatch order: tasks x states x horizon.
 
-    Every method's passes are O(S T) per task and pass (the package's dense ones more, which only
-    widens the gap between the grid sizes), so this ranks the points as measured."""
+    Every method's passes are O(S T) per task and pass, the package's dense ones more, which only
+    widens the gap between grid sizes: this puts N = 15, 13, 200 tasks and N = 11 first, as
+    measured. It ignores the slip (at p_m = 0.5 the package's forward pass needs more sweeps and
+    the point costs 1.7x the base one); with 31 points on 2 workers that costs under 1%."""
     size = int(settings['size'])
     return float((settings['n_train'] + settings['n_test']) * size * size * (2 * size - 1))
 
