@@ -127,7 +127,7 @@ def point_cost(settings: dict) -> float:
     Every method's passes are O(S T) per task and pass, the package's dense ones more, which only
     widens the gap between grid sizes: this puts N = 15, 13, 200 tasks and N = 11 first, as
     measured. It ignores the slip (at p_m = 0.5 the package's forward pass needs more sweeps and
-    the point costs 1.7x the base one); with 31 points on 2 workers that costs under 1%."""
+    the point costs nearly 2x a base one); with 31 points on 2 workers that costs under 1%."""
     size = int(settings['size'])
     return float((settings['n_train'] + settings['n_test']) * size * size * (2 * size - 1))
 
