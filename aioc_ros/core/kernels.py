@@ -30,13 +30,18 @@ def check_kernels(kernels: str) -> str:
     return kernels
 
 
-def _jit(func):
+def jit_cached(func):
+    """``numba.njit(cache=True, nogil=True)``: compiled once to the on-disk cache; where no
+    cache location is writable, compiled per process with a warning instead of failing."""
     try:
         return numba.njit(cache=True, nogil=True)(func)
     except RuntimeError as e:             # "cannot cache function ...: no locator available"
-        warnings.warn(f'aioc_ros.core.kernels: numba cache unavailable ({e}); compiling per process',
+        warnings.warn(f'{func.__module__}: numba cache unavailable ({e}); compiling per process',
                       RuntimeWarning, stacklevel=2)
         return numba.njit(cache=False, nogil=True)(func)
+
+
+_jit = jit_cached
 
 
 @_jit

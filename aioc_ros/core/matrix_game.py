@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from .kernels import _jit
+from .kernels import jit_cached as _jit
 
 OPTIMAL, PIVOT_LIMIT, CHECK_FAILED = 0, 1, 2
 

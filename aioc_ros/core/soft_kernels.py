@@ -14,20 +14,10 @@ rest), so both agree to rounding.
 from __future__ import annotations
 
 import math
-import warnings
 
-import numba
 import numpy as np
 
-
-def _jit(func):
-    # As in core/kernels.py: cache to disk, and compile per process where no cache is writable.
-    try:
-        return numba.njit(cache=True, nogil=True)(func)
-    except RuntimeError as e:
-        warnings.warn(f'aioc_ros.core.soft_kernels: numba cache unavailable ({e}); compiling per '
-                      'process', RuntimeWarning, stacklevel=2)
-        return numba.njit(cache=False, nogil=True)(func)
+from .kernels import jit_cached as _jit
 
 
 @_jit
