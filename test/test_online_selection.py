@@ -159,6 +159,8 @@ def test_a_number_overrides_auto_and_the_rest_is_still_chosen():
     ({'selection_windows': []}, 'selection_windows: a non-empty list'),
     ({'selection_bounds': [1.0, 0.0]}, 'selection_bounds: a non-empty list of positive'),
     ({'selection_from': 1}, 'selection_from: at least 2'),
+    ({'selection_forecasts': -1}, 'selection_forecasts: a whole number >= 0'),
+    ({'selection_fit_time': -1.0}, 'selection_fit_time: seconds >= 0'),
 ])
 def test_a_bad_setting_is_refused_with_the_reason(values, message):
     reason = LearnerConfig(**values).validate()
@@ -202,8 +204,8 @@ def test_chosen_settings_survive_a_restart(tmp_path):
 
 def test_the_forecast_structure_is_chosen_and_kept_in_the_settings():
     seqs = _operator(6, 10, T=150, seed=9)
-    res = select_settings(seqs, _config(lp_max_iter=10), windows=(1, 10), bounds=(10.0,),
-                          forecasts=('hold', 'ridge'))
+    res = select_settings(seqs, _config(lp_max_iter=10, selection_forecasts=0), windows=(1, 10),
+                          bounds=(10.0,), forecasts=('hold', 'ridge'))
     assert set(res.losses) == {'K=1 C=10 hold', 'K=1 C=10 ridge', 'K=10 C=10 hold',
                                'K=10 C=10 ridge'}
     assert res.forecast_lags in [(1, 2, 4, 8, 16), (1, 2, 4, 8, 16, 32),
@@ -224,3 +226,48 @@ def test_the_forecast_structure_is_chosen_and_kept_in_the_settings():
     old = {k: v for k, v in chosen.items() if k not in ('forecast_advect', 'forecast_lags')}
     on.learner.set_state(w, np.zeros_like(w), 1, seqs, settings=old)
     assert (on.learner.forecast.lags, on.learner.forecast.advect) == ((1, 2, 4, 8, 16), 0)
+
+
+def test_forecast_candidates_are_the_best_structures_and_their_neighbouring_penalties():
+    from aioc_ros.online.selection import forecast_candidates
+    a, b, c = (1, 2, 4), (1, 2, 4, 8), (1, 2)
+    errors = {(a, 0, 0.1): 3.0, (a, 0, 1.0): 2.0, (b, 8, 0.01): 1.0, (b, 8, 0.1): 1.5,
+              (c, 0, 1.0): 5.0}
+    assert forecast_candidates(errors, 1) == [(b, 8, 0.01), (b, 8, 0.001), (b, 8, 0.1)]
+    assert forecast_candidates(errors, 2) == [(b, 8, 0.01), (b, 8, 0.001), (b, 8, 0.1),
+                                              (a, 0, 1.0), (a, 0, 0.1), (a, 0, 10.0)]
+    assert len(forecast_candidates(errors, 5)) == 9 and forecast_candidates({}, 2) == []
+
+
+def test_the_forecast_is_scored_by_the_pan_error_with_the_folds_fits_reused():
+    """The ridge forecasts of the last coordinate are scored by the executed pan error with
+    the w already fitted on each fold: no fit more than without them, and the one chosen is
+    the best of them by that loss (the forecast-error pre-filter's own one included)."""
+    seqs = _operator(6, 10, T=150, seed=9)
+    kw = dict(windows=(1, 10), bounds=(10.0,), forecasts=('ridge',))
+    before = select_settings(seqs, _config(lp_max_iter=10, selection_forecasts=0), **kw)
+    res = select_settings(seqs, _config(lp_max_iter=10, selection_forecasts=2), **kw)
+    assert res.fits == before.fits == 6                      # 2 windows x 3 folds
+    extra = set(res.losses) - set(before.losses)
+    assert len(extra) == 5 and all(k.startswith(f'K={before.game_state_window} C=10 ridge ')
+                                   for k in extra), res.losses
+    for k in before.losses:                                  # the same fits, the same scores
+        assert res.losses[k] == pytest.approx(before.losses[k])
+    pool = [f'K={before.game_state_window} C=10 ridge'] + sorted(extra)
+    assert res.loss == min(res.losses[k] for k in pool) <= before.loss
+    st = res.settings(len(seqs))
+    assert st['validation']['loss'] == res.loss and st['forecast_ridge'] == res.forecast_ridge
+
+
+def test_a_validation_fit_time_limit_bounds_the_rounds():
+    """selection_fit_time: a validation fit starts no new pricing round after it (a limit far
+    below one round: one round, then the certifying pass), and the selection still chooses."""
+    seqs = _operator(6, 30, T=200, seed=1)
+    kw = dict(windows=(1, 30), bounds=(10.0,), forecasts=('hold',))
+    res = select_settings(seqs, _config(lp_max_iter=30, selection_fit_time=1e-9), **kw)
+    assert res.game_state_window in (1, 30) and np.isfinite(res.loss)
+    from aioc_ros.online.update_process import fit_lp_job
+    opts = _config().learner_options()
+    bounded = fit_lp_job(seqs[:4], opts, 30, 10.0, 15, time_limit=1e-9)
+    free = fit_lp_job(seqs[:4], opts, 30, 10.0, 15)
+    assert bounded[1] < free[1], (bounded[1], free[1])

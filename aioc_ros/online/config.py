@@ -106,6 +106,12 @@ class LearnerConfig:
     selection_windows: tuple = (1, 10, 30, 60, 120)   # frames: X_t, 1/6, 1/2, 1 and 2 s
     selection_bounds: tuple = (1.0, 3.0, 10.0, 30.0)  # half-decades
     selection_from: int = 3           # first selection at this many demonstrations, then 2x, 4x...
+    # ridge forecast structures (the best by forecast error of X first) re-scored by the executed
+    # pan error on the folds, each at its penalty and one grid step (x10) either side; 0: chosen
+    # by forecast error alone
+    selection_forecasts: int = 2
+    # seconds after which a validation fit starts no new pricing round (0: only its rounds bound it)
+    selection_fit_time: float = 20.0
 
     def __post_init__(self):
         # Values as a ROS parameter or the command line gives them ('60', 'auto', lists).
@@ -140,7 +146,8 @@ class LearnerConfig:
     def selection_key(self) -> tuple:
         """What a selection depends on besides the data: a change makes the next one due."""
         return (tuple(self.candidates(n) for n in SELECTABLE), self.model_key(),
-                self.control_rate, self.frame_rate, self.plan_tol, self.lp_max_iter)
+                self.control_rate, self.frame_rate, self.plan_tol, self.lp_max_iter,
+                self.selection_forecasts, self.selection_fit_time)
 
     def resolve(self, settings: dict) -> dict:
         """The settings in force: a fixed parameter wins, else the chosen value in
@@ -214,4 +221,10 @@ class LearnerConfig:
                 and all(whole(k) for k in self.selection_windows)):
             return (f'selection_windows: a non-empty list of whole numbers of frames >= 1, got '
                     f'{self.selection_windows!r}')
+        n = self.selection_forecasts
+        if not (isinstance(n, int) and not isinstance(n, bool) and n >= 0):
+            return f'selection_forecasts: a whole number >= 0, got {n!r}'
+        t = self.selection_fit_time
+        if not (isinstance(t, (int, float)) and not isinstance(t, bool) and t >= 0):
+            return f'selection_fit_time: seconds >= 0 (0: no time limit), got {t!r}'
         return bounds_reason(self.selection_bounds, self.selection_from)

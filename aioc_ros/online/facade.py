@@ -197,6 +197,8 @@ class OnlineAIOC(JournaledLearning):
                                       f'fits on {v["n_train"]}+')
             out['selection/seconds'] = v['seconds']
             out['selection/fits'] = v['fits']
+            if 'time_limited' in v:       # (state files from before the limit have none)
+                out['selection/fits_time_limited'] = v['time_limited']
             out.update({f'selection/loss/{k}': x for k, x in v['losses'].items()})
         return out
 

@@ -27,8 +27,15 @@ bound at the chosen window and forecast (one fit per further bound and fold). Va
 stop at half the final fit's pricing rounds (neither is converged at the cap; measured on three
 operators, fits at the full rounds changed the validation losses by up to 3 deg^2 but not which
 window the rule chooses on two of them, and on the third chose a worse one: not worth twice the
-cost). The ridge forecast's lags, advection and penalty are chosen on the same folds by its
-forecast error of X (no planning needed), by the same geometric rule.
+cost), and each starts no new round after ``selection_fit_time`` seconds (the final fit has
+its own limit too): on a loaded machine one fit took 15-30 s, and a selection 368-750 s.
+
+The ridge forecast's lags, advection and penalty: the forecast error of X on the same folds
+(ridge solves only, no planning) ranks them and is the pre-filter; its best is the forecast
+the window and bound are chosen with. Then the ``selection_forecasts`` best structures, each at
+its penalty and a grid step either side, are scored by the executed pan error too, with the
+folds' fitted w of the chosen window and bound (a forecast does not change w's fit, only the
+planning): simulated replays only, no more fits.
 """
 from __future__ import annotations
 
@@ -65,10 +72,13 @@ class SelectionResult:
     rule: str = 'geometric'        # how per-demonstration losses became one (validation.py)
     frame_losses: Dict[str, float] = None   # candidate label -> loss per scored frame
     forecast_advect: int = 0       # the ridge forecast's advection lag (0: none; forecast.py)
+    chosen_label: str = ''         # the chosen candidate's key in ``losses``
+    time_limited: int = 0          # fits the time limit stopped before their rounds
 
     @property
     def loss(self) -> float:
-        return self.losses[label(self.game_state_window, self.lp_bound, self.forecast)]
+        return self.losses[self.chosen_label or
+                           label(self.game_state_window, self.lp_bound, self.forecast)]
 
     def settings(self, demonstrations: int) -> dict:
         """As JSON for the learner's ``settings`` (the state file keeps it verbatim)."""
@@ -81,6 +91,7 @@ class SelectionResult:
                 'validation': {'loss': float(self.loss), 'n_folds': int(self.n_folds),
                                'n_train': int(self.n_train),
                                'n_validation': int(self.n_validation), 'fits': int(self.fits),
+                               'time_limited': int(self.time_limited),
                                'seconds': float(self.seconds), 'rule': self.rule,
                                'losses': {k: float(v) for k, v in self.losses.items()},
                                'frame_losses': {k: float(v) for k, v in
@@ -144,8 +155,8 @@ def control_errors(validation: Sequence[CameraSequence], config: LearnerConfig, 
                            for s in validation]) ** 2
 
 
-def _forecast_structure(games, splits, horizon: int) -> tuple:
-    """The ridge forecast's (lags, advect, penalty) of least forecast error of X over the
+def _forecast_errors(games, splits, horizon: int) -> dict:
+    """Per ridge forecast structure (lags, advect, penalty): its forecast error of X over the
     folds, by the geometric mean over the scored sequences (the rule the settings are chosen
     by: a block with one erratic sequence does not decide the penalty alone)."""
     per: dict = {}
@@ -158,15 +169,64 @@ def _forecast_structure(games, splits, horizon: int) -> tuple:
             s, c = per.setdefault(key, ([], []))
             s.extend(sums)
             c.extend(counts)
-    if not per:
-        return LAGS, 0, 1e-3
-    return min(per, key=lambda k: (aggregate(*per[k], 'geometric'), k[1], len(k[0])))
+    return {k: aggregate(*v, 'geometric') for k, v in per.items()}
+
+
+def _ranked(errors: dict) -> list:
+    # (ties: no advection, then fewer lags: the simpler model)
+    return sorted(errors, key=lambda k: (errors[k], k[1], len(k[0])))
+
+
+def _forecast_structure(games, splits, horizon: int) -> tuple:
+    """The ridge forecast's (lags, advect, penalty) of least forecast error of X over the
+    folds (the pre-filter of :func:`forecast_candidates`)."""
+    errors = _forecast_errors(games, splits, horizon)
+    return _ranked(errors)[0] if errors else (LAGS, 0, 1e-3)
+
+
+def forecast_candidates(errors: dict, structures: int, factor: float = 10.0) -> list:
+    """The ridge forecasts worth scoring by the executed pan error: the ``structures`` best
+    (lags, advect) by their forecast error of X (``errors``: per (lags, advect, penalty)),
+    each at its best penalty and at that penalty divided and multiplied by ``factor`` (the
+    penalty grid's step). The first is the best by forecast error alone.
+
+    Why: the forecast error of X weighs every zone and every step of the horizon alike; the
+    control needs the few that move the planned pan. On the anticipator the folds' forecast
+    error chose the penalty 1, where w and window on the test bag want 0.1 (17.39 against
+    16.52 deg^2, benchmarks/selection_forecast.py); the two were within 1% by forecast error.
+    """
+    if not errors:
+        return []
+    best: dict = {}
+    for k in _ranked(errors):
+        best.setdefault((k[0], k[1]), k[2])
+    out = []
+    for (lags, advect), r in list(best.items())[:max(1, int(structures))]:
+        for pen in (r, r / factor, r * factor):
+            key = (tuple(lags), int(advect), float(pen))
+            if key not in out:
+                out.append(key)
+    return out
+
+
+def forecast_label(key) -> str:
+    """'lags:advect:penalty' of a ridge forecast structure (the longest lag for the lags)."""
+    lags, advect, ridge = key
+    return f'{max(lags)}:{int(advect)}:{float(ridge):g}'
 
 
 def select_settings(sequences: Sequence[CameraSequence], config: LearnerConfig,
                     windows: Sequence[int], bounds: Sequence[float],
                     forecasts: Sequence[str], rule: str = 'geometric') -> SelectionResult:
-    """Choose (K, C, forecast) among the candidates (one candidate: that setting is fixed)."""
+    """Choose (K, C, forecast) among the candidates (one candidate: that setting is fixed).
+
+    Three coordinates: every window with both forecasts (the ridge one the best by forecast
+    error of X) at the middle bound; every bound at the chosen window and forecast; and, when
+    the ridge forecast was chosen, the ridge forecasts of :func:`forecast_candidates`
+    (``config.selection_forecasts`` structures) at the chosen window and bound. The last
+    coordinate reuses the folds' fits of w (a forecast changes the planning, not the fit):
+    it costs simulated replays only.
+    """
     start = time.perf_counter()
     windows = [int(k) for k in windows]
     bounds = [float(b) for b in bounds]
@@ -177,36 +237,76 @@ def select_settings(sequences: Sequence[CameraSequence], config: LearnerConfig,
     splits = folds(len(seqs))
     H = config.horizon
     games = [s.game_state for s in seqs]
-    lags, advect, ridge = (_forecast_structure(games, splits, H) if 'ridge' in forecasts
-                           else (LAGS, 0, 1e-3))
-    # Per fit set (the sequences' identities): its forecasts, and w per (K, C).
-    models = {}
-    for fit_idx, _ in splits:
-        train = [games[i] for i in fit_idx if len(games[i]) >= H]
-        models[tuple(id(seqs[i]) for i in fit_idx)] = {
-            'hold': hold_forecast(H),
-            'ridge': fit_forecast(train, H, ridge, lags, advect) if train else hold_forecast(H)}
+    errors = _forecast_errors(games, splits, H) if 'ridge' in forecasts else {}
+    first = _ranked(errors)[0] if errors else (LAGS, 0, 1e-3)
+    structures = (forecast_candidates(errors, config.selection_forecasts)
+                  if config.selection_forecasts > 0 else [])
+    # Per fit set (the sequences' identities): its forecasts, fitted when first asked for.
+    fit_games = {tuple(id(seqs[i]) for i in fit_idx):
+                 [games[i] for i in fit_idx if len(games[i]) >= H] for fit_idx, _ in splits}
+    forecasts_of: dict = {}
+
+    def forecast_of(key, struct) -> GameForecast:
+        if struct is None:
+            return hold_forecast(H)
+        if (key, struct) not in forecasts_of:
+            train = fit_games[key]
+            lags, advect, ridge = struct
+            forecasts_of[key, struct] = (fit_forecast(train, H, ridge, lags, advect) if train
+                                         else hold_forecast(H))
+        return forecasts_of[key, struct]
+
     rounds = max(1, config.lp_max_iter // 2)
+    time_limit = float(config.selection_fit_time) or None
     weights: dict = {}
+    scored: dict = {}
+    cut: list = []
 
     def score(params, fit, val):
         (K, f), C = params['model'], params['lp_bound']
+        struct = params.get('ridge', first) if f == 'ridge' else None
         key = tuple(id(s) for s in fit)
-        if (K, C, key) not in weights:
-            weights[K, C, key] = fit_lp_job(fit, config.learner_options(), K, C, rounds)[0]
-        planner = RecedingHorizonPlanner(config)
-        errors = [(executed_pan(s, planner, weights[K, C, key], K, models[key][f])
-                   - s.pan_deg) ** 2 for s in val]
-        return [float(e.sum()) for e in errors], [e.size for e in errors]
+        if (K, C, key, struct) not in scored:
+            if (K, C, key) not in weights:
+                w, used, *_, info = fit_lp_job(fit, config.learner_options(), K, C, rounds,
+                                               time_limit=time_limit, details=True)
+                weights[K, C, key] = w
+                # (stopped before its rounds and not converged: the time limit ended it)
+                cut.append(used < rounds and not info['converged'])
+            planner = RecedingHorizonPlanner(config)
+            fc = forecast_of(key, struct)
+            errs = [(executed_pan(s, planner, weights[K, C, key], K, fc) - s.pan_deg) ** 2
+                    for s in val]
+            scored[K, C, key, struct] = ([float(e.sum()) for e in errs], [e.size for e in errs])
+        return scored[K, C, key, struct]
 
-    sel = choose_coordinatewise(
-        {'model': [(k, g) for k in windows for g in forecasts], 'lp_bound': bounds},
-        {'model': (windows[0], forecasts[0]), 'lp_bound': bounds[len(bounds) // 2]},
-        seqs, score, scheme='blocks', n_folds=3, rule=rule)
-    lab = [label(c['model'][0], c['lp_bound'], c['model'][1]) for c in sel.candidates]
-    (K, f), C = sel.chosen['model'], sel.chosen['lp_bound']
+    axes = {'model': [(k, g) for k in windows for g in forecasts], 'lp_bound': bounds}
+    begin = {'model': (windows[0], forecasts[0]), 'lp_bound': bounds[len(bounds) // 2],
+             'ridge': first}
+    sel = choose_coordinatewise(axes, {k: begin[k] for k in axes}, seqs, score,
+                                scheme='blocks', n_folds=3, rule=rule)
+    candidates, losses, frame_losses = sel.candidates, sel.losses, sel.frame_losses
+    chosen = dict(sel.chosen, ridge=first)
+    if sel.chosen['model'][1] == 'ridge' and len(structures) > 1:
+        # The forecast coordinate, from the pair chosen so far (its loss is already known).
+        more = choose_coordinatewise({'ridge': structures}, chosen, seqs, score,
+                                     scheme='blocks', n_folds=3, rule=rule)
+        chosen = more.chosen
+        for c, l, fl in zip(more.candidates, more.losses, more.frame_losses):
+            if c['ridge'] != first:
+                candidates, losses, frame_losses = (candidates + [c], losses + [l],
+                                                    frame_losses + [fl])
+
+    def name(c):
+        lab = label(c['model'][0], c['lp_bound'], c['model'][1])
+        s = c.get('ridge', first)
+        return lab if c['model'][1] != 'ridge' or s == first else f'{lab} {forecast_label(s)}'
+
+    (K, f), C = chosen['model'], chosen['lp_bound']
+    lags, advect, ridge = chosen['ridge']
     return SelectionResult(K, C, f, ridge, tuple(lags),
-                           dict(zip(lab, sel.losses)), len(splits),
+                           dict(zip(map(name, candidates), losses)), len(splits),
                            min(len(a) for a, _ in splits), len(seqs), len(weights),
-                           time.perf_counter() - start, rule, dict(zip(lab, sel.frame_losses)),
-                           int(advect))
+                           time.perf_counter() - start, rule,
+                           dict(zip(map(name, candidates), frame_losses)), int(advect),
+                           name(chosen), int(sum(cut)))

@@ -87,6 +87,11 @@ PARAMETERS = {
     'selection_bounds': ("candidates of lp_bound: 'auto'", None, False),
     'selection_from': ('first selection of the auto settings at this many demonstrations, '
                        'then at twice the count of the last', (2, 100000), False),
+    'selection_forecasts': ('ridge forecast structures re-scored by the executed pan error, each '
+                            'at its penalty and x10 either side (0: by forecast error alone)',
+                            (0, 12), False),
+    'selection_fit_time': ('seconds after which a validation fit starts no new pricing round '
+                           '(0: no limit)', (0.0, 100000.0), False),
 }
 
 
