@@ -15,6 +15,7 @@ bound, this prints:
 Per-sequence losses go to ``--out`` (JSON) for further analysis.
 
     nice python benchmarks/selection_diagnostics.py [--operators bundled,ball_watcher,anticipator]
+        [-p max_speed:=1 -p max_accel:=1]     # another learner body
 """
 from __future__ import annotations
 
@@ -56,8 +57,8 @@ def per_sequence(seqs, planner, w, K, forecast):
     return out
 
 
-def diagnose(name: str, windows, bound: float, val_rounds, log=print) -> dict:
-    config = learner_config({})
+def diagnose(name: str, windows, bound: float, val_rounds, log=print, params=None) -> dict:
+    config = learner_config(params or {})
     train, test = operator_data(name)
     H = config.horizon
     planner = RecedingHorizonPlanner(config)
@@ -152,21 +153,27 @@ def main(argv=None) -> int:
     p.add_argument('--val-rounds', default='30', help='pricing rounds of the validation fits '
                    '(the final fit\'s lp_max_iter is always added)')
     p.add_argument('--out', type=Path, default=ROOT / 'results' / 'selection_diagnostics')
+    p.add_argument('-p', '--param', action='append', default=[], metavar='NAME:=VALUE',
+                   help='a learner parameter, as the main job takes it (e.g. the body: '
+                   '-p max_speed:=1 -p max_accel:=1); the JSON is then NAME-PARAMS.json')
     p.add_argument('--summarise-only', action='store_true',
                    help='print the summary of the JSON files in --out (no fits)')
     a = p.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
+    params = dict(item.split(':=', 1) for item in a.param)
+    tag = ''.join(f'-{k}={v}' for k, v in sorted(params.items()))
     if a.summarise_only:        # from the JSON of an earlier run
         for name in a.operators.split(','):
-            res = json.loads((a.out / f'{name}.json').read_text())
+            res = json.loads((a.out / f'{name}{tag}.json').read_text())
             for c in res['candidates'].values():
                 c['validation'] = {int(k): v for k, v in c['validation'].items()}
             summarise(res)
         return 0
     for name in a.operators.split(','):
         res = diagnose(name, [int(k) for k in a.windows.split(',')], a.bound,
-                       [int(r) for r in a.val_rounds.split(',')])
-        (a.out / f'{name}.json').write_text(json.dumps(res))
+                       [int(r) for r in a.val_rounds.split(',')], params=params)
+        res['params'] = params
+        (a.out / f'{name}{tag}.json').write_text(json.dumps(res))
         summarise(res)
     return 0
 
