@@ -194,6 +194,8 @@ def forecast_candidates(errors: dict, structures: int, factor: float = 10.0) -> 
     control needs the few that move the planned pan. On the anticipator the folds' forecast
     error chose the penalty 1, where w and window on the test bag want 0.1 (17.39 against
     16.52 deg^2, benchmarks/selection_forecast.py); the two were within 1% by forecast error.
+    (Scored by the pan error the folds keep 1 there too; elsewhere it moved the forecast on
+    margins of 0.4-0.5%: docs/main-job.md.)
     """
     if not errors:
         return []
