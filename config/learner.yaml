@@ -50,7 +50,7 @@
     selection_windows: [1, 10, 30, 60, 120]   # candidates of game_state_window: X_t, 1/6, 1/2, 1, 2 s
     selection_bounds: [1.0, 3.0, 10.0, 30.0]  # candidates of lp_bound: half-decades (write them as floats)
     selection_from: 3             # first selection at this many demonstrations (then 6, 12, 24, ...)
-    selection_forecasts: 2        # ridge forecast structures (best by forecast error of X first) re-scored by the executed pan error, each at its penalty and x10 either side; 0: forecast error alone
+    selection_forecasts: 0        # ridge forecast structures (best by forecast error of X first) re-scored by the executed pan error, each at its penalty and x10 either side; 0: forecast error alone (2 measured: no consistent gain, docs/main-job.md)
     selection_fit_time: 20.0      # s after which a validation fit starts no new pricing round (0: only its lp_max_iter/2 rounds bound it)
     # persistence, recording, publishing
     state_file: ''                # e.g. ~/.ros/aioc_learner.npz (+ aioc_learner.journal/); '' = off

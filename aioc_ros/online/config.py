@@ -107,9 +107,10 @@ class LearnerConfig:
     selection_bounds: tuple = (1.0, 3.0, 10.0, 30.0)  # half-decades
     selection_from: int = 3           # first selection at this many demonstrations, then 2x, 4x...
     # ridge forecast structures (the best by forecast error of X first) re-scored by the executed
-    # pan error on the folds, each at its penalty and one grid step (x10) either side; 0: chosen
-    # by forecast error alone
-    selection_forecasts: int = 2
+    # pan error on the folds, each at its penalty and one grid step (x10) either side; 0 (the
+    # default): chosen by forecast error alone. Measured on five operator/body cases (2) moved
+    # the test loss by -0.7%..+0.3%, none consistently, for 14% more selection time.
+    selection_forecasts: int = 0
     # seconds after which a validation fit starts no new pricing round (0: only its rounds bound it)
     selection_fit_time: float = 20.0
 

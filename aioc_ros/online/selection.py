@@ -32,10 +32,12 @@ its own limit too): on a loaded machine one fit took 15-30 s, and a selection 36
 
 The ridge forecast's lags, advection and penalty: the forecast error of X on the same folds
 (ridge solves only, no planning) ranks them and is the pre-filter; its best is the forecast
-the window and bound are chosen with. Then the ``selection_forecasts`` best structures, each at
-its penalty and a grid step either side, are scored by the executed pan error too, with the
-folds' fitted w of the chosen window and bound (a forecast does not change w's fit, only the
-planning): simulated replays only, no more fits.
+the window and bound are chosen with. With ``selection_forecasts`` > 0 (0 by default) that
+many best structures, each at its penalty and a grid step either side, are scored by the
+executed pan error too, with the folds' fitted w of the chosen window and bound (a forecast
+does not change w's fit, only the planning): simulated replays only, no more fits. Measured on
+four operator models and a slow body (docs/main-job.md) that moved the test loss by -0.7% to
++0.3%, two better, two worse, one unchanged, for 14% more selection time: not a default.
 """
 from __future__ import annotations
 
