@@ -188,6 +188,8 @@ class LearnerNode(LifecycleNode):
         self._received = {k: 0 for k in self.port.received_keys}
         self._last_input_wall: Optional[float] = None
         self._input_ticks = InputTicks()
+        # Read on every input: kept here, refreshed when the parameter changes.
+        self._trigger = self._param('control_trigger')
         self._last_policy_time = -1e18
         self._overruns = 0
         self.callback_group = MutuallyExclusiveCallbackGroup()   # one executor thread anyway
@@ -332,6 +334,8 @@ class LearnerNode(LifecycleNode):
     def _after_set_parameters(self, params) -> None:
         """Rebuild the learner model (dynamics, planner) from the accepted parameters."""
         names = {p.name for p in params}
+        if 'control_trigger' in names:
+            self._trigger = self._param('control_trigger')
         if self.online is None:               # unconfigured: taken at the next configure
             return
         self.port.reconfigure(names)
@@ -374,7 +378,7 @@ class LearnerNode(LifecycleNode):
         operator streams)."""
         wall = time.perf_counter()
         self._last_input_wall = wall
-        if tick and self._param('control_trigger') == 'input' and \
+        if tick and self._trigger == 'input' and \
                 self._input_ticks.due(self.now(), 1.0 / self.online.config.control_rate):
             self._request_tick(time.monotonic(), wall)
 
@@ -385,7 +389,7 @@ class LearnerNode(LifecycleNode):
         ``control_trigger`` 'timer' hand the time to the planning thread."""
         now = time.monotonic()
         self._queue_finished(now)
-        if self._param('control_trigger') == 'timer':
+        if self._trigger == 'timer':
             self._request_tick(now, self._last_input_wall)
 
     def _request_tick(self, now: float, input_wall: Optional[float]) -> None:
