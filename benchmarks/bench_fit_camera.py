@@ -1,11 +1,11 @@
 """The camera fit on the 23 training sequences, one process per code version (issue 10).
 
-    python benchmarks/bench_fit_camera.py [--code DIR] [--rounds 60]
+    python benchmarks/bench_fit_camera.py [--code DIR] [--rounds 60] [--workers 1,2]
 
 Prints the figure, asserts nothing. ``fit_lp(demos, bound=10, tol=1e-4, max_iter=rounds)`` as
 the camera experiment calls it. ``--code``: a checkout (e.g. ``git archive <commit> | tar -x
 -C DIR``) whose ``aioc_ros`` is imported instead of this tree's, to compare versions back to
-back (run once with each).
+back (run once with each). ``--workers``: the pricing threads to time, one fit each, in turn.
 """
 from __future__ import annotations
 
@@ -18,6 +18,8 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--code', default=str(Path(__file__).resolve().parents[1]))
     ap.add_argument('--rounds', type=int, default=60)
+    ap.add_argument('--workers', default='1',
+                    help='comma-separated pricing thread counts, one fit each (fit_lp workers=)')
     args = ap.parse_args(argv)
     sys.path[:0] = [args.code, str(Path(args.code) / 'benchmarks')]
     import aioc_ros
@@ -26,11 +28,13 @@ def main(argv=None) -> None:
     print('code', Path(aioc_ros.__file__).parent)
     demos = bench_speed._camera_fit_demos(bench_speed._training_sequences())
     fit_lp(demos[:1], bound=10.0, tol=1e-4, max_iter=2)        # kernels loaded, not timed
-    res = fit_lp(demos, bound=10.0, tol=1e-4, max_iter=args.rounds)
-    gap = getattr(res, 'gap', float('nan'))
-    print(f'{len(demos)} sequences: {res.fit_time:.2f} s (LP {res.history["lp_time"].sum():.2f} s), '
-          f'{res.iterations} rounds, objective {res.objective:.6f}, converged {res.converged}, '
-          f'certified gap {gap:.3e}')
+    for workers in [int(n) for n in args.workers.split(',')]:
+        extra = {} if workers == 1 else {'workers': workers}     # older code: no option
+        res = fit_lp(demos, bound=10.0, tol=1e-4, max_iter=args.rounds, **extra)
+        gap = getattr(res, 'gap', float('nan'))
+        print(f'{len(demos)} sequences, workers {workers}: {res.fit_time:.2f} s '
+              f'(LP {res.history["lp_time"].sum():.2f} s), {res.iterations} rounds, '
+              f'objective {res.objective:.6f}, converged {res.converged}, certified gap {gap:.3e}')
 
 
 if __name__ == '__main__':
