@@ -50,10 +50,12 @@ GAME_VARIANTS = {
     'double_oracle_highs': dict(method='double_oracle', subgame='highs'),
     'stabilized_highs': dict(method='stabilized', subgame='highs'),
     'stabilized_compiled': dict(method='stabilized', subgame='compiled'),
+    # Both sides' best responses on one thread (fifth session; the default is threads='auto').
+    'stabilized_1thread': dict(method='stabilized', threads=1),
 }
 
 
-_IMPLICIT = {'subgame': 'highs'}       # what code before an option did
+_IMPLICIT = {'subgame': 'highs', 'threads': 1}       # what code before an option did
 
 
 def _game_variants(args) -> dict:

@@ -27,6 +27,7 @@ from .kernels import check_kernels
 from .matrix_game import OPTIMAL as _OPTIMAL, _simplex
 from .policy import mixture_policy
 from .process import DecisionProcess
+from .response_threads import both, response_threads
 from .structures import Features, StateLoss, as_features, as_loss
 
 _INF = highspy.kHighsInf
@@ -558,7 +559,7 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
                method: str = 'stabilized', kernels: str = 'numba',
                responses: int = 3, smoothing: float = 0.5, smooth_after: int = 20,
                initial_strategies: Optional[tuple] = None,
-               subgame: str = 'auto') -> GameResult:
+               subgame: str = 'auto', threads='auto') -> GameResult:
     """Equilibrium of the AIOC game for fixed Lagrange weights, by double oracle (Algorithm 1).
 
     The learner (rows) minimises and the adversary (columns) maximises
@@ -623,6 +624,10 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         :mod:`aioc_ros.core.matrix_game`, from scratch each iteration; HiGHS when its check
         fails) or ``'auto'`` (compiled up to ``COMPILED_MAX_ENTRIES`` payoff entries, HiGHS
         above). The certificate does not depend on it: the bounds come from best responses.
+    threads
+        ``'auto'``, 1 or 2: whether the two sides' best responses of an iteration run on two
+        threads (:mod:`aioc_ros.core.response_threads`; ``'auto'``: on games as large as the
+        camera's, when the process has two cores). The same responses either way.
     """
     start = time.perf_counter()
     if method not in METHODS:
@@ -649,6 +654,8 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
     if not tol > 0:
         raise ValueError(f'tol: must be positive, got {tol}')
     T = demonstrator.horizon
+    n_threads = response_threads(threads, T * min(demonstrator.n_states * demonstrator.n_actions,
+                                                   learner.n_states * learner.n_actions))
     feature_reward = features.reward(w, T)                       # (T, S_d), fixed for this w
 
     sets = warm_start
@@ -686,8 +693,7 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         if out is None:
             return None
         value, q, r = out
-        br_adv = adversary_response(q)
-        br_learner = learner_response(r)
+        br_adv, br_learner = both(adversary_response, q, learner_response, r, n_threads)
         lower = br_learner.value + float(r @ (sets.adversary_features.view @ w))
         return value, q, r, br_adv, br_learner, br_adv.value, lower
 
@@ -701,7 +707,7 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
     if method == 'stabilized':
         value, q, r, lower, upper, it, converged, message = _stabilized(
             sets, sub, w, adversary_response, learner_response, tol, max_iter, max_strategies,
-            smoothing, smooth_after, callback)
+            smoothing, smooth_after, callback, n_threads)
         out = True
     for it in range(it + 1, max_iter + 1) if method != 'stabilized' else ():
         out = certify()
@@ -735,8 +741,10 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
             for i, (q_old, r_old) in enumerate(recent, start=2):
                 sum_q += q_pad(q_old, J)
                 sum_r += q_pad(r_old, K)
-                sets.add_adversary(adversary_response(q_pad(sum_q / i, sets.sizes[0])).policy, w)
-                sets.add_learner(learner_response(q_pad(sum_r / i, sets.sizes[1])).policy)
+                br_a, br_l = both(adversary_response, q_pad(sum_q / i, sets.sizes[0]),
+                                  learner_response, q_pad(sum_r / i, sets.sizes[1]), n_threads)
+                sets.add_adversary(br_a.policy, w)
+                sets.add_learner(br_l.policy)
             recent = ([(q, r)] + recent)[: responses - 1]
         if max_strategies is not None and sets.prune(q_pad(q, sets.sizes[0]),
                                                      q_pad(r, sets.sizes[1]), max_strategies):
@@ -789,7 +797,7 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
 
 def _stabilized(sets: StrategySets, sub: _Subgame, w: np.ndarray, adversary_response, learner_response,
                 tol: float, max_iter: int, max_strategies: Optional[int], smoothing: float,
-                smooth_after: int, callback) -> tuple:
+                smooth_after: int, callback, n_threads: int = 1) -> tuple:
     """The double oracle with smoothed separation points and the best bounds kept.
 
     Every best response certifies: the adversary's response to ANY learner mixture bounds
@@ -825,7 +833,7 @@ def _stabilized(sets: StrategySets, sub: _Subgame, w: np.ndarray, adversary_resp
         smooth = q_c is not None and r_c is not None and it > smooth_after and alpha > 0
         q_s = alpha * q_pad(q_c, J) + (1.0 - alpha) * q_lp if smooth else q_lp
         r_s = alpha * q_pad(r_c, K) + (1.0 - alpha) * r_lp if smooth else r_lp
-        br_adv, br_learner = adversary_response(q_s), learner_response(r_s)
+        br_adv, br_learner = both(adversary_response, q_s, learner_response, r_s, n_threads)
         p = psi()
         lo = br_learner.value + float(r_s @ p)
         if br_adv.value < best_up:

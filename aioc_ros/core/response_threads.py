@@ -1,0 +1,65 @@
+"""Both sides' best responses at once, on two threads.
+
+Every iteration of the double oracle computes the adversary's best response to the learner's
+mixture and the learner's to the adversary's. The two are independent (each reads the strategy
+sets, neither changes them) and their compiled passes release the GIL, so on a machine with a
+free core they can run side by side. On the camera game (376 steps x 305 states x 5 actions a
+side) a pair of passes took 3.3-3.8 ms one after the other and 2.0-2.1 ms on two threads.
+On small games (a 9x9 grid: 17 x 81 x 5, passes of 50 us) handing work to a thread costs
+more than it saves, so ``'auto'`` threads only large games.
+"""
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from typing import Callable, Union
+
+# Below this many state-action-steps on the smaller side, one thread: the hand-over (about
+# 20-50 us) would cost more than the overlap gains. The camera has 573k, a 15x15 grid 33k.
+PARALLEL_MIN_WORK = 100_000
+
+_pools: dict = {}
+
+
+def available_cores() -> int:
+    """Cores this process may run on (its affinity mask, not the machine's count)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:                     # not Linux
+        return os.cpu_count() or 1
+
+
+def response_threads(threads: Union[str, int], work: int) -> int:
+    """Threads for a pair of best responses: 1 or 2.
+
+    ``threads``: ``'auto'`` (2 when the smaller side's passes have at least
+    ``PARALLEL_MIN_WORK`` state-action-steps and the process has two cores), 1 or 2.
+    """
+    if threads == 'auto':
+        return 2 if work >= PARALLEL_MIN_WORK and available_cores() >= 2 else 1
+    if threads in (1, 2) and not isinstance(threads, bool):
+        return int(threads)
+    raise ValueError(f"threads: expected 'auto', 1 or 2, got {threads!r}")
+
+
+def _pool() -> ThreadPoolExecutor:
+    # One worker per process, made on first use: a pool inherited through fork() has no
+    # thread behind it and would hang, so pools are kept by process id.
+    pid = os.getpid()
+    pool = _pools.get(pid)
+    if pool is None:
+        pool = _pools[pid] = ThreadPoolExecutor(1, thread_name_prefix='aioc-response')
+    return pool
+
+
+def both(first: Callable, x, second: Callable, y, threads: int = 1) -> tuple:
+    """``(first(x), second(y))``; with ``threads=2`` ``first`` runs on a worker thread while
+    ``second`` runs here. Exceptions of either are raised here."""
+    if threads == 1:
+        return first(x), second(y)
+    future = _pool().submit(first, x)
+    try:
+        b = second(y)
+    finally:
+        a = future.result()                    # waits even when second raised
+    return a, b
