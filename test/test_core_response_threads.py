@@ -26,6 +26,19 @@ def test_auto_threads_only_large_games_on_two_cores(monkeypatch):
             rt.response_threads(bad, 1)
 
 
+def test_available_cores_respects_omp_num_threads(monkeypatch):
+    monkeypatch.setattr(rt.os, 'sched_getaffinity', lambda pid: {0, 1, 2, 3}, raising=False)
+    monkeypatch.delenv('OMP_NUM_THREADS', raising=False)
+    assert rt.available_cores() == 4
+    monkeypatch.setenv('OMP_NUM_THREADS', '1')               # a joblib or dask worker
+    assert rt.available_cores() == 1
+    assert rt.response_threads('auto', 10 * rt.PARALLEL_MIN_WORK) == 1
+    monkeypatch.setenv('OMP_NUM_THREADS', '8')
+    assert rt.available_cores() == 4
+    monkeypatch.setenv('OMP_NUM_THREADS', 'lots')            # not a number: ignored
+    assert rt.available_cores() == 4
+
+
 def test_both_runs_the_first_on_another_thread_and_raises_either_error():
     here = threading.get_ident()
     a, b = rt.both(lambda x: (x, threading.get_ident()), 1,

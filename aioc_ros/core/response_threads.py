@@ -6,7 +6,10 @@ sets, neither changes them) and their compiled passes release the GIL, so on a m
 free core they can run side by side. On the camera game (376 steps x 305 states x 5 actions a
 side) a pair of passes took 3.3-3.8 ms one after the other and 2.0-2.1 ms on two threads.
 On small games (a 9x9 grid: 17 x 81 x 5, passes of 50 us) handing work to a thread costs
-more than it saves, so ``'auto'`` threads only large games.
+more than it saves, so ``'auto'`` threads only large games, and only where the process may
+use two threads: two cores in its affinity mask and no ``OMP_NUM_THREADS`` below 2 (joblib's
+workers and dask's get it set to their share of the cores, so parallel sweeps are not
+oversubscribed).
 """
 from __future__ import annotations
 
@@ -22,18 +25,21 @@ _pools: dict = {}
 
 
 def available_cores() -> int:
-    """Cores this process may run on (its affinity mask, not the machine's count)."""
+    """Threads this process may use: the cores of its affinity mask (not the machine's
+    count), at most ``OMP_NUM_THREADS`` where that is set to a number."""
     try:
-        return len(os.sched_getaffinity(0))
+        cores = len(os.sched_getaffinity(0))
     except AttributeError:                     # not Linux
-        return os.cpu_count() or 1
+        cores = os.cpu_count() or 1
+    limit = os.environ.get('OMP_NUM_THREADS', '').strip()
+    return min(cores, int(limit)) if limit.isdigit() and int(limit) > 0 else cores
 
 
 def response_threads(threads: Union[str, int], work: int) -> int:
     """Threads for a pair of best responses: 1 or 2.
 
     ``threads``: ``'auto'`` (2 when the smaller side's passes have at least
-    ``PARALLEL_MIN_WORK`` state-action-steps and the process has two cores), 1 or 2.
+    ``PARALLEL_MIN_WORK`` state-action-steps and :func:`available_cores` is at least 2), 1 or 2.
     """
     if threads == 'auto':
         return 2 if work >= PARALLEL_MIN_WORK and available_cores() >= 2 else 1
