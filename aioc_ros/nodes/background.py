@@ -45,7 +45,9 @@ class BackgroundNode:
                 os.environ[key] = value
         os.environ.pop('ROS_LOCALHOST_ONLY', None)
         self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
+        # args=[]: without it rcl parses this process's own argv (a benchmark's
+        # ``-p name:=value`` made it warn about remap rules meant for the learner node).
+        rclpy.init(args=[], context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node(name, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
