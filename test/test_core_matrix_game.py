@@ -3,7 +3,7 @@ subgame solver against the exact value."""
 import numpy as np
 import pytest
 
-import aioc_ros.core.game as game_module
+import aioc_ros.core.game.subgame as subgame_module
 from aioc_ros.core import solve_game, solve_matrix_game
 from aioc_ros.core.game import METHODS, SUBGAMES
 from aioc_ros.core.matrix_game import PIVOT_LIMIT, solve_small_game
@@ -104,7 +104,7 @@ def test_subgame_solvers_agree_on_larger_games_with_pruning_and_warm_starts(rng)
 def test_a_failed_compiled_solve_falls_back_to_highs(rng, monkeypatch):
     def failing(A, psi, max_pivots, pivot_tol, check_tol, q, r, warm, rows, basis):
         return PIVOT_LIMIT, np.nan, max_pivots
-    monkeypatch.setattr(game_module, '_simplex', failing)
+    monkeypatch.setattr(subgame_module, '_simplex', failing)
     for _ in range(5):
         d, l, L, phi, w = random_game(rng)
         res = solve_game(d, l, L, phi, w, tol=1e-10, subgame='compiled')

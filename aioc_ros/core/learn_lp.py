@@ -33,7 +33,9 @@ import highspy
 import numpy as np
 
 from ._blas import one_blas_thread
-from .game import StrategySets, _check_game, _fit_horizon, new_highs
+from .game.double_oracle import _check_game
+from .game.strategy_sets import StrategySets, _fit_horizon
+from .game.subgame import new_highs
 from .kernels import check_kernels
 from .learn import Demonstration, FitResult, _progress
 

@@ -1,0 +1,74 @@
+"""Growable storage for the strategy sets: stacks of equally shaped arrays and the payoff
+matrix grown in place."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class _Stack:
+    """A growable stack of equally shaped arrays (amortised O(1) append, O(1) view)."""
+
+    def __init__(self, shape: tuple, dtype=float):
+        self._data = np.empty((4,) + tuple(shape), dtype=dtype)
+        self.n = 0
+
+    def append(self, x: np.ndarray) -> None:
+        if self.n == self._data.shape[0]:
+            # 1.5x, not 2x: a camera fit holds hundreds of these stacks of 100-300 kB rows,
+            # and the unused half of doubled capacity was most of its memory.
+            grown = np.empty((self.n + max(4, self.n // 2),) + self._data.shape[1:],
+                             dtype=self._data.dtype)
+            grown[: self.n] = self._data[: self.n]
+            self._data = grown
+        self._data[self.n] = x
+        self.n += 1
+
+    @property
+    def view(self) -> np.ndarray:
+        return self._data[: self.n]
+
+    def keep(self, idx: np.ndarray) -> None:
+        k = len(idx)
+        data = np.empty((k + max(4, k // 2),) + self._data.shape[1:], dtype=self._data.dtype)
+        data[:k] = self._data[idx]
+        self._data = data
+        self.n = k
+
+
+class _Payoffs:
+    """The growable (J, K) payoff matrix ``l[j, k]``: rows and columns are written in place
+    into a buffer grown geometrically in each dimension, instead of a ``vstack``/``hstack``
+    copy of the whole matrix per new strategy."""
+
+    def __init__(self):
+        self._data = np.zeros((8, 8))
+        self.J = self.K = 0
+
+    def _fit(self, J: int, K: int) -> None:
+        cj, ck = self._data.shape
+        if J > cj or K > ck:
+            grown = np.zeros((max(J, cj + cj // 2), max(K, ck + ck // 2)))
+            grown[: self.J, : self.K] = self._data[: self.J, : self.K]
+            self._data = grown
+
+    def add_row(self, row: np.ndarray) -> None:
+        self._fit(self.J + 1, self.K)
+        self._data[self.J, : self.K] = row
+        self.J += 1
+
+    def add_column(self, col: np.ndarray) -> None:
+        self._fit(self.J, self.K + 1)
+        self._data[: self.J, self.K] = col
+        self.K += 1
+
+    def keep(self, keep_j: np.ndarray, keep_k: np.ndarray) -> None:
+        kept = self._data[np.ix_(keep_j, keep_k)]
+        self._data = np.zeros((max(8, kept.shape[0] + kept.shape[0] // 2),
+                               max(8, kept.shape[1] + kept.shape[1] // 2)))
+        self.J, self.K = kept.shape
+        self._data[: self.J, : self.K] = kept
+
+    @property
+    def view(self) -> np.ndarray:
+        return self._data[: self.J, : self.K]

@@ -1,0 +1,305 @@
+"""The strategy sets of one game: the deterministic policies found so far, the moments the
+payoffs need, and the payoff matrix; carried between solves (warm starts) and fits."""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from .. import kernels as _k
+from ..kernels import check_kernels
+from ..process import DecisionProcess
+from ..structures import Features, StateLoss
+from .stacks import _Payoffs, _Stack
+from .subgame import _SubgameLP
+
+
+_NO_BASE = np.zeros((1, 1))
+
+
+class StrategySets:
+    """The deterministic policies found so far for one (demonstrator, learner, loss, features).
+
+    Holds everything the payoff needs, so that a later :func:`solve_game` with other weights
+    (or after pruning) starts from them: pass it as ``warm_start``.
+    """
+
+    def __init__(self, demonstrator: DecisionProcess, learner: DecisionProcess, loss: StateLoss,
+                 features: Features, kernels: str = 'numba', subgame: bool = True):
+        self.demonstrator, self.learner, self.loss, self.features = demonstrator, learner, loss, features
+        self.kernels = check_kernels(kernels)
+        T = demonstrator.horizon
+        Gd, Gl = loss.matrix.shape
+        # Only what the payoffs need is kept per strategy: the policy (compact integers) and
+        # its "moments": the marginals reduced to loss groups or, when the loss has a low-rank
+        # factorisation L = U V^T (StateLoss.factors), to the r columns of U or V. Full (T, S)
+        # marginals are recomputed at the end for the few strategies in the support; keeping
+        # them cost 0.6-1.3 GB per camera fit.
+        # The numpy reference keeps the arithmetic of the code before issue 10 (group sums).
+        factors = loss.factors() if self.kernels == 'numba' else None
+        if factors is not None:
+            U, V = factors
+            # Per-state factors, so that moments and rewards are one product with the (T, S)
+            # marginals or the (T, r) mixture moments, without a group sum or expansion.
+            self._u = U if loss.demonstrator_groups is None else U[loss.demonstrator_groups]
+            self._v = V if loss.learner_groups is None else V[loss.learner_groups]
+            rd = rl = U.shape[1]
+        else:
+            self._u = self._v = None
+            rd, rl = Gd, Gl
+        self.learner_policies = _Stack((T, learner.n_states), _action_dtype(learner.n_actions))
+        self.learner_reduced = _Stack((T * rl,))
+        self.adversary_policies = _Stack((T, demonstrator.n_states),
+                                         _action_dtype(demonstrator.n_actions))
+        self.adversary_reduced = _Stack((T * rd,))
+        self.adversary_features = _Stack((features.n_features,))
+        # Without factors (a full-rank loss, e.g. the grid's cell distance) each strategy also
+        # keeps its loss product in group space, ``L mlg_j`` or ``L^T mdg_k`` (computed anyway
+        # for its payoff row or column): a best response's reward against a mixture is then a
+        # weighted sum of stored rows (one compiled call) instead of a mixture and a (T, G) x
+        # (G, G) product per iteration and side. Twice the per-strategy memory of the reduced
+        # marginals; the numpy reference keeps the old arithmetic.
+        self._partners = self.kernels == 'numba' and self._u is None
+        if self._partners:
+            self.learner_partner = _Stack((T * Gd,))
+            self.adversary_partner = _Stack((T * Gl,))
+            self._groups_d = _groups_arg(loss.demonstrator_groups)
+            self._groups_l = _groups_arg(loss.learner_groups)
+        self._payoffs = _Payoffs()           # l[j, k]
+        self.age_learner: list = []          # insertion counter, to keep the newest on pruning
+        self.age_adversary: list = []
+        self._clock = 0
+        # The subgame LP of solve_game, kept up to date as strategies join. fit_lp has its own
+        # LP (subgame=False): this one is then built only if solve_game is called with the sets.
+        self.lp: Optional[_SubgameLP] = _SubgameLP() if subgame else None
+
+    @property
+    def sizes(self) -> tuple:
+        return self.learner_policies.n, self.adversary_policies.n
+
+    @property
+    def losses(self) -> np.ndarray:
+        """The (J, K) loss part of the payoffs, ``l[j, k]`` (a view: copy to keep it)."""
+        return self._payoffs.view
+
+    @property
+    def factored(self) -> bool:
+        return self._u is not None
+
+    def stored_marginals(self) -> tuple:
+        """(learner, adversary) stacks of the strategies' full (T * S) marginals where the
+        reduced ones are the marginals themselves (no groups, no factors), else None."""
+        if self._u is not None:
+            return None, None
+        return (self.learner_reduced.view if self.loss.learner_groups is None else None,
+                self.adversary_reduced.view if self.loss.demonstrator_groups is None else None)
+
+    def adversary_reward(self, learner_mixture: np.ndarray,
+                         plus: Optional[np.ndarray] = None) -> np.ndarray:
+        """Expected loss of each demonstrator state against a learner mixture: (T, S_d).
+
+        ``plus`` (T, S_d) is added (the feature reward), fused with the expansion to states.
+        """
+        T = self.demonstrator.horizon
+        if self._partners:
+            g = self._groups_d
+            return _k.mix_expand(np.asarray(learner_mixture, float), self.learner_partner.view,
+                                 T, g, g.size > 0, _NO_BASE if plus is None else plus,
+                                 plus is not None)
+        mix = _mix(learner_mixture, self.learner_reduced.view)
+        if self._u is not None:
+            x = mix.reshape(T, -1) @ self._u.T
+            return x if plus is None else x + plus
+        mlg = mix.reshape(T, self.loss.matrix.shape[1])
+        return self._expand(mlg @ self.loss.matrix.T, self.loss.demonstrator_groups, plus)
+
+    def learner_cost(self, adversary_mixture: np.ndarray) -> np.ndarray:
+        """Expected loss of each learner state against an adversary mixture: (T, S_l)."""
+        T = self.demonstrator.horizon
+        if self._partners:
+            g = self._groups_l
+            return _k.mix_expand(np.asarray(adversary_mixture, float),
+                                 self.adversary_partner.view, T, g, g.size > 0, _NO_BASE, False)
+        mix = _mix(adversary_mixture, self.adversary_reduced.view)
+        if self._v is not None:
+            return mix.reshape(T, -1) @ self._v.T
+        mdg = mix.reshape(T, self.loss.matrix.shape[0])
+        return self._expand(mdg @ self.loss.matrix, self.loss.learner_groups, None)
+
+    def _expand(self, x: np.ndarray, groups: Optional[np.ndarray],
+                plus: Optional[np.ndarray]) -> np.ndarray:
+        """(T, G) per-group values -> (T, S) per-state values (+ plus)."""
+        if groups is not None and self.kernels == 'numba':
+            return _k.expand_add(x, groups, _NO_BASE if plus is None else plus, plus is not None)
+        x = x if groups is None else x[:, groups]
+        return x if plus is None else x + plus
+
+    def _reduce(self, m: np.ndarray, learner_side: bool) -> np.ndarray:
+        """(T, S) marginals of one side -> (T, G) loss-group marginals, or (T, r) moments."""
+        if self._u is not None:
+            return m @ (self._v if learner_side else self._u)
+        loss = self.loss
+        groups = loss.learner_groups if learner_side else loss.demonstrator_groups
+        if groups is not None and self.kernels == 'numba':
+            return _k.group_sum(m, groups, loss.matrix.shape[1 if learner_side else 0])
+        return loss.reduce_learner(m) if learner_side else loss.reduce_demonstrator(m)
+
+    def add_learner(self, policy: np.ndarray) -> None:
+        m = _marginals(self.learner, policy, self.kernels)
+        mlg = self._reduce(m, True)
+        # l[j, k] for the new row: <Lg^T mdg_k, mlg_j> (or <U^T mdg_k, V^T mlg_j>) over all
+        # columns at once.
+        partner = mlg if self._u is not None else mlg @ self.loss.matrix.T
+        row = self.adversary_reduced.view @ partner.ravel()
+        self.learner_policies.append(policy)
+        self.learner_reduced.append(mlg.ravel())
+        if self._partners:
+            self.learner_partner.append(partner.ravel())
+        self._payoffs.add_row(row)
+        if self.lp is not None:
+            self.lp.add_learner(row)
+        self.age_learner.append(self._tick())
+
+    def add_adversary(self, policy: np.ndarray, weights: np.ndarray) -> None:
+        m = _marginals(self.demonstrator, policy, self.kernels)
+        mdg = self._reduce(m, False)
+        partner = mdg if self._u is not None else mdg @ self.loss.matrix
+        col = self.learner_reduced.view @ partner.ravel()
+        phi = self.features.expectation(m)
+        self.adversary_policies.append(policy)
+        self.adversary_reduced.append(mdg.ravel())
+        if self._partners:
+            self.adversary_partner.append(partner.ravel())
+        self.adversary_features.append(phi)
+        self._payoffs.add_column(col)
+        if self.lp is not None:
+            self.lp.add_adversary(col, float(phi @ weights))
+        self.age_adversary.append(self._tick())
+
+    def _tick(self) -> int:
+        self._clock += 1
+        return self._clock
+
+    def prune(self, learner_weights: np.ndarray, adversary_weights: np.ndarray,
+              max_strategies: int, keep_recent: int = 2, rebuild_lp: bool = True) -> bool:
+        """Drop zero-weight strategies when a set is larger than ``max_strategies``.
+
+        The newest ``keep_recent`` of each set always stay (they are the freshest best
+        responses and likely to matter at the next w). Returns True when anything was dropped;
+        the LP is then rebuilt (cheap: the payoff entries are kept) unless ``rebuild_lp`` is
+        False (the one-LP fit keeps its own LP). ``kept`` then holds the indices that stayed.
+        """
+        J, K = self.sizes
+        if J <= max_strategies and K <= max_strategies:
+            return False
+        keep_j = _keep(learner_weights, self.age_learner, keep_recent)
+        keep_k = _keep(adversary_weights, self.age_adversary, keep_recent)
+        if keep_j.size == J and keep_k.size == K:
+            return False
+        self.kept = (keep_j, keep_k)
+        partners = ((self.learner_partner,), (self.adversary_partner,)) if self._partners \
+            else ((), ())
+        for s in (self.learner_policies, self.learner_reduced) + partners[0]:
+            s.keep(keep_j)
+        for s in (self.adversary_policies, self.adversary_reduced,
+                  self.adversary_features) + partners[1]:
+            s.keep(keep_k)
+        self._payoffs.keep(keep_j, keep_k)
+        self.age_learner = [self.age_learner[i] for i in keep_j]
+        self.age_adversary = [self.age_adversary[i] for i in keep_k]
+        if rebuild_lp and self.lp is not None:
+            self.lp = None
+            self.subgame_lp()
+        return True
+
+    def subgame_lp(self) -> _SubgameLP:
+        """The subgame LP over the current sets (built from the stored payoffs if missing;
+        psi is then 0 until ``set_psi``)."""
+        if self.lp is None:
+            lp = _SubgameLP()
+            for k in range(self.sizes[1]):
+                lp.add_adversary(np.empty(0), 0.0)
+            for j in range(self.sizes[0]):
+                lp.add_learner(self.losses[j])
+            self.lp = lp
+        return self.lp
+
+
+def _mix(weights: np.ndarray, stack: np.ndarray) -> np.ndarray:
+    """``weights @ stack`` over the support only: a mixture has a few strategies with weight,
+    and reading every stored row (tens of MB in a camera fit) dominated the product."""
+    support = np.flatnonzero(weights)
+    if 2 * support.size > weights.size:
+        return weights @ stack
+    return weights[support] @ stack[support]
+
+
+def _marginals(process: DecisionProcess, policy: np.ndarray, kernels: str) -> np.ndarray:
+    """A strategy's marginals; a (T, S) integer policy (a best response, or one fitted to the
+    horizon) goes to the compiled pass without the public method's checks."""
+    if kernels == 'numba' and policy.shape == (process.horizon, process.n_states) \
+            and policy.dtype.kind in 'iu':
+        return _k.marginals(*process._kernel_args, process.initial, policy)
+    return process.marginals(policy, kernels=kernels)
+
+
+def _groups_arg(groups: Optional[np.ndarray]) -> np.ndarray:
+    """Groups for the compiled kernels: an empty array stands for 'no groups'."""
+    return np.zeros(0, dtype=np.intp) if groups is None else groups
+
+
+def _action_dtype(n_actions: int):
+    return np.int8 if n_actions <= 127 else np.int16 if n_actions <= 32767 else np.intp
+
+
+def _keep(weights: np.ndarray, ages: list, keep_recent: int) -> np.ndarray:
+    ages = np.asarray(ages)
+    recent = np.argsort(ages)[-keep_recent:]
+    mask = weights > 1e-12
+    mask[recent] = True
+    return np.flatnonzero(mask)
+
+
+def _frozen(view: np.ndarray) -> np.ndarray:
+    """A read-only view of stored policies: the stacks only ever append behind it or move to
+    a new buffer, so it stays valid, and it saves copying up to J x T x S (tens of MB for a
+    hard camera game) per solve."""
+    out = view.view()
+    out.flags.writeable = False
+    return out
+
+
+def q_pad(x: np.ndarray, n: int) -> np.ndarray:
+    """Mixture weights padded with zeros for strategies added after the LP solve."""
+    out = np.zeros(n)
+    out[: x.size] = x
+    return out
+
+
+def _transfer(old: StrategySets, demonstrator, learner, loss, features, w,
+              kernels: str = 'numba') -> StrategySets:
+    """Re-evaluate an earlier task's policies on new processes (same state sets).
+
+    Policies from a task of another horizon are cut to the new horizon, or extended by
+    repeating their last step: they are only candidate strategies, so any choice is sound.
+    """
+    if (old.demonstrator.n_states, old.learner.n_states) != (demonstrator.n_states, learner.n_states):
+        raise ValueError('warm_start: strategy sets come from processes with other state sets')
+    T = demonstrator.horizon
+    new = StrategySets(demonstrator, learner, loss, features, kernels, subgame=False)
+    for p in old.adversary_policies.view:
+        new.add_adversary(_fit_horizon(p, T, demonstrator), w)
+    for p in old.learner_policies.view:
+        new.add_learner(_fit_horizon(p, T, learner))
+    return new
+
+
+def _fit_horizon(policy: np.ndarray, T: int, process: DecisionProcess) -> np.ndarray:
+    if policy.shape[0] >= T:
+        p = policy[:T]
+    else:
+        p = np.concatenate([policy, np.repeat(policy[-1:], T - policy.shape[0], axis=0)])
+    # A policy from other dynamics may pick actions masked here: replace them by a feasible one.
+    feasible = process.mask[np.arange(process.n_states)[None, :], p]
+    return np.where(feasible, p, np.argmax(process.mask, axis=1)[None, :]).astype(p.dtype)
