@@ -53,6 +53,7 @@
     selection_from: 3             # first selection at this many demonstrations (then 6, 12, 24, ...)
     selection_forecasts: 0        # ridge forecast structures (best by forecast error of X first) re-scored by the executed pan error, each at its penalty and x10 either side; 0: forecast error alone (2 measured: no consistent gain, docs/main-job.md)
     selection_fit_time: 20.0      # s after which a validation fit starts no new pricing round (0: only its lp_max_iter/2 rounds bound it)
+    selection_sweeps: 1           # passes of the coordinatewise search (window+forecast, then box); 2: windows compared again at the chosen box
     # persistence, recording, publishing
     state_file: ''                # e.g. ~/.ros/aioc_learner.npz (+ aioc_learner.journal/); '' = off
     record: ''                    # MCAP file of everything received and published; '' = off

@@ -161,6 +161,7 @@ def test_a_number_overrides_auto_and_the_rest_is_still_chosen():
     ({'selection_from': 1}, 'selection_from: at least 2'),
     ({'selection_forecasts': -1}, 'selection_forecasts: a whole number >= 0'),
     ({'selection_fit_time': -1.0}, 'selection_fit_time: seconds >= 0'),
+    ({'selection_sweeps': 0}, 'selection_sweeps: a whole number >= 1'),
 ])
 def test_a_bad_setting_is_refused_with_the_reason(values, message):
     reason = LearnerConfig(**values).validate()
@@ -200,6 +201,19 @@ def test_chosen_settings_survive_a_restart(tmp_path):
     again.reconfigure(replace(config, selection_windows=(1, 30)))
     assert again.learner.selection_due()
     again.close()
+
+
+def test_selection_sweeps_reach_the_search():
+    """selection_sweeps: 2 scores the windows again at the box the first sweep chose."""
+    seqs = _operator(6, 10, T=150, seed=9)
+    kw = dict(windows=(1, 10), bounds=(1.0, 10.0, 30.0), forecasts=('hold',))
+    one = select_settings(seqs, _config(lp_max_iter=10, selection_sweeps=1), **kw)
+    two = select_settings(seqs, _config(lp_max_iter=10, selection_sweeps=2), **kw)
+    assert set(one.losses) <= set(two.losses)
+    label = lambda K, C: f'K={K} C={C:g} hold'                     # noqa: E731
+    # Along both axes at the end of two sweeps: every window at its box was scored.
+    assert {label(K, two.lp_bound) for K in (1, 10)} <= set(two.losses)
+    assert two.losses[two.chosen_label] == min(two.losses.values())
 
 
 def test_the_forecast_structure_is_chosen_and_kept_in_the_settings():

@@ -109,3 +109,18 @@ def test_coordinatewise_scores_each_setting_once_and_improves():
         choose_coordinatewise(axes, dict(a=1), list(range(6)), score)
     with pytest.raises(ValueError):
         choose([], list(range(6)), score)
+
+
+def test_a_second_sweep_finds_what_the_first_misses_when_the_axes_interact():
+    # The best a depends on b: along a at the start's b=0, a=0 wins; at b=1, a=1 wins by more.
+    table = {(0, 0): 2.0, (1, 0): 3.0, (0, 1): 1.5, (1, 1): 0.5}
+
+    def score(params, fit, val):
+        return [table[params['a'], params['b']]] * len(val), [1] * len(val)
+
+    axes = dict(a=[0, 1], b=[0, 1])
+    one = choose_coordinatewise(axes, dict(a=0, b=0), list(range(6)), score)
+    two = choose_coordinatewise(axes, dict(a=0, b=0), list(range(6)), score, sweeps=2)
+    assert one.chosen == {'a': 0, 'b': 1} and one.loss == pytest.approx(1.5)
+    assert two.chosen == {'a': 1, 'b': 1} and two.loss == pytest.approx(0.5)
+    assert len(two.candidates) == 4                 # each pair once, however many sweeps

@@ -113,6 +113,10 @@ class LearnerConfig:
     selection_forecasts: int = 0
     # seconds after which a validation fit starts no new pricing round (0: only its rounds bound it)
     selection_fit_time: float = 20.0
+    # passes of the coordinatewise search over (window, forecast) then box: with 2 the windows
+    # are compared again at the box the first pass chose (the first pass compares them at the
+    # middle box only)
+    selection_sweeps: int = 1
 
     def __post_init__(self):
         # Values as a ROS parameter or the command line gives them ('60', 'auto', lists).
@@ -148,7 +152,7 @@ class LearnerConfig:
         """What a selection depends on besides the data: a change makes the next one due."""
         return (tuple(self.candidates(n) for n in SELECTABLE), self.model_key(),
                 self.control_rate, self.frame_rate, self.plan_tol, self.lp_max_iter,
-                self.selection_forecasts, self.selection_fit_time)
+                self.selection_forecasts, self.selection_fit_time, self.selection_sweeps)
 
     def resolve(self, settings: dict) -> dict:
         """The settings in force: a fixed parameter wins, else the chosen value in
@@ -228,4 +232,7 @@ class LearnerConfig:
         t = self.selection_fit_time
         if not (isinstance(t, (int, float)) and not isinstance(t, bool) and t >= 0):
             return f'selection_fit_time: seconds >= 0 (0: no time limit), got {t!r}'
+        n = self.selection_sweeps
+        if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1):
+            return f'selection_sweeps: a whole number >= 1, got {n!r}'
         return bounds_reason(self.selection_bounds, self.selection_from)

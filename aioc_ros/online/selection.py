@@ -288,7 +288,8 @@ def select_settings(sequences: Sequence[CameraSequence], config: LearnerConfig,
     begin = {'model': (windows[0], forecasts[0]), 'lp_bound': bounds[len(bounds) // 2],
              'ridge': first}
     sel = choose_coordinatewise(axes, {k: begin[k] for k in axes}, seqs, score,
-                                scheme='blocks', n_folds=3, rule=rule)
+                                scheme='blocks', n_folds=3, rule=rule,
+                                sweeps=config.selection_sweeps)
     candidates, losses, frame_losses = sel.candidates, sel.losses, sel.frame_losses
     chosen = dict(sel.chosen, ridge=first)
     if sel.chosen['model'][1] == 'ridge' and len(structures) > 1:

@@ -92,6 +92,8 @@ PARAMETERS = {
                             (0, 12), False),
     'selection_fit_time': ('seconds after which a validation fit starts no new pricing round '
                            '(0: no limit)', (0.0, 100000.0), False),
+    'selection_sweeps': ('passes of the coordinatewise search: 2 compares the windows again at '
+                         'the box the first pass chose', (1, 10), False),
 }
 
 
