@@ -3,6 +3,8 @@
 The DDS run (test_learner_node.py, slow) measures the same node through the ROS path; here the
 same OnlineAIOC gets the bags' frames in-process, so the figures do not depend on timing.
 """
+import json
+
 import numpy as np
 import pytest
 
@@ -24,6 +26,7 @@ def test_offline_replay_on_small_bags_writes_everything_and_plans_every_sixth_fr
                           log=lambda *a: None)
     run = summary.pop('_run')
     settings = summary.pop('_settings')
+    per_sequence = summary.pop('_sequences')
     assert settings['settings/game_state_window'] == 30
     assert settings['settings/game_state_window/source'] == 'fixed'
     frames = len(seqs[3])
@@ -32,8 +35,18 @@ def test_offline_replay_on_small_bags_writes_everything_and_plans_every_sixth_fr
     assert set(summary) == {NODE, 'LS_C', 'LS_MI', 'LS_C (window 30)', 'LS_MI (window 30)'}
     for v in summary.values():
         assert np.isfinite(v['squared']) and v['squared'] >= v['absolute'] ** 2 - 1e-9
-    for name in ('summary.csv', 'frames.csv', 'commands.png', 'losses.png'):
+    for name in ('summary.csv', 'summary.json', 'frames.csv', 'commands.png', 'losses.png'):
         assert (tmp_path / 'out' / name).stat().st_size > 0
+    # Each test sequence's loss per method; weighted by frames they give the bag's figures.
+    assert per_sequence['names'] == [s.name for s in seqs[3:]]
+    assert per_sequence['frames'] == [frames]
+    for kind in ('squared', 'absolute'):
+        assert set(per_sequence[kind]) == set(summary)
+        for name, v in summary.items():
+            assert per_sequence[kind][name] == pytest.approx([v[kind]], rel=1e-12)
+    saved = json.loads((tmp_path / 'out' / 'summary.json').read_text())
+    assert saved['_sequences'] == per_sequence
+    assert saved[NODE] == summary[NODE] and saved['_settings']['settings/game_state_window'] == 30
     assert 'settings/game_state_window,30' in (tmp_path / 'out' / 'summary.csv').read_text()
     # The camera starts at the human's first pan, then follows the plans at <= 2 deg per frame.
     rows = np.genfromtxt(tmp_path / 'out' / 'frames.csv', delimiter=',', skip_header=1,
@@ -41,6 +54,25 @@ def test_offline_replay_on_small_bags_writes_everything_and_plans_every_sixth_fr
     assert rows[0, 1] == np.clip(np.rint(rows[0, 0]), -30, 30)
     assert np.all(np.abs(np.diff(rows[:, 1])) <= 2 + 1e-9)
     assert stamped_sequences(test)[0].stamps.size == frames
+
+
+def test_sequence_losses_weighted_by_frames_give_the_bags_figures():
+    """Per-sequence losses (what a paired comparison over test sequences needs) agree with the
+    bag's figure per frame: their frame-weighted mean is it."""
+    from aioc_ros.experiments.replay import StampedSequence, evaluate
+    seqs = simulate_dataset(5, seed=7, mean_length=200, min_length=120, max_length=300)
+    test = [StampedSequence(s.name, np.arange(len(s)) / 60.0, s.pan_deg, s.game_state)
+            for s in seqs[3:]]
+    assert len(test[0].pan_deg) != len(test[1].pan_deg)
+    summary, preds = evaluate(seqs[:3], test, plans=[], window=10)
+    per = summary.pop('_sequences')
+    frames = np.asarray(per['frames'])
+    assert per['names'] == [s.name for s in test] and list(frames) == [len(s) for s in seqs[3:]]
+    for name, v in summary.items():
+        for kind in ('squared', 'absolute'):
+            assert np.dot(frames, per[kind][name]) / frames.sum() == pytest.approx(v[kind])
+        e = preds[name][1] - test[1].pan_deg
+        assert per['squared'][name][1] == pytest.approx(np.mean(e ** 2))
 
 
 def test_the_baselines_get_the_nodes_learner_camera():

@@ -22,7 +22,8 @@ Everything runs as separate processes over DDS on localhost, in a domain of its 
 ``--offline`` runs the node's maths in this process without DDS (:func:`run_offline`).
 
 Output (``--out``, default results/replay/): ``summary.csv`` (the losses, then the node's
-settings in force and the validation losses it chose them by), ``frames.csv`` (per test frame),
+settings in force and the validation losses it chose them by), ``summary.json`` (the same and
+each test sequence's loss per method, ``_sequences``), ``frames.csv`` (per test frame),
 ``commands.png`` (commands vs the human's pan on three test sequences), ``losses.png`` (per-frame
 loss over the test bag), and the learner's MCAP recording of the test phase.
 
@@ -33,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import shutil
 import signal
 import subprocess
@@ -393,7 +395,21 @@ def evaluate(train: Sequence[CameraSequence], test: Sequence[StampedSequence],
     for name, p in preds.items():
         e = np.concatenate(p) - human
         summary[name] = {'squared': float(np.mean(e ** 2)), 'absolute': float(np.mean(np.abs(e)))}
+    summary['_sequences'] = sequence_losses(test, preds)
     return summary, preds
+
+
+def sequence_losses(test: Sequence[StampedSequence], preds: dict) -> dict:
+    """Each test sequence's loss per frame, per method: what paired comparisons between methods
+    need (one bag is one sample of sequences). ``{'names', 'frames', 'squared': {method: [..]},
+    'absolute': {..}}``; the frame-weighted mean of a method's list is its summary figure."""
+    out = {'names': [s.name for s in test], 'frames': [int(s.stamps.size) for s in test],
+           'squared': {}, 'absolute': {}}
+    for name, p in preds.items():
+        errors = [np.asarray(q) - s.pan_deg for q, s in zip(p, test)]
+        out['squared'][name] = [float(np.mean(e ** 2)) for e in errors]
+        out['absolute'][name] = [float(np.mean(np.abs(e))) for e in errors]
+    return out
 
 
 # -- the same maths without DDS ----------------------------------------------------------------
@@ -472,6 +488,9 @@ def _feed(on, seq: StampedSequence, after_frame=None) -> None:
 
 
 def _write(out: Path, summary: dict, test: Sequence[StampedSequence], preds: dict) -> None:
+    # Everything in the summary, per-sequence losses included, for scripts (summary.csv is the
+    # table people read).
+    (out / 'summary.json').write_text(json.dumps(summary, indent=1, default=_plain))
     with open(out / 'summary.csv', 'w', newline='') as fh:
         w = csv.writer(fh)
         w.writerow(['method', 'squared_loss_deg2', 'absolute_loss_deg'])
@@ -493,6 +512,15 @@ def _write(out: Path, summary: dict, test: Sequence[StampedSequence], preds: dic
             for k in range(s.stamps.size):
                 w.writerow([s.name, f'{s.stamps[k]:.4f}', f'{s.pan_deg[k]:.3f}']
                            + [f'{preds[n][i][k]:.3f}' for n in names])
+
+
+def _plain(value):
+    """numpy scalars and arrays (settings, diagnostics) as JSON values."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return str(value)
 
 
 def _plot(out: Path, test: Sequence[StampedSequence], preds: dict) -> None:
@@ -594,6 +622,7 @@ def main(argv=None) -> int:
                       domain_id=a.domain_id, learner_params=params, **bags)
     r = summary.pop('_run')
     settings = summary.pop('_settings', {})
+    summary.pop('_sequences', None)       # (in summary.json)
     print(f'\nTest bag {a.test_bag} ({r["test_frames"]} frames, {r["test_sequences"]} '
           f'sequences), loss per frame against the human pan:')
     print(f'  {"method":24s} {"squared (deg^2)":>16s} {"absolute (deg)":>15s}')
