@@ -98,6 +98,7 @@ class OverDraws:
     """Node against the baseline over several draws of one operator model."""
     relative: np.ndarray        # per draw: (node - baseline) / baseline
     mean_relative: float
+    median_relative: float      # (one draw far off moves the mean, not this)
     ci_low: float               # 95% t interval over draws of the mean relative difference
     ci_high: float
     wins: int                   # draws where the node's loss is below the baseline's
@@ -115,7 +116,8 @@ def over_draws(node: Sequence[float], baseline: Sequence[float],
     lo, hi = t_interval(rel, level)
     wins = int(np.sum(node < baseline))
     p = float(stats.binomtest(wins, rel.size, 0.5).pvalue)
-    return OverDraws(rel, float(np.mean(rel)), lo, hi, wins, int(rel.size), p)
+    return OverDraws(rel, float(np.mean(rel)), float(np.median(rel)), lo, hi, wins,
+                     int(rel.size), p)
 
 
 # -- one draw ----------------------------------------------------------------------------------
@@ -194,7 +196,8 @@ def print_tables(operator: str, records: Sequence[dict]) -> None:
               f"| {d.wins} / {d.n} | {r['time_limited']} | {r['wall_s']:.0f} |")
     o = over_draws([r['node'] for r in rows], [r['ls_c'] for r in rows])
     print(f'\nover {o.n} draws: node - LS_C relative, mean {100 * o.mean_relative:+.1f}% '
-          f'(95% t interval over draws [{100 * o.ci_low:+.1f}%, {100 * o.ci_high:+.1f}%]); '
+          f'(95% t interval over draws [{100 * o.ci_low:+.1f}%, {100 * o.ci_high:+.1f}%]), '
+          f'median {100 * o.median_relative:+.1f}%; '
           f'node wins {o.wins} of {o.n} draws (two-sided sign test p = {o.sign_p:.2f}); '
           f'draws whose bootstrap interval excludes 0: '
           f'{sum(r["paired"].ci_high < 0 for r in rows)} node better, '

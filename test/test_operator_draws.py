@@ -62,6 +62,7 @@ def test_over_draws_by_hand():
     rel = (np.asarray(node) - ls_c) / ls_c
     np.testing.assert_allclose(o.relative, rel)
     assert o.mean_relative == pytest.approx(rel.mean())
+    assert o.median_relative == pytest.approx(np.median(rel))
     lo, hi = stats.t.interval(0.95, 3, loc=rel.mean(), scale=stats.sem(rel))
     assert (o.ci_low, o.ci_high) == pytest.approx((lo, hi))
     assert (o.wins, o.n) == (2, 4) and o.sign_p == pytest.approx(1.0)
