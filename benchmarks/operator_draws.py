@@ -202,6 +202,11 @@ def print_tables(operator: str, records: Sequence[dict]) -> None:
           f'draws whose bootstrap interval excludes 0: '
           f'{sum(r["paired"].ci_high < 0 for r in rows)} node better, '
           f'{sum(r["paired"].ci_low > 0 for r in rows)} LS_C better')
+    # On equal input: LS_C on the window the node chose on that draw (X_t when it chose 1).
+    w = over_draws([r['node'] for r in rows], [r['ls_c_window'] for r in rows])
+    print(f'against LS_C on the node\'s window: mean {100 * w.mean_relative:+.1f}% '
+          f'([{100 * w.ci_low:+.1f}%, {100 * w.ci_high:+.1f}%]), median '
+          f'{100 * w.median_relative:+.1f}%; node wins {w.wins} of {w.n} draws')
 
 
 def main(argv=None) -> int:

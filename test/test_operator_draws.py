@@ -106,4 +106,5 @@ def test_tables_from_draw_records(capsys):
     od.print_tables('test', records)
     out = capsys.readouterr().out
     assert 'node wins 1 of 2 draws' in out
+    assert "against LS_C on the node's window: mean -1.9% ([" in out   # (= LS_C here)
     assert '| 1 | 9.67 | 10.67 | 21.33 | 10.67 | 30 / 3.0 / 64:64:0.01 | -1.00' in out
