@@ -140,9 +140,9 @@ def run_draw(operator: str, seed: int, folder: Path, params: Optional[dict] = No
     folder.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
     train, test = simulate_draw(operator, seed, folder / 'bags')
-    summary = run_offline(folder / 'replay', learner_params=dict(params or {}),
-                          train_bag=train, test_bag=test,
-                          log=lambda *a: print(f'  [{operator} seed {seed}]', *a, flush=True))
+    # The summary as written to summary.json (plain JSON types), not run_offline's own dict.
+    run_offline(folder / 'replay', learner_params=dict(params or {}), train_bag=train,
+                test_bag=test, log=lambda *a: print(f'  [{operator} seed {seed}]', *a, flush=True))
     record = {'operator': operator, 'seed': seed, 'params': dict(params or {}),
               'wall_s': time.monotonic() - t0,
               'summary': json.loads((folder / 'replay' / 'summary.json').read_text())}
@@ -221,12 +221,8 @@ def main(argv=None) -> int:
                    help='only reprint the tables from the draws already run')
     a = p.parse_args(argv)
     seeds = [int(s) for s in a.seeds.split(',') if s.strip()]
-    params = {}
-    for item in a.param:
-        k, sep, v = item.partition(':=')
-        if not sep:
-            p.error(f'-p {item}: expected NAME:=VALUE')
-        params[k] = v
+    from aioc_ros.experiments.replay import parameter_overrides
+    params = parameter_overrides(a.param, p.error)
     tag = a.operator + ''.join(f'_{k}={v}' for k, v in sorted(params.items()))
     records = []
     for i, seed in enumerate(seeds):

@@ -44,7 +44,8 @@ from ..nodes.background import BackgroundNode
 from ..online.journal import journal_folder
 from ..tasks import navigation as nav
 from .navigation_replay import REFERENCE_METHODS, compare, markdown, write_outputs
-from .replay import ROOT, start_learner, start_player, stop, wait_for_log, wait_until
+from .replay import (ROOT, parameter_overrides, start_learner, start_player, stop, wait_for_log,
+                     wait_until)
 
 DEFAULT_OUT = ROOT / 'results' / 'navigation'
 
@@ -282,12 +283,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     ap.add_argument('-p', '--param', action='append', default=[], metavar='NAME:=VALUE',
                     help='extra learner parameter (repeatable)')
     a = ap.parse_args(argv)
-    params = {}
-    for item in a.param:
-        k, sep, v = item.partition(':=')
-        if not sep:
-            ap.error(f'-p {item}: expected NAME:=VALUE')
-        params[k] = v
+    params = parameter_overrides(a.param, ap.error)
     command = 'bash run.sh --task navigation ' + shlex.join(
         sys.argv[1:] if argv is None else list(argv))
     summary = run(a.out, n_tasks=a.tasks, n_obstacles=a.obstacles, seed=a.seed,

@@ -151,6 +151,20 @@ def baselines(train: Sequence[CameraSequence], test: Sequence[StampedSequence],
     return out
 
 
+def parameter_overrides(items: Sequence[str], error) -> Dict[str, str]:
+    """``-p NAME:=VALUE`` options (ROS's override syntax), repeated, as ``{NAME: VALUE}``.
+
+    ``error`` is called with the message for an item without ``:=`` (an ArgumentParser's
+    ``error``, which exits)."""
+    params = {}
+    for item in items:
+        k, sep, v = item.partition(':=')
+        if not sep:
+            error(f'-p {item}: expected NAME:=VALUE')
+        params[k] = v
+    return params
+
+
 def learner_config(params: Optional[dict] = None):
     """The :class:`aioc_ros.online.LearnerConfig` a learner started with ``params`` (``-p``
     values, strings allowed) runs: config/learner.yaml, overridden by ``params``."""
@@ -598,12 +612,7 @@ def main(argv=None) -> int:
     p.add_argument('--test-bag', type=Path, default=TEST_BAG,
                    help='bag the node steers on (default: the bundled basketball_test)')
     a = p.parse_args(argv)
-    params = {}
-    for item in a.param:
-        k, sep, v = item.partition(':=')
-        if not sep:
-            p.error(f'-p {item}: expected NAME:=VALUE')
-        params[k] = v
+    params = parameter_overrides(a.param, p.error)
     try:
         learner_config(params)
     except ValueError as e:
