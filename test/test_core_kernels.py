@@ -166,7 +166,7 @@ def test_fit_lp_with_column_deletion_reaches_the_same_optimum(rng):
     for _ in range(4):
         demos = random_demos(rng, n=5, T=7, Sd=8, Sl=7)
         ref = fit_lp(demos, bound=5.0, tol=1e-9, kernels='numpy', max_strategies=None)
-        new = fit_lp(demos, bound=5.0, tol=1e-9, max_strategies=4)
+        new = fit_lp(demos, bound=5.0, tol=1e-9, max_strategies=4, workers=1)
         assert ref.converged and new.converged, (ref.message, new.message)
         assert new.objective == pytest.approx(ref.objective, abs=1e-7)
         assert objective(demos, new.weights) == pytest.approx(new.objective, abs=1e-6)
@@ -183,8 +183,9 @@ def test_fit_lp_bad_max_strategies_names_the_argument(rng):
         fit_lp(random_demos(rng, n=1), max_strategies=3)
     with pytest.raises(ValueError, match='kernels'):
         fit_lp(random_demos(rng, n=1), kernels='gpu')
-    with pytest.raises(ValueError, match='workers'):
-        fit_lp(random_demos(rng, n=1), workers=0)
+    for bad in (0, 'many'):
+        with pytest.raises(ValueError, match='workers'):
+            fit_lp(random_demos(rng, n=1), workers=bad)
 
 
 def test_stabilized_bounds_hold_at_every_iteration_and_with_pruning(rng):

@@ -27,7 +27,7 @@ import hashlib
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import List, Optional, Sequence
+from typing import List, Optional, Sequence, Union
 
 import highspy
 import numpy as np
@@ -38,6 +38,7 @@ from .game.strategy_sets import StrategySets, _fit_horizon
 from .game.subgame import new_highs
 from .kernels import check_kernels
 from .learn import Demonstration, FitResult, _progress
+from .response_threads import available_cores
 
 _INF = highspy.kHighsInf
 TAIL_ROUNDS = 5         # smoothing starts when the certified gap did not halve in this many
@@ -109,7 +110,7 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
            max_iter: int = 500, ftol: float = 0.0, patience: int = 10,
            warm_start: Optional[Sequence[Optional[StrategySets]]] = None,
            progress: bool = False, kernels: str = 'numba',
-           max_strategies: Optional[int] = 16, workers: int = 1,
+           max_strategies: Optional[int] = 16, workers: Union[int, str] = 'auto',
            resume: Optional[LPState] = None, price_limit: Optional[int] = None,
            certify: bool = True, time_limit: Optional[float] = None,
            stabilisation: Optional[str] = 'box', trust_radius: float = 0.1,
@@ -149,7 +150,12 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         again, so the optimum is unchanged. None: never drop (the behaviour before issue 10).
     workers
         Threads that price the tasks of a round in parallel (the compiled passes release the
-        GIL). The LP itself stays sequential. 1: no threads.
+        GIL). The LP itself stays sequential. 1: no threads. ``'auto'`` (the default): as many
+        as the process may use (:func:`aioc_ros.core.response_threads.available_cores`: its
+        affinity mask and ``OMP_NUM_THREADS``, so one in joblib and dask workers). On the
+        camera fit two threads took 8.15-8.25 s against 9.50-9.72 s for one, on an idle
+        2-core machine. The learner node's updates pass 1: they leave the other core to its
+        control.
     resume
         ``result.lp_state`` of an earlier fit: the column and row generation continues from
         its LP, basis and strategy sets instead of restarting (the node's update after a new
@@ -215,8 +221,10 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
     if not bound > 0:
         raise ValueError(f'bound: must be positive, got {bound}')
     check_kernels(kernels)
-    if int(workers) != workers or workers < 1:
-        raise ValueError(f'workers: a positive integer, got {workers!r}')
+    if workers == 'auto':
+        workers = available_cores()
+    elif isinstance(workers, str) or int(workers) != workers or workers < 1:
+        raise ValueError(f"workers: a positive integer or 'auto', got {workers!r}")
     if max_strategies is not None and (int(max_strategies) != max_strategies or max_strategies < 4):
         raise ValueError(f'max_strategies: None or an integer >= 4, got {max_strategies!r}')
     if time_limit is not None and not time_limit > 0:

@@ -95,7 +95,7 @@ def select_bound(task: Task, sequences: Sequence[DemonstrationSequence],
         # policies whatever the box. Plain column generation, as before the stabilised
         # default: another minimiser of F could change the choice (not checked).
         res = fit_lp(train, bound=C, max_iter=max_iter, warm_start=warm, stabilisation=None,
-                     smoothing=0.0)
+                     smoothing=0.0, workers=1)     # the node's: leaves a core to its control
         warm = res.strategies
         losses[label(C)] = float(np.mean([validation_loss(task, demos[i], seqs[i], res.weights,
                                                           solve_tol) for i in val_idx]))

@@ -89,8 +89,10 @@ def resumed_fit(key, ids: Sequence, build: Callable[[int], object], bound: float
     certify = previous is None or _LIVE['updates'] % max(1, int(certify_every)) == 0
     if resume:
         _LIVE.update(key=None, state=None, demos={})     # until this fit has finished
+    # One pricing thread: the update's process shares the machine with the node's control.
     res = fit_lp(demos, bound=bound, max_iter=max_iter, resume=previous,
-                 price_limit=price_limit, certify=certify, time_limit=time_limit, **fit_options)
+                 price_limit=price_limit, certify=certify, time_limit=time_limit,
+                 **{'workers': 1, **fit_options})
     if resume:
         _LIVE.update(key=key, state=res.lp_state, demos=dict(zip(ids, demos)),
                      updates=_LIVE['updates'] + 1 if previous is not None else 1)
