@@ -26,6 +26,18 @@ def test_auto_threads_only_large_games_on_two_cores(monkeypatch):
             rt.response_threads(bad, 1)
 
 
+def test_pass_work_counts_the_smaller_side_and_sets_the_threshold(monkeypatch, rng):
+    d, l, *_ = random_game(rng)
+    assert rt.pass_work(d, l) == d.horizon * min(d.n_states * d.n_actions,
+                                                 l.n_states * l.n_actions)
+    seq = _sequence(T=120, start=5.0)
+    dm = cam.demonstration_from_sequence(seq, with_start=True)
+    assert rt.pass_work(dm.demonstrator, dm.learner) == 120 * 305 * 5
+    monkeypatch.setattr(rt, 'available_cores', lambda: 2)
+    assert rt.worth_a_thread(rt.pass_work(dm.demonstrator, dm.learner))
+    assert not rt.worth_a_thread(rt.pass_work(d, l))
+
+
 def test_available_cores_respects_omp_num_threads(monkeypatch):
     monkeypatch.setattr(rt.os, 'sched_getaffinity', lambda pid: {0, 1, 2, 3}, raising=False)
     monkeypatch.delenv('OMP_NUM_THREADS', raising=False)

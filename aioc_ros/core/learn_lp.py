@@ -38,7 +38,7 @@ from .game.strategy_sets import StrategySets, _fit_horizon
 from .game.subgame import new_highs
 from .kernels import check_kernels
 from .learn import Demonstration, FitResult, _progress
-from .response_threads import available_cores
+from .response_threads import available_cores, pass_work, worth_a_thread
 
 _INF = highspy.kHighsInf
 TAIL_ROUNDS = 5         # smoothing starts when the certified gap did not halve in this many
@@ -150,9 +150,11 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         again, so the optimum is unchanged. None: never drop (the behaviour before issue 10).
     workers
         Threads that price the tasks of a round in parallel (the compiled passes release the
-        GIL). The LP itself stays sequential. 1: no threads. ``'auto'`` (the default): as many
-        as the process may use (:func:`aioc_ros.core.response_threads.available_cores`: its
-        affinity mask and ``OMP_NUM_THREADS``, so one in joblib and dask workers). On the
+        GIL). The LP itself stays sequential. 1: no threads. ``'auto'`` (the default): for
+        tasks as large as the camera's (``response_threads.PARALLEL_MIN_WORK``, the threshold
+        of ``solve_game(threads='auto')``), as many as the process may use
+        (:func:`aioc_ros.core.response_threads.available_cores`: its affinity mask and
+        ``OMP_NUM_THREADS``, so one in joblib and dask workers); one for smaller tasks. On the
         camera fit two threads took 8.15-8.25 s against 9.50-9.72 s for one, on an idle
         2-core machine. The learner node's updates pass 1: they leave the other core to its
         control.
@@ -222,7 +224,9 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         raise ValueError(f'bound: must be positive, got {bound}')
     check_kernels(kernels)
     if workers == 'auto':
-        workers = available_cores()
+        # As solve_game's threads: small tasks (grids, navigation) price faster on one.
+        big = worth_a_thread(max(pass_work(d.demonstrator, d.learner) for d in demos))
+        workers = available_cores() if big else 1
     elif isinstance(workers, str) or int(workers) != workers or workers < 1:
         raise ValueError(f"workers: a positive integer or 'auto', got {workers!r}")
     if max_strategies is not None and (int(max_strategies) != max_strategies or max_strategies < 4):

@@ -35,6 +35,18 @@ def available_cores() -> int:
     return min(cores, int(limit)) if limit.isdigit() and int(limit) > 0 else cores
 
 
+def worth_a_thread(work: int) -> bool:
+    """Whether passes of ``work`` state-action-steps are worth a second thread here: at least
+    ``PARALLEL_MIN_WORK`` and :func:`available_cores` at least 2."""
+    return work >= PARALLEL_MIN_WORK and available_cores() >= 2
+
+
+def pass_work(demonstrator, learner) -> int:
+    """State-action-steps of the smaller side's backward pass (the unit of the threshold)."""
+    return demonstrator.horizon * min(demonstrator.n_states * demonstrator.n_actions,
+                                      learner.n_states * learner.n_actions)
+
+
 def response_threads(threads: Union[str, int], work: int) -> int:
     """Threads for a pair of best responses: 1 or 2.
 
@@ -42,7 +54,7 @@ def response_threads(threads: Union[str, int], work: int) -> int:
     ``PARALLEL_MIN_WORK`` state-action-steps and :func:`available_cores` is at least 2), 1 or 2.
     """
     if threads == 'auto':
-        return 2 if work >= PARALLEL_MIN_WORK and available_cores() >= 2 else 1
+        return 2 if worth_a_thread(work) else 1
     if threads in (1, 2) and not isinstance(threads, bool):
         return int(threads)
     raise ValueError(f"threads: expected 'auto', 1 or 2, got {threads!r}")

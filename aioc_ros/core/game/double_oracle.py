@@ -14,7 +14,7 @@ from .._blas import one_blas_thread
 from ..kernels import check_kernels
 from ..policy import mixture_policy
 from ..process import DecisionProcess
-from ..response_threads import both, response_threads
+from ..response_threads import both, pass_work, response_threads
 from ..structures import Features, StateLoss, as_features, as_loss
 from .stabilized import _stabilized
 from .strategy_sets import StrategySets, _fit_horizon, _frozen, _transfer, q_pad
@@ -152,8 +152,7 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
     if not tol > 0:
         raise ValueError(f'tol: must be positive, got {tol}')
     T = demonstrator.horizon
-    n_threads = response_threads(threads, T * min(demonstrator.n_states * demonstrator.n_actions,
-                                                   learner.n_states * learner.n_actions))
+    n_threads = response_threads(threads, pass_work(demonstrator, learner))
     feature_reward = features.reward(w, T)                       # (T, S_d), fixed for this w
 
     sets = warm_start
