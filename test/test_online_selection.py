@@ -204,15 +204,20 @@ def test_chosen_settings_survive_a_restart(tmp_path):
 
 
 def test_selection_sweeps_reach_the_search():
-    """selection_sweeps: 2 scores the windows again at the box the first sweep chose."""
+    """selection_sweeps: 2 scores the windows again at the box the first sweep chose.
+
+    The search starts at the middle bound (30 here) and moves to 10 on these sequences, so a
+    window paired with 10 is scored only by a second sweep."""
     seqs = _operator(6, 10, T=150, seed=9)
-    kw = dict(windows=(1, 10), bounds=(1.0, 10.0, 30.0), forecasts=('hold',))
+    kw = dict(windows=(1, 10), bounds=(10.0, 30.0), forecasts=('hold',))
     one = select_settings(seqs, _config(lp_max_iter=10, selection_sweeps=1), **kw)
     two = select_settings(seqs, _config(lp_max_iter=10, selection_sweeps=2), **kw)
-    assert set(one.losses) <= set(two.losses)
+    assert one.lp_bound == 10.0                       # moved off the starting bound
+    other = 10 if one.game_state_window == 1 else 1
     label = lambda K, C: f'K={K} C={C:g} hold'                     # noqa: E731
-    # Along both axes at the end of two sweeps: every window at its box was scored.
-    assert {label(K, two.lp_bound) for K in (1, 10)} <= set(two.losses)
+    assert label(other, 10.0) not in one.losses
+    assert label(other, 10.0) in two.losses
+    assert set(one.losses) < set(two.losses)
     assert two.losses[two.chosen_label] == min(two.losses.values())
 
 
