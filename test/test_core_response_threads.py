@@ -93,7 +93,7 @@ def test_two_threads_give_the_same_solve(rng, method):
         np.testing.assert_array_equal(a.adversary_policies, b.adversary_policies)
 
 
-def test_two_threads_on_a_camera_game(rng):
+def test_two_threads_on_a_camera_game(rng, monkeypatch):
     """A game large enough for 'auto' to thread it: identical to one thread."""
     seq = _sequence(T=120, start=5.0)
     dm = cam.demonstration_from_sequence(seq, with_start=True)
@@ -102,5 +102,17 @@ def test_two_threads_on_a_camera_game(rng):
     a = solve_game(*g, w, threads=1)
     b = solve_game(*g, w, threads=2)
     assert a.converged and b.converged
+    # 'auto' on two cores does run the responses on two threads (the wiring, not only `both`).
+    import aioc_ros.core.game.stabilized as stabilized_module
+    seen = []
+    real = rt.both
+
+    def spy(f, x, g_, y, threads=1):
+        seen.append(threads)
+        return real(f, x, g_, y, threads)
+    monkeypatch.setattr(stabilized_module, 'both', spy)
+    monkeypatch.setattr(rt, 'available_cores', lambda: 2)
+    c = solve_game(*g, w)
+    assert seen and set(seen) == {2} and c.value == a.value
     assert (a.value, a.iterations) == (b.value, b.iterations)
     np.testing.assert_array_equal(a.learner_policy, b.learner_policy)
