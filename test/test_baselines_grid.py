@@ -123,3 +123,25 @@ def test_bc_on_grid_runs_and_beats_uniform(tasks):
     uniform = _test_loss(test, lambda x: np.broadcast_to(
         x.learner.mask / x.learner.mask.sum(1, keepdims=True), (x.horizon, 25, 4)))
     assert trained < uniform
+
+
+@pytest.mark.parametrize('fit', ['mmp', 'maxent'])
+def test_both_feature_matching_baselines_refuse_the_same_bad_demonstrations(tasks, fit):
+    # One check serves both (baselines._common.checked_demonstrations).
+    x = tasks[0]
+    run = ((lambda p, f, s, **kw: fit_mmp(p, f, s, x.loss, **kw)) if fit == 'mmp'
+           else fit_maxent)
+    good = x.states
+    cases = [
+        (([], x.features, []), {}, 'at least one demonstration'),
+        (([x.demonstrator], x.features, [good, good]), {}, 'expected 1 sequences'),
+        (([x.demonstrator], x.features, [good.astype(float)]), {}, 'integer states'),
+        (([x.demonstrator], x.features, [good[:-1]]), {}, 'integer states'),
+        (([x.demonstrator], x.features, [np.full_like(good, x.demonstrator.n_states)]), {},
+         'integer states'),
+        (([x.demonstrator], x.features, [good]), {'l2': -1.0}, f'fit_{fit}: need l2 >= 0'),
+        (([x.demonstrator], x.features, [good]), {'max_iter': 0}, f'fit_{fit}: need'),
+    ]
+    for args, kw, message in cases:
+        with pytest.raises(ValueError, match=message):
+            run(*args, **kw)

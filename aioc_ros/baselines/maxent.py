@@ -38,7 +38,7 @@ from typing import Optional, Sequence, Union
 import numpy as np
 from scipy.special import logsumexp
 
-from ._common import per_task
+from ._common import checked_demonstrations
 from ..core import DecisionProcess, Features, as_features
 from ..core import soft_kernels as _sk
 from ..core._blas import one_blas_thread
@@ -117,24 +117,10 @@ def fit_maxent(processes: Sequence[DecisionProcess], features: Union[Features, S
     the passes' numpy reference (same weights to rounding).
     """
     check_kernels(kernels)
-    procs = list(processes)
-    N = len(procs)
-    if N == 0:
-        raise ValueError('processes: need at least one demonstration')
-    feats = [as_features(f) for f in per_task('features', features, N)]
-    seqs = [np.asarray(s) for s in states]
-    if len(seqs) != N:
-        raise ValueError(f'states: expected {N} sequences, got {len(seqs)}')
-    K = feats[0].n_features
-    if l2 < 0 or not step_size > 0 or max_iter < 1:
-        raise ValueError('fit_maxent: need l2 >= 0, step_size > 0, max_iter >= 1')
+    procs, feats, seqs, K = checked_demonstrations('fit_maxent', processes, features, states,
+                                                   l2, step_size, max_iter)
     counts, starts = [], []
-    for n, (p, f, s) in enumerate(zip(procs, feats, seqs)):
-        if f.n_features != K:
-            raise ValueError(f'features[{n}]: {f.n_features} features, expected {K}')
-        f.check(p.horizon, p.n_states)
-        if s.shape != (p.horizon,) or s.min() < 0 or s.max() >= p.n_states:
-            raise ValueError(f'states[{n}]: expected {p.horizon} states in 0..{p.n_states - 1}')
+    for f, s in zip(feats, seqs):
         counts.append(f.counts(s))
         starts.append(int(s[0]))
     procs = [p.with_initial(s0) for p, s0 in zip(procs, starts)]

@@ -27,7 +27,7 @@ from typing import Optional, Sequence, Union
 
 import numpy as np
 
-from ._common import per_task
+from ._common import checked_demonstrations, per_task
 from ..core import BestResponse, DecisionProcess, Features, StateLoss, as_features, as_loss
 from ..core.descent import adagrad_minimize
 
@@ -97,30 +97,14 @@ def fit_mmp(processes: Sequence[DecisionProcess], features: Union[Features, Sequ
     gtol, ftol, patience
         Stop on a small projected subgradient or when the best objective has stalled.
     """
-    procs = list(processes)
-    N = len(procs)
-    if N == 0:
-        raise ValueError('processes: need at least one demonstration')
-    feats = [as_features(f) for f in per_task('features', features, N)]
-    loss_list = [as_loss(l) for l in per_task('losses', losses, N)]
-    seqs = [np.asarray(s) for s in states]
-    if len(seqs) != N:
-        raise ValueError(f'states: expected {N} sequences, got {len(seqs)}')
-    K = feats[0].n_features
-    if l2 < 0 or not step_size > 0 or max_iter < 1:
-        raise ValueError('fit_mmp: need l2 >= 0, step_size > 0, max_iter >= 1')
+    procs, feats, seqs, K = checked_demonstrations('fit_mmp', processes, features, states,
+                                                   l2, step_size, max_iter)
+    loss_list = [as_loss(l) for l in per_task('losses', losses, len(procs))]
     counts, augs = [], []
     for n, (p, f, L, s) in enumerate(zip(procs, feats, loss_list, seqs)):
-        if f.n_features != K:
-            raise ValueError(f'features[{n}]: {f.n_features} features, expected {K}')
-        f.check(p.horizon, p.n_states)
         if L.shape != (p.n_states, p.n_states):
             raise ValueError(f'losses[{n}]: shape {L.shape}; MMP needs a loss between '
                              f'demonstrator states ({p.n_states}, {p.n_states})')
-        if s.shape != (p.horizon,) or not np.issubdtype(s.dtype, np.integer) \
-                or s.min() < 0 or s.max() >= p.n_states:
-            raise ValueError(f'states[{n}]: expected {p.horizon} integer states in '
-                             f'0..{p.n_states - 1}')
         counts.append(f.counts(s))
         augs.append(augmented_loss(L, s, p.n_states))
     w0 = np.zeros(K) if weights0 is None else np.array(weights0, dtype=float)
