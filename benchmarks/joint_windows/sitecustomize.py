@@ -9,9 +9,11 @@ spawned update process too) and in the environment
   10- and 60-frame causal means side by side;
 * ``AIOC_JOINT_LAYOUT`` (default: the windows of ``AIOC_JOINT``): the feature layout, one block
   of 14 columns of X per window listed. Every window of the layout, and the code, gives
-  features in that layout: its own block filled, the others zero. A zero feature leaves the
-  fit, the plans and the validation exactly as with the window alone (its weight multiplies
-  0), so the ordinary windows and the joint one can be candidates of one selection.
+  features in that layout: its own block filled, the others zero, so the ordinary windows and
+  the joint one can be candidates of one selection. A zero feature's weight multiplies 0: the
+  rewards are the window's own and the fit's optimum is the same. Fits stopped before the
+  optimum can still end elsewhere, because the zero columns change HiGHS's path (measured:
+  anticipator seed 5 the same choice and loss, seed 8 another box, 18.12 against 18.16).
 
 For example, the node's window candidates plus the joint one::
 
