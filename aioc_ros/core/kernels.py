@@ -30,18 +30,54 @@ def check_kernels(kernels: str) -> str:
     return kernels
 
 
-def jit_cached(func):
-    """``numba.njit(cache=True, nogil=True)``: compiled once to the on-disk cache; where no
-    cache location is writable, compiled per process with a warning instead of failing."""
+def jit_cached(func=None, **options):
+    """``numba.njit(cache=True, nogil=True, **options)``: compiled once to the on-disk cache;
+    where no cache location is writable, compiled per process with a warning instead of
+    failing. Use as ``@jit_cached`` or ``@jit_cached(fastmath=...)``."""
+    if func is None:
+        return lambda f: jit_cached(f, **options)
     try:
-        return numba.njit(cache=True, nogil=True)(func)
+        return numba.njit(cache=True, nogil=True, **options)(func)
     except RuntimeError as e:             # "cannot cache function ...: no locator available"
         warnings.warn(f'{func.__module__}: numba cache unavailable ({e}); compiling per process',
                       RuntimeWarning, stacklevel=2)
-        return numba.njit(cache=False, nogil=True)(func)
+        return numba.njit(cache=False, nogil=True, **options)(func)
 
 
 _jit = jit_cached
+
+
+@_jit
+def _expected(pa, sa, value, s, K):
+    """``sum_k pa[s, k] value[sa[s, k]]``, added left to right as the loop over k would; with
+    a constant K (see :func:`_q_row`) the sum is unrolled, which halves a grid's backward
+    pass (K = 4). With one successor the probability is 1 and is not multiplied in, as the
+    reference's gather does not either (2x faster on the camera)."""
+    if K == 1:
+        return value[sa[s, 0]]
+    if K == 2:
+        return 0.0 + pa[s, 0] * value[sa[s, 0]] + pa[s, 1] * value[sa[s, 1]]
+    if K == 3:
+        return (0.0 + pa[s, 0] * value[sa[s, 0]] + pa[s, 1] * value[sa[s, 1]]
+                + pa[s, 2] * value[sa[s, 2]])
+    if K == 4:
+        return (0.0 + pa[s, 0] * value[sa[s, 0]] + pa[s, 1] * value[sa[s, 1]]
+                + pa[s, 2] * value[sa[s, 2]] + pa[s, 3] * value[sa[s, 3]])
+    q = 0.0
+    for k in range(K):
+        q += pa[s, k] * value[sa[s, k]]
+    return q
+
+
+@_jit
+def _q_row(sa, pa, ma, value, best, pol, a, K):
+    """One action's Q-values over all states, kept where they beat the best so far."""
+    for s in range(sa.shape[0]):
+        q = _expected(pa, sa, value, s, K)
+        b = best[s]
+        up = ma[s] & (q > b)              # branch-free: the comparison is unpredictable
+        best[s] = q if up else b
+        pol[s] = a if up else pol[s]
 
 
 @_jit
@@ -52,8 +88,8 @@ def _backward(succ, prob, tv, reward, sign, mask_t, policy, value_out):
     every inner loop streams over one contiguous (S,) row of successors (25% faster on the
     camera than states outer); the Q-value of each (s, a) is the same sum as before. Ties go
     to the lowest feasible action (strict ``>`` in ascending a), as in the numpy reference.
-    With one successor per action (K = 1) the probability is 1 and is not multiplied in, as
-    the reference's gather does not either (2x faster on the camera).
+    The row loop is called with K as a constant for K <= 4, so that the compiler unrolls the
+    sum over successors (same additions in the same order: the same values).
     """
     T, S = reward.shape
     A, K = succ.shape[1], succ.shape[3]
@@ -73,17 +109,16 @@ def _backward(succ, prob, tv, reward, sign, mask_t, policy, value_out):
             pol[s] = 0
         for a in range(A):
             sa, pa, ma = succ[st, a], prob[st, a], mask_t[a]
-            for s in range(S):
-                if K == 1:
-                    q = value[sa[s, 0]]
-                else:
-                    q = 0.0
-                    for k in range(K):
-                        q += pa[s, k] * value[sa[s, k]]
-                b = best[s]
-                up = ma[s] & (q > b)          # branch-free: the comparison is unpredictable
-                best[s] = q if up else b
-                pol[s] = a if up else pol[s]
+            if K == 1:
+                _q_row(sa, pa, ma, value, best, pol, a, 1)
+            elif K == 2:
+                _q_row(sa, pa, ma, value, best, pol, a, 2)
+            elif K == 3:
+                _q_row(sa, pa, ma, value, best, pol, a, 3)
+            elif K == 4:
+                _q_row(sa, pa, ma, value, best, pol, a, 4)
+            else:
+                _q_row(sa, pa, ma, value, best, pol, a, K)
         for s in range(S):
             value[s] = best[s] + sign * reward[t, s]
     value_out[:] = value
@@ -104,6 +139,24 @@ def best_response(succ: np.ndarray, prob: np.ndarray, tv: bool, reward: np.ndarr
 
 
 @_jit
+def _push(succ_t, prob_t, pol_t, m_t, row, K):
+    """One step of the forward pass: the mass of every reached state to its successors under
+    the policy's action (a constant K <= 4 unrolls the loop over successors)."""
+    for s in range(m_t.shape[0]):
+        ms = m_t[s]
+        if ms == 0.0:
+            # Unreached: adding 0 * p changes no entry, so skipping is exact (a grid game's
+            # marginals are about two thirds zeros).
+            continue
+        a = pol_t[s]
+        if K == 1:                      # as the reference: the probability is 1
+            row[succ_t[a, s, 0]] += ms
+        else:
+            for k in range(K):
+                row[succ_t[a, s, k]] += ms * prob_t[a, s, k]
+
+
+@_jit
 def _forward_deterministic(succ, prob, tv, policy, m):
     T, S = m.shape
     K = succ.shape[3]
@@ -111,14 +164,16 @@ def _forward_deterministic(succ, prob, tv, policy, m):
         st = t if tv else 0
         row = m[t + 1]
         row[:] = 0.0
-        for s in range(S):
-            a = policy[t, s]
-            ms = m[t, s]
-            if K == 1:                  # as the reference: the probability is 1
-                row[succ[st, a, s, 0]] += ms
-            else:
-                for k in range(K):
-                    row[succ[st, a, s, k]] += ms * prob[st, a, s, k]
+        if K == 1:
+            _push(succ[st], prob[st], policy[t], m[t], row, 1)
+        elif K == 2:
+            _push(succ[st], prob[st], policy[t], m[t], row, 2)
+        elif K == 3:
+            _push(succ[st], prob[st], policy[t], m[t], row, 3)
+        elif K == 4:
+            _push(succ[st], prob[st], policy[t], m[t], row, 4)
+        else:
+            _push(succ[st], prob[st], policy[t], m[t], row, K)
 
 
 @_jit
@@ -132,6 +187,8 @@ def _forward_stochastic(succ, prob, tv, policy, m):
         for a in range(A):
             for s in range(S):
                 w = m[t, s] * policy[t, s, a]
+                if w == 0.0:            # exact, as in the deterministic pass
+                    continue
                 for k in range(K):
                     row[succ[st, a, s, k]] += w * prob[st, a, s, k]
 
@@ -175,16 +232,30 @@ def expand_add(x, groups, base, has_base):
 def mix_expand(weights, stack, T, groups, grouped, plus, has_plus):
     """``sum_j weights[j] stack[j]`` over the strategies with weight, as (T, G) values spread
     to (T, S) states by ``groups`` (when ``grouped``), plus a (T, S) reward (``has_plus``):
-    a best response's reward against a mixture, from the strategies' stored loss products."""
+    a best response's reward against a mixture, from the strategies' stored loss products.
+    The sum is in ascending j, four strategies per pass over the accumulator."""
     n = stack.shape[1]
     G = n // T
     acc = np.zeros(n)
+    idx = np.empty(weights.shape[0], np.intp)
+    c = 0
     for j in range(weights.shape[0]):
-        wj = weights[j]
-        if wj != 0.0:
-            row = stack[j]
-            for i in range(n):
-                acc[i] += wj * row[i]
+        if weights[j] != 0.0:
+            idx[c] = j
+            c += 1
+    b = 0
+    while b + 4 <= c:
+        j0, j1, j2, j3 = idx[b], idx[b + 1], idx[b + 2], idx[b + 3]
+        w0, w1, w2, w3 = weights[j0], weights[j1], weights[j2], weights[j3]
+        r0, r1, r2, r3 = stack[j0], stack[j1], stack[j2], stack[j3]
+        for i in range(n):
+            acc[i] = (((acc[i] + w0 * r0[i]) + w1 * r1[i]) + w2 * r2[i]) + w3 * r3[i]
+        b += 4
+    while b < c:
+        wj, row = weights[idx[b]], stack[idx[b]]
+        for i in range(n):
+            acc[i] += wj * row[i]
+        b += 1
     S = groups.shape[0] if grouped else G
     out = np.empty((T, S))
     for t in range(T):
@@ -192,6 +263,131 @@ def mix_expand(weights, stack, T, groups, grouped, plus, has_plus):
             x = acc[t * G + (groups[s] if grouped else s)]
             out[t, s] = x + plus[t, s] if has_plus else x
     return out
+
+
+@_jit
+def loss_product(m, M, out):
+    """``out = m @ M`` for (T, S) marginals, over the states each step reaches (a
+    deterministic policy's marginals on a grid are about two thirds zeros), four rows of M
+    per pass over the output row: 1.4x faster than the dense BLAS product on a 9x9 grid.
+    Each output entry is summed over s in ascending order."""
+    T, S = m.shape
+    n = M.shape[1]
+    nz = np.empty(S, np.intp)
+    for t in range(T):
+        o = out[t]
+        for i in range(n):
+            o[i] = 0.0
+        c = 0
+        for s in range(S):
+            if m[t, s] != 0.0:
+                nz[c] = s
+                c += 1
+        b = 0
+        while b + 4 <= c:
+            s0, s1, s2, s3 = nz[b], nz[b + 1], nz[b + 2], nz[b + 3]
+            x0, x1, x2, x3 = m[t, s0], m[t, s1], m[t, s2], m[t, s3]
+            r0, r1, r2, r3 = M[s0], M[s1], M[s2], M[s3]
+            for i in range(n):
+                o[i] = (((o[i] + x0 * r0[i]) + x1 * r1[i]) + x2 * r2[i]) + x3 * r3[i]
+            b += 4
+        while b < c:
+            x0, r0 = m[t, nz[b]], M[nz[b]]
+            for i in range(n):
+                o[i] += x0 * r0[i]
+            b += 1
+
+
+@_jit
+def _dot(a, b):
+    """``a . b`` summed in index order. The solver's small reductions (best-response values,
+    psi, cuts) go through this one function in the Python and the compiled loop alike, so
+    the two take the same decisions to the last bit (BLAS sums in another order)."""
+    x = 0.0
+    for i in range(a.shape[0]):
+        x += a[i] * b[i]
+    return x
+
+
+@_jit
+def dots(A, n, b, out):
+    """``out[j] = _dot(A[j], b)`` for j < n, four rows per pass over b: the same sums, 3x
+    faster than one at a time (a single running sum waits on each addition; four rows'
+    sums are independent). The last block repeats row n - 1 where n is not a multiple of 4."""
+    m = b.shape[0]
+    for j in range(0, n, 4):
+        j1, j2, j3 = min(j + 1, n - 1), min(j + 2, n - 1), min(j + 3, n - 1)
+        a0, a1, a2, a3 = A[j], A[j1], A[j2], A[j3]
+        s0 = s1 = s2 = s3 = 0.0
+        for i in range(m):
+            x = b[i]
+            s0 += a0[i] * x
+            s1 += a1[i] * x
+            s2 += a2[i] * x
+            s3 += a3[i] * x
+        out[j] = s0
+        out[j1] = s1
+        out[j2] = s2
+        out[j3] = s3
+
+
+@_jit
+def row_dots(A, b):
+    """``A @ b`` for a 2-D A, each entry as :func:`_dot` sums it."""
+    out = np.empty(A.shape[0])
+    dots(A, A.shape[0], b, out)
+    return out
+
+
+@_jit
+def new_adversary(policy, succ, prob, tv, initial, L, phi, tv_phi, w, learner_reduced, J,
+                  policies, reduced, partner, features, payoffs, k):
+    """Everything a new adversary strategy ``k`` needs, in one call, for a loss over states
+    (no groups, no factors) and dense features: the policy (T, S_d) into ``policies[k]``,
+    its marginals into ``reduced[k]``, ``md @ L`` into ``partner[k]``, its payoff column
+    against the first J learner strategies into ``payoffs[:J, k]`` and ``E[sum_t phi]``
+    into ``features[k]``; returns ``psi_k = w . E[sum_t phi]``. ``phi`` is (T, S, n) or,
+    stationary (``tv_phi`` False), (1, S, n)."""
+    T, S = policy.shape
+    policies[k] = policy
+    m = reduced[k].reshape((T, S))
+    m[0] = initial
+    _forward_deterministic(succ, prob, tv, policies[k], m)
+    loss_product(m, L, partner[k].reshape((T, L.shape[1])))
+    dots(learner_reduced, J, partner[k], payoffs[:, k])
+    f = features[k]
+    f[:] = 0.0
+    if tv_phi:
+        for t in range(T):
+            for s in range(S):
+                x = m[t, s]
+                if x != 0.0:
+                    for i in range(f.shape[0]):
+                        f[i] += x * phi[t, s, i]
+    else:
+        for s in range(S):
+            x = 0.0
+            for t in range(T):
+                x += m[t, s]
+            if x != 0.0:
+                for i in range(f.shape[0]):
+                    f[i] += x * phi[0, s, i]
+    return _dot(f, w)
+
+
+@_jit
+def new_learner(policy, succ, prob, tv, initial, LT, adversary_reduced, K, policies, reduced,
+                partner, payoffs, j):
+    """As :func:`new_adversary` for a new learner strategy ``j``: ``ml @ L^T`` (``LT`` is the
+    transposed loss, contiguous) into ``partner[j]`` and its payoff row against the first K
+    adversary strategies into ``payoffs[j, :K]``."""
+    T, S = policy.shape
+    policies[j] = policy
+    m = reduced[j].reshape((T, S))
+    m[0] = initial
+    _forward_deterministic(succ, prob, tv, policies[j], m)
+    loss_product(m, LT, partner[j].reshape((T, LT.shape[1])))
+    dots(adversary_reduced, K, partner[j], payoffs[j])
 
 
 @_jit

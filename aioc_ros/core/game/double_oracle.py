@@ -16,12 +16,14 @@ from ..policy import mixture_policy
 from ..process import DecisionProcess
 from ..response_threads import both, pass_work, response_threads
 from ..structures import Features, StateLoss, as_features, as_loss
+from .compiled_loop import reason_not_compiled, small_enough, stabilized_compiled
 from .stabilized import _stabilized
 from .strategy_sets import StrategySets, _fit_horizon, _frozen, _transfer, q_pad
 from .subgame import SUBGAMES, _Subgame
 
 
 METHODS = ('double_oracle', 'multi_oracle', 'stabilized')
+LOOPS = ('auto', 'compiled', 'python')
 
 
 @dataclass
@@ -57,7 +59,7 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
                method: str = 'stabilized', kernels: str = 'numba',
                responses: int = 3, smoothing: float = 0.5, smooth_after: int = 20,
                initial_strategies: Optional[tuple] = None,
-               subgame: str = 'auto', threads='auto') -> GameResult:
+               subgame: str = 'auto', threads='auto', loop: str = 'auto') -> GameResult:
     """Equilibrium of the AIOC game for fixed Lagrange weights, by double oracle (Algorithm 1).
 
     The learner (rows) minimises and the adversary (columns) maximises
@@ -126,6 +128,14 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         ``'auto'``, 1 or 2: whether the two sides' best responses of an iteration run on two
         threads (:mod:`aioc_ros.core.response_threads`; ``'auto'``: on games as large as the
         camera's, when the process has two cores). The same responses either way.
+    loop
+        ``'auto'``: the ``'stabilized'`` iterations as one compiled loop
+        (:mod:`aioc_ros.core.game.compiled_loop`) where the solve allows it (compiled
+        kernels, a loss over states without groups or factors, dense features, no callback,
+        no ``max_strategies``, one thread, a compiled subgame) and the game is small
+        (``T S_d S_l <= COMPILED_LOOP_MAX_WORK``), else in Python; ``'compiled'``: the
+        compiled loop at any size (``ValueError`` where the solve does not allow it);
+        ``'python'``: the Python loop. The same steps either way, values equal to rounding.
     """
     start = time.perf_counter()
     if method not in METHODS:
@@ -139,6 +149,8 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         raise ValueError(f'smooth_after: must be a non-negative integer, got {smooth_after!r}')
     if subgame not in SUBGAMES:
         raise ValueError(f'subgame: expected one of {SUBGAMES}, got {subgame!r}')
+    if loop not in LOOPS:
+        raise ValueError(f'loop: expected one of {LOOPS}, got {loop!r}')
     if initial_strategies is not None and warm_start is not None:
         raise ValueError('initial_strategies: not together with warm_start')
     loss = as_loss(loss)
@@ -169,13 +181,29 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
             for p in learners:
                 sets.add_learner(_fit_horizon(np.asarray(p), T, learner))
     sets.kernels = kernels
-    if sets.adversary_policies.n == 0:
-        # Seed: the adversary that ignores the loss, then the learner's answer to it.
-        sets.add_adversary(demonstrator.best_response(feature_reward, kernels=kernels).policy, w)
-    if sets.learner_policies.n == 0:
-        sets.add_learner(learner.best_response(sets.learner_cost(np.array([1.0])),
-                                               maximize=False, kernels=kernels).policy)
-    sub = _Subgame(sets, w, subgame)
+    run = None
+    if loop != 'python':
+        why_not = reason_not_compiled(sets, method, callback, max_strategies, subgame, n_threads,
+                                      max_iter)
+        if loop == 'compiled' and why_not is not None:
+            raise ValueError(f"loop: 'compiled' cannot run this solve ({why_not})")
+        if why_not is None and (loop == 'compiled' or small_enough(sets)):
+            # Seeds and iterations compiled; resumed below in Python only where the subgame
+            # outgrows the compiled simplex or fails its check.
+            run = stabilized_compiled(sets, w, tol, max_iter, smoothing, smooth_after, subgame)
+    if run is None:
+        if sets.adversary_policies.n == 0:
+            # Seed: the adversary that ignores the loss, then the learner's answer to it.
+            sets.add_adversary(demonstrator.best_response(feature_reward, kernels=kernels).policy,
+                               w)
+        if sets.learner_policies.n == 0:
+            sets.add_learner(learner.best_response(sets.learner_cost(np.array([1.0])),
+                                                   maximize=False, kernels=kernels).policy)
+    sub = None
+    if run is None or run.result is None:
+        sub = _Subgame(sets, w, subgame)
+        if run is not None and run.failed:
+            sub.fallbacks = 1           # as after a failed compiled solve: HiGHS from here on
 
     def adversary_response(q):
         return demonstrator.best_response(sets.adversary_reward(q, plus=feature_reward),
@@ -202,9 +230,13 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
     pruned_since_solve = False
     it = 0
     if method == 'stabilized':
-        value, q, r, lower, upper, it, converged, message = _stabilized(
-            sets, sub, w, adversary_response, learner_response, tol, max_iter, max_strategies,
-            smoothing, smooth_after, callback, n_threads)
+        if sub is None:
+            value, q, r, lower, upper, it, converged, message = run.result
+        else:
+            value, q, r, lower, upper, it, converged, message = _stabilized(
+                sets, sub, w, adversary_response, learner_response, tol, max_iter,
+                max_strategies, smoothing, smooth_after, callback, n_threads,
+                start=None if run is None else run.resume)
         out = True
     for it in range(it + 1, max_iter + 1) if method != 'stabilized' else ():
         out = certify()

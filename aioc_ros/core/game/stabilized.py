@@ -6,6 +6,7 @@ from typing import Optional
 
 import numpy as np
 
+from .. import kernels as _k
 from ..response_threads import both
 from .strategy_sets import StrategySets, q_pad
 from .subgame import _Subgame
@@ -13,7 +14,8 @@ from .subgame import _Subgame
 
 def _stabilized(sets: StrategySets, sub: _Subgame, w: np.ndarray, adversary_response, learner_response,
                 tol: float, max_iter: int, max_strategies: Optional[int], smoothing: float,
-                smooth_after: int, callback, n_threads: int = 1) -> tuple:
+                smooth_after: int, callback, n_threads: int = 1,
+                start: Optional[tuple] = None) -> tuple:
     """The double oracle with smoothed separation points and the best bounds kept.
 
     Every best response certifies: the adversary's response to ANY learner mixture bounds
@@ -27,17 +29,24 @@ def _stabilized(sets: StrategySets, sub: _Subgame, w: np.ndarray, adversary_resp
     there, so the method cannot stall before the gap closes. Returns the centres: the
     learner mixture is certified to lose at most ``upper``, the adversary's to gain at least
     ``lower``, and ``value`` is their payoff (inside the bracket).
+
+    ``start``: ``(iteration, best_lower, best_upper, learner_centre, adversary_centre)``, to
+    continue a run of :mod:`.compiled_loop` from that iteration on.
     """
     alpha = smoothing
     best_lo, best_up = -np.inf, np.inf
     q_c = r_c = None
     converged, message = False, ''
     it = 0
+    first = 1
+    if start is not None:
+        first, best_lo, best_up, q_c, r_c = start
 
     def psi():
-        return sets.adversary_features.view @ w
+        # kernels' sums, as the compiled loop makes them (the same decisions to the last bit)
+        return _k.row_dots(sets.adversary_features.view, w)
 
-    for it in range(1, max_iter + 1):
+    for it in range(first, max_iter + 1):
         out = sub.solve()
         if out is None:
             message = 'subgame LP failed'
@@ -51,7 +60,7 @@ def _stabilized(sets: StrategySets, sub: _Subgame, w: np.ndarray, adversary_resp
         r_s = alpha * q_pad(r_c, K) + (1.0 - alpha) * r_lp if smooth else r_lp
         br_adv, br_learner = both(adversary_response, q_s, learner_response, r_s, n_threads)
         p = psi()
-        lo = br_learner.value + float(r_s @ p)
+        lo = br_learner.value + _k._dot(r_s, p)
         if br_adv.value < best_up:
             best_up, q_c = br_adv.value, q_s
         if lo > best_lo:
@@ -65,7 +74,8 @@ def _stabilized(sets: StrategySets, sub: _Subgame, w: np.ndarray, adversary_resp
         if best_up - v > eps:
             sets.add_adversary(br_adv.policy, w)
             # Its payoff against the subgame's learner mixture: does it cut the subgame?
-            cut = float(sets.losses[:J, -1] @ q_lp) + float(sets.adversary_features.view[-1] @ w)
+            cut = (_k._dot(sets.losses[:J, -1], q_lp)
+                   + _k._dot(sets.adversary_features.view[-1], w))
             if cut > v + eps:
                 added = True
             elif q_s is not q_lp:
@@ -77,11 +87,11 @@ def _stabilized(sets: StrategySets, sub: _Subgame, w: np.ndarray, adversary_resp
                     added = True
         if v - best_lo > eps:
             sets.add_learner(br_learner.policy)
-            if float(sets.losses[-1, :K] @ r_lp) + float(r_lp @ p[:K]) < v - eps:
+            if _k._dot(sets.losses[-1, :K], r_lp) + _k._dot(r_lp, p[:K]) < v - eps:
                 added = True
             elif r_s is not r_lp:
                 br = learner_response(q_pad(r_lp, sets.sizes[1]))
-                lo = br.value + float(r_lp @ p[:K])
+                lo = br.value + _k._dot(r_lp, p[:K])
                 if lo > best_lo:
                     best_lo, r_c = lo, r_lp
                 if lo < v - eps:

@@ -24,6 +24,16 @@ class _Stack:
         self._data[self.n] = x
         self.n += 1
 
+    def reserve(self, n: int) -> np.ndarray:
+        """Capacity for at least ``n`` entries (grown as by appends); returns the whole buffer,
+        for a compiled loop that writes rows ``self.n ..`` in place and then sets ``n``."""
+        if n > self._data.shape[0]:
+            grown = np.empty((max(n, self.n + max(4, self.n // 2)),) + self._data.shape[1:],
+                             dtype=self._data.dtype)
+            grown[: self.n] = self._data[: self.n]
+            self._data = grown
+        return self._data
+
     @property
     def view(self) -> np.ndarray:
         return self._data[: self.n]
@@ -51,6 +61,11 @@ class _Payoffs:
             grown = np.zeros((max(J, cj + cj // 2), max(K, ck + ck // 2)))
             grown[: self.J, : self.K] = self._data[: self.J, : self.K]
             self._data = grown
+
+    def reserve(self, J: int, K: int) -> np.ndarray:
+        """Capacity for at least (J, K) entries; returns the whole buffer (see _Stack.reserve)."""
+        self._fit(J, K)
+        return self._data
 
     def add_row(self, row: np.ndarray) -> None:
         self._fit(self.J + 1, self.K)

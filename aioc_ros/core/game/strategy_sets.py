@@ -66,6 +66,14 @@ class StrategySets:
             self.adversary_partner = _Stack((T * Gl,))
             self._groups_d = _groups_arg(loss.demonstrator_groups)
             self._groups_l = _groups_arg(loss.learner_groups)
+        # A loss over states and dense features (the grids): each new strategy's marginals,
+        # loss product, payoff row or column and feature expectation are one compiled call
+        # (kernels.new_learner / new_adversary), as in the compiled loop (compiled_loop.py).
+        self._fused = (self._partners and loss.demonstrator_groups is None
+                       and loss.learner_groups is None and type(features) is Features
+                       and self.learner_policies.view.dtype == np.int8
+                       and self.adversary_policies.view.dtype == np.int8)
+        self._loss_t = None
         self._payoffs = _Payoffs()           # l[j, k]
         self.age_learner: list = []          # insertion counter, to keep the newest on pruning
         self.age_adversary: list = []
@@ -145,7 +153,69 @@ class StrategySets:
             return _k.group_sum(m, groups, loss.matrix.shape[1 if learner_side else 0])
         return loss.reduce_learner(m) if learner_side else loss.reduce_demonstrator(m)
 
+    def loss_transposed(self) -> np.ndarray:
+        """The (S_l, S_d) transposed loss matrix, contiguous (for the fused kernels)."""
+        if self._loss_t is None:
+            self._loss_t = np.ascontiguousarray(self.loss.matrix.T)
+        return self._loss_t
+
+    def _buffers(self, n_learner: int, n_adversary: int) -> tuple:
+        return (self.learner_policies.reserve(n_learner), self.learner_reduced.reserve(n_learner),
+                self.learner_partner.reserve(n_learner),
+                self.adversary_policies.reserve(n_adversary),
+                self.adversary_reduced.reserve(n_adversary),
+                self.adversary_partner.reserve(n_adversary),
+                self.adversary_features.reserve(n_adversary),
+                self._payoffs.reserve(n_learner, n_adversary))
+
+    def _set_sizes(self, J: int, K: int) -> None:
+        for s in (self.learner_policies, self.learner_reduced, self.learner_partner):
+            s.n = J
+        for s in (self.adversary_policies, self.adversary_reduced, self.adversary_partner,
+                  self.adversary_features):
+            s.n = K
+        self._payoffs.J, self._payoffs.K = J, K
+
+    def reserve(self, n_learner: int, n_adversary: int) -> tuple:
+        """Room for ``n_learner`` and ``n_adversary`` strategies; returns the buffers a
+        compiled loop writes in place: learner policies, marginals, loss products, ages;
+        adversary policies, marginals, loss products, feature expectations, ages; payoffs.
+        :meth:`commit` then records how many were written. Only for ``_fused`` sets."""
+        ages = []
+        for n, old in ((n_learner, self.age_learner), (n_adversary, self.age_adversary)):
+            a = np.zeros(n, np.int64)
+            a[: len(old)] = old
+            ages.append(a)
+        b = self._buffers(n_learner, n_adversary)
+        return b[:3] + (ages[0],) + b[3:7] + (ages[1], b[7])
+
+    def commit(self, J: int, K: int, clock: int, buffers: tuple) -> None:
+        """Record the strategies a compiled loop wrote into ``buffers`` (from :meth:`reserve`):
+        the first J and K are valid, and ``clock`` is the last insertion counter."""
+        self._set_sizes(J, K)
+        self.age_learner = buffers[3][:J].tolist()
+        self.age_adversary = buffers[8][:K].tolist()
+        self._clock = clock
+
+    def _fused_policy(self, policy: np.ndarray, process: DecisionProcess):
+        """The policy as the fused kernels take it (int8 (T, S)), or None for the general path."""
+        if self._fused and policy.shape == (process.horizon, process.n_states) \
+                and policy.dtype.kind in 'iu':
+            return np.ascontiguousarray(policy, dtype=np.int8)
+        return None
+
     def add_learner(self, policy: np.ndarray) -> None:
+        fused = self._fused_policy(policy, self.learner)
+        if fused is not None:
+            J, K = self.sizes
+            b = self._buffers(J + 1, K)
+            _k.new_learner(fused, *self.learner._kernel_args, self.learner.initial,
+                           self.loss_transposed(), b[4], K, b[0], b[1], b[2], b[7], J)
+            self._set_sizes(J + 1, K)
+            if self.lp is not None:
+                self.lp.add_learner(self._payoffs.view[J])
+            self.age_learner.append(self._tick())
+            return
         m = _marginals(self.learner, policy, self.kernels)
         mlg = self._reduce(m, True)
         # l[j, k] for the new row: <Lg^T mdg_k, mlg_j> (or <U^T mdg_k, V^T mlg_j>) over all
@@ -162,6 +232,21 @@ class StrategySets:
         self.age_learner.append(self._tick())
 
     def add_adversary(self, policy: np.ndarray, weights: np.ndarray) -> None:
+        fused = self._fused_policy(policy, self.demonstrator)
+        if fused is not None:
+            J, K = self.sizes
+            b = self._buffers(J, K + 1)
+            phi = self.features.phi
+            psi = _k.new_adversary(fused, *self.demonstrator._kernel_args,
+                                   self.demonstrator.initial, self.loss.matrix,
+                                   phi if phi.ndim == 3 else phi[None], phi.ndim == 3,
+                                   np.ascontiguousarray(weights, dtype=np.float64),
+                                   b[1], J, b[3], b[4], b[5], b[6], b[7], K)
+            self._set_sizes(J, K + 1)
+            if self.lp is not None:
+                self.lp.add_adversary(self._payoffs.view[:, K], psi)
+            self.age_adversary.append(self._tick())
+            return
         m = _marginals(self.demonstrator, policy, self.kernels)
         mdg = self._reduce(m, False)
         partner = mdg if self._u is not None else mdg @ self.loss.matrix

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 import highspy
 import numpy as np
 
+from ..kernels import row_dots as _row_dots
 from ..matrix_game import OPTIMAL as _OPTIMAL, _simplex
 
 if TYPE_CHECKING:
@@ -155,7 +156,7 @@ class _Subgame:
             sets.lp = None
 
     def psi(self) -> np.ndarray:
-        return self.sets.adversary_features.view @ self.w
+        return _row_dots(self.sets.adversary_features.view, self.w)
 
     def reset_psi(self) -> None:
         """After pruning (the HiGHS model, if any, was rebuilt with psi = 0)."""
