@@ -52,6 +52,9 @@ GAME_VARIANTS = {
     'stabilized_compiled': dict(method='stabilized', subgame='compiled'),
     # Both sides' best responses on one thread (fifth session; the default is threads='auto').
     'stabilized_1thread': dict(method='stabilized', threads=1),
+    # The iterations in Python instead of the compiled loop (sixth session; the default is
+    # loop='auto': compiled for small dense games such as the grids).
+    'stabilized_python': dict(method='stabilized', loop='python'),
 }
 
 
@@ -105,7 +108,10 @@ def _table(title: str, rows: dict, reference: str = 'reference') -> None:
               f'{extra} |', flush=True)
 
 
-def _solve_all(games, variants, tol=1e-6, detail=None, repeat=1):
+_VALUES: dict = {}         # 'section|case|variant' -> value, for --save-values / --compare-values
+
+
+def _solve_all(games, variants, tol=1e-6, detail=None, repeat=1, section=''):
     """Each game by every variant back to back; also counts the best responses (backward
     passes) each solve computed, the unit of work the methods trade against LP solves."""
     import aioc_ros.core.game as game_module
@@ -147,6 +153,7 @@ def _solve_all(games, variants, tol=1e-6, detail=None, repeat=1):
                 sub_time[name] += clock[0]
                 sub_calls[name] += clock[1]
                 rows[name].append((statistics.median(times), res.iterations, res.value))
+                _VALUES[f'{section}|{label}|{name}'] = (float(res.value), int(res.iterations))
                 if detail is not None:
                     detail.setdefault(label, {})[name] = (res.solve_time, res.iterations)
     finally:
@@ -190,7 +197,7 @@ def bench_camera(args) -> None:
     print(f'camera games: {len(games)} (S=305, A=5, T={games[0][0][0].horizon}..), '
           f'scales {scales}')
     detail: dict = {}
-    rows = _solve_all(games, variants, detail=detail)
+    rows = _solve_all(games, variants, detail=detail, section='camera')
     _table(f'camera games ({len(games)}: {n_seq} sequences x starts x 6 w scales), tol 1e-6', rows)
     print('\nper w scale, median ms / max iterations:')
     for scale in scales:
@@ -214,7 +221,7 @@ def bench_grid(args) -> None:
         variants = _game_variants(args)
         for kw in variants.values():
             solve_game(*games[0][0], games[0][1], **kw)
-        rows = _solve_all(games, variants, repeat=args.repeat)
+        rows = _solve_all(games, variants, repeat=args.repeat, section=f'grid{size}')
         _table(f'{size}x{size} grid games, w ~ N(0, 1), T={games[0][0][0].horizon}, tol 1e-6'
                + (f', median of {args.repeat} solves per game' if args.repeat > 1 else ''),
                rows)
@@ -357,6 +364,26 @@ def _replay_plans(config, w, window, forecast, test, variants, label) -> None:
               f'where the game has several)')
 
 
+def _compare_values(path: str) -> None:
+    """Per section and variant: the largest |value - other| / max(1, |value|) and the solves
+    whose iteration counts differ, against the values in ``path`` (same cases)."""
+    import json
+    other = json.loads(Path(path).read_text())
+    groups: dict = {}
+    for key, (v, it) in _VALUES.items():
+        if key in other:
+            section, _, name = key.split('|')
+            ov, oit = other[key]
+            g = groups.setdefault((section, name), [0.0, 0, 0])
+            g[0] = max(g[0], abs(v - ov) / max(1.0, abs(v)))
+            g[1] += it != oit
+            g[2] += 1
+    print(f'\nvalues against {path}:')
+    for (section, name), (dv, n_it, n) in groups.items():
+        print(f'  {section} {name}: max relative |dvalue| {dv:.1e} over {n} solves, '
+              f'{n_it} with other iterations')
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--sections', default='camera,grid,fit,online')
@@ -377,11 +404,22 @@ def main(argv=None) -> None:
                     help='run the variants without column deletion only up to this many '
                          'demonstrations (their memory grows with rounds x demonstrations: '
                          'about 4 GB at 100, 16 GB at 400)')
+    ap.add_argument('--save-values', default=None,
+                    help='camera and grid sections: write every solve\'s value and iterations '
+                         'to this JSON file (e.g. from a run of the old code under --code)')
+    ap.add_argument('--compare-values', default=None,
+                    help='camera and grid sections: print the largest relative value '
+                         'difference and the iteration differences against such a file')
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     for section in args.sections.split(','):
         {'camera': bench_camera, 'grid': bench_grid, 'fit': bench_fit,
          'online': bench_online, 'planner': bench_planner}[section](args)
+    if args.save_values:
+        import json
+        Path(args.save_values).write_text(json.dumps(_VALUES))
+    if args.compare_values:
+        _compare_values(args.compare_values)
     print(f'\nsuite time {time.perf_counter() - t0:.0f} s')
 
 

@@ -340,6 +340,19 @@ def row_dots(A, b):
 
 
 @_jit
+def feature_reward(phi, tv_phi, w, T):
+    """``phi[t, s] . w`` as a (T, S) array, each entry as :func:`_dot` sums it; ``phi`` is
+    (T, S, n) or, stationary (``tv_phi`` False), (1, S, n)."""
+    out = np.empty((T, phi.shape[1]))
+    r = row_dots(phi[0], w)
+    for t in range(T):
+        if tv_phi and t > 0:
+            r = row_dots(phi[t], w)
+        out[t] = r
+    return out
+
+
+@_jit
 def new_adversary(policy, succ, prob, tv, initial, L, phi, tv_phi, w, learner_reduced, J,
                   policies, reduced, partner, features, payoffs, k):
     """Everything a new adversary strategy ``k`` needs, in one call, for a loss over states

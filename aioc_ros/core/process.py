@@ -214,8 +214,7 @@ class DecisionProcess:
             raise ValueError(f'reward: expected shape (T, S) = {(T, S)}, got {reward.shape}')
         if _k.check_kernels(kernels) == 'numba':
             policy, values = _k.best_response(*self._kernel_args, reward, maximize, self._mask_t)
-            # Summed as the compiled loop sums it (kernels._dot), so both reach the same bounds.
-            return BestResponse(policy, float(_k._dot(self.initial, values)), values)
+            return BestResponse(policy, float(self.initial @ values), values)
         sign = 1.0 if maximize else -1.0
         r = reward if maximize else -reward
         # Q-values and their maxima of every step are kept and the argmax found once at the

@@ -160,12 +160,8 @@ class Features:
                              f'process (T={horizon}, S={n_states})')
 
     def reward(self, weights: np.ndarray, horizon: int) -> np.ndarray:
-        """``phi[t, s] . w`` as a (T, S) array (each entry summed as the compiled loop of
-        :mod:`aioc_ros.core.game.compiled_loop` sums it, so both take the same decisions)."""
-        from .kernels import row_dots
-        w = np.ascontiguousarray(weights, dtype=np.float64)
-        phi = self.phi
-        r = row_dots(phi.reshape(-1, phi.shape[-1]), w).reshape(phi.shape[:-1])
+        """``phi[t, s] . w`` as a (T, S) array."""
+        r = self.phi @ weights
         return np.broadcast_to(r, (horizon, self.n_states)) if r.ndim == 1 else r
 
     def expectation(self, marginals: np.ndarray) -> np.ndarray:

@@ -201,11 +201,7 @@ def _iterate(succ_d, prob_d, tv_d, mask_d, init_d, succ_l, prob_l, tv_l, mask_l,
     groups = np.zeros(0, np.intp)
     no_plus = np.zeros((1, 1))
     # The feature reward phi . w over (T, S_d), and psi_k = w . Phi_k of the stored strategies.
-    fr = np.empty((T, Sd))
-    for t in range(T):
-        if tv_phi or t == 0:
-            r = _k.row_dots(phi[t if tv_phi else 0], w)
-        fr[t] = r
+    fr = _k.feature_reward(phi, tv_phi, w, T)
     psi = np.empty(feat_a.shape[0])
     for k in range(K):
         psi[k] = _k._dot(feat_a[k], w)

@@ -4,7 +4,7 @@ with the plain and multi-response variants; the stabilised one is in :mod:`.stab
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Optional
 
 import numpy as np
@@ -13,7 +13,7 @@ from .. import kernels as _k
 from .._blas import one_blas_thread
 from ..kernels import check_kernels
 from ..policy import mixture_policy
-from ..process import DecisionProcess
+from ..process import BestResponse, DecisionProcess
 from ..response_threads import both, pass_work, response_threads
 from ..structures import Features, StateLoss, as_features, as_loss
 from .compiled_loop import reason_not_compiled, small_enough, stabilized_compiled
@@ -165,7 +165,6 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         raise ValueError(f'tol: must be positive, got {tol}')
     T = demonstrator.horizon
     n_threads = response_threads(threads, pass_work(demonstrator, learner))
-    feature_reward = features.reward(w, T)                       # (T, S_d), fixed for this w
 
     sets = warm_start
     if sets is not None and not (sets.demonstrator is demonstrator and sets.learner is learner
@@ -191,6 +190,8 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
             # Seeds and iterations compiled; resumed below in Python only where the subgame
             # outgrows the compiled simplex or fails its check.
             run = stabilized_compiled(sets, w, tol, max_iter, smoothing, smooth_after, subgame)
+    if run is None or run.result is None:
+        feature_reward = _feature_reward(sets, w)             # (T, S_d), fixed for this w
     if run is None:
         if sets.adversary_policies.n == 0:
             # Seed: the adversary that ignores the loss, then the learner's answer to it.
@@ -206,11 +207,12 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
             sub.fallbacks = 1           # as after a failed compiled solve: HiGHS from here on
 
     def adversary_response(q):
-        return demonstrator.best_response(sets.adversary_reward(q, plus=feature_reward),
-                                          maximize=True, kernels=kernels)
+        return _loop_sums(sets, demonstrator, demonstrator.best_response(
+            sets.adversary_reward(q, plus=feature_reward), maximize=True, kernels=kernels))
 
     def learner_response(r):
-        return learner.best_response(sets.learner_cost(r), maximize=False, kernels=kernels)
+        return _loop_sums(sets, learner, learner.best_response(
+            sets.learner_cost(r), maximize=False, kernels=kernels))
 
     def certify():
         """Solve the subgame; both best responses and the bounds they give."""
@@ -322,6 +324,25 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         expected_loss=float(q @ sets.losses[:J, :K] @ r),
         strategies=sets, solve_time=time.perf_counter() - start, message=message)
     return result
+
+
+def _feature_reward(sets: StrategySets, w: np.ndarray) -> np.ndarray:
+    """``phi . w`` over (T, S_d); on sets the compiled loop can run (``_fused``) summed as that
+    loop sums it, so that the Python loop takes the same decisions to the last bit."""
+    T = sets.demonstrator.horizon
+    if sets._fused:
+        phi = sets.features.phi
+        return _k.feature_reward(phi if phi.ndim == 3 else phi[None], phi.ndim == 3,
+                                 np.ascontiguousarray(w, dtype=np.float64), T)
+    return sets.features.reward(w, T)
+
+
+def _loop_sums(sets: StrategySets, process: DecisionProcess, br: BestResponse) -> BestResponse:
+    """The best response with its value summed as the compiled loop sums it, on the sets
+    that loop can run (see :func:`_feature_reward`); else as it is."""
+    if not sets._fused:
+        return br
+    return replace(br, value=_k._dot(process.initial, br.values))
 
 
 def _check_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss: StateLoss,

@@ -42,9 +42,15 @@ def _stabilized(sets: StrategySets, sub: _Subgame, w: np.ndarray, adversary_resp
     if start is not None:
         first, best_lo, best_up, q_c, r_c = start
 
+    # Where the compiled loop can run this game (fused sets), the small reductions are summed
+    # as it sums them (kernels._dot), so that both loops take the same decisions to the last
+    # bit; elsewhere by numpy, as before.
+    dot = _k._dot if sets._fused else _np_dot
+
     def psi():
-        # kernels' sums, as the compiled loop makes them (the same decisions to the last bit)
-        return _k.row_dots(sets.adversary_features.view, w)
+        if sets._fused:
+            return _k.row_dots(sets.adversary_features.view, w)
+        return sets.adversary_features.view @ w
 
     for it in range(first, max_iter + 1):
         out = sub.solve()
@@ -60,7 +66,7 @@ def _stabilized(sets: StrategySets, sub: _Subgame, w: np.ndarray, adversary_resp
         r_s = alpha * q_pad(r_c, K) + (1.0 - alpha) * r_lp if smooth else r_lp
         br_adv, br_learner = both(adversary_response, q_s, learner_response, r_s, n_threads)
         p = psi()
-        lo = br_learner.value + _k._dot(r_s, p)
+        lo = br_learner.value + dot(r_s, p)
         if br_adv.value < best_up:
             best_up, q_c = br_adv.value, q_s
         if lo > best_lo:
@@ -74,8 +80,7 @@ def _stabilized(sets: StrategySets, sub: _Subgame, w: np.ndarray, adversary_resp
         if best_up - v > eps:
             sets.add_adversary(br_adv.policy, w)
             # Its payoff against the subgame's learner mixture: does it cut the subgame?
-            cut = (_k._dot(sets.losses[:J, -1], q_lp)
-                   + _k._dot(sets.adversary_features.view[-1], w))
+            cut = dot(sets.losses[:J, -1], q_lp) + dot(sets.adversary_features.view[-1], w)
             if cut > v + eps:
                 added = True
             elif q_s is not q_lp:
@@ -87,11 +92,11 @@ def _stabilized(sets: StrategySets, sub: _Subgame, w: np.ndarray, adversary_resp
                     added = True
         if v - best_lo > eps:
             sets.add_learner(br_learner.policy)
-            if _k._dot(sets.losses[-1, :K], r_lp) + _k._dot(r_lp, p[:K]) < v - eps:
+            if dot(sets.losses[-1, :K], r_lp) + dot(r_lp, p[:K]) < v - eps:
                 added = True
             elif r_s is not r_lp:
                 br = learner_response(q_pad(r_lp, sets.sizes[1]))
-                lo = br.value + _k._dot(r_lp, p[:K])
+                lo = br.value + dot(r_lp, p[:K])
                 if lo > best_lo:
                     best_lo, r_c = lo, r_lp
                 if lo < v - eps:
@@ -117,3 +122,7 @@ def _stabilized(sets: StrategySets, sub: _Subgame, w: np.ndarray, adversary_resp
     p = psi()
     value = float(q_c @ sets.losses[: q_c.size, : r_c.size] @ r_c + r_c @ p[: r_c.size])
     return value, q_c, r_c, best_lo, best_up, it, converged, message
+
+
+def _np_dot(a: np.ndarray, b: np.ndarray) -> float:
+    return float(a @ b)

@@ -156,7 +156,10 @@ class _Subgame:
             sets.lp = None
 
     def psi(self) -> np.ndarray:
-        return _row_dots(self.sets.adversary_features.view, self.w)
+        # Summed as the compiled loop sums it where that loop can run (sets.fused), else BLAS.
+        if self.sets._fused:
+            return _row_dots(self.sets.adversary_features.view, self.w)
+        return self.sets.adversary_features.view @ self.w
 
     def reset_psi(self) -> None:
         """After pruning (the HiGHS model, if any, was rebuilt with psi = 0)."""
