@@ -439,6 +439,30 @@ def _normalise_mixture(total, numerator, policies, weights):
                 nts[a] = nts[a] / z
 
 
+@_jit
+def _mixture_stored(policies, weights, stored, n_actions, markov):
+    """:func:`mixture` from stored marginals, in one call (the same steps as the Python
+    loop there: 20-30 us less per small game)."""
+    T, S = policies.shape[1], policies.shape[2]
+    total = np.zeros((T, S))
+    numerator = np.zeros((T, S, n_actions) if markov else (1, 1, 1))
+    n = 0
+    for j in range(weights.shape[0]):
+        if weights[j] > 0:
+            n += 1
+    support = np.empty(n, np.intp)
+    n = 0
+    for j in range(weights.shape[0]):
+        if weights[j] > 0:
+            support[n] = j
+            n += 1
+            _accumulate(policies[j], stored[j].reshape((T, S)), weights[j], total, numerator,
+                        markov)
+    if markov:
+        _normalise_mixture(total, numerator, policies[support], weights[support])
+    return total, numerator
+
+
 def mixture(succ, prob, tv, initial, policies, weights, n_actions: int, markov: bool,
             stored=None):
     """Marginals (T, S) of a mixture of deterministic policies and, with ``markov``, the Markov
@@ -447,6 +471,10 @@ def mixture(succ, prob, tv, initial, policies, weights, n_actions: int, markov: 
     ``stored``: the policies' marginals, (J, T * S), when the caller keeps them (the strategy
     sets of a loss without groups or factors do): no forward pass then."""
     T, S = policies.shape[1:]
+    if stored is not None:
+        total, numerator = _mixture_stored(policies, np.ascontiguousarray(weights, np.float64),
+                                           stored, n_actions, markov)
+        return total, numerator if markov else None
     total = np.zeros((T, S))
     numerator = np.zeros((T, S, n_actions) if markov else (1, 1, 1))
     support = np.flatnonzero(weights > 0)

@@ -66,6 +66,13 @@ class StateLoss:
             self._factors = _low_rank(self.matrix)
         return self._factors
 
+    def transposed(self) -> np.ndarray:
+        """The (G_l, G_d) transposed group matrix, contiguous (kept: solves of the same task
+        share it)."""
+        if getattr(self, '_transposed', None) is None:
+            self._transposed = np.ascontiguousarray(self.matrix.T)
+        return self._transposed
+
     def dense(self) -> np.ndarray:
         """The full (S_d, S_l) matrix (for tests and small problems)."""
         L = self.matrix

@@ -73,7 +73,6 @@ class StrategySets:
                        and loss.learner_groups is None and type(features) is Features
                        and self.learner_policies.view.dtype == np.int8
                        and self.adversary_policies.view.dtype == np.int8)
-        self._loss_t = None
         self._payoffs = _Payoffs()           # l[j, k]
         self.age_learner: list = []          # insertion counter, to keep the newest on pruning
         self.age_adversary: list = []
@@ -155,9 +154,7 @@ class StrategySets:
 
     def loss_transposed(self) -> np.ndarray:
         """The (S_l, S_d) transposed loss matrix, contiguous (for the fused kernels)."""
-        if self._loss_t is None:
-            self._loss_t = np.ascontiguousarray(self.loss.matrix.T)
-        return self._loss_t
+        return self.loss.transposed()
 
     def _buffers(self, n_learner: int, n_adversary: int) -> tuple:
         return (self.learner_policies.reserve(n_learner), self.learner_reduced.reserve(n_learner),
