@@ -6,7 +6,8 @@ The ten 9x9 games of ``bench_speed.py --sections grid`` solved with ``max_iter``
 unlimited, each ``--reps`` times, by every loop the imported code has (``loop='compiled'``
 and ``'python'``; older code: its only loop). Prints the median solve time per setting; the
 difference between ``max_iter`` 2 and 1 is one iteration, the time at 1 minus that the fixed
-cost (validation, seeds, result). With ``--code DIR`` another checkout is measured (e.g.
+cost (validation, seeds, result). ``--size N``: ten other games on an N x N grid (same
+settings). Responses on one thread (as ``threads='auto'`` below 31x31). With ``--code DIR`` another checkout is measured (e.g.
 ``git archive REV | tar -x -C DIR``). Prints figures, asserts nothing.
 """
 import argparse
@@ -47,6 +48,8 @@ print(f'code: {Path(aioc_ros.__file__).parent.parent}, {args.size}x{args.size} g
       f'{len(games)} games x {args.reps}')
 for loop in loops:
     kw = {} if loop is None else {'loop': loop}
+    if 'threads' in inspect.signature(solve_game).parameters:
+        kw['threads'] = 1                # both loops on one thread at any size (31x31: 2)
     for g, w in games:
         solve_game(*g, w, **kw)                  # loads the kernels
     cells = {}
