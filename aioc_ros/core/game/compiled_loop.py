@@ -1,9 +1,9 @@
 """The stabilised double oracle of :mod:`.stabilized` as one compiled loop, for small dense games.
 
-On a 9x9 grid game (17 steps, 81 states a side) an iteration's arithmetic (two backward and
-two forward passes, two 17 x 81 x 81 loss products, a subgame of a dozen strategies) takes
-about 150 us, and the Python around it (some 25 calls into numpy, numba and the strategy
-stacks) as much again, plus some 600 us per solve of set-up and seeding. Here the seeds and
+On a 9x9 grid game (17 steps, 81 states a side) an iteration of the Python loop took about
+310 us, of which some 130 us were Python around the arithmetic (some 25 calls into numpy,
+numba and the strategy stacks per iteration), plus some 600 us per solve of set-up, seeding
+and result. Here the seeds and
 the iterations run inside one numba call, on the strategy sets' own buffers (reserved in
 Python, written in place), with the same steps in the same order as the Python loop: the
 compiled subgame simplex with its warm start, the best responses at the (smoothed) subgame
@@ -17,6 +17,11 @@ strategies keep their loss products), dense :class:`Features`, no callback, no p
 one thread, a compiled subgame. Where the subgame outgrows ``COMPILED_MAX_ENTRIES`` (``'auto'``)
 or the compiled simplex fails its check, the loop stops at the start of that iteration and
 :func:`.stabilized._stabilized` continues from there with the same state, with HiGHS.
+
+Cache: numba checks a cached function against its own source file only, and ``_iterate``
+contains compiled code of :mod:`..kernels` and :mod:`..matrix_game`: after editing those,
+touch this file (or delete its ``__pycache__`` entries). A stale cache shows in
+``test/test_core_compiled_loop.py`` as the two loops disagreeing.
 """
 from __future__ import annotations
 
