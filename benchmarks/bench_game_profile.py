@@ -7,7 +7,9 @@ against mixtures and the result's mixtures with timers (exclusive time, about 1 
 and prints microseconds per iteration. ``grid``: the 10 9x9 games of ``bench_speed.py``, 20
 times; ``camera-median`` / ``camera-max``: the first training bag at w scale 0.03 (17
 iterations) / 0.01 (98-99 iterations), 3 times. ``--code DIR`` profiles another checkout
-(e.g. ``git archive REV | tar -x -C DIR``). Prints figures, asserts nothing.
+(e.g. ``git archive REV | tar -x -C DIR``). The Python loop is profiled (``loop='python'`` where
+the code has the option): the compiled loop of small dense games has no phases to wrap (see
+``bench_game_iteration.py`` for its cost per iteration). Prints figures, asserts nothing.
 """
 import sys
 import time
@@ -63,12 +65,14 @@ else:
     pick = {'camera-median': [2], 'camera-max': [1]}[kind]     # scale 0.03 (17 it), 0.01 (99 it)
     games = [(g, ws[i]) for i in pick]
     reps = 3
-for gm, w in games: solve_game(*gm, w)
+import inspect  # noqa: E402
+loop_kw = {'loop': 'python'} if 'loop' in inspect.signature(solve_game).parameters else {}
+for gm, w in games: solve_game(*gm, w, **loop_kw)
 acc.clear()
 total = 0.0; its = 0
 for _ in range(reps):
     for gm, w in games:
-        t = time.perf_counter(); r = solve_game(*gm, w); total += time.perf_counter() - t; its += r.iterations
+        t = time.perf_counter(); r = solve_game(*gm, w, **loop_kw); total += time.perf_counter() - t; its += r.iterations
 n = reps * len(games)
 print(f'{kind}: {n} solves, {its / n:.1f} iterations per solve, {1e3 * total / n:.2f} ms per solve, {1e6 * total / its:.0f} us per iteration')
 for k, v in sorted(acc.items(), key=lambda x: -x[1]):
