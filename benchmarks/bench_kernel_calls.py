@@ -8,7 +8,8 @@ against the dense BLAS product), its payoff column as J dot products one at a ti
 per pass (``kernels.dots``), and a whole new strategy (``kernels.new_adversary``); BLAS on
 one thread, as in solve_game. Kernels
 the imported code lacks (``--code`` of an older checkout) are skipped. Best of 5 repeats of
-1000 calls, in microseconds. Prints figures, asserts nothing.
+1000 calls, in microseconds; and the cost of the `one_blas_thread` limit around a call. Prints
+figures, asserts nothing.
 """
 import argparse
 import sys
@@ -88,3 +89,15 @@ if hasattr(K, 'new_adversary') and sets._fused:
     Kn = sets.sizes[1]
     print('  a new adversary strategy, kernels.new_adversary: '
           f'{us(lambda: K.new_adversary(p, *d._kernel_args, d.initial, L, phi, False, w, b[1], J, b[3], b[4], b[5], b[6], b[7], Kn)):.1f}')
+
+from aioc_ros.core._blas import one_blas_thread  # noqa: E402
+
+
+@one_blas_thread
+def _nothing():
+    return None
+
+
+_nothing()
+print(f'  one_blas_thread around a call that does nothing: '
+      f'{1e6 * min(timeit.repeat(_nothing, number=2000, repeat=5)) / 2000:.1f}')
