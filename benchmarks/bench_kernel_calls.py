@@ -55,7 +55,8 @@ def us(f):
 reward = rng.normal(size=(T, S))
 policy = np.empty((T, S), np.int8)
 values = np.empty(S)
-print(f'  backward pass: {us(lambda: K._backward(*d._kernel_args, reward, 1.0, d._mask_t, policy, values)):.1f}')
+backward = us(lambda: K._backward(*d._kernel_args, reward, 1.0, d._mask_t, policy, values))
+print(f'  backward pass: {backward:.1f}')
 p = np.ascontiguousarray(sets.adversary_policies.view[-1], dtype=np.int8)
 m = np.empty((T, S))
 m[0] = d.initial
@@ -79,16 +80,21 @@ def one_at_a_time(A, n, b, out):
         out[j] = x
 
 
-print(f'  payoff column ({J} dot products of {part.size}), BLAS: {us(lambda: reduced @ part):.1f}')
-print(f'  payoff column, one running sum per dot: {us(lambda: one_at_a_time(reduced, J, part, col)):.1f}')
+print(f'  payoff column ({J} dot products of {part.size}), BLAS: '
+      f'{us(lambda: reduced @ part):.1f}')
+print('  payoff column, one running sum per dot: '
+      f'{us(lambda: one_at_a_time(reduced, J, part, col)):.1f}')
 if hasattr(K, 'dots'):
-    print(f'  payoff column, kernels.dots (four per pass): {us(lambda: K.dots(reduced, J, part, col)):.1f}')
+    print('  payoff column, kernels.dots (four per pass): '
+          f'{us(lambda: K.dots(reduced, J, part, col)):.1f}')
 if hasattr(K, 'new_adversary') and sets._fused:
     b = sets._buffers(J + 1, sets.sizes[1] + 1)
     phi = t.features.phi[None]
     Kn = sets.sizes[1]
-    print('  a new adversary strategy, kernels.new_adversary: '
-          f'{us(lambda: K.new_adversary(p, *d._kernel_args, d.initial, L, phi, False, w, b[1], J, b[3], b[4], b[5], b[6], b[7], Kn)):.1f}')
+    args_ = (p, *d._kernel_args, d.initial, L, phi, False, w, b[1], J, b[3], b[4], b[5], b[6],
+             b[7], Kn)
+    print(f'  a new adversary strategy, kernels.new_adversary: '
+          f'{us(lambda: K.new_adversary(*args_)):.1f}')
 
 from aioc_ros.core._blas import one_blas_thread  # noqa: E402
 
