@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 import highspy
 import numpy as np
 
+from ..kernels import row_dots as _row_dots
 from ..matrix_game import OPTIMAL as _OPTIMAL, _simplex
 
 if TYPE_CHECKING:
@@ -155,6 +156,9 @@ class _Subgame:
             sets.lp = None
 
     def psi(self) -> np.ndarray:
+        # Summed as the compiled loop sums it where that loop can run (sets.fused), else BLAS.
+        if self.sets._fused:
+            return _row_dots(self.sets.adversary_features.view, self.w)
         return self.sets.adversary_features.view @ self.w
 
     def reset_psi(self) -> None:
