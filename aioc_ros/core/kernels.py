@@ -353,6 +353,23 @@ def feature_reward(phi, tv_phi, w, T):
 
 
 @_jit
+def _new_strategy(policy, succ, prob, tv, initial, loss, other_reduced, n_other, policies,
+                  reduced, partner, payoff, i):
+    """The part of a new strategy ``i`` both sides share: the policy into ``policies[i]``, its
+    marginals into ``reduced[i]`` (returned as (T, S)), their product with ``loss`` into
+    ``partner[i]`` and the payoffs against the other side's first ``n_other`` strategies
+    into ``payoff``."""
+    T, S = policy.shape
+    policies[i] = policy
+    m = reduced[i].reshape((T, S))
+    m[0] = initial
+    _forward_deterministic(succ, prob, tv, policies[i], m)
+    loss_product(m, loss, partner[i].reshape((T, loss.shape[1])))
+    dots(other_reduced, n_other, partner[i], payoff)
+    return m
+
+
+@_jit
 def new_adversary(policy, succ, prob, tv, initial, L, phi, tv_phi, w, learner_reduced, J,
                   policies, reduced, partner, features, payoffs, k):
     """Everything a new adversary strategy ``k`` needs, in one call, for a loss over states
@@ -362,12 +379,8 @@ def new_adversary(policy, succ, prob, tv, initial, L, phi, tv_phi, w, learner_re
     into ``features[k]``; returns ``psi_k = w . E[sum_t phi]``. ``phi`` is (T, S, n) or,
     stationary (``tv_phi`` False), (1, S, n)."""
     T, S = policy.shape
-    policies[k] = policy
-    m = reduced[k].reshape((T, S))
-    m[0] = initial
-    _forward_deterministic(succ, prob, tv, policies[k], m)
-    loss_product(m, L, partner[k].reshape((T, L.shape[1])))
-    dots(learner_reduced, J, partner[k], payoffs[:, k])
+    m = _new_strategy(policy, succ, prob, tv, initial, L, learner_reduced, J, policies,
+                      reduced, partner, payoffs[:, k], k)
     f = features[k]
     f[:] = 0.0
     if tv_phi:
@@ -394,13 +407,8 @@ def new_learner(policy, succ, prob, tv, initial, LT, adversary_reduced, K, polic
     """As :func:`new_adversary` for a new learner strategy ``j``: ``ml @ L^T`` (``LT`` is the
     transposed loss, contiguous) into ``partner[j]`` and its payoff row against the first K
     adversary strategies into ``payoffs[j, :K]``."""
-    T, S = policy.shape
-    policies[j] = policy
-    m = reduced[j].reshape((T, S))
-    m[0] = initial
-    _forward_deterministic(succ, prob, tv, policies[j], m)
-    loss_product(m, LT, partner[j].reshape((T, LT.shape[1])))
-    dots(adversary_reduced, K, partner[j], payoffs[j])
+    _new_strategy(policy, succ, prob, tv, initial, LT, adversary_reduced, K, policies, reduced,
+                  partner, payoffs[j], j)
 
 
 @_jit
