@@ -87,7 +87,7 @@ print('  payoff column, one running sum per dot: '
 if hasattr(K, 'dots'):
     print('  payoff column, kernels.dots (four per pass): '
           f'{us(lambda: K.dots(reduced, J, part, col)):.1f}')
-if hasattr(K, 'new_adversary') and sets._fused:
+if hasattr(K, 'new_adversary') and sets.fused:
     b = sets._buffers(J + 1, sets.sizes[1] + 1)
     phi = t.features.phi[None]
     Kn = sets.sizes[1]

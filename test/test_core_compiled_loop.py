@@ -221,7 +221,7 @@ def test_fused_strategy_sets_keep_the_payoffs_of_the_general_path(rng):
     (g, w), = grid_games(rng, 1)
     res = solve_game(*g, w)
     ref = solve_game(*g, w, kernels='numpy', loop='python')
-    assert res.strategies._fused and not ref.strategies._fused
+    assert res.strategies.fused and not ref.strategies.fused
     assert res.value == pytest.approx(ref.value, abs=1e-9)
     from aioc_ros.core import StrategySets
     d, lr, loss, feats = g

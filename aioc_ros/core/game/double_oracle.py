@@ -327,10 +327,10 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
 
 
 def _feature_reward(sets: StrategySets, w: np.ndarray) -> np.ndarray:
-    """``phi . w`` over (T, S_d); on sets the compiled loop can run (``_fused``) summed as that
+    """``phi . w`` over (T, S_d); on sets the compiled loop can run (``fused``) summed as that
     loop sums it, so that the Python loop takes the same decisions to the last bit."""
     T = sets.demonstrator.horizon
-    if sets._fused:
+    if sets.fused:
         phi = sets.features.phi
         return _k.feature_reward(phi if phi.ndim == 3 else phi[None], phi.ndim == 3,
                                  np.ascontiguousarray(w, dtype=np.float64), T)
@@ -340,7 +340,7 @@ def _feature_reward(sets: StrategySets, w: np.ndarray) -> np.ndarray:
 def _loop_sums(sets: StrategySets, process: DecisionProcess, br: BestResponse) -> BestResponse:
     """The best response with its value summed as the compiled loop sums it, on the sets
     that loop can run (see :func:`_feature_reward`); else as it is."""
-    if not sets._fused:
+    if not sets.fused:
         return br
     return replace(br, value=_k._dot(process.initial, br.values))
 

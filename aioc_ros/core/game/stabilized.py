@@ -45,12 +45,8 @@ def _stabilized(sets: StrategySets, sub: _Subgame, w: np.ndarray, adversary_resp
     # Where the compiled loop can run this game (fused sets), the small reductions are summed
     # as it sums them (kernels._dot), so that both loops take the same decisions to the last
     # bit; elsewhere by numpy, as before.
-    dot = _k._dot if sets._fused else _np_dot
-
-    def psi():
-        if sets._fused:
-            return _k.row_dots(sets.adversary_features.view, w)
-        return sets.adversary_features.view @ w
+    dot = _k._dot if sets.fused else _np_dot
+    psi = sub.psi                     # the subgame's psi: summed the same way
 
     for it in range(first, max_iter + 1):
         out = sub.solve()

@@ -69,7 +69,7 @@ class StrategySets:
         # A loss over states and dense features (the grids): each new strategy's marginals,
         # loss product, payoff row or column and feature expectation are one compiled call
         # (kernels.new_learner / new_adversary), as in the compiled loop (compiled_loop.py).
-        self._fused = (self._partners and loss.demonstrator_groups is None
+        self.fused = (self._partners and loss.demonstrator_groups is None
                        and loss.learner_groups is None and type(features) is Features
                        and self.learner_policies.view.dtype == np.int8
                        and self.adversary_policies.view.dtype == np.int8)
@@ -177,7 +177,7 @@ class StrategySets:
         """Room for ``n_learner`` and ``n_adversary`` strategies; returns the buffers a
         compiled loop writes in place: learner policies, marginals, loss products, ages;
         adversary policies, marginals, loss products, feature expectations, ages; payoffs.
-        :meth:`commit` then records how many were written. Only for ``_fused`` sets."""
+        :meth:`commit` then records how many were written. Only for ``fused`` sets."""
         ages = []
         for n, old in ((n_learner, self.age_learner), (n_adversary, self.age_adversary)):
             a = np.zeros(n, np.int64)
@@ -196,7 +196,7 @@ class StrategySets:
 
     def _fused_policy(self, policy: np.ndarray, process: DecisionProcess):
         """The policy as the fused kernels take it (int8 (T, S)), or None for the general path."""
-        if self._fused and policy.shape == (process.horizon, process.n_states) \
+        if self.fused and policy.shape == (process.horizon, process.n_states) \
                 and policy.dtype.kind in 'iu':
             return np.ascontiguousarray(policy, dtype=np.int8)
         return None

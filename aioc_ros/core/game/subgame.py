@@ -157,7 +157,7 @@ class _Subgame:
 
     def psi(self) -> np.ndarray:
         # Summed as the compiled loop sums it where that loop can run (sets.fused), else BLAS.
-        if self.sets._fused:
+        if self.sets.fused:
             return _row_dots(self.sets.adversary_features.view, self.w)
         return self.sets.adversary_features.view @ self.w
 
