@@ -34,6 +34,7 @@ from .. import kernels as _k
 from ..kernels import jit_cached as _jit
 from ..matrix_game import OPTIMAL as _OPTIMAL, _simplex
 from ..structures import Features
+from .stabilized import centre_value
 from .strategy_sets import StrategySets
 from .subgame import COMPILED_MAX_ENTRIES
 
@@ -143,8 +144,7 @@ def stabilized_compiled(sets: StrategySets, w: np.ndarray, tol: float, max_iter:
         converged, message = False, 'no best response improves the subgame (LP accuracy limit)'
     else:
         converged, message, it = False, f'max_iter={max_iter} reached', max_iter
-    p = _k.row_dots(sets.adversary_features.view, w)
-    value = float(q_c @ sets.losses[: q_c.size, : r_c.size] @ r_c + r_c @ p[: r_c.size])
+    value = centre_value(sets, _k.row_dots(sets.adversary_features.view, w), q_c, r_c)
     return CompiledRun(result=(value, q_c, r_c, best_lo, best_up, it, converged, message))
 
 

@@ -115,9 +115,12 @@ def _stabilized(sets: StrategySets, sub: _Subgame, w: np.ndarray, adversary_resp
         message = f'max_iter={max_iter} reached'
     if q_c is None:
         return np.nan, None, None, np.nan, np.nan, it, False, message
-    p = psi()
-    value = float(q_c @ sets.losses[: q_c.size, : r_c.size] @ r_c + r_c @ p[: r_c.size])
-    return value, q_c, r_c, best_lo, best_up, it, converged, message
+    return centre_value(sets, psi(), q_c, r_c), q_c, r_c, best_lo, best_up, it, converged, message
+
+
+def centre_value(sets: StrategySets, psi: np.ndarray, q_c: np.ndarray, r_c: np.ndarray) -> float:
+    """The payoff of the two centres (the value a stabilised run returns, inside its bracket)."""
+    return float(q_c @ sets.losses[: q_c.size, : r_c.size] @ r_c + r_c @ psi[: r_c.size])
 
 
 def _np_dot(a: np.ndarray, b: np.ndarray) -> float:
