@@ -279,3 +279,92 @@ def test_mix_expand_equals_the_numpy_weighted_sum(rng):
                                     np.zeros((1, 1)) if plus is None else plus, plus is not None)
                 np.testing.assert_allclose(out, base if plus is None else base + plus,
                                            atol=1e-12)
+
+
+@pytest.mark.parametrize('K', [1, 3])
+def test_reached_moments_equal_the_dense_products(rng, K):
+    """A strategy's loss and feature moments from the pass over reached states only: the
+    same sums as over the dense marginals (states in order), also for stochastic dynamics,
+    a spread initial distribution and int8 policies."""
+    from aioc_ros.core import kernels as _k
+    for _ in range(10):
+        S, A, T = int(rng.integers(3, 30)), int(rng.integers(2, 5)), int(rng.integers(1, 20))
+        p = random_masked_process(rng, S, A, T, K, rng.random() < 0.5)
+        if rng.random() < 0.5:
+            p = p.with_initial(int(rng.integers(0, S)))
+        U, F = rng.normal(size=(S, 3)), rng.normal(size=(S, int(rng.integers(0, 4))))
+        for policy in (p.best_response(rng.normal(size=(T, S))).policy,
+                       p.best_response(rng.normal(size=(T, S)), policy_dtype=np.int8).policy):
+            m = p.marginals(policy, kernels='numpy')
+            mom, fm = _k.reached_moments(*p._kernel_args, p.initial, policy, U, F)
+            np.testing.assert_array_equal(mom, _k.reached_product(m, U))
+            np.testing.assert_allclose(mom, m @ U, atol=1e-12)
+            np.testing.assert_allclose(fm, m @ F, atol=1e-12)
+
+
+def test_factored_loss_sets_equal_the_numpy_sets(rng):
+    """A low-rank grouped loss (the camera's squared pan difference) with product features:
+    the sets' moments from reached states give the reference's payoffs, feature expectations
+    and rewards, and the game its value."""
+    for _ in range(4):
+        T, S, A, G = int(rng.integers(3, 12)), 24, 3, 12
+        d = random_masked_process(rng, S, A, T, int(rng.integers(1, 3)), rng.random() < 0.5)
+        d = d.with_initial(int(rng.integers(0, S)))
+        groups = rng.integers(0, G, S)
+        level = np.arange(G, dtype=float)
+        loss = StateLoss((level[:, None] - level[None, :]) ** 2 / G ** 2, groups, groups)
+        assert loss.factors() is not None
+        feats = ProductFeatures(rng.normal(size=(T, 2)), rng.normal(size=(S, 3)))
+        w = rng.normal(size=feats.n_features)
+        sets = {k: StrategySets(d, d, loss, feats, kernels=k) for k in ('numba', 'numpy')}
+        policies = [d.best_response(rng.normal(size=(T, S)), policy_dtype=np.int8).policy
+                    for _ in range(5)]
+        for p in policies:
+            for s in sets.values():
+                s.add_adversary(p, w)
+                s.add_learner(p)
+        a, b = sets['numba'], sets['numpy']
+        assert a.factored and not b.factored
+        np.testing.assert_allclose(a.losses, b.losses, atol=1e-12)
+        np.testing.assert_allclose(a.adversary_features.view, b.adversary_features.view,
+                                   atol=1e-12)
+        q = rng.dirichlet(np.ones(len(policies)))
+        plus = feats.reward(w, T)
+        np.testing.assert_allclose(a.adversary_reward(q, plus=plus),
+                                   b.adversary_reward(q, plus=plus), atol=1e-12)
+        np.testing.assert_allclose(a.learner_cost(q), b.learner_cost(q), atol=1e-12)
+        fast = solve_game(d, d, loss, feats, w, tol=1e-10)
+        ref = solve_game(d, d, loss, feats, w, tol=1e-10, kernels='numpy')
+        assert fast.value == pytest.approx(ref.value, abs=1e-9)
+
+
+def test_best_response_policy_dtype_keeps_the_policy(rng):
+    for _ in range(5):
+        S, A, T = int(rng.integers(3, 30)), int(rng.integers(2, 6)), int(rng.integers(1, 20))
+        p = random_masked_process(rng, S, A, T, int(rng.integers(1, 3)), rng.random() < 0.5)
+        r = np.round(rng.normal(size=(T, S)))           # ties
+        for kernels in ('numba', 'numpy'):
+            wide = p.best_response(r, kernels=kernels)
+            small = p.best_response(r, kernels=kernels, policy_dtype=np.int8)
+            assert wide.policy.dtype == np.intp and small.policy.dtype == np.int8
+            np.testing.assert_array_equal(wide.policy, small.policy)
+            assert small.value == wide.value
+
+
+def test_stacks_of_large_rows_keep_every_row_through_growth_and_reserve(rng):
+    from aioc_ros.core.game.stacks import _Stack, solve_rows
+    rows = rng.integers(0, 5, (300, 400, 350)).astype(np.int8)      # 140 kB rows: 'large'
+    assert solve_rows(rows.shape[1:], np.int8) == 30                # 4 MiB of them
+    assert solve_rows((17, 81), np.int8) == 4                       # a 9x9 grid's
+    s = _Stack(rows.shape[1:], np.int8)
+    assert s.dtype == np.int8 and s._large
+    for i, x in enumerate(rows[:200]):
+        s.append(x)
+        assert s.n == i + 1
+    buf = s.reserve(260)
+    assert buf.shape[0] >= 260
+    buf[200:260] = rows[200:260]
+    s.n = 260
+    np.testing.assert_array_equal(s.view, rows[:260])
+    s.keep(np.arange(0, 260, 2))
+    np.testing.assert_array_equal(s.view, rows[:260:2])

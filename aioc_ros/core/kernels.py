@@ -95,6 +95,10 @@ def _backward(succ, prob, tv, reward, sign, mask_t, policy, value_out):
     A, K = succ.shape[1], succ.shape[3]
     value = np.empty(S)
     best = np.empty(S)
+    # The best actions of a step are kept in machine integers and copied to the policy's
+    # type once per step: selecting into an int8 row in the inner loop made the camera's
+    # pass 25% slower (1.42 against 1.15 ms).
+    pol = np.empty(S, np.intp)
     for s in range(S):
         value[s] = sign * reward[T - 1, s]
         a0 = 0
@@ -103,7 +107,6 @@ def _backward(succ, prob, tv, reward, sign, mask_t, policy, value_out):
         policy[T - 1, s] = a0
     for t in range(T - 2, -1, -1):
         st = t if tv else 0
-        pol = policy[t]
         for s in range(S):
             best[s] = -np.inf
             pol[s] = 0
@@ -121,6 +124,8 @@ def _backward(succ, prob, tv, reward, sign, mask_t, policy, value_out):
                 _q_row(sa, pa, ma, value, best, pol, a, K)
         for s in range(S):
             value[s] = best[s] + sign * reward[t, s]
+        for s in range(S):
+            policy[t, s] = pol[s]
     value_out[:] = value
 
 
@@ -204,6 +209,98 @@ def marginals(succ: np.ndarray, prob: np.ndarray, tv: bool, initial: np.ndarray,
     else:
         _forward_stochastic(succ, prob, tv, np.ascontiguousarray(policy, dtype=np.float64), m)
     return m
+
+
+@_jit
+def reached_product(m, factors):
+    """``m @ factors``, (T, S) marginals times (S, r) per-state factors, over the reached states
+    only. A deterministic policy from one start state reaches one state per step (the camera:
+    422 of 128,710 entries), where BLAS multiplied every zero: 110 us against a few here for
+    the moments of each new camera strategy. Unreached states add exact zeros, so skipping
+    them changes no sum; the reached ones are added in state order."""
+    T, S = m.shape
+    r = factors.shape[1]
+    out = np.zeros((T, r))
+    for t in range(T):
+        for s in range(S):
+            x = m[t, s]
+            if x != 0.0:
+                for i in range(r):
+                    out[t, i] += x * factors[s, i]
+    return out
+
+
+@_jit
+def reached_moments(succ, prob, tv, initial, policy, U, F):
+    """A deterministic (T, S) policy's moments ``m @ U`` (T, r) and ``m @ F`` (T, J) without its
+    (T, S) marginals: a forward pass over the reached states only (kept sorted, so each sum
+    and each successor's mass is added in state order, as the dense pass and
+    :func:`reached_product` add them). The camera's factored loss and product features need
+    nothing else of a new strategy; its policies reach one state per step, so this is
+    T steps of a few operations where the dense pass, the moments and the features each
+    swept all T x S = 128,710 entries (about 100 us each)."""
+    T, S = policy.shape
+    K = succ.shape[3]
+    r, nf = U.shape[1], F.shape[1]
+    mom = np.zeros((T, r))
+    fm = np.zeros((T, nf))
+    cur = np.zeros(S)
+    nxt = np.zeros(S)
+    seen = np.zeros(S, np.bool_)
+    front = np.empty(S, np.intp)
+    new = np.empty(S, np.intp)
+    n = 0
+    for s in range(S):
+        if initial[s] != 0.0:
+            cur[s] = initial[s]
+            front[n] = s
+            n += 1
+    for t in range(T):
+        for i in range(n):
+            s = front[i]
+            x = cur[s]
+            if x != 0.0:            # as the dense passes: unreached adds nothing
+                for k in range(r):
+                    mom[t, k] += x * U[s, k]
+                for k in range(nf):
+                    fm[t, k] += x * F[s, k]
+        if t == T - 1:
+            break
+        st = t if tv else 0
+        m = 0
+        for i in range(n):
+            s = front[i]
+            x = cur[s]
+            cur[s] = 0.0
+            if x == 0.0:
+                continue
+            a = policy[t, s]
+            for k in range(K):
+                s2 = succ[st, a, s, k]
+                if K == 1:                    # as the dense pass: the probability is 1
+                    nxt[s2] += x
+                else:
+                    nxt[s2] += x * prob[st, a, s, k]
+                if not seen[s2]:
+                    seen[s2] = True
+                    new[m] = s2
+                    m += 1
+        if m <= 16:                 # insertion sort: the frontier is one state or a few
+            for i in range(1, m):
+                x = new[i]
+                j = i - 1
+                while j >= 0 and new[j] > x:
+                    new[j + 1] = new[j]
+                    j -= 1
+                new[j + 1] = x
+        else:
+            new[:m] = np.sort(new[:m])
+        for i in range(m):
+            seen[new[i]] = False
+        n = m
+        front, new = new, front
+        cur, nxt = nxt, cur
+    return mom, fm
 
 
 @_jit
@@ -430,16 +527,25 @@ def _normalise_mixture(total, numerator, policies, weights):
     the state mass where the mixture reaches s, else the mixture weights of the support's
     actions there (``policies`` (J, T, S), ``weights`` (J,)). The weights are summed only for
     the unreached states: a second (T, S, A) array for them cost more than the camera game's
-    last iterations (two 4.6 MB arrays zeroed and written per solve)."""
+    last iterations (two 4.6 MB arrays zeroed and written per solve). They are summed policy
+    by policy, each a contiguous (T, S) sweep: with the policies innermost every addition
+    jumped T * S bytes (23 ms of 500 in the hardest camera game); per state the additions
+    are the same, in the same order."""
     T, S, A = numerator.shape
     for t in range(T):
         for s in range(S):
-            nts = numerator[t, s]
             if not total[t, s] > 1e-300:
                 for a in range(A):
-                    nts[a] = 0.0
-                for j in range(weights.shape[0]):
-                    nts[policies[j, t, s]] += weights[j]
+                    numerator[t, s, a] = 0.0
+    for j in range(weights.shape[0]):
+        pj, wj = policies[j], weights[j]
+        for t in range(T):
+            for s in range(S):
+                if not total[t, s] > 1e-300:
+                    numerator[t, s, pj[t, s]] += wj
+    for t in range(T):
+        for s in range(S):
+            nts = numerator[t, s]
             z = 0.0
             for a in range(A):
                 z += nts[a]
@@ -502,13 +608,19 @@ def warm_up() -> None:
     this machine, and in the learner node it delayed the first plan by that much."""
     succ = np.zeros((1, 1, 1, 1), dtype=np.intp)
     prob = np.ones((1, 1, 1, 1))
-    best_response(succ, prob, False, np.zeros((2, 1)), True, np.ones((1, 1), dtype=bool))
+    for dtype in (np.intp, np.int8):           # public default, and the strategy sets' type
+        best_response(succ, prob, False, np.zeros((2, 1)), True, np.ones((1, 1), dtype=bool),
+                      dtype)
     for dtype in (np.intp, np.int8):           # best responses, and the strategy stacks
         marginals(succ, prob, False, np.ones(1), np.zeros((2, 1), dtype=dtype))
         mixture(succ, prob, False, np.ones(1), np.zeros((1, 2, 1), dtype=dtype), np.ones(1), 1,
                 True)
     marginals(succ, prob, False, np.ones(1), np.ones((2, 1, 1)))
     group_sum(np.zeros((1, 1)), np.zeros(1, dtype=np.intp), 1)
+    reached_product(np.zeros((1, 1)), np.zeros((1, 1)))
+    for dtype in (np.intp, np.int8):
+        reached_moments(succ, prob, False, np.ones(1), np.zeros((2, 1), dtype=dtype),
+                        np.zeros((1, 1)), np.zeros((1, 1)))
     expand_add(np.zeros((1, 1)), np.zeros(1, dtype=np.intp), np.zeros((1, 1)), True)
     plus = np.zeros((1, 1))
     for p in (plus, np.broadcast_to(np.zeros(1), (1, 1))):     # dense and stationary rewards

@@ -392,10 +392,12 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         else:
             reward_p, cost_p = reward, cost
         # Column: the adversary's best response to q_n, priced with w.
-        br = d.demonstrator.best_response(reward_p, maximize=True, kernels=kernels)
+        br = d.demonstrator.best_response(reward_p, maximize=True, kernels=kernels,
+                                          policy_dtype=s.adversary_policies.dtype)
         in_set = float(np.max(q @ s.losses + s.adversary_features.view @ w))
         # Row: the learner's best response to r_n (both priced before either set grows).
-        brl = d.learner.best_response(cost_p, maximize=False, kernels=kernels)
+        brl = d.learner.best_response(cost_p, maximize=False, kernels=kernels,
+                                      policy_dtype=s.learner_policies.dtype)
         if a > 0:
             # Whether they price out is decided at the LP's own point.
             at_lp = (float(np.sum(d.demonstrator.marginals(br.policy, kernels=kernels) * reward)),

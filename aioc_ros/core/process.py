@@ -200,20 +200,23 @@ class DecisionProcess:
         return out
 
     def best_response(self, reward: np.ndarray, maximize: bool = True, *,
-                      kernels: str = 'numba') -> BestResponse:
+                      kernels: str = 'numba', policy_dtype=np.intp) -> BestResponse:
         """Best deterministic time-varying policy for a state reward (T, S), by value iteration.
 
         ``maximize=False`` minimises (the reward is then a cost). The value counts the reward of
         every visited state, t = 0 .. T-1, from the initial distribution. Ties go to the lowest
         action index, so the result is reproducible. ``kernels='numpy'`` runs the reference
         implementation instead of the compiled loop (same result to rounding).
+        ``policy_dtype``: the policy's integer type (the solver's strategy sets keep int8
+        policies: a camera policy is then 129 kB, not 1 MB to allocate and convert).
         """
         T, S = self.horizon, self.n_states
         reward = np.asarray(reward, dtype=float)
         if reward.shape != (T, S):
             raise ValueError(f'reward: expected shape (T, S) = {(T, S)}, got {reward.shape}')
         if _k.check_kernels(kernels) == 'numba':
-            policy, values = _k.best_response(*self._kernel_args, reward, maximize, self._mask_t)
+            policy, values = _k.best_response(*self._kernel_args, reward, maximize, self._mask_t,
+                                              policy_dtype)
             return BestResponse(policy, float(self.initial @ values), values)
         sign = 1.0 if maximize else -1.0
         r = reward if maximize else -reward
@@ -233,7 +236,7 @@ class DecisionProcess:
         # At the last step the action has no effect: take the first feasible one.
         q_all[T - 1] = np.where(self.mask.T, 0.0, -np.inf)
         best[T - 1] = 0.0
-        policy = np.full((T, S), A - 1, dtype=np.intp)
+        policy = np.full((T, S), A - 1, dtype=policy_dtype)
         for a in range(A - 2, -1, -1):          # descending, so ties go to the lowest action
             policy[q_all[:, a, :] >= best] = a
         return BestResponse(policy, sign * float(self.initial @ value), sign * value)

@@ -177,6 +177,14 @@ class Features:
             return marginals.sum(axis=0) @ self.phi
         return np.einsum('ts,tsk->k', marginals, self.phi)
 
+    def state_factors(self) -> Optional[np.ndarray]:
+        """``F`` (S, J) such that the expectation is a function of the moments ``m @ F`` (T, J)
+        alone (:meth:`expectation_from_moments`), or None (dense features: not used)."""
+        return None
+
+    def expectation_from_moments(self, moments: np.ndarray) -> np.ndarray:
+        raise NotImplementedError('dense features have no state factors')
+
     def counts(self, states: np.ndarray) -> np.ndarray:
         """Empirical ``sum_t phi[t, s_t]`` of one demonstrated state sequence (T,)."""
         states = np.asarray(states)
@@ -233,8 +241,18 @@ class ProductFeatures(Features):
     def expectation(self, marginals: np.ndarray) -> np.ndarray:
         # States first: (T, S) x (S, J) then (I, T) x (T, J) is T S J + I T J multiplications
         # against I T S + I S J the other way round (the camera: 0.54 M against 1.9 M, once
-        # per new adversary strategy).
-        E = self.time_features.T @ (marginals @ self.state_features)   # (I, J)
+        # per new adversary strategy); the first product over the reached states only (a
+        # deterministic camera policy reaches one state per step).
+        from .kernels import reached_product       # kernels load numba: not at import time
+        m = np.asarray(marginals, dtype=float)
+        return self.expectation_from_moments(reached_product(m, self.state_features))
+
+    def state_factors(self) -> np.ndarray:
+        return self.state_features
+
+    def expectation_from_moments(self, moments: np.ndarray) -> np.ndarray:
+        """The expectation from the state moments ``m @ state_features`` (T, J)."""
+        E = self.time_features.T @ moments                 # (I, J)
         return E[self.pairs[:, 0], self.pairs[:, 1]]
 
     def counts(self, states: np.ndarray) -> np.ndarray:

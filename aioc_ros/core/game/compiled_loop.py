@@ -71,8 +71,8 @@ def reason_not_compiled(sets: StrategySets, method: str, callback, max_strategie
         return 'two response threads'
     if max_iter < 1:
         return 'max_iter < 1'
-    if sets.learner_policies.view.dtype != np.int8 or \
-            sets.adversary_policies.view.dtype != np.int8:
+    if sets.learner_policies.dtype != np.int8 or \
+            sets.adversary_policies.dtype != np.int8:
         return 'more than 127 actions'
     return None
 

@@ -172,7 +172,7 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
         sets = _transfer(sets, demonstrator, learner, loss, features, w, kernels)
     if sets is None:
         sets = StrategySets(demonstrator, learner, loss, features, kernels,
-                            subgame=subgame == 'highs')
+                            subgame=subgame == 'highs', one_solve=True)
         if initial_strategies is not None:
             learners, adversaries = initial_strategies
             for p in adversaries:
@@ -192,14 +192,18 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
             run = stabilized_compiled(sets, w, tol, max_iter, smoothing, smooth_after, subgame)
     if run is None or run.result is None:
         feature_reward = _feature_reward(sets, w)             # (T, S_d), fixed for this w
+    # Best responses in the sets' own compact action type: no conversion on joining them.
+    adversary_dtype = sets.adversary_policies.dtype
+    learner_dtype = sets.learner_policies.dtype
     if run is None:
         if sets.adversary_policies.n == 0:
             # Seed: the adversary that ignores the loss, then the learner's answer to it.
-            sets.add_adversary(demonstrator.best_response(feature_reward, kernels=kernels).policy,
-                               w)
+            sets.add_adversary(demonstrator.best_response(
+                feature_reward, kernels=kernels, policy_dtype=adversary_dtype).policy, w)
         if sets.learner_policies.n == 0:
-            sets.add_learner(learner.best_response(sets.learner_cost(np.array([1.0])),
-                                                   maximize=False, kernels=kernels).policy)
+            sets.add_learner(learner.best_response(
+                sets.learner_cost(np.array([1.0])), maximize=False, kernels=kernels,
+                policy_dtype=learner_dtype).policy)
     sub = None
     if run is None or run.result is None:
         sub = _Subgame(sets, w, subgame)
@@ -208,11 +212,12 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
 
     def adversary_response(q):
         return _loop_sums(sets, demonstrator, demonstrator.best_response(
-            sets.adversary_reward(q, plus=feature_reward), maximize=True, kernels=kernels))
+            sets.adversary_reward(q, plus=feature_reward), maximize=True, kernels=kernels,
+            policy_dtype=adversary_dtype))
 
     def learner_response(r):
         return _loop_sums(sets, learner, learner.best_response(
-            sets.learner_cost(r), maximize=False, kernels=kernels))
+            sets.learner_cost(r), maximize=False, kernels=kernels, policy_dtype=learner_dtype))
 
     def certify():
         """Solve the subgame; both best responses and the bounds they give."""

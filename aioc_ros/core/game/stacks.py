@@ -6,29 +6,50 @@ from __future__ import annotations
 import numpy as np
 
 
+# Large rows: the strategies' (T, S) policies, 129 kB each for the camera. Each growth copies
+# the stack into fresh memory, whose first touch page-faults (ten growths of 3-4 ms each at
+# 1.5x from four rows in the hardest camera game, 130 learner policies), so such stacks grow
+# 2x. A game's own sets (solve_game) start with 4 MiB of them, the size from which numpy asks
+# the kernel for 2 MB pages: a fresh 129 kB row then faults in about 23 us, against 60-90 us
+# in 4 kB pages. Not the sets of fits, which hold one pair per task: 2 MB pages round each
+# stack up, and 800 stacks of five camera policies then took 1.12 GB against 0.68 GB.
+LARGE_ROW = 1 << 16
+HUGE_PAGE_BUFFER = 1 << 22
+
+
+def solve_rows(shape: tuple, dtype) -> int:
+    """Rows a policy stack of one solve starts with: 4 MiB of large rows, else 4."""
+    row = int(np.prod(shape)) * np.dtype(dtype).itemsize
+    return max(4, -(-HUGE_PAGE_BUFFER // row)) if row >= LARGE_ROW else 4
+
+
 class _Stack:
     """A growable stack of equally shaped arrays (amortised O(1) append, O(1) view)."""
 
-    def __init__(self, shape: tuple, dtype=float):
-        self._data = np.empty((4,) + tuple(shape), dtype=dtype)
+    def __init__(self, shape: tuple, dtype=float, rows: int = 4):
+        self._large = int(np.prod(shape)) * np.dtype(dtype).itemsize >= LARGE_ROW
+        self._data = np.empty((max(1, rows),) + tuple(shape), dtype=dtype)
         self.n = 0
 
     def append(self, x: np.ndarray) -> None:
         if self.n == self._data.shape[0]:
-            # 1.5x, not 2x: a camera fit holds hundreds of these stacks of 100-300 kB rows,
-            # and the unused half of doubled capacity was most of its memory.
-            grown = np.empty((self.n + max(4, self.n // 2),) + self._data.shape[1:],
+            grown = np.empty((self._grown(self.n),) + self._data.shape[1:],
                              dtype=self._data.dtype)
             grown[: self.n] = self._data[: self.n]
             self._data = grown
         self._data[self.n] = x
         self.n += 1
 
+    def _grown(self, n: int) -> int:
+        # Small rows 1.5x, not 2x: a camera fit holds hundreds of these stacks, and the unused
+        # half of doubled capacity was most of its memory (when they held full marginals).
+        return 2 * n if self._large else n + max(4, n // 2)
+
     def reserve(self, n: int) -> np.ndarray:
         """Capacity for at least ``n`` entries (grown as by appends); returns the whole buffer,
         for a compiled loop that writes rows ``self.n ..`` in place and then sets ``n``."""
         if n > self._data.shape[0]:
-            grown = np.empty((max(n, self.n + max(4, self.n // 2)),) + self._data.shape[1:],
+            grown = np.empty((max(n, self._grown(self.n)),) + self._data.shape[1:],
                              dtype=self._data.dtype)
             grown[: self.n] = self._data[: self.n]
             self._data = grown
@@ -37,6 +58,10 @@ class _Stack:
     @property
     def view(self) -> np.ndarray:
         return self._data[: self.n]
+
+    @property
+    def dtype(self) -> np.dtype:
+        return self._data.dtype
 
     def keep(self, idx: np.ndarray) -> None:
         k = len(idx)

@@ -11,11 +11,12 @@ from .. import kernels as _k
 from ..kernels import check_kernels
 from ..process import DecisionProcess
 from ..structures import Features, StateLoss
-from .stacks import _Payoffs, _Stack
+from .stacks import _Payoffs, _Stack, solve_rows
 from .subgame import _SubgameLP
 
 
 _NO_BASE = np.zeros((1, 1))
+_NO_FACTORS = np.zeros((1, 0))
 
 
 class StrategySets:
@@ -26,7 +27,8 @@ class StrategySets:
     """
 
     def __init__(self, demonstrator: DecisionProcess, learner: DecisionProcess, loss: StateLoss,
-                 features: Features, kernels: str = 'numba', subgame: bool = True):
+                 features: Features, kernels: str = 'numba', subgame: bool = True,
+                 one_solve: bool = False):
         self.demonstrator, self.learner, self.loss, self.features = demonstrator, learner, loss, features
         self.kernels = check_kernels(kernels)
         T = demonstrator.horizon
@@ -48,10 +50,15 @@ class StrategySets:
         else:
             self._u = self._v = None
             rd, rl = Gd, Gl
-        self.learner_policies = _Stack((T, learner.n_states), _action_dtype(learner.n_actions))
+        # one_solve: the sets of one game (solve_game), not of one task among many (fits):
+        # their policy stacks start with room in 2 MB pages (see stacks.py).
+        shape_l, dtype_l = (T, learner.n_states), _action_dtype(learner.n_actions)
+        shape_d, dtype_d = (T, demonstrator.n_states), _action_dtype(demonstrator.n_actions)
+        self.learner_policies = _Stack(shape_l, dtype_l,
+                                       solve_rows(shape_l, dtype_l) if one_solve else 4)
         self.learner_reduced = _Stack((T * rl,))
-        self.adversary_policies = _Stack((T, demonstrator.n_states),
-                                         _action_dtype(demonstrator.n_actions))
+        self.adversary_policies = _Stack(shape_d, dtype_d,
+                                         solve_rows(shape_d, dtype_d) if one_solve else 4)
         self.adversary_reduced = _Stack((T * rd,))
         self.adversary_features = _Stack((features.n_features,))
         # Without factors (a full-rank loss, e.g. the grid's cell distance) each strategy also
@@ -71,8 +78,8 @@ class StrategySets:
         # (kernels.new_learner / new_adversary), as in the compiled loop (compiled_loop.py).
         self.fused = (self._partners and loss.demonstrator_groups is None
                        and loss.learner_groups is None and type(features) is Features
-                       and self.learner_policies.view.dtype == np.int8
-                       and self.adversary_policies.view.dtype == np.int8)
+                       and self.learner_policies.dtype == np.int8
+                       and self.adversary_policies.dtype == np.int8)
         self._payoffs = _Payoffs()           # l[j, k]
         self.age_learner: list = []          # insertion counter, to keep the newest on pruning
         self.age_adversary: list = []
@@ -145,7 +152,8 @@ class StrategySets:
     def _reduce(self, m: np.ndarray, learner_side: bool) -> np.ndarray:
         """(T, S) marginals of one side -> (T, G) loss-group marginals, or (T, r) moments."""
         if self._u is not None:
-            return m @ (self._v if learner_side else self._u)
+            f = self._v if learner_side else self._u
+            return _k.reached_product(m, f) if self.kernels == 'numba' else m @ f
         loss = self.loss
         groups = loss.learner_groups if learner_side else loss.demonstrator_groups
         if groups is not None and self.kernels == 'numba':
@@ -213,8 +221,9 @@ class StrategySets:
                 self.lp.add_learner(self._payoffs.view[J])
             self.age_learner.append(self._tick())
             return
-        m = _marginals(self.learner, policy, self.kernels)
-        mlg = self._reduce(m, True)
+        sparse = self._reached_moments(policy, True)
+        mlg = sparse[0] if sparse is not None else \
+            self._reduce(_marginals(self.learner, policy, self.kernels), True)
         # l[j, k] for the new row: <Lg^T mdg_k, mlg_j> (or <U^T mdg_k, V^T mlg_j>) over all
         # columns at once.
         partner = mlg if self._u is not None else mlg @ self.loss.matrix.T
@@ -244,11 +253,15 @@ class StrategySets:
                 self.lp.add_adversary(self._payoffs.view[:, K], psi)
             self.age_adversary.append(self._tick())
             return
-        m = _marginals(self.demonstrator, policy, self.kernels)
-        mdg = self._reduce(m, False)
+        sparse = self._reached_moments(policy, False)
+        if sparse is not None:
+            mdg, phi = sparse
+        else:
+            m = _marginals(self.demonstrator, policy, self.kernels)
+            mdg = self._reduce(m, False)
+            phi = self.features.expectation(m)
         partner = mdg if self._u is not None else mdg @ self.loss.matrix
         col = self.learner_reduced.view @ partner.ravel()
-        phi = self.features.expectation(m)
         self.adversary_policies.append(policy)
         self.adversary_reduced.append(mdg.ravel())
         if self._partners:
@@ -258,6 +271,24 @@ class StrategySets:
         if self.lp is not None:
             self.lp.add_adversary(col, float(phi @ weights))
         self.age_adversary.append(self._tick())
+
+    def _reached_moments(self, policy: np.ndarray, learner_side: bool) -> Optional[tuple]:
+        """``(loss moments, feature expectation or None)`` of a new deterministic strategy
+        from one forward pass over its reached states (:func:`kernels.reached_moments`),
+        where the payoffs need only moments: a factored loss and, on the adversary's side,
+        features with state factors (the camera's product features). Else None."""
+        process = self.learner if learner_side else self.demonstrator
+        if self._u is None or self.kernels != 'numba' \
+                or policy.shape != (process.horizon, process.n_states) \
+                or policy.dtype.kind not in 'iu':
+            return None
+        F = None if learner_side else self.features.state_factors()
+        if F is None and not learner_side:
+            return None
+        mom, fm = _k.reached_moments(*process._kernel_args, process.initial, policy,
+                                     self._v if learner_side else self._u,
+                                     _NO_FACTORS if F is None else F)
+        return mom, None if F is None else self.features.expectation_from_moments(fm)
 
     def _tick(self) -> int:
         self._clock += 1
