@@ -45,6 +45,7 @@ setup(
         'tqdm>=4.60',
         'joblib>=1.3',
         'pyyaml>=6',
+        'xxhash>=3',
     ],
     extras_require={
         # ROS 2 Jazzy from PyPI wheels; on a full ROS install rclpy comes from the system.

@@ -296,10 +296,14 @@ def test_reached_moments_equal_the_dense_products(rng, K):
         for policy in (p.best_response(rng.normal(size=(T, S))).policy,
                        p.best_response(rng.normal(size=(T, S)), policy_dtype=np.int8).policy):
             m = p.marginals(policy, kernels='numpy')
-            mom, fm = _k.reached_moments(*p._kernel_args, p.initial, policy, U, F)
+            reward = rng.normal(size=(T, S))
+            mom, fm, value = _k.reached_moments(*p._kernel_args, p.initial, policy, U, F,
+                                                reward, True)
             np.testing.assert_array_equal(mom, _k.reached_product(m, U))
             np.testing.assert_allclose(mom, m @ U, atol=1e-12)
             np.testing.assert_allclose(fm, m @ F, atol=1e-12)
+            assert value == pytest.approx(float(np.sum(m * reward)), abs=1e-12)
+            assert _k.policy_value(p, policy, reward) == value
 
 
 def test_factored_loss_sets_equal_the_numpy_sets(rng):

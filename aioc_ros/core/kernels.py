@@ -70,13 +70,19 @@ def _expected(pa, sa, value, s, K):
 
 
 @_jit
-def _q_row(sa, pa, ma, value, best, pol, a, K):
-    """One action's Q-values over all states, kept where they beat the best so far."""
+def _q_row(sa, pa, ma, value, best, pol, a, K, q):
+    """One action's Q-values over all states, kept where they beat the best so far.
+
+    Two loops: the gathers of the successors' values into ``q``, then the comparisons,
+    which then run over contiguous rows and vectorise (the camera's pass 1.17 -> 0.87 ms;
+    the same values and ties)."""
     for s in range(sa.shape[0]):
-        q = _expected(pa, sa, value, s, K)
+        q[s] = _expected(pa, sa, value, s, K)
+    for s in range(sa.shape[0]):
+        qs = q[s]
         b = best[s]
-        up = ma[s] & (q > b)              # branch-free: the comparison is unpredictable
-        best[s] = q if up else b
+        up = ma[s] & (qs > b)             # branch-free: the comparison is unpredictable
+        best[s] = qs if up else b
         pol[s] = a if up else pol[s]
 
 
@@ -99,6 +105,7 @@ def _backward(succ, prob, tv, reward, sign, mask_t, policy, value_out):
     # type once per step: selecting into an int8 row in the inner loop made the camera's
     # pass 25% slower (1.42 against 1.15 ms).
     pol = np.empty(S, np.intp)
+    q = np.empty(S)
     for s in range(S):
         value[s] = sign * reward[T - 1, s]
         a0 = 0
@@ -113,15 +120,15 @@ def _backward(succ, prob, tv, reward, sign, mask_t, policy, value_out):
         for a in range(A):
             sa, pa, ma = succ[st, a], prob[st, a], mask_t[a]
             if K == 1:
-                _q_row(sa, pa, ma, value, best, pol, a, 1)
+                _q_row(sa, pa, ma, value, best, pol, a, 1, q)
             elif K == 2:
-                _q_row(sa, pa, ma, value, best, pol, a, 2)
+                _q_row(sa, pa, ma, value, best, pol, a, 2, q)
             elif K == 3:
-                _q_row(sa, pa, ma, value, best, pol, a, 3)
+                _q_row(sa, pa, ma, value, best, pol, a, 3, q)
             elif K == 4:
-                _q_row(sa, pa, ma, value, best, pol, a, 4)
+                _q_row(sa, pa, ma, value, best, pol, a, 4, q)
             else:
-                _q_row(sa, pa, ma, value, best, pol, a, K)
+                _q_row(sa, pa, ma, value, best, pol, a, K, q)
         for s in range(S):
             value[s] = best[s] + sign * reward[t, s]
         for s in range(S):
@@ -231,19 +238,21 @@ def reached_product(m, factors):
 
 
 @_jit
-def reached_moments(succ, prob, tv, initial, policy, U, F):
-    """A deterministic (T, S) policy's moments ``m @ U`` (T, r) and ``m @ F`` (T, J) without its
-    (T, S) marginals: a forward pass over the reached states only (kept sorted, so each sum
-    and each successor's mass is added in state order, as the dense pass and
-    :func:`reached_product` add them). The camera's factored loss and product features need
-    nothing else of a new strategy; its policies reach one state per step, so this is
-    T steps of a few operations where the dense pass, the moments and the features each
-    swept all T x S = 128,710 entries (about 100 us each)."""
+def reached_moments(succ, prob, tv, initial, policy, U, F, reward, has_reward):
+    """A deterministic (T, S) policy's moments ``m @ U`` (T, r) and ``m @ F`` (T, J), and with
+    ``has_reward`` its value ``sum(m * reward)``, without its (T, S) marginals: a forward pass
+    over the reached states only (kept sorted, so each sum and each successor's mass is added
+    in state order, as the dense pass and :func:`reached_product` add them). The camera's
+    factored loss and product features need nothing else of a new strategy, and its fit
+    prices with the value; its policies reach one state per step, so this is T steps of a
+    few operations where the dense pass, the moments, the features and the value each swept
+    all T x S = 128,710 entries (about 100 us each)."""
     T, S = policy.shape
     K = succ.shape[3]
     r, nf = U.shape[1], F.shape[1]
     mom = np.zeros((T, r))
     fm = np.zeros((T, nf))
+    value = 0.0
     cur = np.zeros(S)
     nxt = np.zeros(S)
     seen = np.zeros(S, np.bool_)
@@ -264,6 +273,8 @@ def reached_moments(succ, prob, tv, initial, policy, U, F):
                     mom[t, k] += x * U[s, k]
                 for k in range(nf):
                     fm[t, k] += x * F[s, k]
+                if has_reward:
+                    value += x * reward[t, s]
         if t == T - 1:
             break
         st = t if tv else 0
@@ -300,7 +311,18 @@ def reached_moments(succ, prob, tv, initial, policy, U, F):
         n = m
         front, new = new, front
         cur, nxt = nxt, cur
-    return mom, fm
+    return mom, fm, value
+
+
+_NO_FACTORS = np.zeros((1, 0))
+_NO_REWARD = np.zeros((1, 1))
+
+
+def policy_value(process, policy: np.ndarray, reward: np.ndarray) -> float:
+    """``sum(marginals(policy) * reward)`` for a deterministic (T, S) policy, over its reached
+    states (:func:`reached_moments`)."""
+    return reached_moments(*process._kernel_args, process.initial, policy, _NO_FACTORS,
+                           _NO_FACTORS, np.ascontiguousarray(reward, dtype=np.float64), True)[2]
 
 
 @_jit
@@ -620,7 +642,7 @@ def warm_up() -> None:
     reached_product(np.zeros((1, 1)), np.zeros((1, 1)))
     for dtype in (np.intp, np.int8):
         reached_moments(succ, prob, False, np.ones(1), np.zeros((2, 1), dtype=dtype),
-                        np.zeros((1, 1)), np.zeros((1, 1)))
+                        np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((2, 1)), True)
     expand_add(np.zeros((1, 1)), np.zeros(1, dtype=np.intp), np.zeros((1, 1)), True)
     plus = np.zeros((1, 1))
     for p in (plus, np.broadcast_to(np.zeros(1), (1, 1))):     # dense and stationary rewards

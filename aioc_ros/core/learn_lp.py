@@ -23,7 +23,6 @@ so ``F(w) <= mean_n U_n - w . mean c``; the learner's best response L_n to r_n m
 """
 from __future__ import annotations
 
-import hashlib
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -31,7 +30,9 @@ from typing import List, Optional, Sequence, Union
 
 import highspy
 import numpy as np
+import xxhash
 
+from . import kernels as _k
 from ._blas import one_blas_thread
 from .game.double_oracle import _check_game
 from .game.strategy_sets import StrategySets, _fit_horizon
@@ -400,8 +401,8 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
                                       policy_dtype=s.learner_policies.dtype)
         if a > 0:
             # Whether they price out is decided at the LP's own point.
-            at_lp = (float(np.sum(d.demonstrator.marginals(br.policy, kernels=kernels) * reward)),
-                     float(np.sum(d.learner.marginals(brl.policy, kernels=kernels) * cost)))
+            at_lp = (_value(d.demonstrator, br.policy, reward, kernels),
+                     _value(d.learner, brl.policy, cost, kernels))
         else:
             at_lp = (br.value, brl.value)
         if smoothing > 0:
@@ -650,14 +651,20 @@ def _bounds(state: LPState, w: np.ndarray, slack: np.ndarray, c_mean: np.ndarray
     return float(L - state.bound * np.abs(slack).sum()), float(U - w @ c_mean)
 
 
+def _value(process, policy: np.ndarray, reward: np.ndarray, kernels: str) -> float:
+    """A best response's value under another reward (its own pricing point's)."""
+    if kernels == 'numba':
+        return _k.policy_value(process, policy, reward)      # over the reached states only
+    return float(np.sum(process.marginals(policy, kernels=kernels) * reward))
+
+
 def _key(policy: np.ndarray) -> bytes:
-    # A digest: the policies themselves are 100 kB each in the camera fit. Hashed as int8
-    # (the strategy sets' own dtype up to 127 actions) with SHA-1, 3-4x faster than BLAKE2b
-    # over int16, which was 13% of a camera fit (measured: 0.12-0.17 against 0.54 ms per
-    # policy). Not for security; beyond 127 actions wrapped values only merge digests: a
-    # spurious doubling of a limit, no wrong result.
-    return hashlib.sha1(np.ascontiguousarray(policy, dtype=np.int8),
-                        usedforsecurity=False).digest()
+    # A digest: the policies themselves are 129 kB each in the camera fit. Hashed as int8
+    # (the strategy sets' own dtype up to 127 actions) with xxHash's XXH3 (128 bits): 3 us
+    # per camera policy against 84 us for SHA-1, which was 0.3 s of a 6.7 s camera fit (4076
+    # digests, on the thread that updates the LP). Not for security; beyond 127 actions
+    # wrapped values only merge digests: a spurious doubling of a limit, no wrong result.
+    return xxhash.xxh3_128_digest(np.ascontiguousarray(policy, dtype=np.int8))
 
 
 def _delete(state: LPState, dead_cols: list, dead_rows: list) -> None:
@@ -692,13 +699,16 @@ def _remove_tasks(state: LPState, leaving: list) -> None:
 def _prune_task(t: _Task, q_raw: np.ndarray, r_raw: np.ndarray, limit: int,
                 keep_recent: int, dead_cols: list, dead_rows: list, remember: bool = True) -> bool:
     s = t.sets
-    learners, adversaries = s.learner_policies.view.copy(), s.adversary_policies.view.copy()
+    # Views, not copies: pruning moves the kept policies to new buffers and leaves these be.
+    learners, adversaries = s.learner_policies.view, s.adversary_policies.view
     if not s.prune(q_raw, r_raw, limit, keep_recent=keep_recent, rebuild_lp=False):
         return False
     keep_j, keep_k = s.kept
     if remember:
-        t.dropped.update(('learner', _key(p)) for p in np.delete(learners, keep_j, axis=0))
-        t.dropped.update(('adversary', _key(p)) for p in np.delete(adversaries, keep_k, axis=0))
+        for side, policies, keep in (('learner', learners, keep_j),
+                                     ('adversary', adversaries, keep_k)):
+            gone = np.setdiff1d(np.arange(len(policies)), keep)
+            t.dropped.update((side, _key(policies[i])) for i in gone)
     dead_rows.extend(np.delete(np.asarray(t.q_rows), keep_j))
     dead_cols.extend(np.delete(np.asarray(t.r_cols), keep_k))
     t.q_rows = [t.q_rows[i] for i in keep_j]

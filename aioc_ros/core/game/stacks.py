@@ -66,7 +66,7 @@ class _Stack:
     def keep(self, idx: np.ndarray) -> None:
         k = len(idx)
         data = np.empty((k + max(4, k // 2),) + self._data.shape[1:], dtype=self._data.dtype)
-        data[:k] = self._data[idx]
+        np.take(self._data, idx, axis=0, out=data[:k])     # no temporary copy of the rows
         self._data = data
         self.n = k
 

@@ -16,7 +16,6 @@ from .subgame import _SubgameLP
 
 
 _NO_BASE = np.zeros((1, 1))
-_NO_FACTORS = np.zeros((1, 0))
 
 
 class StrategySets:
@@ -285,9 +284,10 @@ class StrategySets:
         F = None if learner_side else self.features.state_factors()
         if F is None and not learner_side:
             return None
-        mom, fm = _k.reached_moments(*process._kernel_args, process.initial, policy,
-                                     self._v if learner_side else self._u,
-                                     _NO_FACTORS if F is None else F)
+        mom, fm, _ = _k.reached_moments(*process._kernel_args, process.initial, policy,
+                                        self._v if learner_side else self._u,
+                                        _k._NO_FACTORS if F is None else F, _k._NO_REWARD,
+                                        False)
         return mom, None if F is None else self.features.expectation_from_moments(fm)
 
     def _tick(self) -> int:
