@@ -238,32 +238,77 @@ def reached_product(m, factors):
 
 
 @_jit
-def reached_moments(succ, prob, tv, initial, policy, U, F, reward, has_reward):
-    """A deterministic (T, S) policy's moments ``m @ U`` (T, r) and ``m @ F`` (T, J), and with
-    ``has_reward`` its value ``sum(m * reward)``, without its (T, S) marginals: a forward pass
-    over the reached states only (kept sorted, so each sum and each successor's mass is added
-    in state order, as the dense pass and :func:`reached_product` add them). The camera's
-    factored loss and product features need nothing else of a new strategy, and its fit
-    prices with the value; its policies reach one state per step, so this is T steps of a
-    few operations where the dense pass, the moments, the features and the value each swept
-    all T x S = 128,710 entries (about 100 us each)."""
-    T, S = policy.shape
-    K = succ.shape[3]
-    r, nf = U.shape[1], F.shape[1]
-    mom = np.zeros((T, r))
-    fm = np.zeros((T, nf))
-    value = 0.0
-    cur = np.zeros(S)
-    nxt = np.zeros(S)
-    seen = np.zeros(S, np.bool_)
-    front = np.empty(S, np.intp)
-    new = np.empty(S, np.intp)
+def _frontier_start(initial, cur, front):
+    """The reached states at t = 0 (ascending) into ``front`` and their mass into ``cur``;
+    returns their number."""
     n = 0
-    for s in range(S):
+    for s in range(initial.shape[0]):
         if initial[s] != 0.0:
             cur[s] = initial[s]
             front[n] = s
             n += 1
+    return n
+
+
+@_jit
+def _frontier_step(succ_t, prob_t, pol_t, front, n, cur, nxt, seen, new):
+    """One step of a forward pass over the reached states only: the mass ``cur`` of the ``n``
+    states in ``front`` (ascending) to their successors in ``nxt`` (as the dense pass adds
+    it: states in order, successors in order; unreached states skipped, which is exact),
+    ``cur`` cleared; the next reached states, ascending, into ``new``. Returns their number."""
+    K = succ_t.shape[2]
+    m = 0
+    for i in range(n):
+        s = front[i]
+        x = cur[s]
+        cur[s] = 0.0
+        if x == 0.0:
+            continue
+        a = pol_t[s]
+        for k in range(K):
+            s2 = succ_t[a, s, k]
+            if K == 1:                    # as the dense pass: the probability is 1
+                nxt[s2] += x
+            else:
+                nxt[s2] += x * prob_t[a, s, k]
+            if not seen[s2]:
+                seen[s2] = True
+                new[m] = s2
+                m += 1
+    if m <= 16:                 # insertion sort: the frontier is one state or a few
+        for i in range(1, m):
+            x = new[i]
+            j = i - 1
+            while j >= 0 and new[j] > x:
+                new[j + 1] = new[j]
+                j -= 1
+            new[j + 1] = x
+    else:
+        new[:m] = np.sort(new[:m])
+    for i in range(m):
+        seen[new[i]] = False
+    return m
+
+
+@_jit
+def reached_moments(succ, prob, tv, initial, policy, U, F, reward, has_reward):
+    """A deterministic (T, S) policy's moments ``m @ U`` (T, r) and ``m @ F`` (T, J), and with
+    ``has_reward`` its value ``sum(m * reward)``, without its (T, S) marginals: a forward pass
+    over the reached states only (:func:`_frontier_step`: each sum in state order, as the
+    dense pass and :func:`reached_product` add them). The camera's factored loss and product
+    features need nothing else of a new strategy, and its fit prices with the value; its
+    policies reach one state per step, so this is T steps of a few operations where the
+    dense pass, the moments, the features and the value each swept all T x S = 128,710
+    entries (about 100 us each)."""
+    T, S = policy.shape
+    r, nf = U.shape[1], F.shape[1]
+    mom = np.zeros((T, r))
+    fm = np.zeros((T, nf))
+    value = 0.0
+    cur, nxt = np.zeros(S), np.zeros(S)
+    seen = np.zeros(S, np.bool_)
+    front, new = np.empty(S, np.intp), np.empty(S, np.intp)
+    n = _frontier_start(initial, cur, front)
     for t in range(T):
         for i in range(n):
             s = front[i]
@@ -278,40 +323,35 @@ def reached_moments(succ, prob, tv, initial, policy, U, F, reward, has_reward):
         if t == T - 1:
             break
         st = t if tv else 0
-        m = 0
-        for i in range(n):
-            s = front[i]
-            x = cur[s]
-            cur[s] = 0.0
-            if x == 0.0:
-                continue
-            a = policy[t, s]
-            for k in range(K):
-                s2 = succ[st, a, s, k]
-                if K == 1:                    # as the dense pass: the probability is 1
-                    nxt[s2] += x
-                else:
-                    nxt[s2] += x * prob[st, a, s, k]
-                if not seen[s2]:
-                    seen[s2] = True
-                    new[m] = s2
-                    m += 1
-        if m <= 16:                 # insertion sort: the frontier is one state or a few
-            for i in range(1, m):
-                x = new[i]
-                j = i - 1
-                while j >= 0 and new[j] > x:
-                    new[j + 1] = new[j]
-                    j -= 1
-                new[j + 1] = x
-        else:
-            new[:m] = np.sort(new[:m])
-        for i in range(m):
-            seen[new[i]] = False
-        n = m
+        n = _frontier_step(succ[st], prob[st], policy[t], front, n, cur, nxt, seen, new)
         front, new = new, front
         cur, nxt = nxt, cur
     return mom, fm, value
+
+
+@_jit
+def _accumulate_reached(succ, prob, tv, initial, policy, weight, total, numerator, markov):
+    """:func:`_accumulate` of a deterministic policy with its marginals from a pass over the
+    reached states: the same additions (unreached states add exact zeros there), without the
+    dense pass and the T x S sweep (a camera mixture's support: 0.2 ms a policy)."""
+    T, S = policy.shape
+    cur, nxt = np.zeros(S), np.zeros(S)
+    seen = np.zeros(S, np.bool_)
+    front, new = np.empty(S, np.intp), np.empty(S, np.intp)
+    n = _frontier_start(initial, cur, front)
+    for t in range(T):
+        for i in range(n):
+            s = front[i]
+            wm = weight * cur[s]
+            total[t, s] += wm
+            if markov:
+                numerator[t, s, policy[t, s]] += wm
+        if t == T - 1:
+            break
+        st = t if tv else 0
+        n = _frontier_step(succ[st], prob[st], policy[t], front, n, cur, nxt, seen, new)
+        front, new = new, front
+        cur, nxt = nxt, cur
 
 
 _NO_FACTORS = np.zeros((1, 0))
@@ -615,9 +655,8 @@ def mixture(succ, prob, tv, initial, policies, weights, n_actions: int, markov: 
     numerator = np.zeros((T, S, n_actions) if markov else (1, 1, 1))
     support = np.flatnonzero(weights > 0)
     for j in support:
-        m = (marginals(succ, prob, tv, initial, policies[j]) if stored is None
-             else stored[j].reshape(T, S))
-        _accumulate(policies[j], m, float(weights[j]), total, numerator, markov)
+        _accumulate_reached(succ, prob, tv, initial, policies[j], float(weights[j]), total,
+                            numerator, markov)
     if not markov:
         return total, None
     _normalise_mixture(total, numerator, policies[support], np.ascontiguousarray(weights[support]))
