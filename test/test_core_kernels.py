@@ -358,7 +358,7 @@ def test_best_response_policy_dtype_keeps_the_policy(rng):
 def test_stacks_of_large_rows_keep_every_row_through_growth_and_reserve(rng):
     from aioc_ros.core.game.stacks import _Stack, solve_rows
     rows = rng.integers(0, 5, (300, 400, 350)).astype(np.int8)      # 140 kB rows: 'large'
-    assert solve_rows(rows.shape[1:], np.int8) == 30                # 4 MiB of them
+    assert solve_rows(rows.shape[1:], np.int8) == 120               # 16 MiB of them
     assert solve_rows((17, 81), np.int8) == 4                       # a 9x9 grid's
     s = _Stack(rows.shape[1:], np.int8)
     assert s.dtype == np.int8 and s._large

@@ -9,16 +9,18 @@ import numpy as np
 # Large rows: the strategies' (T, S) policies, 129 kB each for the camera. Each growth copies
 # the stack into fresh memory, whose first touch page-faults (ten growths of 3-4 ms each at
 # 1.5x from four rows in the hardest camera game, 130 learner policies), so such stacks grow
-# 2x. A game's own sets (solve_game) start with 4 MiB of them, the size from which numpy asks
-# the kernel for 2 MB pages: a fresh 129 kB row then faults in about 23 us, against 60-90 us
-# in 4 kB pages. Not the sets of fits, which hold one pair per task: 2 MB pages round each
-# stack up, and 800 stacks of five camera policies then took 1.12 GB against 0.68 GB.
+# 2x. A game's own sets (solve_game) start with 16 MiB of them: numpy asks the kernel for
+# 2 MB pages from 4 MiB on, and the more of a buffer they cover the cheaper its first
+# touch (the hardest camera game's appends: 24 ms from 4 MiB, 12 ms from 8, 6 ms from 16;
+# untouched room costs address space only, touched 2 MB pages round up to 2 MB). Not the
+# sets of fits, which hold one pair per task: 800 stacks of five camera policies started
+# at 4 MiB took 1.12 GB peak RSS, at four rows 0.68 GB.
 LARGE_ROW = 1 << 16
-HUGE_PAGE_BUFFER = 1 << 22
+HUGE_PAGE_BUFFER = 1 << 24
 
 
 def solve_rows(shape: tuple, dtype) -> int:
-    """Rows a policy stack of one solve starts with: 4 MiB of large rows, else 4."""
+    """Rows a policy stack of one solve starts with: 16 MiB of large rows, else 4."""
     row = int(np.prod(shape)) * np.dtype(dtype).itemsize
     return max(4, -(-HUGE_PAGE_BUFFER // row)) if row >= LARGE_ROW else 4
 
