@@ -372,3 +372,10 @@ def test_stacks_of_large_rows_keep_every_row_through_growth_and_reserve(rng):
     np.testing.assert_array_equal(s.view, rows[:260])
     s.keep(np.arange(0, 260, 2))
     np.testing.assert_array_equal(s.view, rows[:260:2])
+    buffer = s._data
+    idx = np.sort(rng.choice(130, 40, replace=False))
+    s.keep(idx, in_place=True)
+    assert s._data is buffer
+    np.testing.assert_array_equal(s.view, rows[:260:2][idx])
+    s.append(rows[299])
+    np.testing.assert_array_equal(s.view[-1], rows[299])

@@ -699,16 +699,14 @@ def _remove_tasks(state: LPState, leaving: list) -> None:
 def _prune_task(t: _Task, q_raw: np.ndarray, r_raw: np.ndarray, limit: int,
                 keep_recent: int, dead_cols: list, dead_rows: list, remember: bool = True) -> bool:
     s = t.sets
-    # Views, not copies: pruning moves the kept policies to new buffers and leaves these be.
-    learners, adversaries = s.learner_policies.view, s.adversary_policies.view
-    if not s.prune(q_raw, r_raw, limit, keep_recent=keep_recent, rebuild_lp=False):
+    # In place: the fit's sets are its own (see StrategySets.prune).
+    if not s.prune(q_raw, r_raw, limit, keep_recent=keep_recent, rebuild_lp=False,
+                   in_place=True):
         return False
     keep_j, keep_k = s.kept
     if remember:
-        for side, policies, keep in (('learner', learners, keep_j),
-                                     ('adversary', adversaries, keep_k)):
-            gone = np.setdiff1d(np.arange(len(policies)), keep)
-            t.dropped.update((side, _key(policies[i])) for i in gone)
+        for side, policies in zip(('learner', 'adversary'), s.dropped):
+            t.dropped.update((side, _key(p)) for p in policies)
     dead_rows.extend(np.delete(np.asarray(t.q_rows), keep_j))
     dead_cols.extend(np.delete(np.asarray(t.r_cols), keep_k))
     t.q_rows = [t.q_rows[i] for i in keep_j]

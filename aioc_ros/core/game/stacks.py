@@ -65,11 +65,18 @@ class _Stack:
     def dtype(self) -> np.dtype:
         return self._data.dtype
 
-    def keep(self, idx: np.ndarray) -> None:
+    def keep(self, idx: np.ndarray, in_place: bool = False) -> None:
+        """Keep the rows ``idx`` (ascending), in a new buffer or (``in_place``) moved to the
+        front of this one, whose pages are touched already (views of it then change)."""
         k = len(idx)
-        data = np.empty((k + max(4, k // 2),) + self._data.shape[1:], dtype=self._data.dtype)
-        np.take(self._data, idx, axis=0, out=data[:k])     # no temporary copy of the rows
-        self._data = data
+        if in_place:
+            for i, j in enumerate(idx):    # ascending: row j is read before anything writes it
+                if i != j:
+                    self._data[i] = self._data[j]
+        else:
+            data = np.empty((k + max(4, k // 2),) + self._data.shape[1:], dtype=self._data.dtype)
+            np.take(self._data, idx, axis=0, out=data[:k])     # no temporary copy of the rows
+            self._data = data
         self.n = k
 
 

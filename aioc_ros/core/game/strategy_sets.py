@@ -295,13 +295,20 @@ class StrategySets:
         return self._clock
 
     def prune(self, learner_weights: np.ndarray, adversary_weights: np.ndarray,
-              max_strategies: int, keep_recent: int = 2, rebuild_lp: bool = True) -> bool:
+              max_strategies: int, keep_recent: int = 2, rebuild_lp: bool = True,
+              in_place: bool = False) -> bool:
         """Drop zero-weight strategies when a set is larger than ``max_strategies``.
 
         The newest ``keep_recent`` of each set always stay (they are the freshest best
         responses and likely to matter at the next w). Returns True when anything was dropped;
         the LP is then rebuilt (cheap: the payoff entries are kept) unless ``rebuild_lp`` is
         False (the one-LP fit keeps its own LP). ``kept`` then holds the indices that stayed.
+
+        ``in_place``: the kept strategies move to the front of the stacks' own buffers instead
+        of new ones, whose first touch page-faults (a camera fit prunes some 200 times). Views
+        of the stacks taken before (a solve's result holds some) would then change, so only
+        for sets nobody else reads (fit_lp's); ``dropped`` then holds copies of the dropped
+        (learner, adversary) policies.
         """
         J, K = self.sizes
         if J <= max_strategies and K <= max_strategies:
@@ -311,13 +318,16 @@ class StrategySets:
         if keep_j.size == J and keep_k.size == K:
             return False
         self.kept = (keep_j, keep_k)
+        if in_place:
+            self.dropped = (np.delete(self.learner_policies.view, keep_j, axis=0),
+                            np.delete(self.adversary_policies.view, keep_k, axis=0))
         partners = ((self.learner_partner,), (self.adversary_partner,)) if self._partners \
             else ((), ())
         for s in (self.learner_policies, self.learner_reduced) + partners[0]:
-            s.keep(keep_j)
+            s.keep(keep_j, in_place)
         for s in (self.adversary_policies, self.adversary_reduced,
                   self.adversary_features) + partners[1]:
-            s.keep(keep_k)
+            s.keep(keep_k, in_place)
         self._payoffs.keep(keep_j, keep_k)
         self.age_learner = [self.age_learner[i] for i in keep_j]
         self.age_adversary = [self.age_adversary[i] for i in keep_k]
