@@ -238,16 +238,29 @@ def reached_product(m, factors):
 
 
 @_jit
-def _frontier_start(initial, cur, front):
-    """The reached states at t = 0 (ascending) into ``front`` and their mass into ``cur``;
-    returns their number."""
+def _frontier(initial):
+    """The work arrays of a pass over reached states, at t = 0: ``(cur, nxt, seen, front,
+    new, n)``, the reached states ascending in ``front[:n]`` and their mass in ``cur``."""
+    S = initial.shape[0]
+    cur, nxt = np.zeros(S), np.zeros(S)
+    seen = np.zeros(S, np.bool_)
+    front, new = np.empty(S, np.intp), np.empty(S, np.intp)
     n = 0
-    for s in range(initial.shape[0]):
+    for s in range(S):
         if initial[s] != 0.0:
             cur[s] = initial[s]
             front[n] = s
             n += 1
-    return n
+    return cur, nxt, seen, front, new, n
+
+
+@_jit
+def _advance(succ, prob, tv, t, policy, front, n, cur, nxt, seen, new):
+    """Step t -> t + 1 of a pass over reached states (:func:`_frontier_step`); returns the
+    arrays in their new roles: ``(n, front, new, cur, nxt)``."""
+    st = t if tv else 0
+    m = _frontier_step(succ[st], prob[st], policy[t], front, n, cur, nxt, seen, new)
+    return m, new, front, nxt, cur
 
 
 @_jit
@@ -300,15 +313,12 @@ def reached_moments(succ, prob, tv, initial, policy, U, F, reward, has_reward):
     policies reach one state per step, so this is T steps of a few operations where the
     dense pass, the moments, the features and the value each swept all T x S = 128,710
     entries (about 100 us each)."""
-    T, S = policy.shape
+    T = policy.shape[0]
     r, nf = U.shape[1], F.shape[1]
     mom = np.zeros((T, r))
     fm = np.zeros((T, nf))
     value = 0.0
-    cur, nxt = np.zeros(S), np.zeros(S)
-    seen = np.zeros(S, np.bool_)
-    front, new = np.empty(S, np.intp), np.empty(S, np.intp)
-    n = _frontier_start(initial, cur, front)
+    cur, nxt, seen, front, new, n = _frontier(initial)
     for t in range(T):
         for i in range(n):
             s = front[i]
@@ -320,12 +330,9 @@ def reached_moments(succ, prob, tv, initial, policy, U, F, reward, has_reward):
                     fm[t, k] += x * F[s, k]
                 if has_reward:
                     value += x * reward[t, s]
-        if t == T - 1:
-            break
-        st = t if tv else 0
-        n = _frontier_step(succ[st], prob[st], policy[t], front, n, cur, nxt, seen, new)
-        front, new = new, front
-        cur, nxt = nxt, cur
+        if t < T - 1:
+            n, front, new, cur, nxt = _advance(succ, prob, tv, t, policy, front, n, cur, nxt,
+                                               seen, new)
     return mom, fm, value
 
 
@@ -334,11 +341,8 @@ def _accumulate_reached(succ, prob, tv, initial, policy, weight, total, numerato
     """:func:`_accumulate` of a deterministic policy with its marginals from a pass over the
     reached states: the same additions (unreached states add exact zeros there), without the
     dense pass and the T x S sweep (a camera mixture's support: 0.2 ms a policy)."""
-    T, S = policy.shape
-    cur, nxt = np.zeros(S), np.zeros(S)
-    seen = np.zeros(S, np.bool_)
-    front, new = np.empty(S, np.intp), np.empty(S, np.intp)
-    n = _frontier_start(initial, cur, front)
+    T = policy.shape[0]
+    cur, nxt, seen, front, new, n = _frontier(initial)
     for t in range(T):
         for i in range(n):
             s = front[i]
@@ -346,12 +350,9 @@ def _accumulate_reached(succ, prob, tv, initial, policy, weight, total, numerato
             total[t, s] += wm
             if markov:
                 numerator[t, s, policy[t, s]] += wm
-        if t == T - 1:
-            break
-        st = t if tv else 0
-        n = _frontier_step(succ[st], prob[st], policy[t], front, n, cur, nxt, seen, new)
-        front, new = new, front
-        cur, nxt = nxt, cur
+        if t < T - 1:
+            n, front, new, cur, nxt = _advance(succ, prob, tv, t, policy, front, n, cur, nxt,
+                                               seen, new)
 
 
 _NO_FACTORS = np.zeros((1, 0))
