@@ -584,10 +584,11 @@ def _accumulate(policy, m, weight, total, numerator, markov):
 
 
 @_jit
-def _normalise_mixture(total, numerator, policies, weights):
+def _normalise_mixture(total, numerator, policies, support, weights):
     """In place: numerator (T, S, A) -> the Markov policy, per (t, s) the state-action mass over
     the state mass where the mixture reaches s, else the mixture weights of the support's
-    actions there (``policies`` (J, T, S), ``weights`` (J,)). The weights are summed only for
+    actions there (``policies`` (J, T, S) and ``weights`` (J,) of all strategies, ``support``
+    the indices with weight: no copy of their policies). The weights are summed only for
     the unreached states: a second (T, S, A) array for them cost more than the camera game's
     last iterations (two 4.6 MB arrays zeroed and written per solve). They are summed policy
     by policy, each a contiguous (T, S) sweep: with the policies innermost every addition
@@ -599,7 +600,7 @@ def _normalise_mixture(total, numerator, policies, weights):
             if not total[t, s] > 1e-300:
                 for a in range(A):
                     numerator[t, s, a] = 0.0
-    for j in range(weights.shape[0]):
+    for j in support:
         pj, wj = policies[j], weights[j]
         for t in range(T):
             for s in range(S):
@@ -635,7 +636,7 @@ def _mixture_stored(policies, weights, stored, n_actions, markov):
             _accumulate(policies[j], stored[j].reshape((T, S)), weights[j], total, numerator,
                         markov)
     if markov:
-        _normalise_mixture(total, numerator, policies[support], weights[support])
+        _normalise_mixture(total, numerator, policies, support, weights)
     return total, numerator
 
 
@@ -659,7 +660,8 @@ def mixture(succ, prob, tv, initial, policies, weights, n_actions: int, markov: 
                             numerator, markov)
     if not markov:
         return total, None
-    _normalise_mixture(total, numerator, policies[support], np.ascontiguousarray(weights[support]))
+    _normalise_mixture(total, numerator, policies, support,
+                       np.ascontiguousarray(weights, np.float64))
     return total, numerator
 
 
