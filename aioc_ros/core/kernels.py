@@ -219,25 +219,6 @@ def marginals(succ: np.ndarray, prob: np.ndarray, tv: bool, initial: np.ndarray,
 
 
 @_jit
-def reached_product(m, factors):
-    """``m @ factors``, (T, S) marginals times (S, r) per-state factors, over the reached states
-    only. A deterministic policy from one start state reaches one state per step (the camera:
-    422 of 128,710 entries), where BLAS multiplied every zero: 110 us against a few here for
-    the moments of each new camera strategy. Unreached states add exact zeros, so skipping
-    them changes no sum; the reached ones are added in state order."""
-    T, S = m.shape
-    r = factors.shape[1]
-    out = np.zeros((T, r))
-    for t in range(T):
-        for s in range(S):
-            x = m[t, s]
-            if x != 0.0:
-                for i in range(r):
-                    out[t, i] += x * factors[s, i]
-    return out
-
-
-@_jit
 def _frontier(initial):
     """The work arrays of a pass over reached states, at t = 0: ``(cur, nxt, seen, front,
     new, n)``, the reached states ascending in ``front[:n]`` and their mass in ``cur``."""
@@ -352,6 +333,15 @@ def _accumulate_reached(succ, prob, tv, initial, policy, weight, total, numerato
         n = _frontier_step(succ[st], prob[st], policy[t], front, n, cur, nxt, seen, new)
         front, new = new, front
         cur, nxt = nxt, cur
+
+
+def reached_product(m: np.ndarray, factors: np.ndarray) -> np.ndarray:
+    """``m @ factors`` into a new (T, r) array, over the reached states only
+    (:func:`loss_product`): a deterministic camera policy reaches one state per step (422 of
+    128,710 entries), where BLAS multiplied every zero (110 us a strategy)."""
+    out = np.empty((m.shape[0], factors.shape[1]))
+    loss_product(m, factors, out)
+    return out
 
 
 _NO_FACTORS = np.zeros((1, 0))
@@ -680,7 +670,7 @@ def warm_up() -> None:
                 True)
     marginals(succ, prob, False, np.ones(1), np.ones((2, 1, 1)))
     group_sum(np.zeros((1, 1)), np.zeros(1, dtype=np.intp), 1)
-    reached_product(np.zeros((1, 1)), np.zeros((1, 1)))
+    loss_product(np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)))
     for dtype in (np.intp, np.int8):
         reached_moments(succ, prob, False, np.ones(1), np.zeros((2, 1), dtype=dtype),
                         np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((2, 1)), True)
