@@ -353,6 +353,11 @@ def test_best_response_policy_dtype_keeps_the_policy(rng):
             assert wide.policy.dtype == np.intp and small.policy.dtype == np.int8
             np.testing.assert_array_equal(wide.policy, small.policy)
             assert small.value == wide.value
+    many = random_masked_process(rng, 4, 200, 3, 1, False)        # 200 actions
+    for bad in (np.float64, np.int8):
+        with pytest.raises(ValueError, match='policy_dtype'):
+            many.best_response(np.zeros((3, 4)), policy_dtype=bad)
+    assert many.best_response(np.zeros((3, 4)), policy_dtype=np.int16).policy.dtype == np.int16
 
 
 def test_stacks_of_large_rows_keep_every_row_through_growth_and_reserve(rng):

@@ -214,6 +214,11 @@ class DecisionProcess:
         reward = np.asarray(reward, dtype=float)
         if reward.shape != (T, S):
             raise ValueError(f'reward: expected shape (T, S) = {(T, S)}, got {reward.shape}')
+        if policy_dtype is not np.intp:
+            dt = np.dtype(policy_dtype)
+            if dt.kind not in 'iu' or np.iinfo(dt).max < self.n_actions - 1:
+                raise ValueError(f'policy_dtype: {dt} cannot hold the actions 0..'
+                                 f'{self.n_actions - 1}')
         if _k.check_kernels(kernels) == 'numba':
             policy, values = _k.best_response(*self._kernel_args, reward, maximize, self._mask_t,
                                               policy_dtype)
