@@ -35,10 +35,7 @@ class _Stack:
 
     def append(self, x: np.ndarray) -> None:
         if self.n == self._data.shape[0]:
-            grown = np.empty((self._grown(self.n),) + self._data.shape[1:],
-                             dtype=self._data.dtype)
-            grown[: self.n] = self._data[: self.n]
-            self._data = grown
+            self.reserve(self.n + 1)            # grows to _grown(n): one place for growth
         self._data[self.n] = x
         self.n += 1
 
