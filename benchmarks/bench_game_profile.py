@@ -37,7 +37,8 @@ def wrap(owner, name, label):
             acc[label] = acc.get(label, 0.0) + dt - child
             if stack: stack[-1] += dt
     setattr(owner, name, w)
-wrap(K, '_backward', 'backward pass')
+# The pass's kernel: _backward_pass since the low-rank rewards and successor classes.
+wrap(K, '_backward_pass' if hasattr(K, '_backward_pass') else '_backward', 'backward pass')
 for n in ('_forward_deterministic', '_forward_stochastic'): wrap(K, n, 'forward pass')
 wrap(getattr(G, '_Subgame', G._SubgameLP), 'solve', 'subgame solve')
 wrap(G.StrategySets, 'add_learner', 'new strategy: payoff row/column, features')

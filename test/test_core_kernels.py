@@ -8,6 +8,7 @@ import pytest
 
 from aioc_ros.core import DecisionProcess, ProductFeatures, StateLoss, StrategySets, solve_game
 from aioc_ros.core.game import METHODS, SUBGAMES
+from aioc_ros.core.low_rank import LowRankReward, blend
 
 from conftest import random_process
 from test_core_game import full_game_value, random_game
@@ -337,6 +338,20 @@ def test_factored_loss_sets_equal_the_numpy_sets(rng):
         np.testing.assert_allclose(a.adversary_reward(q, plus=plus),
                                    b.adversary_reward(q, plus=plus), atol=1e-12)
         np.testing.assert_allclose(a.learner_cost(q), b.learner_cost(q), atol=1e-12)
+        # The same rewards as low-rank factors (what the solver's passes take).
+        assert a.low_rank and not b.low_rank
+        low = a.adversary_reward(q, plus=a.feature_reward(w, low_rank=True), low_rank=True)
+        assert isinstance(low, LowRankReward)
+        np.testing.assert_allclose(low.toarray(), b.adversary_reward(q, plus=plus), atol=1e-12)
+        np.testing.assert_allclose(a.adversary_reward(q, plus=plus, low_rank=True).toarray(),
+                                   b.adversary_reward(q, plus=plus), atol=1e-12)
+        np.testing.assert_allclose(a.learner_cost(q, low_rank=True).toarray(),
+                                   b.learner_cost(q), atol=1e-12)
+        np.testing.assert_allclose(a.feature_reward(w, low_rank=True).toarray(), plus,
+                                   atol=1e-12)
+        assert isinstance(b.learner_cost(q, low_rank=True), np.ndarray)    # no factors there
+        with pytest.raises(ValueError, match='plus'):
+            b.adversary_reward(q, plus=a.feature_reward(w, low_rank=True))
         fast = solve_game(d, d, loss, feats, w, tol=1e-10)
         ref = solve_game(d, d, loss, feats, w, tol=1e-10, kernels='numpy')
         assert fast.value == pytest.approx(ref.value, abs=1e-9)
@@ -384,3 +399,91 @@ def test_stacks_of_large_rows_keep_every_row_through_growth_and_reserve(rng):
     np.testing.assert_array_equal(s.view, rows[:260:2][idx])
     s.append(rows[299])
     np.testing.assert_array_equal(s.view[-1], rows[299])
+
+
+@pytest.mark.parametrize('time_varying', [False, True])
+@pytest.mark.parametrize('K', [1, 3])
+def test_low_rank_rewards_give_the_dense_best_responses(rng, time_varying, K):
+    """A best response to factors (expanded step by step in the compiled pass) is the one to
+    the dense reward, with and without a dense part, on both kernels; so are its value at
+    the reached states and a blend in factor space."""
+    from aioc_ros.core import kernels as _k
+    for _ in range(5):
+        S, A, T = int(rng.integers(4, 30)), int(rng.integers(2, 5)), int(rng.integers(2, 20))
+        p = random_masked_process(rng, S, A, T, K, time_varying)
+        R = int(rng.integers(1, 5))
+        state = rng.normal(size=(R, S))
+        dense = rng.normal(size=(T, S)) if rng.random() < 0.5 else None
+        low = LowRankReward(rng.normal(size=(T, R)), state, dense)
+        full = low.toarray()
+        for maximize in (True, False):
+            ref = p.best_response(full, maximize)
+            for kernels in ('numba', 'numpy'):
+                br = p.best_response(low, maximize, kernels=kernels)
+                np.testing.assert_array_equal(br.policy, ref.policy)
+                np.testing.assert_allclose(br.values, ref.values, rtol=0, atol=1e-9)
+            assert _k.policy_value(p, ref.policy, low) == pytest.approx(
+                _k.policy_value(p, ref.policy, full), abs=1e-9)
+        other = LowRankReward(rng.normal(size=(T, R)), state,
+                              None if dense is None else rng.normal(size=(T, S)))
+        np.testing.assert_allclose(blend(0.3, low, other).toarray(),
+                                   0.3 * full + 0.7 * other.toarray(), atol=1e-12)
+    with pytest.raises(ValueError, match='state factors'):
+        blend(0.5, low, LowRankReward(low.time, rng.normal(size=state.shape), low.dense))
+    with pytest.raises(ValueError, match='dense'):
+        blend(0.5, low, full)
+    with pytest.raises(ValueError, match='R >= 1'):
+        LowRankReward(np.zeros((T, 0)), np.zeros((0, S)))
+    with pytest.raises(ValueError, match='reward'):
+        p.best_response(LowRankReward(np.zeros((T + 1, 1)), np.zeros((1, S))))
+
+
+@pytest.mark.parametrize('time_varying', [False, True])
+@pytest.mark.parametrize('K', [1, 2])
+def test_successor_classes_give_the_same_best_responses_to_the_bit(rng, time_varying, K):
+    """States that share successors, probabilities and masks (copies of a few states, as the
+    camera's previous-command states) form classes; the pass over the classes gives the
+    policies and values of the pass over every state, to the bit, ties included."""
+    from aioc_ros.core import kernels as _k
+    for _ in range(5):
+        S0, A, T = int(rng.integers(2, 8)), int(rng.integers(2, 6)), int(rng.integers(2, 20))
+        copies = int(rng.integers(2, 6))
+        base = random_masked_process(rng, S0 * copies, A, T, K, time_varying)
+        # Every state's successor lists and mask are those of its class's first state.
+        of = rng.integers(0, S0, S0 * copies)
+        of[:S0] = np.arange(S0)
+        succ, prob = base.successors[..., of, :], base.probabilities[..., of, :]
+        p = DecisionProcess.from_successors(succ, prob, base.initial, T, mask=base.mask[of])
+        rep, cls = _k.successor_classes(*p._kernel_args[:2], p._mask_t)
+        assert rep.size <= S0 and np.array_equal(rep, np.sort(rep))
+        np.testing.assert_array_equal(rep[cls], rep[cls[rep[cls]]])
+        for s in range(p.n_states):   # a class: the same mask, the same feasible successors
+            r, feasible = rep[cls[s]], p.mask[s]
+            np.testing.assert_array_equal(p.mask[r], feasible)
+            np.testing.assert_array_equal(p.successors[..., feasible, s, :],
+                                          p.successors[..., feasible, r, :])
+        classes = (True, cls, np.ascontiguousarray(p._kernel_args[0][:, :, rep]),
+                   np.ascontiguousarray(p._kernel_args[1][:, :, rep]),
+                   np.ascontiguousarray(p._mask_t[:, rep]))
+        tied = np.round(rng.normal(size=(T, p.n_states)))
+        for reward in (rng.normal(size=(T, p.n_states)), tied,
+                       LowRankReward(rng.normal(size=(T, 2)), rng.normal(size=(2, p.n_states)))):
+            for maximize in (True, False):
+                a = _k.best_response(*p._kernel_args, reward, maximize, p._mask_t, np.int8)
+                b = _k.best_response(*p._kernel_args, reward, maximize, p._mask_t, np.int8,
+                                     classes)
+                np.testing.assert_array_equal(a[0], b[0])
+                np.testing.assert_array_equal(a[1], b[1])
+                ref = p.best_response(reward if isinstance(reward, np.ndarray)
+                                      else reward.toarray(), maximize, kernels='numpy')
+                np.testing.assert_array_equal(p.best_response(reward, maximize).policy,
+                                              ref.policy)
+        # The process uses them where they save gathers: A (S - C) > 2 S.
+        used = p._response_classes()
+        assert (used is not None) == (A * (p.n_states - rep.size) > 2 * p.n_states)
+        if used is not None:
+            np.testing.assert_array_equal(used[1], cls)
+    # Distinct states (stochastic lists): one class each, the plain pass.
+    p = random_masked_process(rng, 20, 3, 5, 3, False)
+    assert _k.successor_classes(*p._kernel_args[:2], p._mask_t)[0].size == 20
+    assert p._response_classes() is None

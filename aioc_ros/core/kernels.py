@@ -17,9 +17,12 @@ compile per process instead of failing the import.
 from __future__ import annotations
 
 import warnings
+from typing import Optional
 
 import numba
 import numpy as np
+
+from .low_rank import LowRankReward
 
 KERNELS = ('numba', 'numpy')
 
@@ -87,38 +90,70 @@ def _q_row(sa, pa, ma, value, best, pol, a, K, q):
 
 
 @_jit
-def _backward(succ, prob, tv, reward, sign, mask_t, policy, value_out):
+def _reward_row(t, time_f, state_f, dense, has_dense, row):
+    """Step t of a low-rank reward, ``time_f[t] @ state_f`` (+ ``dense[t]``): factor by factor,
+    so that the loop over states streams over contiguous rows and vectorises."""
+    R, S = state_f.shape
+    c = time_f[t, 0]
+    for s in range(S):
+        row[s] = c * state_f[0, s]
+    for k in range(1, R):
+        c = time_f[t, k]
+        for s in range(S):
+            row[s] += c * state_f[k, s]
+    if has_dense:
+        for s in range(S):
+            row[s] += dense[t, s]
+
+
+@_jit
+def _backward_pass(succ, prob, tv, reward, low_rank, time_f, state_f, has_dense, sign,
+                   mask_t, classes, cls, mask_c, policy, value_out):
     """Value iteration for ``sign * reward`` (maximised); fills policy (T, S), value_out (S,).
 
+    With ``low_rank`` the reward is ``time_f @ state_f`` (+ ``reward`` when ``has_dense``),
+    expanded one step at a time into a row that stays in cache (:mod:`aioc_ros.core.low_rank`);
+    else ``reward`` is the (T, S) reward.
+
+    With ``classes``, ``succ`` and ``prob`` hold one row per successor class (states whose
+    successors, probabilities and masks agree at every step: :func:`successor_classes`),
+    ``mask_c`` their (A, C) mask and ``cls`` (S,) each state's class: the Q-values and best
+    actions of a class are computed once, as the same sums they are for each of its states
+    (the camera: 61 classes of 305 states). Else ``succ`` has every state's row and ``mask_c``
+    is ``mask_t``.
+
     ``mask_t`` is the (A, S) transposed mask. Each step runs over actions, then states, so
-    every inner loop streams over one contiguous (S,) row of successors (25% faster on the
+    every inner loop streams over one contiguous row of successors (25% faster on the
     camera than states outer); the Q-value of each (s, a) is the same sum as before. Ties go
     to the lowest feasible action (strict ``>`` in ascending a), as in the numpy reference.
     The row loop is called with K as a constant for K <= 4, so that the compiler unrolls the
     sum over successors (same additions in the same order: the same values).
     """
-    T, S = reward.shape
-    A, K = succ.shape[1], succ.shape[3]
+    T, S = policy.shape
+    A, C, K = succ.shape[1], succ.shape[2], succ.shape[3]
     value = np.empty(S)
-    best = np.empty(S)
+    best = np.empty(C)
     # The best actions of a step are kept in machine integers and copied to the policy's
     # type once per step: selecting into an int8 row in the inner loop made the camera's
     # pass 25% slower (1.42 against 1.15 ms).
-    pol = np.empty(S, np.intp)
-    q = np.empty(S)
+    pol = np.empty(C, np.intp)
+    q = np.empty(C)
+    row = np.empty(S)
+    if low_rank:
+        _reward_row(T - 1, time_f, state_f, reward, has_dense, row)
     for s in range(S):
-        value[s] = sign * reward[T - 1, s]
+        value[s] = sign * (row[s] if low_rank else reward[T - 1, s])
         a0 = 0
         while not mask_t[a0, s]:
             a0 += 1
         policy[T - 1, s] = a0
     for t in range(T - 2, -1, -1):
         st = t if tv else 0
-        for s in range(S):
-            best[s] = -np.inf
-            pol[s] = 0
+        for c in range(C):
+            best[c] = -np.inf
+            pol[c] = 0
         for a in range(A):
-            sa, pa, ma = succ[st, a], prob[st, a], mask_t[a]
+            sa, pa, ma = succ[st, a], prob[st, a], mask_c[a]
             if K == 1:
                 _q_row(sa, pa, ma, value, best, pol, a, 1, q)
             elif K == 2:
@@ -129,24 +164,93 @@ def _backward(succ, prob, tv, reward, sign, mask_t, policy, value_out):
                 _q_row(sa, pa, ma, value, best, pol, a, 4, q)
             else:
                 _q_row(sa, pa, ma, value, best, pol, a, K, q)
-        for s in range(S):
-            value[s] = best[s] + sign * reward[t, s]
-        for s in range(S):
-            policy[t, s] = pol[s]
+        if low_rank:
+            _reward_row(t, time_f, state_f, reward, has_dense, row)
+        if classes:
+            for s in range(S):
+                value[s] = best[cls[s]] + sign * (row[s] if low_rank else reward[t, s])
+            for s in range(S):
+                policy[t, s] = pol[cls[s]]
+        else:
+            if low_rank:
+                for s in range(S):
+                    value[s] = best[s] + sign * row[s]
+            else:
+                for s in range(S):
+                    value[s] = best[s] + sign * reward[t, s]
+            for s in range(S):
+                policy[t, s] = pol[s]
     value_out[:] = value
 
 
-def best_response(succ: np.ndarray, prob: np.ndarray, tv: bool, reward: np.ndarray,
-                  maximize: bool, mask_t: np.ndarray, policy_dtype=np.intp):
+_NO_TIME_FACTORS = np.zeros((1, 1))
+_NO_CLASSES = np.zeros(1, np.intp)
+
+
+@_jit
+def _backward(succ, prob, tv, reward, sign, mask_t, policy, value_out):
+    """:func:`_backward_pass` of a dense (T, S) reward over every state's own successors
+    (the compiled game loop's call)."""
+    _backward_pass(succ, prob, tv, reward, False, _NO_TIME_FACTORS, _NO_TIME_FACTORS, False,
+                   sign, mask_t, False, _NO_CLASSES, mask_t, policy, value_out)
+
+
+def successor_classes(succ: np.ndarray, prob: np.ndarray, mask_t: np.ndarray):
+    """States whose successor lists, probabilities and masks agree at every step (the lists
+    of masked actions aside).
+
+    ``succ``, ``prob`` (T', A, S, K), ``mask_t`` (A, S). Returns ``(representatives (C,),
+    classes (S,))``: each class's first state, in ascending order, and each state's class. The
+    best responses of a backward pass agree on a class (the same Q-values, whatever the
+    reward), so the pass computes them once per class. The camera's 305 states are 61
+    classes: the pan bins, whose successors do not depend on the previous command.
+    """
+    S = succ.shape[2]
+    if not mask_t.all():
+        # Masked actions' lists are never chosen (each process makes them self-loops).
+        feasible = mask_t[None, :, :, None]
+        succ, prob = np.where(feasible, succ, 0), np.where(feasible, prob, 0.0)
+    rows = np.concatenate([
+        np.ascontiguousarray(np.moveaxis(succ, 2, 0)).reshape(S, -1).view(np.uint8),
+        np.ascontiguousarray(np.moveaxis(prob, 2, 0)).reshape(S, -1).view(np.uint8),
+        np.ascontiguousarray(mask_t.T).view(np.uint8)], axis=1)
+    # A dict over each state's bytes: np.unique(axis=0) sorted them as records, 1.4 ms for
+    # a 9x9 grid's 81 states.
+    first: dict = {}
+    cls = np.empty(S, dtype=np.intp)
+    rep = []
+    for s, row in enumerate(rows):
+        c = first.setdefault(row.tobytes(), len(first))
+        if c == len(rep):
+            rep.append(s)
+        cls[s] = c
+    return np.array(rep, dtype=np.intp), cls
+
+
+def best_response(succ: np.ndarray, prob: np.ndarray, tv: bool, reward, maximize: bool,
+                  mask_t: np.ndarray, policy_dtype=np.intp, classes: Optional[tuple] = None):
     """Compiled backward pass: ``(policy (T, S), values at t = 0 (S,))`` in the reward's sign.
 
-    ``mask_t``: the (A, S) feasibility mask, transposed and contiguous."""
+    ``reward``: a (T, S) array or a :class:`~aioc_ros.core.low_rank.LowRankReward`.
+    ``mask_t``: the (A, S) feasibility mask, transposed and contiguous. ``classes``: None, or
+    ``(True, classes (S,), succ, prob, mask_t)`` restricted to the classes' representatives
+    (:func:`successor_classes`; the process keeps them)."""
     T, S = reward.shape
     policy = np.empty((T, S), dtype=policy_dtype)
     values = np.empty(S)
     sign = 1.0 if maximize else -1.0
-    reward = np.ascontiguousarray(reward, dtype=np.float64)
-    _backward(succ, prob, tv, reward, sign, mask_t, policy, values)
+    if classes is None:
+        classes = (False, _NO_CLASSES, succ, prob, mask_t)
+    grouped, cls, succ_c, prob_c, mask_c = classes
+    if isinstance(reward, LowRankReward):
+        dense = reward.dense
+        _backward_pass(succ_c, prob_c, tv, _NO_REWARD if dense is None else dense, True,
+                       reward.time, reward.state, dense is not None, sign, mask_t, grouped, cls,
+                       mask_c, policy, values)
+    else:
+        reward = np.ascontiguousarray(reward, dtype=np.float64)
+        _backward_pass(succ_c, prob_c, tv, reward, False, _NO_TIME_FACTORS, _NO_TIME_FACTORS,
+                       False, sign, mask_t, grouped, cls, mask_c, policy, values)
     return policy, sign * values
 
 
@@ -348,9 +452,18 @@ _NO_FACTORS = np.zeros((1, 0))
 _NO_REWARD = np.zeros((1, 1))
 
 
-def policy_value(process, policy: np.ndarray, reward: np.ndarray) -> float:
+def policy_value(process, policy: np.ndarray, reward) -> float:
     """``sum(marginals(policy) * reward)`` for a deterministic (T, S) policy, over its reached
-    states (:func:`reached_moments`)."""
+    states (:func:`reached_moments`). ``reward``: (T, S) or a
+    :class:`~aioc_ros.core.low_rank.LowRankReward` (then the moments of its state factors
+    times its time factors)."""
+    if isinstance(reward, LowRankReward):
+        dense = reward.dense
+        mom, _, value = reached_moments(
+            *process._kernel_args, process.initial, policy,
+            np.ascontiguousarray(reward.state.T), _NO_FACTORS,
+            _NO_REWARD if dense is None else dense, dense is not None)
+        return float(np.sum(mom * reward.time)) + value
     return reached_moments(*process._kernel_args, process.initial, policy, _NO_FACTORS,
                            _NO_FACTORS, np.ascontiguousarray(reward, dtype=np.float64), True)[2]
 

@@ -24,6 +24,7 @@ import numpy as np
 from scipy import sparse
 
 from . import kernels as _k
+from .low_rank import LowRankReward
 
 ArrayLike = Union[np.ndarray, list, tuple]
 
@@ -144,6 +145,23 @@ class DecisionProcess:
         self._kernel_args = (self.successors if tv else self.successors[None],
                              self.probabilities if tv else self.probabilities[None], tv)
 
+    def _response_classes(self) -> Optional[tuple]:
+        """The compiled backward pass's successor classes (:func:`kernels.successor_classes`),
+        found on first use; None where they would not pay: a class saves A gathers per step
+        for each state beyond its first and costs two per state, so they are used when
+        ``A (S - C) > 2 S``."""
+        cached = self.__dict__.get('_classes')
+        if cached is None:
+            succ, prob, _ = self._kernel_args
+            rep, cls = _k.successor_classes(succ, prob, self._mask_t)
+            S, A = self.n_states, self.n_actions
+            cached = (True, cls, np.ascontiguousarray(succ[:, :, rep]),
+                      np.ascontiguousarray(prob[:, :, rep]),
+                      np.ascontiguousarray(self._mask_t[:, rep])) \
+                if A * (S - rep.size) > 2 * S else ()
+            self._classes = cached
+        return cached or None
+
     @staticmethod
     def _stacked_csr(succ: np.ndarray, prob: np.ndarray) -> sparse.csr_matrix:
         A, S, K = succ.shape
@@ -203,6 +221,9 @@ class DecisionProcess:
                       kernels: str = 'numba', policy_dtype=np.intp) -> BestResponse:
         """Best deterministic time-varying policy for a state reward (T, S), by value iteration.
 
+        ``reward``: a (T, S) array or a :class:`~aioc_ros.core.low_rank.LowRankReward` (its
+        factors expanded one step at a time by the compiled pass, never as a (T, S) array).
+
         ``maximize=False`` minimises (the reward is then a cost). The value counts the reward of
         every visited state, t = 0 .. T-1, from the initial distribution. Ties go to the lowest
         action index, so the result is reproducible. ``kernels='numpy'`` runs the reference
@@ -211,7 +232,9 @@ class DecisionProcess:
         policies: a camera policy is then 129 kB, not 1 MB to allocate and convert).
         """
         T, S = self.horizon, self.n_states
-        reward = np.asarray(reward, dtype=float)
+        low_rank = isinstance(reward, LowRankReward)
+        if not low_rank:
+            reward = np.asarray(reward, dtype=float)
         if reward.shape != (T, S):
             raise ValueError(f'reward: expected shape (T, S) = {(T, S)}, got {reward.shape}')
         if policy_dtype is not np.intp:
@@ -221,8 +244,10 @@ class DecisionProcess:
                                  f'{self.n_actions - 1}')
         if _k.check_kernels(kernels) == 'numba':
             policy, values = _k.best_response(*self._kernel_args, reward, maximize, self._mask_t,
-                                              policy_dtype)
+                                              policy_dtype, self._response_classes())
             return BestResponse(policy, float(self.initial @ values), values)
+        if low_rank:
+            reward = reward.toarray()
         sign = 1.0 if maximize else -1.0
         r = reward if maximize else -reward
         # Q-values and their maxima of every step are kept and the argmax found once at the

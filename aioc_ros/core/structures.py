@@ -185,6 +185,11 @@ class Features:
     def expectation_from_moments(self, moments: np.ndarray) -> np.ndarray:
         raise NotImplementedError('dense features have no state factors')
 
+    def reward_factors(self, weights: np.ndarray, horizon: int) -> Optional[tuple]:
+        """``(time (T, J), state (S, J))`` with ``reward(weights) = time @ state.T``, or None
+        (dense features)."""
+        return None
+
     def counts(self, states: np.ndarray) -> np.ndarray:
         """Empirical ``sum_t phi[t, s_t]`` of one demonstrated state sequence (T,)."""
         states = np.asarray(states)
@@ -237,6 +242,9 @@ class ProductFeatures(Features):
 
     def reward(self, weights: np.ndarray, horizon: int) -> np.ndarray:
         return (self.time_features @ self._scatter(weights)) @ self.state_features.T
+
+    def reward_factors(self, weights: np.ndarray, horizon: int) -> tuple:
+        return self.time_features @ self._scatter(weights), self.state_features
 
     def expectation(self, marginals: np.ndarray) -> np.ndarray:
         # States first: (T, S) x (S, J) then (I, T) x (T, J) is T S J + I T J multiplications

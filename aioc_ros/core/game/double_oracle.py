@@ -191,7 +191,7 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
             # outgrows the compiled simplex or fails its check.
             run = stabilized_compiled(sets, w, tol, max_iter, smoothing, smooth_after, subgame)
     if run is None or run.result is None:
-        feature_reward = _feature_reward(sets, w)             # (T, S_d), fixed for this w
+        feature_reward = _feature_reward(sets, w)             # fixed for this w
     # Best responses in the sets' own compact action type: no conversion on joining them.
     adversary_dtype = sets.adversary_policies.dtype
     learner_dtype = sets.learner_policies.dtype
@@ -212,12 +212,14 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
 
     def adversary_response(q):
         return _loop_sums(sets, demonstrator, demonstrator.best_response(
-            sets.adversary_reward(q, plus=feature_reward), maximize=True, kernels=kernels,
+            sets.adversary_reward(q, plus=feature_reward, low_rank=True), maximize=True,
+            kernels=kernels,
             policy_dtype=adversary_dtype))
 
     def learner_response(r):
         return _loop_sums(sets, learner, learner.best_response(
-            sets.learner_cost(r), maximize=False, kernels=kernels, policy_dtype=learner_dtype))
+            sets.learner_cost(r, low_rank=True), maximize=False, kernels=kernels,
+            policy_dtype=learner_dtype))
 
     def certify():
         """Solve the subgame; both best responses and the bounds they give."""
@@ -331,15 +333,16 @@ def solve_game(demonstrator: DecisionProcess, learner: DecisionProcess, loss, fe
     return result
 
 
-def _feature_reward(sets: StrategySets, w: np.ndarray) -> np.ndarray:
+def _feature_reward(sets: StrategySets, w: np.ndarray):
     """``phi . w`` over (T, S_d); on sets the compiled loop can run (``fused``) summed as that
-    loop sums it, so that the Python loop takes the same decisions to the last bit."""
+    loop sums it, so that the Python loop takes the same decisions to the last bit; on
+    low-rank sets (the camera) as factors (:meth:`StrategySets.feature_reward`)."""
     T = sets.demonstrator.horizon
     if sets.fused:
         phi = sets.features.phi
         return _k.feature_reward(phi if phi.ndim == 3 else phi[None], phi.ndim == 3,
                                  np.ascontiguousarray(w, dtype=np.float64), T)
-    return sets.features.reward(w, T)
+    return sets.feature_reward(w, low_rank=True)
 
 
 def _loop_sums(sets: StrategySets, process: DecisionProcess, br: BestResponse) -> BestResponse:

@@ -9,6 +9,7 @@ import numpy as np
 
 from .. import kernels as _k
 from ..kernels import check_kernels
+from ..low_rank import LowRankReward, Reward
 from ..process import DecisionProcess
 from ..structures import Features, StateLoss
 from .stacks import _Payoffs, _Stack, solve_rows
@@ -49,6 +50,15 @@ class StrategySets:
         else:
             self._u = self._v = None
             rd, rl = Gd, Gl
+        # State factors of the best responses' rewards (LowRankReward): the loss's U and the
+        # features' state factors stacked, and V.
+        self._reward_state = self._cost_state = None
+        if self._u is not None:
+            self._cost_state = np.ascontiguousarray(self._v.T, dtype=np.float64)
+            feature_states = features.state_factors()
+            if feature_states is not None and feature_states.shape[0] == demonstrator.n_states:
+                self._reward_state = np.ascontiguousarray(
+                    np.vstack([self._u.T, np.asarray(feature_states, float).T]))
         # one_solve: the sets of one game (solve_game), not of one task among many (fits):
         # their policy stacks start with room in 2 MB pages (see stacks.py).
         shape_l, dtype_l = (T, learner.n_states), _action_dtype(learner.n_actions)
@@ -108,13 +118,49 @@ class StrategySets:
         return (self.learner_reduced.view if self.loss.learner_groups is None else None,
                 self.adversary_reduced.view if self.loss.demonstrator_groups is None else None)
 
-    def adversary_reward(self, learner_mixture: np.ndarray,
-                         plus: Optional[np.ndarray] = None) -> np.ndarray:
+    @property
+    def low_rank(self) -> bool:
+        """Whether :meth:`feature_reward`, :meth:`adversary_reward` and :meth:`learner_cost`
+        can give :class:`LowRankReward` factors (``low_rank=True``): a factored loss and
+        features with state factors (the camera)."""
+        return self._u is not None and self._reward_state is not None
+
+    def feature_reward(self, weights: np.ndarray, low_rank: bool = False) -> Reward:
+        """The feature reward ``w . phi`` (T, S_d); with ``low_rank`` (and :attr:`low_rank`
+        sets) as factors over the same state factors as :meth:`adversary_reward`'s, with
+        zeros for the loss's."""
+        T = self.demonstrator.horizon
+        if not (low_rank and self.low_rank):
+            return self.features.reward(weights, T)
+        time_f, _ = self.features.reward_factors(weights, T)
+        r = self._u.shape[1]
+        time = np.zeros((T, r + time_f.shape[1]))
+        time[:, r:] = time_f
+        return LowRankReward(time, self._reward_state)
+
+    def adversary_reward(self, learner_mixture: np.ndarray, plus: Optional[Reward] = None,
+                         low_rank: bool = False) -> Reward:
         """Expected loss of each demonstrator state against a learner mixture: (T, S_d).
 
         ``plus`` (T, S_d) is added (the feature reward), fused with the expansion to states.
+        With ``low_rank`` (and :attr:`low_rank` sets): a :class:`LowRankReward`, ``plus``
+        then None, a dense (T, S_d) part, or this sets' :meth:`feature_reward` factors.
         """
         T = self.demonstrator.horizon
+        if isinstance(plus, LowRankReward) and not (low_rank and self.low_rank):
+            raise ValueError('plus: low-rank factors, but no low-rank reward asked for')
+        if low_rank and self.low_rank:
+            mix = _mix(learner_mixture, self.learner_reduced.view).reshape(T, -1)
+            r = mix.shape[1]
+            if isinstance(plus, LowRankReward):
+                if plus.state is not self._reward_state:
+                    raise ValueError("plus: factors not of this sets' feature_reward")
+                time = plus.time.copy()
+                time[:, :r] += mix
+                return LowRankReward(time, self._reward_state)
+            time = np.zeros((T, self._reward_state.shape[0]))
+            time[:, :r] = mix
+            return LowRankReward(time, self._reward_state, plus)
         if self._partners:
             g = self._groups_d
             return _k.mix_expand(np.asarray(learner_mixture, float), self.learner_partner.view,
@@ -127,9 +173,13 @@ class StrategySets:
         mlg = mix.reshape(T, self.loss.matrix.shape[1])
         return self._expand(mlg @ self.loss.matrix.T, self.loss.demonstrator_groups, plus)
 
-    def learner_cost(self, adversary_mixture: np.ndarray) -> np.ndarray:
-        """Expected loss of each learner state against an adversary mixture: (T, S_l)."""
+    def learner_cost(self, adversary_mixture: np.ndarray, low_rank: bool = False) -> Reward:
+        """Expected loss of each learner state against an adversary mixture: (T, S_l); with
+        ``low_rank`` and a factored loss, as :class:`LowRankReward` factors."""
         T = self.demonstrator.horizon
+        if low_rank and self._v is not None:
+            mix = _mix(adversary_mixture, self.adversary_reduced.view).reshape(T, -1)
+            return LowRankReward(mix, self._cost_state)
         if self._partners:
             g = self._groups_l
             return _k.mix_expand(np.asarray(adversary_mixture, float),
