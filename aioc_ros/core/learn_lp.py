@@ -39,6 +39,7 @@ from .game.strategy_sets import StrategySets, _fit_horizon
 from .game.subgame import new_highs
 from .kernels import check_kernels
 from .learn import Demonstration, FitResult, _progress
+from .low_rank import LowRankReward, Reward, blend
 from .response_threads import available_cores, pass_work, worth_a_thread
 
 _INF = highspy.kHighsInf
@@ -63,8 +64,8 @@ class _Task:
     # Smoothing (``fit_lp(smoothing=)``): the adversary reward (with w) and learner cost at
     # the best upper and lower bound so far, the feature expectation of that lower bound's
     # adversary mixture, and those of the last pricing (taken over when they are better).
-    center_reward: Optional[np.ndarray] = None
-    center_cost: Optional[np.ndarray] = None
+    center_reward: Optional[Reward] = None
+    center_cost: Optional[Reward] = None
     center_phi: Optional[np.ndarray] = None
     pending: Optional[tuple] = None
 
@@ -207,7 +208,7 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         at the LP's own point; a round where none does prices again at the LP's point. The
         smoothed points give the bounds (both stay valid certificates). Only in rounds that
         price every task (not with a ``price_limit`` below the number of tasks); it keeps
-        four (T, S) arrays per task. 0: off. Default 0.5 (``bench_fit_stabilisation.py``: the
+        four rewards per task ((T, S) arrays, or T x r factors on low-rank sets). 0: off. Default 0.5 (``bench_fit_stabilisation.py``: the
         camera fit's gap after 60 rounds 0.057 instead of 0.154; the grid and navigation fits
         converge before it starts).
 
@@ -382,14 +383,15 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
     def price(n: int):
         t, (q, r) = tasks[n], mixtures[n]
         d, s = t.demo, t.sets
-        T = d.demonstrator.horizon
-        reward = s.adversary_reward(q, plus=d.features.reward(w, T))
-        cost = s.learner_cost(r)
+        # Low-rank factors where the sets have them (the camera): the compiled passes expand
+        # them step by step, and the smoothing blends T x R numbers, not T x S.
+        reward = s.adversary_reward(q, plus=s.feature_reward(w, low_rank=True), low_rank=True)
+        cost = s.learner_cost(r, low_rank=True)
         a = alpha_now
         if a > 0:
             # In-out smoothing: price between the best points so far and the LP's.
-            reward_p = a * t.center_reward + (1 - a) * reward
-            cost_p = a * t.center_cost + (1 - a) * cost
+            reward_p = blend(a, t.center_reward, reward)
+            cost_p = blend(a, t.center_cost, cost)
         else:
             reward_p, cost_p = reward, cost
         # Column: the adversary's best response to q_n, priced with w.
@@ -408,7 +410,15 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         if smoothing > 0:
             phi = r @ s.adversary_features.view
             t.pending = (reward_p, cost_p, a * t.center_phi + (1 - a) * phi if a > 0 else phi)
-        return br, in_set, brl, at_lp
+        # What prices out joins the task's sets here, on the pricing thread (its moments and
+        # payoffs are most of the work of a new strategy); the LP takes it after the round.
+        column = at_lp[0] > in_set + tol * scale
+        row = at_lp[1] < x[t.v_col] - tol * scale
+        if column:
+            _add_to_sets(t, br.policy, 'adversary', zero_w)
+        if row:
+            _add_to_sets(t, brl.policy, 'learner', zero_w)
+        return (br.value, brl.value), (at_lp[0] - in_set, x[t.v_col] - at_lp[1]), column, row
 
     def solve() -> bool:
         nonlocal x, y, w, objective_value, scale, mixtures
@@ -456,16 +466,12 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         viol = np.zeros(2)
         # Tasks price independently (each its own sets); the LP is changed after all of them.
         priced = list(pool.map(price, batch)) if pool is not None else map(price, batch)
-        for n, (br, in_set, brl, at_lp) in zip(batch, priced):
+        for n, (bounds, violation, column, row) in zip(batch, priced):
             t = tasks[n]
-            t.priced_at, t.bounds = state.solves, (br.value, brl.value)
-            viol += (at_lp[0] - in_set, x[t.v_col] - at_lp[1])
-            if at_lp[0] > in_set + tol * scale:
-                _add_column(state, t, br.policy)
-                added += 1
-            if at_lp[1] < x[t.v_col] - tol * scale:
-                _add_row(state, t, brl.policy)
-                added += 1
+            t.priced_at, t.bounds = state.solves, bounds
+            viol += violation
+            _add_to_lp(state, t, column, row)
+            added += column + row
         changed = added > 0
         lower, upper, w_eval = bounds_now()
         binding = False
@@ -528,13 +534,10 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         # What prices out joins the LP for a later resume; w stays the one certified.
         rest = [n for n, t in enumerate(tasks) if t.priced_at != state.solves]
         priced = list(pool.map(price, rest)) if pool is not None else map(price, rest)
-        for n, (br, in_set, brl, _) in zip(rest, priced):
+        for n, (bounds, _, column, row) in zip(rest, priced):
             t = tasks[n]
-            t.priced_at, t.bounds = state.solves, (br.value, brl.value)
-            if br.value > in_set + tol * scale:
-                _add_column(state, t, br.policy)
-            if brl.value < x[t.v_col] - tol * scale:
-                _add_row(state, t, brl.policy)
+            t.priced_at, t.bounds = state.solves, bounds
+            _add_to_lp(state, t, column, row)
         hist['certify_priced'] = [len(rest)]
         lower, upper, w_eval = bounds_now()
         if tracked and np.isfinite(lower):
@@ -603,27 +606,42 @@ def _returned(t: _Task, policy: np.ndarray, side: str) -> None:
         t.dropped.clear()
 
 
+def _add_to_sets(t: _Task, policy: np.ndarray, side: str, zero_w: np.ndarray) -> None:
+    """A priced-in policy joins the task's strategy sets (any thread: one task per thread)."""
+    _returned(t, policy, side)
+    if side == 'adversary':
+        t.sets.add_adversary(policy, zero_w)
+    else:
+        t.sets.add_learner(policy)
+
+
+def _add_to_lp(state: LPState, t: _Task, column: bool, row: bool) -> None:
+    """The LP column of the sets' newest adversary policy and/or the row of its newest learner
+    policy (both after :func:`_add_to_sets`; the column spans the rows before the new row)."""
+    s, K, h = t.sets, state.n_features, state.highs
+    if column:
+        l_col = s.losses[:len(t.q_rows), -1]
+        phi = s.adversary_features.view[-1]
+        rows = np.concatenate([np.arange(K), [t.simplex_row], t.q_rows]).astype(np.int32)
+        vals = np.concatenate([phi, [1.0], -l_col])
+        h.addCol(0.0, 0.0, _INF, rows.size, rows, vals)
+        t.r_cols.append(h.getNumCol() - 1)
+    if row:
+        l_row = s.losses[-1]
+        cols = np.concatenate([[t.v_col], t.r_cols]).astype(np.int32)
+        vals = np.concatenate([[1.0], -l_row])
+        h.addRow(-_INF, 0.0, cols.size, cols, vals)
+        t.q_rows.append(h.getNumRow() - 1)
+
+
 def _add_column(state: LPState, t: _Task, policy: np.ndarray) -> None:
-    _returned(t, policy, 'adversary')
-    s, K = t.sets, state.n_features
-    s.add_adversary(policy, np.zeros(K))
-    l_col = s.losses[:, -1]
-    phi = s.adversary_features.view[-1]
-    rows = np.concatenate([np.arange(K), [t.simplex_row], t.q_rows]).astype(np.int32)
-    vals = np.concatenate([phi, [1.0], -l_col])
-    state.highs.addCol(0.0, 0.0, _INF, rows.size, rows, vals)
-    t.r_cols.append(state.highs.getNumCol() - 1)
+    _add_to_sets(t, policy, 'adversary', np.zeros(state.n_features))
+    _add_to_lp(state, t, True, False)
 
 
 def _add_row(state: LPState, t: _Task, policy: np.ndarray) -> None:
-    _returned(t, policy, 'learner')
-    s = t.sets
-    s.add_learner(policy)
-    l_row = s.losses[-1]
-    cols = np.concatenate([[t.v_col], t.r_cols]).astype(np.int32)
-    vals = np.concatenate([[1.0], -l_row])
-    state.highs.addRow(-_INF, 0.0, cols.size, cols, vals)
-    t.q_rows.append(state.highs.getNumRow() - 1)
+    _add_to_sets(t, policy, 'learner', None)
+    _add_to_lp(state, t, False, True)
 
 
 def _batch(state: LPState, price_limit: Optional[int]) -> list:
@@ -651,10 +669,12 @@ def _bounds(state: LPState, w: np.ndarray, slack: np.ndarray, c_mean: np.ndarray
     return float(L - state.bound * np.abs(slack).sum()), float(U - w @ c_mean)
 
 
-def _value(process, policy: np.ndarray, reward: np.ndarray, kernels: str) -> float:
+def _value(process, policy: np.ndarray, reward: Reward, kernels: str) -> float:
     """A best response's value under another reward (its own pricing point's)."""
     if kernels == 'numba':
         return _k.policy_value(process, policy, reward)      # over the reached states only
+    if isinstance(reward, LowRankReward):
+        reward = reward.toarray()
     return float(np.sum(process.marginals(policy, kernels=kernels) * reward))
 
 
