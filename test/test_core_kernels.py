@@ -408,10 +408,9 @@ def test_low_rank_rewards_give_the_dense_best_responses(rng, time_varying, K):
     the dense reward, with and without a dense part, on both kernels; so are its value at
     the reached states and a blend in factor space."""
     from aioc_ros.core import kernels as _k
-    for _ in range(5):
+    for R in (1, 2, 3, 7, 8, 9, 11):          # the pass unrolls up to 8 factors, loops beyond
         S, A, T = int(rng.integers(4, 30)), int(rng.integers(2, 5)), int(rng.integers(2, 20))
         p = random_masked_process(rng, S, A, T, K, time_varying)
-        R = int(rng.integers(1, 5))
         state = rng.normal(size=(R, S))
         dense = rng.normal(size=(T, S)) if rng.random() < 0.5 else None
         low = LowRankReward(rng.normal(size=(T, R)), state, dense)

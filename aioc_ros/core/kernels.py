@@ -90,20 +90,50 @@ def _q_row(sa, pa, ma, value, best, pol, a, K, q):
 
 
 @_jit
+def _reward_row_r(t, time_f, state_f, dense, has_dense, row, R):
+    """:func:`_reward_row` state by state; called with R a constant, the sum over factors is
+    unrolled and the loop over states vectorises (the camera's 7 factors: 65 against 112 us a
+    pass factor by factor; with R a variable 635 us)."""
+    for s in range(row.shape[0]):
+        acc = time_f[t, 0] * state_f[0, s]
+        for k in range(1, R):
+            acc += time_f[t, k] * state_f[k, s]
+        row[s] = acc + dense[t, s] if has_dense else acc
+
+
+@_jit
 def _reward_row(t, time_f, state_f, dense, has_dense, row):
-    """Step t of a low-rank reward, ``time_f[t] @ state_f`` (+ ``dense[t]``): factor by factor,
-    so that the loop over states streams over contiguous rows and vectorises."""
+    """Step t of a low-rank reward, ``time_f[t] @ state_f`` (+ ``dense[t]``), the factors
+    added in order (the same sums whichever loop runs)."""
     R, S = state_f.shape
-    c = time_f[t, 0]
-    for s in range(S):
-        row[s] = c * state_f[0, s]
-    for k in range(1, R):
-        c = time_f[t, k]
+    if R == 1:
+        _reward_row_r(t, time_f, state_f, dense, has_dense, row, 1)
+    elif R == 2:
+        _reward_row_r(t, time_f, state_f, dense, has_dense, row, 2)
+    elif R == 3:
+        _reward_row_r(t, time_f, state_f, dense, has_dense, row, 3)
+    elif R == 4:
+        _reward_row_r(t, time_f, state_f, dense, has_dense, row, 4)
+    elif R == 5:
+        _reward_row_r(t, time_f, state_f, dense, has_dense, row, 5)
+    elif R == 6:
+        _reward_row_r(t, time_f, state_f, dense, has_dense, row, 6)
+    elif R == 7:
+        _reward_row_r(t, time_f, state_f, dense, has_dense, row, 7)
+    elif R == 8:
+        _reward_row_r(t, time_f, state_f, dense, has_dense, row, 8)
+    else:
+        # Factor by factor: each loop over states streams over contiguous rows.
+        c = time_f[t, 0]
         for s in range(S):
-            row[s] += c * state_f[k, s]
-    if has_dense:
-        for s in range(S):
-            row[s] += dense[t, s]
+            row[s] = c * state_f[0, s]
+        for k in range(1, R):
+            c = time_f[t, k]
+            for s in range(S):
+                row[s] += c * state_f[k, s]
+        if has_dense:
+            for s in range(S):
+                row[s] += dense[t, s]
 
 
 @_jit
