@@ -208,6 +208,12 @@ def bench_camera(args) -> None:
             it = [detail[k][name][1] for k in keys]
             cells.append(f'{name} {statistics.median(t) * 1e3:.0f} ms / {max(it)} it')
         print(f'  scale {scale}: ' + ', '.join(cells))
+    print('slowest games (the max and p95), per variant:')
+    for name in variants:
+        worst = sorted(detail, key=lambda k: -detail[k][name][0])[:3]
+        print(f'  {name}: ' + ', '.join(
+            f'{k[0]} start {k[1]} scale {k[2]}: {detail[k][name][0] * 1e3:.0f} ms / '
+            f'{detail[k][name][1]} it' for k in worst))
 
 
 def bench_grid(args) -> None:

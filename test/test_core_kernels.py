@@ -482,6 +482,10 @@ def test_successor_classes_give_the_same_best_responses_to_the_bit(rng, time_var
         assert (used is not None) == (A * (p.n_states - rep.size) > 2 * p.n_states)
         if used is not None:
             np.testing.assert_array_equal(used[1], cls)
+        # Copies from another start share them (the planner makes one per frame).
+        assert p.with_initial(0)._response_classes() is used
+        if not time_varying:
+            assert p.with_horizon(T + 3)._response_classes() is used
     # Distinct states (stochastic lists): one class each, the plain pass.
     p = random_masked_process(rng, 20, 3, 5, 3, False)
     assert _k.successor_classes(*p._kernel_args[:2], p._mask_t)[0].size == 20

@@ -177,7 +177,10 @@ class DecisionProcess:
                 f'K={self.successors.shape[-1]}, time_varying={self.time_varying})')
 
     def with_initial(self, initial) -> 'DecisionProcess':
-        """The same dynamics from another initial distribution (shares the transition arrays)."""
+        """The same dynamics from another initial distribution (shares the transition arrays,
+        and the successor classes: found here once for every copy, e.g. the planner's one
+        per frame)."""
+        self._response_classes()
         other = self.__class__.__new__(self.__class__)
         other.__dict__.update(self.__dict__)
         other.initial = _initial_distribution(initial, self.n_states)
@@ -187,8 +190,11 @@ class DecisionProcess:
         """The same stationary dynamics over another horizon."""
         if self.time_varying:
             raise ValueError('with_horizon: only for stationary transitions')
-        return DecisionProcess.from_successors(self.successors, self.probabilities, self.initial,
-                                               horizon, self.mask)
+        other = DecisionProcess.from_successors(self.successors, self.probabilities,
+                                                self.initial, horizon, self.mask)
+        if '_classes' in self.__dict__:          # stationary lists: the same classes
+            other._classes = self._classes
+        return other
 
     def _step(self, t: int):
         if self.successors.ndim == 4:
