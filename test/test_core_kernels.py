@@ -486,6 +486,24 @@ def test_successor_classes_give_the_same_best_responses_to_the_bit(rng, time_var
         assert p.with_initial(0)._response_classes() is used
         if not time_varying:
             assert p.with_horizon(T + 3)._response_classes() is used
+    # Equal at the first step, not at a later one: the state is a class of its own (found
+    # with any chunk of steps), and the pass over the classes still gives the plain pass.
+    T, A = 6, 3
+    succ = np.repeat(rng.integers(0, 4, (T - 1, A, 2, 1)), 3, axis=2)    # states 0-2, 3-5
+    succ[3, 1, 4, 0] = (succ[3, 1, 4, 0] + 1) % 6
+    p = DecisionProcess.from_successors(succ, np.ones(succ.shape), np.full(6, 1 / 6), T)
+    for chunk in (1, 1 << 26):
+        rep, cls = _k.successor_classes(*p._kernel_args[:2], p._mask_t, chunk_bytes=chunk)
+        np.testing.assert_array_equal(rep, [0, 3, 4])
+        np.testing.assert_array_equal(cls, [0, 0, 0, 1, 2, 1])
+    classes = (True, cls, np.ascontiguousarray(p._kernel_args[0][:, :, rep]),
+               np.ascontiguousarray(p._kernel_args[1][:, :, rep]),
+               np.ascontiguousarray(p._mask_t[:, rep]))
+    reward = rng.normal(size=(T, 6))
+    a = _k.best_response(*p._kernel_args, reward, True, p._mask_t, np.int8)
+    b = _k.best_response(*p._kernel_args, reward, True, p._mask_t, np.int8, classes)
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
     # Distinct states (stochastic lists): one class each, the plain pass.
     p = random_masked_process(rng, 20, 3, 5, 3, False)
     assert _k.successor_classes(*p._kernel_args[:2], p._mask_t)[0].size == 20

@@ -225,7 +225,8 @@ def _backward(succ, prob, tv, reward, sign, mask_t, policy, value_out):
                    sign, mask_t, False, _NO_CLASSES, mask_t, policy, value_out)
 
 
-def successor_classes(succ: np.ndarray, prob: np.ndarray, mask_t: np.ndarray):
+def successor_classes(succ: np.ndarray, prob: np.ndarray, mask_t: np.ndarray,
+                      chunk_bytes: int = 1 << 26):
     """States whose successor lists, probabilities and masks agree at every step (the lists
     of masked actions aside).
 
@@ -234,18 +235,30 @@ def successor_classes(succ: np.ndarray, prob: np.ndarray, mask_t: np.ndarray):
     best responses of a backward pass agree on a class (the same Q-values, whatever the
     reward), so the pass computes them once per class. The camera's 305 states are 61
     classes: the pan bins, whose successors do not depend on the previous command.
+
+    Candidates are the states equal at the first step (a dict over each state's bytes:
+    ``np.unique(axis=0)`` sorted them as records, 1.4 ms for a 9x9 grid's 81 states); each is
+    then compared with its class's first state at the later steps, ``chunk_bytes`` of steps at
+    a time, so a long time-varying process is never copied whole. A state that differs
+    somewhere becomes a class of its own (exact, at worst fewer shared classes).
     """
-    S = succ.shape[2]
-    if not mask_t.all():
-        # Masked actions' lists are never chosen (each process makes them self-loops).
-        feasible = mask_t[None, :, :, None]
-        succ, prob = np.where(feasible, succ, 0), np.where(feasible, prob, 0.0)
+    T1, A, S, K = succ.shape
+    masked = not mask_t.all()
+
+    def steps(t0: int, t1: int) -> tuple:
+        # Integer views: equal bits, so equal sums in the pass (0.0 and -0.0 differ here).
+        sc, pc = succ[t0:t1], prob[t0:t1].view(np.int64)
+        if masked:
+            # Masked actions' lists are never chosen (each process makes them self-loops).
+            feasible = mask_t[None, :, :, None]
+            sc, pc = np.where(feasible, sc, 0), np.where(feasible, pc, 0)
+        return sc, pc
+
+    sc, pc = steps(0, 1)
     rows = np.concatenate([
-        np.ascontiguousarray(np.moveaxis(succ, 2, 0)).reshape(S, -1).view(np.uint8),
-        np.ascontiguousarray(np.moveaxis(prob, 2, 0)).reshape(S, -1).view(np.uint8),
+        np.ascontiguousarray(np.moveaxis(sc, 2, 0)).reshape(S, -1).view(np.uint8),
+        np.ascontiguousarray(np.moveaxis(pc, 2, 0)).reshape(S, -1).view(np.uint8),
         np.ascontiguousarray(mask_t.T).view(np.uint8)], axis=1)
-    # A dict over each state's bytes: np.unique(axis=0) sorted them as records, 1.4 ms for
-    # a 9x9 grid's 81 states.
     first: dict = {}
     cls = np.empty(S, dtype=np.intp)
     rep = []
@@ -254,7 +267,25 @@ def successor_classes(succ: np.ndarray, prob: np.ndarray, mask_t: np.ndarray):
         if c == len(rep):
             rep.append(s)
         cls[s] = c
-    return np.array(rep, dtype=np.intp), cls
+    rep = np.array(rep, dtype=np.intp)
+    if T1 > 1 and rep.size < S:
+        same = np.ones(S, dtype=bool)
+        of = rep[cls]
+        per_step = max(1, 16 * A * S * K)
+        for t0 in range(1, T1, max(1, chunk_bytes // per_step)):
+            sc, pc = steps(t0, t0 + max(1, chunk_bytes // per_step))
+            same &= (np.all(sc == sc[:, :, of], axis=(0, 1, 3))
+                     & np.all(pc == pc[:, :, of], axis=(0, 1, 3)))
+        if not same.all():
+            # Own classes for the states that differ; renumbered by first state again.
+            alone = np.flatnonzero(~same)
+            cls[alone] = rep.size + np.arange(alone.size)
+            rep = np.concatenate([rep, alone])
+            order = np.argsort(rep, kind='stable')
+            rank = np.empty_like(order)
+            rank[order] = np.arange(order.size)
+            rep, cls = rep[order], rank[cls]
+    return rep, cls
 
 
 def best_response(succ: np.ndarray, prob: np.ndarray, tv: bool, reward, maximize: bool,
