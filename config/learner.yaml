@@ -37,6 +37,8 @@
     max_demonstrations: 200       # the set keeps the newest
     pan_tolerance_deg: 0.5        # |pan| > 30 deg + this is rejected
     min_stamp_interval: 0.002     # s; header stamps closer than this are a burst (8x the 60 Hz rate)
+    join_tolerance_s: 0.008       # s; an operator frame and a /game/presence stamped this close are one frame
+    join_wait_s: 0.25             # s; the first of the two waits this long for the other, then is refused
     # learning after each new demonstration
     learn: true
     steps_per_demonstration: 2

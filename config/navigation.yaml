@@ -32,6 +32,7 @@
     max_frames: 1200              # a longer one is cut into parts (2 min at 10 Hz; counted)
     max_demonstrations: 200
     min_stamp_interval: 0.002
+    join_wait_s: 0.25             # s; frames wait this long for a setting stamped before them
     # learning: w re-solved over the set by the one-LP fit after each demonstration
     learn: true
     lp_bound: auto                # box |w_k| <= C, or auto (chosen by validation)

@@ -11,6 +11,8 @@ package, as docs/CONVENTIONS.md asks.
 from .errors import AdapterError
 from .stamps import duration_to_seconds, seconds_to_duration, seconds_to_stamp, stamp_to_seconds
 from .joint_state import PanReading, joint_state_from_pan, pan_from_joint_state
+from .game_state import (StampedGameState, game_presence_from_msg, game_presence_to_msg,
+                         presence_names)
 from .multiarray import (array_from_multiarray, game_state_from_msg, game_state_to_msg,
                          multiarray_from_array, policy_to_msg, terrain_from_msg, terrain_to_msg,
                          weights_to_msg)
@@ -25,7 +27,8 @@ from .types import type_name
 
 __all__ = [
     'AdapterError', 'PanReading', 'PlannedPan', 'array_from_multiarray', 'diagnostic_array',
-    'diagnostic_status', 'diagnostics_to_dict', 'duration_to_seconds', 'game_state_from_msg',
+    'diagnostic_status', 'diagnostics_to_dict', 'duration_to_seconds', 'game_presence_from_msg',
+    'game_presence_to_msg', 'game_state_from_msg', 'presence_names', 'StampedGameState',
     'game_state_to_msg', 'joint_state_from_pan', 'multiarray_from_array', 'pan_from_joint_state',
     'plan_from_trajectory', 'policy_to_msg', 'seconds_to_duration', 'seconds_to_stamp',
     'stamp_to_seconds', 'trajectory_from_plan', 'weights_to_msg',

@@ -57,7 +57,7 @@ def test_missing_and_empty(tmp_path, good):
 def test_missing_topics_are_named(tmp_path, good):
     only_x = _copy(good, tmp_path / 'x', keep=lambda m: m.topic != '/operator/joint_states')
     with pytest.raises(BagError, match=r'missing topic\(s\) /operator/joint_states.*it has '
-                                       r'/demonstration/marker \(6\), /game/state \(60\)'):
+                                       r'/demonstration/marker \(6\), /game/presence \(60\)'):
         read_demonstrations(only_x)
 
 
@@ -91,7 +91,7 @@ def test_wrong_sizes(tmp_path):
         read_demonstrations(short)
 
 
-@pytest.mark.parametrize('topic, what', [('/game/state', 'game state'),
+@pytest.mark.parametrize('topic, what', [('/game/presence', 'game state'),
                                          ('/operator/joint_states', 'pan')])
 def test_non_finite_values(tmp_path, good, topic, what):
     seen = []
@@ -100,8 +100,9 @@ def test_non_finite_values(tmp_path, good, topic, what):
         if m.topic == topic:
             seen.append(m)
             if len(seen) == 25:       # frame 4 of the second sequence
-                if topic == '/game/state':
-                    msg.data = np.where(np.arange(msg.data.size) == 3, np.nan, msg.data)
+                if topic == '/game/presence':
+                    msg.position = np.where(np.arange(msg.position.size) == 3, np.nan,
+                                            msg.position)
                 else:
                     msg.position = np.array([np.nan])
         return msg

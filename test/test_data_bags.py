@@ -46,12 +46,15 @@ def test_layout_on_topics(tmp_path, small):
     assert [t for _, t in markers] == ['begin seq_000', 'end seq_000', 'begin seq_001',
                                        'end seq_001']
     assert markers[2][0] - markers[1][0] == 1_000_000_000  # 1 s of silence
-    state = next(m for m in msgs if m.topic == '/game/state')
-    s = ts.deserialize_cdr(state.data, state.msgtype)
-    assert state.msgtype == 'std_msgs/msg/Float64MultiArray'
-    assert (s.layout.dim[0].label, s.layout.dim[0].size, s.layout.dim[0].stride) == \
-        ('presence', 14, 14)
+    states = [m for m in msgs if m.topic == '/game/presence']
+    s = ts.deserialize_cdr(states[1].data, states[1].msgtype)
+    assert states[1].msgtype == 'sensor_msgs/msg/JointState'
+    assert list(s.name) == [f'presence/{k:02d}' for k in range(14)]
+    assert s.header.frame_id == 'court' and len(s.velocity) == len(s.effort) == 0
+    np.testing.assert_array_equal(s.position, small[0].game_state[1])
     joints = [m for m in msgs if m.topic == '/operator/joint_states']
+    # A frame's game state and pan carry the same header stamp: they are joined by it.
+    assert s.header.stamp == ts.deserialize_cdr(joints[1].data, joints[1].msgtype).header.stamp
     j = ts.deserialize_cdr(joints[1].data, joints[1].msgtype)
     assert list(j.name) == ['camera_pan'] and j.header.frame_id == 'camera'
     assert j.header.stamp.sec * 10**9 + j.header.stamp.nanosec == joints[1].timestamp_ns
@@ -62,11 +65,11 @@ def test_layout_on_topics(tmp_path, small):
     info = bag_info(path)
     assert info.storage == 'mcap'
     assert {t.topic: t.count for t in info.topics} == {
-        '/game/state': sum(len(x) for x in small[:2]),
+        '/game/presence': sum(len(x) for x in small[:2]),
         '/operator/joint_states': sum(len(x) for x in small[:2]),
         '/demonstration/marker': 4}
     assert list(iter_raw(path, topics=['/nope'])) == []
-    assert all(m.topic == '/game/state' for m in iter_raw(path, topics=['/game/state']))
+    assert all(m.topic == '/game/presence' for m in iter_raw(path, topics=['/game/presence']))
 
 
 def test_readable_by_the_mcap_library(tmp_path, small):
@@ -77,7 +80,7 @@ def test_readable_by_the_mcap_library(tmp_path, small):
         decoded = [(c.topic, m) for _, c, _, m in
                    make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages()]
     assert decoded[0][1].data == 'begin seq_000'
-    assert sum(t == '/game/state' for t, _ in decoded) == len(small[0])
+    assert sum(t == '/game/presence' for t, _ in decoded) == len(small[0])
 
 
 def test_split_on_gaps_without_markers(tmp_path, small):
@@ -90,7 +93,7 @@ def test_split_on_gaps_without_markers(tmp_path, small):
         ts = get_typestore(Stores.ROS2_JAZZY)
         with Writer(tmp, version=9, storage_plugin=StoragePlugin.MCAP) as w:
             conns = {}
-            for m in iter_raw(src, topics=['/game/state', '/operator/joint_states']):
+            for m in iter_raw(src, topics=['/game/presence', '/operator/joint_states']):
                 if m.topic not in conns:
                     conns[m.topic] = w.add_connection(m.topic, m.msgtype, typestore=ts)
                 w.write(conns[m.topic], m.timestamp_ns, m.data)
@@ -170,3 +173,57 @@ def test_bundled_bags_are_the_generated_data():
     assert_same(expected[-1:], test[-1:])
     size = sum(f.stat().st_size for f in (REPO / 'bags').rglob('*') if f.is_file())
     assert size < 5_000_000
+
+
+def write_legacy_bag(path, sequences):
+    """A bag of the older layout: /game/state Float64MultiArray (no header) at the frame time."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    src = write_sequences(Path(str(path) + '-stamped'), sequences)
+    T = ts.types
+    layout = T['std_msgs/msg/MultiArrayLayout'](dim=[T['std_msgs/msg/MultiArrayDimension'](
+        label='presence', size=14, stride=14)], data_offset=0)
+
+    def copy(tmp):
+        with Writer(tmp, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+            conns = {}
+            for m in iter_raw(src):
+                topic, msgtype, data = m.topic, m.msgtype, m.data
+                if topic == '/game/presence':
+                    x = ts.deserialize_cdr(data, msgtype).position
+                    topic, msgtype = '/game/state', 'std_msgs/msg/Float64MultiArray'
+                    data = ts.serialize_cdr(T[msgtype](layout=layout, data=x), msgtype)
+                if topic not in conns:
+                    conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
+                w.write(conns[topic], m.timestamp_ns, data)
+    return bags.atomic_bag_dir(path, copy)
+
+
+def test_older_bags_with_unstamped_game_state_read_and_upgrade(tmp_path, small):
+    from aioc_ros.data.cli import main
+    old = write_legacy_bag(tmp_path / 'old', small)
+    assert {t.topic for t in bag_info(old).topics} == {
+        '/game/state', '/operator/joint_states', '/demonstration/marker'}
+    assert_same(small, read_sequences(old))          # joined by bag time
+    assert main(['upgrade', str(old), str(tmp_path / 'new')]) == 0
+    new = tmp_path / 'new'
+    counts = {t.topic: t.count for t in bag_info(new).topics}
+    assert counts == {'/game/presence': sum(len(x) for x in small),
+                      '/operator/joint_states': sum(len(x) for x in small),
+                      '/demonstration/marker': 6}
+    # X_t unchanged, the operator's messages copied byte for byte, joined by header stamp.
+    a, b = read_sequences(old), read_sequences(new)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x.game_state, y.game_state)
+        np.testing.assert_array_equal(x.pan_deg, y.pan_deg)
+    assert [m.data for m in iter_raw(old, ['/operator/joint_states'])] == \
+        [m.data for m in iter_raw(new, ['/operator/joint_states'])]
+    assert main(['upgrade', str(old), str(new)]) == 2          # exists: --force to replace
+
+
+def test_bundled_bags_are_stamped():
+    for name in ('basketball_train', 'basketball_test'):
+        topics = {t.topic: t.msgtype for t in bag_info(REPO / 'bags' / name).topics}
+        assert topics['/game/presence'] == 'sensor_msgs/msg/JointState'
+        assert '/game/state' not in topics

@@ -93,7 +93,7 @@ def test_cli_import_and_info(tmp_path, capsys):
     assert cli_main(['import', str(src), str(tmp_path / 'bag'), '--force']) == 0
     assert cli_main(['info', str(tmp_path / 'bag')]) == 0
     out = capsys.readouterr().out
-    assert 'sequences: 2, frames 5' in out and '/game/state' in out
+    assert 'sequences: 2, frames 5' in out and '/game/presence' in out
     (tmp_path / 'bad.txt').write_text('frame pan a\n0 x 1\n')
     assert cli_main(['import', str(tmp_path / 'bad.txt'), str(tmp_path / 'bag2')]) == 2
     err = capsys.readouterr().err

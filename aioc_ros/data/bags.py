@@ -1,12 +1,16 @@
 """Camera demonstrations as standard rosbag2 directories with MCAP storage (via `rosbags`).
 
 Topics (docs/CONVENTIONS.md):
-- /game/state              std_msgs/msg/Float64MultiArray  X_t, layout.dim[0] = presence
+- /game/presence           sensor_msgs/msg/JointState      X_t: names presence/00.., positions
 - /operator/joint_states   sensor_msgs/msg/JointState      camera_pan position rad, velocity rad/s
 - /demonstration/marker    std_msgs/msg/String             'begin <name>' / 'end <name>'
 
-Frames are stamped at their frame time; consecutive sequences are separated by 1 s of silence.
-No rclpy here: the player node publishes the raw CDR bytes that `iter_raw` yields.
+Both frame topics carry the frame time as their header stamp: a game state and the operator's
+pan of one frame are joined by it. Bags written before the stamped carrier hold
+``/game/state`` (std_msgs/msg/Float64MultiArray, no header) instead; readers take its bag
+timestamp as its stamp (the writers here record a frame's messages at the frame time).
+Consecutive sequences are separated by 1 s of silence. No rclpy here: the player node publishes
+the raw CDR bytes that `iter_raw` yields.
 """
 from __future__ import annotations
 
@@ -15,22 +19,30 @@ import shutil
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Iterator, NamedTuple, Sequence
+from typing import Any, Iterable, Iterator, NamedTuple, Optional, Sequence
 
 import numpy as np
 
 from aioc_ros.data.sequences import (FRAME_RATE_HZ, N_GAME_FEATURES, PAN_MAX_DEG, PAN_MIN_DEG,
                                      CameraSequence)
 
-GAME_STATE_TOPIC = '/game/state'
+GAME_STATE_TOPIC = '/game/presence'            # stamped (JointState)
+LEGACY_GAME_STATE_TOPIC = '/game/state'         # unstamped (Float64MultiArray), older bags
 OPERATOR_TOPIC = '/operator/joint_states'
 MARKER_TOPIC = '/demonstration/marker'
-GAME_STATE_TYPE = 'std_msgs/msg/Float64MultiArray'
+GAME_STATE_TYPE = 'sensor_msgs/msg/JointState'
+LEGACY_GAME_STATE_TYPE = 'std_msgs/msg/Float64MultiArray'
 JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
 MARKER_TYPE = 'std_msgs/msg/String'
 PAN_JOINT = 'camera_pan'
 CAMERA_FRAME = 'camera'
 PRESENCE_LABEL = 'presence'
+COURT_FRAME = 'court'
+
+
+def presence_names(n: int) -> list:
+    """Entry names of an n-zone game state on /game/presence (msg_adapters.presence_names)."""
+    return [f'{PRESENCE_LABEL}/{k:02d}' for k in range(n)]
 
 # 2026-01-01T00:00:00Z: a fixed, recognisable bag start so generated bags are reproducible.
 DEFAULT_START_NS = 1_767_225_600 * 1_000_000_000
@@ -143,7 +155,8 @@ def write_sequences(path: os.PathLike | str, sequences: Sequence[CameraSequence]
                     compress: bool = True) -> Path:
     """Write `sequences` as one rosbag2 MCAP bag directory at `path` (atomically).
 
-    Each frame gives a /game/state and an /operator/joint_states message at the frame time;
+    Each frame gives a /game/presence and an /operator/joint_states message, both stamped (header
+    and bag time) at the frame time;
     'begin <name>' is stamped at a sequence's first frame and 'end <name>' one frame period
     after its last; the next sequence starts `gap_s` after that. Returns the path.
 
@@ -175,16 +188,11 @@ def write_sequences(path: os.PathLike | str, sequences: Sequence[CameraSequence]
         names.add(seq.name)
 
     ts = _typestore()
-    Float64MultiArray = ts.types[GAME_STATE_TYPE]
-    MultiArrayLayout = ts.types['std_msgs/msg/MultiArrayLayout']
-    MultiArrayDimension = ts.types['std_msgs/msg/MultiArrayDimension']
     JointState = ts.types[JOINT_STATE_TYPE]
     Header = ts.types['std_msgs/msg/Header']
     Time = ts.types['builtin_interfaces/msg/Time']
     String = ts.types[MARKER_TYPE]
-    layout = MultiArrayLayout(
-        dim=[MultiArrayDimension(label=PRESENCE_LABEL, size=n_features, stride=n_features)],
-        data_offset=0)
+    zones = presence_names(n_features)
     empty = np.zeros(0, dtype=np.float64)
 
     def write(tmp: Path):
@@ -193,7 +201,7 @@ def write_sequences(path: os.PathLike | str, sequences: Sequence[CameraSequence]
         if compress:
             writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         with writer:
-            writer.set_custom_data('aioc_ros.layout', 'camera-demonstrations/1')
+            writer.set_custom_data('aioc_ros.layout', 'camera-demonstrations/2')
             c_marker = writer.add_connection(MARKER_TOPIC, MARKER_TYPE, typestore=ts,
                                              offered_qos_profiles=qos)
             c_state = writer.add_connection(GAME_STATE_TOPIC, GAME_STATE_TYPE, typestore=ts,
@@ -209,12 +217,13 @@ def write_sequences(path: os.PathLike | str, sequences: Sequence[CameraSequence]
                 writer.write(c_marker, int(stamps[0]),
                              ts.serialize_cdr(String(data=f'begin {name}'), MARKER_TYPE))
                 for i, stamp in enumerate(stamps.tolist()):
-                    state = Float64MultiArray(layout=layout, data=seq.game_state[i])
+                    t = Time(sec=stamp // 1_000_000_000, nanosec=stamp % 1_000_000_000)
+                    state = JointState(header=Header(stamp=t, frame_id=COURT_FRAME), name=zones,
+                                       position=seq.game_state[i], velocity=empty,
+                                       effort=empty)
                     writer.write(c_state, stamp, ts.serialize_cdr(state, GAME_STATE_TYPE))
                     joint = JointState(
-                        header=Header(stamp=Time(sec=stamp // 1_000_000_000,
-                                                 nanosec=stamp % 1_000_000_000),
-                                      frame_id=CAMERA_FRAME),
+                        header=Header(stamp=t, frame_id=CAMERA_FRAME),
                         name=[PAN_JOINT], position=pan_rad[i:i + 1], velocity=rate_rad[i:i + 1],
                         effort=empty)
                     writer.write(c_joint, stamp, ts.serialize_cdr(joint, JOINT_STATE_TYPE))
@@ -224,6 +233,57 @@ def write_sequences(path: os.PathLike | str, sequences: Sequence[CameraSequence]
                 t0 = end_ns + int(round(gap_s * 1e9))
 
     return atomic_bag_dir(path, write, overwrite=overwrite)
+
+
+def upgrade_bag(src: os.PathLike | str, dst: os.PathLike | str, *, overwrite: bool = False,
+                compress: bool = True) -> Path:
+    """Copy the bag ``src`` to ``dst`` (atomically) with every unstamped /game/state
+    (Float64MultiArray) replaced by a /game/presence JointState stamped at the message's bag
+    time (the frame time in the bags this package writes), so that readers and the learner node
+    join it with its operator frame by stamp. Every other message is copied byte for byte, with
+    its topic's recorded QoS; the values of X_t are unchanged. Returns ``dst``."""
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+
+    src = Path(src)
+    reader = _open_reader(src)
+    try:
+        qos = {c.topic: list(getattr(getattr(c, 'ext', None), 'offered_qos_profiles', None)
+                             or [_qos_reliable(100)]) for c in reader.connections}
+        types = {c.topic: c.msgtype for c in reader.connections}
+    finally:
+        reader.close()
+    ts = _typestore()
+    JointState, Header = ts.types[JOINT_STATE_TYPE], ts.types['std_msgs/msg/Header']
+    Time = ts.types['builtin_interfaces/msg/Time']
+    empty = np.zeros(0, dtype=np.float64)
+
+    def write(tmp: Path):
+        writer = Writer(tmp, version=9, storage_plugin=StoragePlugin.MCAP)
+        if compress:
+            writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        with writer:
+            writer.set_custom_data('aioc_ros.layout', 'camera-demonstrations/2')
+            conns = {}
+            for topic, msgtype in types.items():
+                if topic == LEGACY_GAME_STATE_TOPIC:
+                    topic, msgtype = GAME_STATE_TOPIC, GAME_STATE_TYPE
+                conns[topic] = writer.add_connection(topic, msgtype, typestore=ts,
+                                                     offered_qos_profiles=qos.get(
+                                                         topic, qos.get(LEGACY_GAME_STATE_TOPIC)))
+            for msg in iter_raw(src):
+                if msg.topic != LEGACY_GAME_STATE_TOPIC:
+                    writer.write(conns[msg.topic], msg.timestamp_ns, msg.data)
+                    continue
+                x = np.asarray(_deserialize(ts, src, msg).data, dtype=np.float64)
+                t = msg.timestamp_ns
+                state = JointState(header=Header(stamp=Time(sec=t // 1_000_000_000,
+                                                            nanosec=t % 1_000_000_000),
+                                                 frame_id=COURT_FRAME),
+                                   name=presence_names(x.size), position=x, velocity=empty,
+                                   effort=empty)
+                writer.write(conns[GAME_STATE_TOPIC], t, ts.serialize_cdr(state, GAME_STATE_TYPE))
+
+    return atomic_bag_dir(dst, write, overwrite=overwrite)
 
 
 def _open_reader(path: Path):
@@ -312,54 +372,108 @@ def _deserialize(ts, path: Path, msg: RawMessage):
                              f'{exc}') from exc
 
 
+class CameraInput(NamedTuple):
+    """One message of a camera bag as plain values, in bag order: what the learner node's
+    camera port hands its facade, without DDS.
+
+    topic : GAME_STATE_TOPIC, LEGACY_GAME_STATE_TOPIC, OPERATOR_TOPIC or MARKER_TOPIC
+    timestamp_ns : the bag's (receive) time
+    stamp_ns : the header stamp (None for a marker and for an unstamped /game/state)
+    value : X_t (n,) for a game state, the pan in radians (as on the wire) for an operator
+        frame, the marker's text
+    """
+
+    topic: str
+    timestamp_ns: int
+    stamp_ns: Optional[int]
+    value: Any
+
+
+def _stamp_ns(header) -> int:
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+def camera_inputs(path: os.PathLike | str) -> Iterator[CameraInput]:
+    """The camera topics of a bag in bag order, converted (the one reader of them). Operator
+    frames without the joint ``camera_pan`` are skipped."""
+    path = Path(path)
+    ts = _typestore()
+    for msg in iter_raw(path, topics=[GAME_STATE_TOPIC, LEGACY_GAME_STATE_TOPIC,
+                                      OPERATOR_TOPIC, MARKER_TOPIC]):
+        m = _deserialize(ts, path, msg)
+        t = msg.timestamp_ns
+        if msg.topic == GAME_STATE_TOPIC:
+            yield CameraInput(msg.topic, t, _stamp_ns(m.header),
+                              np.asarray(m.position, dtype=float))
+        elif msg.topic == LEGACY_GAME_STATE_TOPIC:
+            yield CameraInput(msg.topic, t, None, np.asarray(m.data, dtype=float))
+        elif msg.topic == OPERATOR_TOPIC:
+            if PAN_JOINT in m.name:
+                pan = float(m.position[list(m.name).index(PAN_JOINT)])
+                yield CameraInput(msg.topic, t, _stamp_ns(m.header), pan)
+        else:
+            yield CameraInput(msg.topic, t, None, m.data)
+
+
+def _nearest(keys: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """Index of the key nearest to each of ``at`` (keys sorted, at least one)."""
+    if keys.size == 1:
+        return np.zeros(at.size, dtype=int)
+    idx = np.clip(np.searchsorted(keys, at), 1, keys.size - 1)
+    return np.where(np.abs(keys[idx - 1] - at) <= np.abs(keys[idx] - at), idx - 1, idx)
+
+
 def read_sequences(path: os.PathLike | str) -> list[CameraSequence]:
     """The camera demonstrations in a bag, in recorded order.
 
     Sequences are cut at /demonstration/marker 'begin'/'end' messages; without markers, at
-    silences longer than 0.5 s (names seq_000, ...). A frame is a /game/state message paired
-    with the /operator/joint_states message nearest in time (within half a frame period);
-    unpaired messages are dropped. rate_hz is estimated from the frame times.
+    silences longer than 0.5 s (names seq_000, ...). A frame is a game state joined with the
+    /operator/joint_states frame nearest to it in header stamp (within half a frame period);
+    an unstamped /game/state (older bags) is joined by bag time instead. Unjoined messages are
+    dropped. rate_hz is estimated from the frame times.
     """
     path = Path(path)
-    ts = _typestore()
-    states_t, states, joints_t, pans, markers = [], [], [], [], []
-    for msg in iter_raw(path, topics=[GAME_STATE_TOPIC, OPERATOR_TOPIC, MARKER_TOPIC]):
-        m = _deserialize(ts, path, msg)
-        if msg.topic == GAME_STATE_TOPIC:
-            states_t.append(msg.timestamp_ns)
-            states.append(np.asarray(m.data, dtype=float))
-        elif msg.topic == OPERATOR_TOPIC:
-            if PAN_JOINT not in m.name:
-                continue
-            joints_t.append(msg.timestamp_ns)
-            pans.append(float(m.position[list(m.name).index(PAN_JOINT)]))
+    states_t, states_key, states, joints_t, joints_key, pans, markers = [], [], [], [], [], [], []
+    legacy = None
+    for m in camera_inputs(path):
+        if m.topic in (GAME_STATE_TOPIC, LEGACY_GAME_STATE_TOPIC):
+            is_legacy = m.topic == LEGACY_GAME_STATE_TOPIC
+            if legacy is not None and legacy != is_legacy:
+                raise BagError(path, f'both {GAME_STATE_TOPIC} and {LEGACY_GAME_STATE_TOPIC}: '
+                                     'one game-state topic per bag')
+            legacy = is_legacy
+            states_t.append(m.timestamp_ns)
+            states_key.append(m.timestamp_ns if is_legacy else m.stamp_ns)
+            states.append(m.value)
+        elif m.topic == OPERATOR_TOPIC:
+            joints_t.append(m.timestamp_ns)
+            joints_key.append(m.stamp_ns)
+            pans.append(m.value)
         else:
-            markers.append((msg.timestamp_ns, m.data))
+            markers.append((m.timestamp_ns, m.value))
     if not states or not pans:
-        raise BagError(path, f'no camera demonstrations (needs {GAME_STATE_TOPIC} and '
-                             f'{OPERATOR_TOPIC} with joint {PAN_JOINT!r})')
+        raise BagError(path, f'no camera demonstrations (needs {GAME_STATE_TOPIC} or '
+                             f'{LEGACY_GAME_STATE_TOPIC}, and {OPERATOR_TOPIC} with joint '
+                             f'{PAN_JOINT!r})')
     widths = {s.shape[0] for s in states}
     if len(widths) != 1:
-        raise BagError(path, f'{GAME_STATE_TOPIC} messages of different sizes {sorted(widths)}')
+        raise BagError(path, f'game state messages of different sizes {sorted(widths)}')
 
     states_t = np.asarray(states_t, dtype=np.int64)
-    joints_t = np.asarray(joints_t, dtype=np.int64)
-    pans = np.degrees(np.asarray(pans))
+    key = np.asarray(states_key, dtype=np.int64)
+    # Operator frames keyed as the game states are: header stamps, or bag time for /game/state.
+    joints = np.asarray(joints_t if legacy else joints_key, dtype=np.int64)
+    order = np.argsort(joints, kind='stable')
+    joints, pans = joints[order], np.degrees(np.asarray(pans))[order]
     states = np.stack(states)
-    # Pair each game state with the nearest joint state (vectorised over frames).
-    idx = np.clip(np.searchsorted(joints_t, states_t), 1, max(len(joints_t) - 1, 1))
-    if len(joints_t) == 1:
-        idx = np.zeros_like(states_t)
-    else:
-        idx = np.where(np.abs(joints_t[idx - 1] - states_t) <= np.abs(joints_t[idx] - states_t),
-                       idx - 1, idx)
+    idx = _nearest(joints, key)
     tol_ns = 0.5e9 / FRAME_RATE_HZ
-    if len(states_t) > 1:
-        tol_ns = 0.5 * float(np.median(np.diff(states_t)))
-    paired = np.abs(joints_t[idx] - states_t) <= tol_ns
+    if len(key) > 1:
+        tol_ns = 0.5 * float(np.median(np.diff(np.sort(key))))
+    paired = np.abs(joints[idx] - key) <= tol_ns
     frame_t, frame_x, frame_pan = states_t[paired], states[paired], pans[idx[paired]]
     if frame_t.size == 0:
-        raise BagError(path, 'no /game/state message has a matching /operator/joint_states')
+        raise BagError(path, f'no game state has a matching {OPERATOR_TOPIC} frame')
 
     segments = _segments_from_markers(frame_t, markers) if markers else None
     if not segments:
@@ -416,11 +530,14 @@ def read_demonstrations(path: os.PathLike | str, *, min_sequences: int = 1,
     if info.message_count == 0:
         raise BagError(path, 'empty bag (no messages)')
     counts = {t.topic: t.count for t in info.topics}
-    missing = [t for t in (GAME_STATE_TOPIC, OPERATOR_TOPIC) if not counts.get(t)]
+    state_topic = LEGACY_GAME_STATE_TOPIC if counts.get(LEGACY_GAME_STATE_TOPIC) \
+        and not counts.get(GAME_STATE_TOPIC) else GAME_STATE_TOPIC
+    missing = [t for t in (state_topic, OPERATOR_TOPIC) if not counts.get(t)]
     if missing:
         has = ', '.join(f'{t} ({n})' for t, n in counts.items()) or 'none'
         raise BagError(path, f'missing topic(s) {", ".join(missing)}: a camera-demonstration '
-                             f'bag needs {GAME_STATE_TOPIC} ({GAME_STATE_TYPE}) and '
+                             f'bag needs {GAME_STATE_TOPIC} ({GAME_STATE_TYPE}, or '
+                             f'{LEGACY_GAME_STATE_TOPIC} in older bags) and '
                              f'{OPERATOR_TOPIC} ({JOINT_STATE_TYPE}, joint {PAN_JOINT!r}); '
                              f'it has {has} (docs/bags.md)')
     sequences = read_sequences(path)
@@ -431,7 +548,7 @@ def read_demonstrations(path: os.PathLike | str, *, min_sequences: int = 1,
                              f'gaps between sequences (docs/bags.md)')
     width = sequences[0].game_state.shape[1]
     if width != n_features:
-        raise BagError(path, f'{GAME_STATE_TOPIC} has {width} values per message; the camera '
+        raise BagError(path, f'{state_topic} has {width} values per message; the camera '
                              f'task needs {n_features} (X_t, one per court zone)')
     for s in sequences:
         for what, values in (('game state', s.game_state), ('pan', s.pan_deg)):

@@ -8,6 +8,7 @@
                                                   and OUT/basketball_test (the rest)
     aioc-bags export BAG [BAG ...] FILE.txt        the bags' sequences, in order, as one text file
     aioc-bags navigation OUT --tasks N --obstacles K --seed S   OUT/navigation_train/, _test/
+    aioc-bags upgrade OLD_BAG NEW_BAG [--force]    unstamped /game/state -> stamped /game/presence
     aioc-bags info BAG
 
 Errors (missing or malformed input) print one line and exit with status 2.
@@ -112,6 +113,16 @@ def _navigation(args) -> int:
     return 0
 
 
+def _upgrade(args) -> int:
+    from aioc_ros.data.bags import bag_info, upgrade_bag
+
+    path = upgrade_bag(args.old, args.new, overwrite=args.force)
+    counts = {t.topic: t.count for t in bag_info(path).topics}
+    print(f'{path}: {counts.get("/game/presence", 0)} stamped game states, '
+          f'{sum(counts.values())} messages')
+    return 0
+
+
 def _info(args) -> int:
     from aioc_ros.data.bags import bag_info, read_sequences
 
@@ -195,6 +206,12 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument('--origin-x', type=float, default=0.0)
     v.add_argument('--origin-y', type=float, default=0.0)
     v.set_defaults(func=_navigation)
+    u = sub.add_parser('upgrade', help='copy a camera bag with its unstamped /game/state '
+                                       'as stamped /game/presence (joined by stamp)')
+    u.add_argument('old', help='bag with /game/state (std_msgs/Float64MultiArray)')
+    u.add_argument('new', help='output bag directory')
+    u.add_argument('--force', action='store_true', help='replace an existing output bag')
+    u.set_defaults(func=_upgrade)
     n = sub.add_parser('info', help='summarise a bag')
     n.add_argument('bag')
     n.set_defaults(func=_info)

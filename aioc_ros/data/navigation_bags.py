@@ -270,7 +270,8 @@ class NavigationMessage:
     (``terrain``, ``map``, ``goal``), '' for poses and markers; ``value``: the marker text, the
     terrain (7, N, N), the map ``(grid (N, N), resolution, (ox, oy, yaw))``, the goal
     ``(x, y)``, or for a pose ``(stamp s, (x, y))``; ``size``: the grid size a map or a terrain
-    shows (None otherwise).
+    shows (None otherwise); ``stamp``: the header stamp (s, as ``sec + nanosec 1e-9``) of a map
+    or a goal, None for the terrain (no header) and markers.
     """
 
     topic: str
@@ -278,6 +279,12 @@ class NavigationMessage:
     input: str
     value: Any
     size: Optional[int] = None
+    stamp: Optional[float] = None
+
+
+def _seconds(header) -> float:
+    # As msg_adapters.stamp_to_seconds computes it, so the node and this reader agree bit for bit.
+    return header.stamp.sec + header.stamp.nanosec * 1e-9
 
 
 def navigation_messages(path: os.PathLike | str) -> Iterator[NavigationMessage]:
@@ -302,11 +309,12 @@ def navigation_messages(path: os.PathLike | str) -> Iterator[NavigationMessage]:
             grid = np.asarray(m.data, np.int8).reshape(int(m.info.height), int(m.info.width))
             yield NavigationMessage(msg.topic, t, 'map', (grid, float(m.info.resolution),
                                                           (o.position.x, o.position.y, yaw)),
-                                    int(m.info.width))
+                                    int(m.info.width), _seconds(m.header))
         elif msg.topic == GOAL_TOPIC:
-            yield NavigationMessage(msg.topic, t, 'goal', (m.pose.position.x, m.pose.position.y))
+            yield NavigationMessage(msg.topic, t, 'goal', (m.pose.position.x, m.pose.position.y),
+                                    stamp=_seconds(m.header))
         else:
-            stamp = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+            stamp = _seconds(m.header)
             yield NavigationMessage(msg.topic, t, '', (stamp, (m.pose.position.x,
                                                                m.pose.position.y)))
 

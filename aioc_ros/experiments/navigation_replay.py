@@ -62,7 +62,7 @@ def feed_training(online, path: os.PathLike | str) -> List:
     """Every message of a training bag into ``online`` (an OnlineTaskAIOC) in bag order, the
     receive time being the bag's stamp; each finished demonstration is journaled and learned
     before the next message is delivered. Returns the update reports."""
-    from ..data.navigation_bags import MARKER_TOPIC, POSE_TOPIC, navigation_messages
+    from ..online.task_demonstrations import feed_navigation_bag
 
     reports = []
     recv = 0.0
@@ -72,16 +72,12 @@ def feed_training(online, path: os.PathLike | str) -> List:
         if done:
             reports.append(online.learn(done))
 
-    for m in navigation_messages(path):
-        recv = m.timestamp_ns * 1e-9
-        learn_finished(recv)
-        if m.topic == MARKER_TOPIC:
-            online.on_marker(m.value, recv)
-        elif m.topic == POSE_TOPIC:
-            stamp, xy = m.value
-            online.on_frame(stamp, np.asarray(xy, float), recv)
-        else:
-            online.on_setting(m.input, m.value, recv)
+    def after(m, at):
+        nonlocal recv
+        recv = at
+        learn_finished(at)
+
+    feed_navigation_bag(online, path, after)     # as the node's port hands them over
     # The silence after the last message closes the last sequence.
     c = online.config
     learn_finished(recv + c.gap_s + c.marker_grace_s + 1.0)

@@ -47,8 +47,9 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 
 from ..baselines import regression as reg
-from ..data.bags import iter_raw, read_demonstrations, read_sequences
+from ..data.bags import OPERATOR_TOPIC, iter_raw, read_demonstrations, read_sequences
 from ..data.sequences import CameraSequence
+from ..online.demonstrations import feed_camera_bag
 from ..online.journal import journal_folder
 from ..tasks import camera
 from ..nodes.background import BackgroundNode, local_dds_env
@@ -444,8 +445,7 @@ def run_offline(out: Path, *, learner_params: Optional[dict] = None, tick_offset
     train_seqs, _ = check_bags(train_bag, test_bag)
     t0 = time.monotonic()
     on = OnlineAIOC(config)
-    for s in stamped_sequences(train_bag):
-        _feed(on, s)
+    feed_camera_bag(on, train_bag)      # the bag's messages as the node's port hands them over
     report = on.learn(on.finished_sequences(float('inf')))
     log(f'[replay --offline] training: {len(on.learner.sequences)} demonstrations, one update '
         f'in {report.seconds:.0f} s')
@@ -459,18 +459,20 @@ def run_offline(out: Path, *, learner_params: Optional[dict] = None, tick_offset
     every = max(1, int(round(config.frame_rate / config.control_rate)))
     test_seqs = stamped_sequences(test_bag)
     plans, commands, k = [], [], 0
-    for s in test_seqs:
-        def tick(stamp):
-            nonlocal k
-            if k >= tick_offset and (k - tick_offset) % every == 0:
-                cmd = on.control(stamp)
-                if cmd is not None:
-                    H = cmd.plan.pan_deg.size
-                    plans.append((cmd.stamp, np.arange(1, H) / config.frame_rate,
-                                  cmd.plan.pan_deg[1:]))
-                    commands.append(cmd)
-            k += 1
-        _feed(on, s, tick)
+
+    def tick(m, recv):
+        nonlocal k
+        if m.topic != OPERATOR_TOPIC:
+            return
+        if k >= tick_offset and (k - tick_offset) % every == 0:
+            cmd = on.control(recv)
+            if cmd is not None:
+                H = cmd.plan.pan_deg.size
+                plans.append((cmd.stamp, np.arange(1, H) / config.frame_rate,
+                              cmd.plan.pan_deg[1:]))
+                commands.append(cmd)
+        k += 1
+    feed_camera_bag(on, test_bag, tick)
     summary, preds = evaluate(train_seqs, test_seqs, plans, window,
                               learner_camera_limits(config))
     summary['_settings'] = settings_of(on.status())
@@ -486,19 +488,6 @@ def run_offline(out: Path, *, learner_params: Optional[dict] = None, tick_offset
     _write(out, summary, test_seqs, preds)
     _plot(out, test_seqs, preds)
     return summary
-
-
-def _feed(on, seq: StampedSequence, after_frame=None) -> None:
-    """One sequence into ``on`` as the player replays it: marker, then per frame the game state
-    and the operator's joint state, received at the frame's stamp."""
-    on.on_marker(f'begin {seq.name}', float(seq.stamps[0]))
-    for t, x, pan in zip(seq.stamps, seq.game_state, seq.pan_deg):
-        t = float(t)
-        on.on_game_state(x, t, t)
-        on.on_operator(t, float(pan), t)
-        if after_frame is not None:
-            after_frame(t)
-    on.on_marker(f'end {seq.name}', float(seq.stamps[-1]))
 
 
 def _write(out: Path, summary: dict, test: Sequence[StampedSequence], preds: dict) -> None:

@@ -96,6 +96,10 @@ COMMON_PARAMETERS = {
                    "the demonstrations are journaled in <state_file minus .npz>.journal/ as "
                    "they close; both reloaded on configure; '' = no persistence", None, True),
     'record': ('', "MCAP file recording what the node receives and publishes; '' = off", None, True),
+    'record_clock': ('node', "time base of the recording: 'node' (the node's clock: with "
+                     "use_sim_time the bag's time, and nothing is written before the first "
+                     "/clock) or 'system' (every message at its receive time on the system "
+                     "clock, as ros2 bag record does by default)", None, True),
     'policy_period': (1.0, 'seconds between /learner/policy messages (a policy is H x S x A '
                       'values)', (0.0, 3600.0), False),
     'diagnostics_period': (1.0, 'seconds between /diagnostics messages', (0.05, 3600.0), False),
@@ -106,6 +110,7 @@ COMMON_PARAMETERS = {
                         None, False),
 }
 CONTROL_TRIGGERS = ('input', 'timer')
+RECORD_CLOCKS = ('node', 'system')
 _OK, _FAIL = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 
 
@@ -114,6 +119,9 @@ def _check_common(changes: dict) -> Optional[str]:
     trigger = changes.get('control_trigger', CONTROL_TRIGGERS[0])
     if trigger not in CONTROL_TRIGGERS:
         return f'control_trigger: expected one of {CONTROL_TRIGGERS}, got {trigger!r}'
+    clock = changes.get('record_clock', RECORD_CLOCKS[0])
+    if clock not in RECORD_CLOCKS:
+        return f'record_clock: expected one of {RECORD_CLOCKS}, got {clock!r}'
     return None
 
 
@@ -137,7 +145,7 @@ class LearnerNode(LifecycleNode):
         super().__init__('learner', **kwargs)
         for name, (default, description, bounds, read_only) in COMMON_PARAMETERS.items():
             self.declare_described(name, default, description, bounds, read_only)
-        reason = _check_common({'control_trigger': self._param('control_trigger')})
+        reason = _check_common({k: self._param(k) for k in ('control_trigger', 'record_clock')})
         if reason is not None:
             raise ValueError(f'learner: {reason}')
         self.task_name = self._param('task')
@@ -146,6 +154,8 @@ class LearnerNode(LifecycleNode):
         self.add_post_set_parameters_callback(self._after_set_parameters)
         self.online: Any = None
         self.recorder = None
+        self._record_clock = None
+        self.recording_skipped = 0     # messages before the first /clock (record_clock 'node')
         self._entities: list = []
         self._active = threading.Event()
         self._stop = threading.Event()
@@ -185,6 +195,9 @@ class LearnerNode(LifecycleNode):
         if record:
             from aioc_ros.data.recording import McapRecorder
             self.recorder = McapRecorder(record)
+            self.recording_skipped = 0
+            self._record_clock = (self.get_clock() if self._param('record_clock') == 'node'
+                                  else Clock(clock_type=ClockType.SYSTEM_TIME))
         self._received = {k: 0 for k in self.port.received_keys}
         self._last_input_wall: Optional[float] = None
         self._input_ticks = InputTicks()
@@ -349,10 +362,17 @@ class LearnerNode(LifecycleNode):
     def now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def record(self, topic: str, msg, stamp_s: Optional[float] = None) -> None:
-        if self.recorder is not None:
-            t = int((self.now() if stamp_s is None else stamp_s) * 1e9)
-            self.recorder.write(topic, ma.type_name(msg), serialize_message(msg), t)
+    def record(self, topic: str, msg) -> None:
+        """Write ``msg`` to the recording at the time of ``record_clock``. On the node's clock
+        with use_sim_time, nothing is written before the first /clock: the node's time is 0
+        then, and one recording would span from 0 to the bag's epoch time."""
+        if self.recorder is None:
+            return
+        t = self._record_clock.now().nanoseconds
+        if t == 0:
+            self.recording_skipped += 1
+            return
+        self.recorder.write(topic, ma.type_name(msg), serialize_message(msg), t)
 
     def count(self, key: str) -> None:
         with self._counts_lock:
@@ -477,6 +497,10 @@ class LearnerNode(LifecycleNode):
                   **{f'received/{k}': v for k, v in received.items()},
                   'pending_updates': self._work.unfinished_tasks, 'control_overruns': self._overruns,
                   **status}
+        if self.recorder is not None:
+            values.update({'recording/messages': self.recorder.count,
+                           'recording/skipped_before_clock': self.recording_skipped,
+                           'recording/undecodable': self.recorder.undecodable})
         msg = ma.diagnostic_array(self.now(), [
             ma.diagnostic_status(STATUS_NAME, level, message, values,
                                  hardware_id=self.port.hardware_id)])

@@ -91,6 +91,10 @@ class LearnerConfig:
     max_demonstrations: int = 200     # the set keeps the newest
     pan_tolerance_deg: float = 0.5    # beyond [-30, 30] by more than this: rejected
     min_stamp_interval: float = 0.002  # s; closer header stamps are a burst (8x 60 Hz)
+    # an operator frame and a stamped game state are one frame when their stamps differ by at
+    # most join_tolerance_s; the first to arrive waits join_wait_s (receive time) for the other
+    join_tolerance_s: float = 0.008   # half a 60 Hz frame
+    join_wait_s: float = 0.25
     # learning (online Algorithm 2)
     learn: bool = True
     steps_per_demonstration: int = 3
@@ -206,6 +210,10 @@ class LearnerConfig:
             return 'horizon: at least 2 frames'
         if self.marker_grace_s >= self.gap_s:
             return 'marker_grace_s must be shorter than gap_s'
+        if not 0 < self.join_wait_s < self.gap_s:
+            return 'join_wait_s: positive and shorter than gap_s'
+        if not 0 <= self.join_tolerance_s < 0.5 * self.gap_s:
+            return 'join_tolerance_s: not negative, below half of gap_s'
         if self.max_frames < self.min_frames:
             return f'max_frames ({self.max_frames}) below min_frames ({self.min_frames})'
         return None

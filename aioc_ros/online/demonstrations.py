@@ -4,7 +4,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import replace
-from typing import Optional, Tuple
+from typing import Callable, Optional, Tuple
 
 import numpy as np
 
@@ -19,11 +19,26 @@ from .rejections import Rejections
 class DemonstrationSet(SequenceCutter):
     """The operator's frames cut into demonstrated sequences (:mod:`aioc_ros.online.cutting`).
 
-    A frame is an operator JointState (it carries the frame's stamp) paired with the latest
-    valid game state (sample and hold: ``/game/state`` has no header, and the two topics of one
-    frame may arrive in either order; the pairing is then one frame late, which the features of
-    a 60 Hz game do not notice, and it never drifts as counting-based pairing would after a
-    dropped message). A frame's row is ``[stamp, game_state, pan_deg]``.
+    A frame is an operator JointState (it carries the frame's stamp) joined with its game state;
+    a frame's row is ``[stamp, game_state, pan_deg]``.
+
+    *Stamped game states* (``/game/presence``, a JointState with the frame's header stamp) are
+    joined by stamp: an operator frame takes the game state whose stamp is nearest to its own
+    within ``join_tolerance_s``. Either may arrive first: an operator frame waits for its game
+    state, and a game state for its frame, at most ``join_wait_s`` (receive time). A frame
+    whose game state has not come by then, or whose game state can no longer come (one stamped
+    after it has arrived: each topic arrives in order), is refused (``operator/no_game_state``);
+    a game state that the operator's frames have passed without taking it is counted
+    (``game_state/no_operator_frame``; without an operator stream, game states only steer).
+    Frames are cut in stamp order whatever the interleaving of the two topics, so the same
+    bag gives the same demonstrations through DDS and offline. A stamp more than ``gap_s``
+    before the newest of its topic starts that stream over (a new bag, a loop): partners still
+    waiting from before it are dropped.
+
+    *Unstamped game states* (``/game/state``, Float64MultiArray, older bags and publishers):
+    sample and hold, by arrival. An operator frame takes the latest game state; a sequence's
+    first frames, when they overtake their game state after a silence, take the next one. Once
+    a stamped game state has arrived, unstamped ones are refused (``game_state/unstamped``).
     """
 
     frame_topic = 'operator'
@@ -36,10 +51,21 @@ class DemonstrationSet(SequenceCutter):
         self.latest_frame: Optional[Tuple[float, float]] = None   # (stamp, recv) of last frame
         # (stamp, pan) of the latest sequence starts, to read (bounded: a long run is flat)
         self.started: deque = deque(maxlen=1000)
+        self.starts: list = []     # (stamp, pan) of starts since the facade last took them
         self._stale_frames = 0     # newest frames paired with the previous sequence's game state
+        self.stamped = False       # stamped game states arrived: frames are joined by stamp
+        self._states: deque = deque()     # (stamp, x, recv): stamped game states not yet joined
+        self._waiting: deque = deque()    # (stamp, pan, recv): frames waiting for a game state
+        self._newest_state: Optional[float] = None     # stamp of the newest stamped game state
+        self._newest_frame: Optional[float] = None     # stamp of the newest operator frame
+        self.joined = 0
 
     # inputs
-    def add_game_state(self, x: np.ndarray, recv: float, stamp: Optional[float] = None) -> bool:
+    def add_game_state(self, x: np.ndarray, recv: float, stamp: Optional[float] = None,
+                       header_stamp: Optional[float] = None) -> bool:
+        """One game state; ``header_stamp`` (s) when it came on the stamped carrier, None for
+        an unstamped one. ``stamp``: its arrival on the node clock (what a command answers when
+        no operator frame carries a stamp)."""
         x = np.asarray(x, dtype=float)
         if x.shape != (N_GAME_FEATURES,):
             self.rejections.add('game_state', 'wrong_size')
@@ -47,8 +73,23 @@ class DemonstrationSet(SequenceCutter):
         if not np.all(np.isfinite(x)):
             self.rejections.add('game_state', 'non_finite')
             return False
+        if header_stamp is None and self.stamped:
+            self.rejections.add('game_state', 'unstamped')
+            return False
+        if header_stamp is not None and not math.isfinite(header_stamp):
+            self.rejections.add('game_state', 'non_finite')
+            return False
         self.latest_game_state, self.latest_game_recv = x, recv
         self.latest_game_stamp = recv if stamp is None else stamp
+        if header_stamp is not None:
+            self.stamped = True
+            self._expire(recv)
+            if self._newest_state is not None and header_stamp < self._newest_state - self.config.gap_s:
+                self._restart(header_stamp)
+            self._newest_state = header_stamp
+            self._states.append((float(header_stamp), x, recv))
+            self._resolve()
+            return True
         if self._stale_frames and self._open is not None:
             # The new sequence's first frames were paired with the previous sequence's game
             # state (it arrived first); this is their own.
@@ -74,15 +115,27 @@ class DemonstrationSet(SequenceCutter):
 
     def add_operator(self, stamp: float, pan_deg: float, recv: float) -> Optional[str]:
         """One operator frame. Returns ``'start'`` when it starts a sequence, ``'frame'`` when
-        accepted, None when rejected (counted)."""
+        accepted, ``'waiting'`` when it waits for its game state (stamped game states), None
+        when rejected (counted)."""
         c = self.config
-        finished: list = []
         if not (math.isfinite(stamp) and math.isfinite(pan_deg)):
             self.rejections.add('operator', 'non_finite')
             return None
         if not (PAN_MIN_DEG - c.pan_tolerance_deg <= pan_deg <= PAN_MAX_DEG + c.pan_tolerance_deg):
             self.rejections.add('operator', 'angle_out_of_range')
             return None
+        if self.stamped:
+            self._expire(recv)
+            if self._newest_frame is not None and stamp < self._newest_frame - c.gap_s:
+                self._restart(stamp)
+            self._newest_frame = stamp
+            self._waiting.append((float(stamp), float(pan_deg), recv))
+            before = self.frames_accepted, len(self.starts)
+            self._resolve()
+            if (self.frames_accepted, len(self.starts)) == before:
+                return 'waiting' if self._waiting and self._waiting[-1][0] == stamp else None
+            return 'start' if len(self.starts) > before[1] else 'frame'
+        finished: list = []
         if not self._admit(stamp, recv, finished):
             return None
         starting = self._starting
@@ -98,16 +151,99 @@ class DemonstrationSet(SequenceCutter):
         prev = self._last_frame_recv
         stale_start = starting and prev is not None and recv > prev \
             and recv - self.latest_game_recv > 0.5 * (recv - prev)
-        status = self._append(stamp, recv, [stamp, self.latest_game_state,
-                                            float(np.clip(pan_deg, PAN_MIN_DEG, PAN_MAX_DEG))],
-                              finished)
+        status = self._frame(stamp, self.latest_game_state, pan_deg, recv, finished)
+        if status == 'start':
+            self._stale_frames = int(stale_start)
+        elif status is not None and self._stale_frames:
+            self._stale_frames += 1
+        return status
+
+    def _frame(self, stamp: float, x: np.ndarray, pan_deg: float, recv: float,
+               finished: list) -> str:
+        """Append an admitted frame with its game state."""
+        status = self._append(stamp, recv, [stamp, x, float(np.clip(pan_deg, PAN_MIN_DEG,
+                                                                     PAN_MAX_DEG))], finished)
         if status == 'start':
             self.started.append((stamp, pan_deg))
-            self._stale_frames = int(stale_start)
-        elif self._stale_frames:
-            self._stale_frames += 1
+            self.starts.append((stamp, pan_deg))
         self.latest_frame = (stamp, recv)
         return status
+
+    # the join by stamp
+    def _resolve(self) -> None:
+        """Join waiting frames, oldest first, with their game states; refuse those whose game
+        state can no longer come; stop at the first that must still wait."""
+        tol = self.config.join_tolerance_s
+        while self._waiting:
+            stamp, pan, recv = self._waiting[0]
+            # Game states the frames have passed: no later frame can take them.
+            while self._states and self._states[0][0] < stamp - tol:
+                self._states.popleft()
+                self.rejections.add('game_state', 'no_operator_frame')
+            match = None
+            for k, (s, _, _) in enumerate(self._states):
+                if s > stamp + tol:
+                    break
+                if match is None or abs(s - stamp) < abs(self._states[match][0] - stamp):
+                    match = k
+            if match is None:
+                if self._newest_state is not None and self._newest_state > stamp + tol:
+                    self._waiting.popleft()        # its game state was lost: it cannot come
+                    self.rejections.add('operator', 'no_game_state')
+                    continue
+                return                              # wait for it
+            self._waiting.popleft()
+            for _ in range(match):                  # nearer ones of a burst: not this frame's
+                self._states.popleft()
+                self.rejections.add('game_state', 'no_operator_frame')
+            _, x, state_recv = self._states.popleft()
+            finished: list = []
+            # The frame is complete when its second part arrived: that is its receive time.
+            at = max(recv, state_recv)
+            if self._admit(stamp, at, finished):
+                self._frame(stamp, x, pan, at, finished)
+                self.joined += 1
+            else:
+                self._finished.extend(finished)
+
+    def _expire(self, now: float) -> None:
+        """Refuse frames that waited ``join_wait_s`` for their game state; forget game states
+        that waited as long for a frame (with no operator, game states only steer)."""
+        wait = self.config.join_wait_s
+        while self._waiting and now - self._waiting[0][2] > wait:
+            self._waiting.popleft()
+            self.rejections.add('operator', 'no_game_state')
+            self._resolve()
+        while self._states and now - self._states[0][2] > wait:
+            self._states.popleft()
+
+    def _restart(self, stamp: float) -> None:
+        """A stream started over at ``stamp``: what waits from before it will find no partner."""
+        horizon = stamp + self.config.gap_s
+        for k in range(len(self._waiting)):
+            s, p, r = self._waiting.popleft()
+            if s > horizon:
+                self.rejections.add('operator', 'no_game_state')
+            else:
+                self._waiting.append((s, p, r))
+        self._states = deque(s for s in self._states if s[0] <= horizon)
+        self._newest_state = max((s[0] for s in self._states), default=None)
+        self._newest_frame = max((w[0] for w in self._waiting), default=None)
+
+    def poll(self, now: float) -> list:
+        """Sequences finished up to ``now`` (receive time); frames still waiting for their game
+        state keep the open sequence open until they are joined or refused."""
+        if self.stamped:
+            self._expire(now)
+            if self._waiting:
+                out, self._finished = self._finished, []
+                return out
+        return super().poll(now)
+
+    def take_starts(self) -> list:
+        """(stamp, pan) of the sequences started since the last call."""
+        out, self.starts = self.starts, []
+        return out
 
     def _closing(self) -> None:
         self._stale_frames = 0
@@ -125,3 +261,53 @@ def node_demonstration(seq: CameraSequence, learner_options: dict, window: int) 
     if window > 1:
         seq = replace(seq, game_state=camera.window_mean(seq.game_state, window))
     return camera.demonstration_from_sequence(seq, learner_options, with_start=True)
+
+
+def feed_camera_bag(online, path, after: Optional[Callable] = None) -> int:
+    """Every camera message of the bag at ``path`` into ``online`` (an :class:`OnlineAIOC`, or
+    anything with its ``on_game_state``, ``on_operator`` and ``on_marker``), in bag order, each
+    received at its bag time: what the learner node's camera port does with the same messages,
+    converted the same way (header stamps as ``sec + nanosec 1e-9`` s, the pan's radians by
+    ``math.degrees``), without DDS. ``after(message, recv)`` runs after each message (the
+    offline replay ticks its control there). Returns the number of messages fed.
+
+    This is the one path from a bag's messages to demonstrations outside the node:
+    :func:`demonstrations_from_bag` and the offline replays use it.
+    """
+    from ..data.bags import (GAME_STATE_TOPIC, LEGACY_GAME_STATE_TOPIC, OPERATOR_TOPIC,
+                             camera_inputs)
+    n = 0
+    for m in camera_inputs(path):
+        recv = stamp_seconds(m.timestamp_ns)
+        if m.topic == GAME_STATE_TOPIC:
+            online.on_game_state(m.value, recv, recv, stamp_seconds(m.stamp_ns))
+        elif m.topic == LEGACY_GAME_STATE_TOPIC:
+            online.on_game_state(m.value, recv, recv)
+        elif m.topic == OPERATOR_TOPIC:
+            online.on_operator(stamp_seconds(m.stamp_ns), math.degrees(m.value), recv)
+        else:
+            online.on_marker(m.value, recv)
+        n += 1
+        if after is not None:
+            after(m, recv)
+    return n
+
+
+def stamp_seconds(ns: int) -> float:
+    """Seconds of a stamp in nanoseconds, computed as the node computes a header's
+    (``msg_adapters.stamp_to_seconds``: ``sec + nanosec * 1e-9``), so both give the same float."""
+    return int(ns) // 1_000_000_000 + (int(ns) % 1_000_000_000) * 1e-9
+
+
+def demonstrations_from_bag(path, config: Optional[LearnerConfig] = None) -> list:
+    """The demonstrations (:class:`CameraSequence`) the learner node cuts from the bag at
+    ``path`` with ``config`` (default: LearnerConfig()): :func:`feed_camera_bag` into an
+    :class:`~aioc_ros.online.OnlineAIOC`, then everything closed."""
+    from dataclasses import replace as _replace
+    from .facade import OnlineAIOC
+    online = OnlineAIOC(_replace(config or LearnerConfig(), learn=False))
+    try:
+        feed_camera_bag(online, path)
+        return online.finished_sequences(float('inf'))
+    finally:
+        online.close()

@@ -90,18 +90,30 @@ class OnlineAIOC(JournaledLearning):
         return self.tracker.slip_estimate() if config.learner_model == 'observed' else None
 
     # inputs (each returns False when the input was dropped; reasons are counted)
-    def on_game_state(self, x: np.ndarray, recv: float, stamp: Optional[float] = None) -> bool:
+    def on_game_state(self, x: np.ndarray, recv: float, stamp: Optional[float] = None,
+                      header_stamp: Optional[float] = None) -> bool:
         """``recv``: arrival on the steady clock (freshness, silences); ``stamp``: arrival on
-        the node clock (what a command answers when no operator frame carries a stamp)."""
+        the node clock (what a command answers when no operator frame carries a stamp);
+        ``header_stamp``: the frame time a stamped game state carries (None: unstamped, joined
+        by arrival; see :class:`~aioc_ros.online.demonstrations.DemonstrationSet`)."""
         with self._lock:
-            return self.demonstrations.add_game_state(x, recv, stamp)
+            ok = self.demonstrations.add_game_state(x, recv, stamp, header_stamp)
+            self._sequence_starts()
+            return ok
 
     def on_operator(self, stamp: float, pan_deg: float, recv: float) -> bool:
+        """One operator frame; True when accepted or waiting for its game state."""
         with self._lock:
             status = self.demonstrations.add_operator(stamp, pan_deg, recv)
-            if status == 'start' and self.config.start_at_operator:
-                self.tracker.reset(stamp, pan_deg)
+            self._sequence_starts()
             return status is not None
+
+    def _sequence_starts(self) -> None:
+        # A sequence starts when its first frame is joined with its game state, which may be
+        # on the game state's arrival: Adv_SL starts the camera at the operator's pan there.
+        starts = self.demonstrations.take_starts()
+        if starts and self.config.start_at_operator:
+            self.tracker.reset(*starts[-1])
 
     def operator_streaming(self, now: float, within_s: float = 5.0) -> bool:
         """Whether an operator is streaming frames (the latest within ``within_s`` of ``now``,

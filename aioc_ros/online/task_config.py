@@ -33,6 +33,9 @@ class TaskLearnerConfig:
     #                                   without markers or gaps stays a bounded demonstration
     max_demonstrations: int = 200     # the learning set keeps the newest
     min_stamp_interval: float = 0.002  # s; closer header stamps are a burst
+    # frames and markers are cut this long after they arrive, so that a setting delivered late
+    # still reaches the frames its stamp covers
+    join_wait_s: float = 0.25
     # learning (the one-LP fit, in the update process)
     learn: bool = True
     lp_bound: Union[float, str] = AUTO  # box |w_k| <= C, or 'auto' (chosen by validation)
@@ -93,5 +96,7 @@ class TaskLearnerConfig:
             return f'lp_max_iter: at least 1, got {self.lp_max_iter!r}'
         if self.min_stamp_interval < 0:
             return 'min_stamp_interval: not negative'
+        if not (isinstance(self.join_wait_s, (int, float)) and 0 < self.join_wait_s < self.gap_s):
+            return 'join_wait_s: positive and shorter than gap_s'
         return bound_reason(self.lp_bound) or bounds_reason(self.selection_bounds,
                                                             self.selection_from)

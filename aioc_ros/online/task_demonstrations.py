@@ -5,8 +5,9 @@ The cutting is the camera's (:mod:`aioc_ros.online.cutting`, shared):
 ``end``, and for a ``begin`` that arrives after its sequence's first frames), a silence of
 ``gap_s`` in receive time or a jump of ``gap_s`` in header stamps, sequences shorter than
 ``min_frames`` dropped; stamps going backwards and bursts rejected. What is new is the
-*setting*: latched inputs (navigation: terrain, map, goal) that define the task instance. A
-sequence is recorded in one setting, so a change of setting closes the open sequence (the
+*setting*: latched inputs (navigation: terrain, map, goal) that define the task instance. Each
+frame is joined with the setting its stamp falls in (see :class:`TaskDemonstrationSet`), and a
+sequence is recorded in one setting: a frame in another setting closes the open sequence (the
 same value sent again is no change).
 
 Rejections are counted under ``demonstrator/<reason>`` (frames), ``marker/<reason>``,
@@ -15,7 +16,10 @@ turn into a demonstration, e.g. ``no_goal``).
 """
 from __future__ import annotations
 
-from typing import Any, Optional
+import bisect
+import math
+from collections import deque
+from typing import Any, Callable, Optional
 
 import numpy as np
 
@@ -26,23 +30,46 @@ from .task_config import TaskLearnerConfig
 
 
 class TaskDemonstrationSet(SequenceCutter):
-    """Frames and latched settings in; :class:`DemonstrationSequence`s out (:meth:`poll`)."""
+    """Frames and latched settings in; :class:`DemonstrationSequence`s out (:meth:`poll`).
+
+    **Frames are joined with their setting by stamp.** A setting input with a header stamp (a
+    map, a goal) holds from its stamp on; a frame takes the setting that the inputs stamped at
+    or before it make, folded in stamp order (so a goal sent after its map, but arriving
+    first, still comes after it). An input without a stamp (the terrain, a Float64MultiArray;
+    a header stamped 0) takes the stamp of the next stamped input that arrives, or, when none
+    comes within ``join_wait_s``, holds for the frames stamped after the newest one received.
+    Frames and markers are cut ``join_wait_s`` after their arrival (in arrival order, so the
+    cut is the same), which lets a setting delivered late still reach the frames it covers:
+    the frames of one task are then never joined with the next task's setting, nor the first
+    frames of a task with the previous one, whatever the interleaving of the topics within
+    that bound. A frame whose setting differs from its open sequence's closes it.
+    """
 
     frame_topic = 'demonstrator'
 
     def __init__(self, task: Task, config: TaskLearnerConfig, rejections: Rejections):
         super().__init__(config, rejections)
         self.task = task
-        self.setting: Any = None
+        self.setting: Any = None             # the newest setting (what the learner plans in)
         self.setting_received: dict = {}     # input name -> receive time of its latest value
         self.setting_changes = 0
         self.latest_frame: Optional[tuple] = None     # (stamp, recv, observation)
+        # (stamp, arrival, name, value) of setting inputs, in stamp order; unstamped ones
+        # waiting for a stamp: (recv, name, value)
+        self._inputs: list = []
+        self._unstamped: deque = deque()
+        self._arrivals = 0
+        self._line: deque = deque()          # (recv, 'frame' | 'marker', payload)
+        self._newest_frame: Optional[float] = None
 
     # inputs
-    def add_setting(self, name: str, value: Any, recv: float) -> bool:
-        """One latched input; a change closes the open sequence (it was another setting's)."""
+    def add_setting(self, name: str, value: Any, recv: float,
+                    stamp: Optional[float] = None) -> bool:
+        """One latched input, stamped ``stamp`` s (None or 0: unstamped, see the class)."""
+        self._release(recv)
         try:
-            new = self.task.update_setting(self.setting, name, value)
+            # Checked against the newest setting (what the value is sent for).
+            new = self.task.update_setting(self._newest(), name, value)
         except TaskInputError as e:
             self.rejections.add(str(name), e.reason)
             return False
@@ -50,12 +77,41 @@ class TaskDemonstrationSet(SequenceCutter):
             self.rejections.add(str(name), 'bad_value')
             return False
         self.setting_received[name] = recv
-        if self._same(new, self.setting):
-            return True        # a latched input sent again (a late joiner, a player loop)
-        self._close(self._finished)
-        self.setting = new
-        self.setting_changes += 1
+        if stamp:
+            while self._unstamped:
+                _, n, v = self._unstamped.popleft()
+                self._insert(float(stamp), n, v)
+            self._insert(float(stamp), name, value)
+        else:
+            self._unstamped.append((recv, name, value))
+        if not self._same(new, self.setting):
+            self.setting = new
+            self.setting_changes += 1
         return True
+
+    def _insert(self, stamp: float, name: str, value: Any) -> None:
+        self._arrivals += 1
+        bisect.insort(self._inputs, (stamp, self._arrivals, name, value),
+                      key=lambda r: (r[0], r[1]))
+
+    def _newest(self) -> Any:
+        """The setting of every input received, stamped ones in stamp order, then the rest."""
+        return self._fold([(n, v) for _, _, n, v in self._inputs]
+                          + [(n, v) for _, n, v in self._unstamped])
+
+    def setting_at(self, stamp: float) -> Any:
+        """The setting the inputs stamped at or before ``stamp`` make (None before any)."""
+        k = bisect.bisect_right([r[0] for r in self._inputs], stamp)
+        return self._fold([(n, v) for _, _, n, v in self._inputs[:k]])
+
+    def _fold(self, inputs: list) -> Any:
+        setting = None
+        for name, value in inputs:
+            try:
+                setting = self.task.update_setting(setting, name, value)
+            except (TaskInputError, TypeError, ValueError, IndexError, KeyError):
+                pass                 # refused on arrival already, or made moot by a later map
+        return setting
 
     def _same(self, a: Any, b: Any) -> bool:
         """The two settings hold the same arrays (the task's ``setting_arrays``)."""
@@ -66,26 +122,95 @@ class TaskDemonstrationSet(SequenceCutter):
 
     def add_frame(self, stamp: float, observation: np.ndarray, recv: float,
                   context: Optional[np.ndarray] = None) -> Optional[str]:
-        """One demonstrator frame: ``'start'`` when it starts a sequence, ``'frame'`` when
-        accepted, None when rejected (counted)."""
+        """One demonstrator frame: ``'waiting'`` (it is cut ``join_wait_s`` later, or at
+        :meth:`poll`), None when refused at once (counted)."""
+        self._release(recv)
         try:
-            frame: DemonstrationFrame = self.task.frame(float(stamp), np.asarray(observation),
-                                                        context, self.setting)
-        except TaskInputError as e:
-            self.rejections.add('demonstrator', e.reason)
-            return None
-        except (TypeError, ValueError, IndexError, KeyError):
+            stamp = float(stamp)
+            obs = np.asarray(observation)
+        except (TypeError, ValueError):
             self.rejections.add('demonstrator', 'bad_value')
             return None
-        if self.task.setting_inputs and self.setting is None:
+        try:            # the newest pose, for planning without a learner pose
+            f = self.task.frame(stamp, obs, context, self.setting)
+            self.latest_frame = (f.stamp, recv, f.observation)
+        except (TaskInputError, TypeError, ValueError, IndexError, KeyError):
+            pass        # counted when it is cut
+        self._newest_frame = stamp if self._newest_frame is None else max(self._newest_frame,
+                                                                          stamp)
+        self._line.append((recv, 'frame', (stamp, obs, context)))
+        self._release(recv)
+        return 'waiting'
+
+    def add_marker(self, text: str, recv: float) -> bool:
+        """A begin/end marker, cut in its place among the frames (``join_wait_s`` later)."""
+        self._release(recv)
+        parts = str(text).strip().split(maxsplit=1)
+        if not parts or parts[0] not in ('begin', 'end'):
+            self.rejections.add('marker', 'unknown_marker')
+            return False
+        self._line.append((recv, 'marker', text))
+        return True
+
+    def _release(self, now: float) -> None:
+        """Cut what arrived ``join_wait_s`` before ``now``; unstamped inputs that waited as
+        long for a stamped one hold from the newest frame on."""
+        wait = self.config.join_wait_s
+        while self._unstamped and now - self._unstamped[0][0] >= wait:
+            _, n, v = self._unstamped.popleft()
+            self._insert(-math.inf if self._newest_frame is None
+                         else math.nextafter(self._newest_frame, math.inf), n, v)
+        while self._line and now - self._line[0][0] >= wait:
+            recv, kind, payload = self._line.popleft()
+            if kind == 'marker':
+                SequenceCutter.add_marker(self, payload, recv)
+            else:
+                self._cut_frame(*payload, recv)
+        self._forget()
+
+    def _forget(self) -> None:
+        """Drop inputs no frame still to be cut can need: per input name, those older than
+        the newest one stamped at or before the oldest frame in line (or the newest frame)."""
+        frames = [p[0] for _, kind, p in self._line if kind == 'frame']
+        oldest = min(frames) if frames else self._newest_frame
+        if oldest is None or len(self._inputs) < 16:
+            return
+        keep, seen = [], set()
+        for r in reversed(self._inputs):
+            if r[0] > oldest or r[2] not in seen:
+                keep.append(r)
+                if r[0] <= oldest:
+                    seen.add(r[2])
+        self._inputs = keep[::-1]
+
+    def _cut_frame(self, stamp: float, observation, context, recv: float) -> None:
+        setting = self.setting_at(stamp)
+        if self.task.setting_inputs and setting is None:
             self.rejections.add('demonstrator', 'no_setting')
-            return None
+            return
+        try:
+            frame: DemonstrationFrame = self.task.frame(stamp, observation, context, setting)
+        except TaskInputError as e:
+            self.rejections.add('demonstrator', e.reason)
+            return
+        except (TypeError, ValueError, IndexError, KeyError):
+            self.rejections.add('demonstrator', 'bad_value')
+            return
         finished: list = []
+        if self._open is not None and self._open.frames \
+                and not self._same(setting, self._open.setting):
+            self._close(finished)          # a sequence is recorded in one setting
+            self._last_stamp = None
         if not self._admit(frame.stamp, recv, finished):
-            return None
-        status = self._append(frame.stamp, recv, frame, finished, self.setting)
-        self.latest_frame = (frame.stamp, recv, frame.observation)
-        return status
+            self._finished.extend(finished)
+            return
+        self._append(frame.stamp, recv, frame, finished, setting)
+
+    def poll(self, now: float) -> list:
+        """Sequences finished up to ``now`` (receive time): what arrived ``join_wait_s``
+        before it is cut first, and silences are judged on that delayed time."""
+        self._release(now)
+        return super().poll(now - self.config.join_wait_s)
 
     def _build(self, o: OpenSequence) -> Optional[DemonstrationSequence]:
         seq = DemonstrationSequence.from_frames(o.frames, o.setting, o.name)
@@ -100,3 +225,27 @@ class TaskDemonstrationSet(SequenceCutter):
             self.rejections.add('demonstration', 'invalid')
             return None
         return seq
+
+
+def feed_navigation_bag(online, path, after: Optional[Callable] = None) -> int:
+    """Every message of a navigation bag into ``online`` (an
+    :class:`~aioc_ros.online.OnlineTaskAIOC`) in bag order, each received at its bag time, as
+    the learner node's navigation port hands them over (setting inputs with their header
+    stamps, the terrain without). ``after(message, recv)`` runs after each message. Returns
+    the number of messages fed: the one path from a navigation bag to demonstrations outside
+    the node (the offline replay's)."""
+    from ..data.navigation_bags import MARKER_TOPIC, POSE_TOPIC, navigation_messages
+    n = 0
+    for m in navigation_messages(path):
+        recv = m.timestamp_ns * 1e-9
+        if m.topic == MARKER_TOPIC:
+            online.on_marker(m.value, recv)
+        elif m.topic == POSE_TOPIC:
+            stamp, xy = m.value
+            online.on_frame(stamp, np.asarray(xy, float), recv)
+        else:
+            online.on_setting(m.input, m.value, recv, m.stamp or None)
+        n += 1
+        if after is not None:
+            after(m, recv)
+    return n

@@ -102,9 +102,12 @@ class OnlineTaskAIOC(JournaledLearning):
             self._last_key = None
 
     # inputs (each returns False when the input was dropped; reasons are counted)
-    def on_setting(self, name: str, value: Any, recv: float) -> bool:
+    def on_setting(self, name: str, value: Any, recv: float,
+                   stamp: Optional[float] = None) -> bool:
+        """A latched input; ``stamp``: its header stamp (None or 0: unstamped), which decides
+        the frames it holds for (:class:`~aioc_ros.online.task_demonstrations.TaskDemonstrationSet`)."""
         with self._lock:
-            return self.demonstrations.add_setting(name, value, recv)
+            return self.demonstrations.add_setting(name, value, recv, stamp)
 
     def on_frame(self, stamp: float, observation: np.ndarray, recv: float,
                  context: Optional[np.ndarray] = None) -> bool:

@@ -2,7 +2,7 @@ rosbag2_bagfile_information:
   compression_format: ''
   compression_mode: ''
   custom_data:
-    aioc_ros.layout: camera-demonstrations/1
+    aioc_ros.layout: camera-demonstrations/2
   duration:
     nanoseconds: 169466666675
   files:
@@ -45,7 +45,7 @@ rosbag2_bagfile_information:
         RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
   - message_count: 8848
     topic_metadata:
-      name: /game/state
+      name: /game/presence
       offered_qos_profiles:
       - avoid_ros_namespace_conventions: false
         deadline:
@@ -63,9 +63,9 @@ rosbag2_bagfile_information:
           sec: 0
         reliability: reliable
       serialization_format: cdr
-      type: std_msgs/msg/Float64MultiArray
+      type: sensor_msgs/msg/JointState
       type_description_hash: 
-        RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
+        RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
   - message_count: 8848
     topic_metadata:
       name: /operator/joint_states

@@ -6,7 +6,8 @@ only, around :class:`aioc_ros.online.OnlineAIOC`. Parameters: config/learner.yam
 =============================== ================================ =====================================
 subscribed                      type                             QoS
 =============================== ================================ =====================================
-/game/state                     std_msgs/Float64MultiArray       reliable, keep last 1000, volatile
+/game/presence                  sensor_msgs/JointState           reliable, keep last 1000, volatile
+/game/state (older publishers)  std_msgs/Float64MultiArray       reliable, keep last 1000, volatile
 /operator/joint_states          sensor_msgs/JointState           reliable, keep last 1000, volatile
 /demonstration/marker           std_msgs/String                  reliable, keep last 100, volatile
 /camera/joint_states (optional) sensor_msgs/JointState           best effort, keep last 5 (sensor)
@@ -14,6 +15,12 @@ subscribed                      type                             QoS
 
 Demonstration inputs are reliable with deep queues so that a burst (a bag replayed at 1 kHz)
 is buffered rather than dropped; the camera's own reading only matters when fresh.
+
+A game state on ``/game/presence`` (names ``presence/00``.., positions X_t, the frame's header
+stamp; :mod:`msg_adapters.game_state`) is joined with the operator frame of the same stamp
+(``join_tolerance_s``), whichever arrives first waiting ``join_wait_s``; an unjoined frame is
+refused (``rejected/operator/no_game_state``). ``/game/state`` (no header) is the older carrier:
+its messages are joined by arrival (sample and hold), and refused once stamped ones arrive.
 
 =============================== ================================ =====================================
 published                       type                             QoS
@@ -71,6 +78,10 @@ PARAMETERS = {
     'max_demonstrations': ('the demonstration set keeps the newest this many', (1, 100000), False),
     'pan_tolerance_deg': ('pan beyond [-30, 30] deg by more than this is rejected', (0.0, 10.0), False),
     'min_stamp_interval': ('header stamps closer than this (s) are a burst and rejected', (0.0, 1.0), False),
+    'join_tolerance_s': ('an operator frame and a /game/presence message stamped at most this '
+                         'far apart (s) are one frame', (0.0, 1.0), False),
+    'join_wait_s': ('the first of a frame\'s operator pan and game state waits this long (s) '
+                    'for the other, then is refused', (0.001, 30.0), False),
     'learn': ('update w from new demonstrations', None, False),
     'steps_per_demonstration': ('Algorithm 2 steps after each new demonstration', (0, 100), False),
     'batch_size': ('demonstrations per step: the newest and a random sample of the rest', (1, 1000), False),
@@ -143,6 +154,7 @@ class CameraPort:
     # entities
     def create_entities(self) -> None:
         n = self.node
+        n.subscription(JointState, '/game/presence', self.on_game_presence, QOS_INPUT)
         n.subscription(Float64MultiArray, '/game/state', self.on_game_state, QOS_INPUT)
         n.subscription(JointState, '/operator/joint_states', self.on_operator, QOS_INPUT)
         n.subscription(String, '/demonstration/marker', self.on_marker, QOS_MARKER)
@@ -152,10 +164,19 @@ class CameraPort:
         self.plan_pub = n.publisher(JointTrajectory, '/camera/planned_trajectory', QOS_OUTPUT)
 
     # inputs
+    def on_game_presence(self, msg: JointState) -> None:
+        g = self.node.received_as('game_state', '/game/presence', msg, ma.game_presence_from_msg)
+        if g is not None:
+            self._game_state(g.x, g.stamp)
+
     def on_game_state(self, msg: Float64MultiArray) -> None:
         x = self.node.received_as('game_state', '/game/state', msg, ma.game_state_from_msg)
+        if x is not None:
+            self._game_state(x, None)
+
+    def _game_state(self, x, header_stamp) -> None:
         recv = time.monotonic()
-        if x is not None and self.node.online.on_game_state(x, recv, self.node.now()):
+        if self.node.online.on_game_state(x, recv, self.node.now(), header_stamp):
             # While the operator streams, its frame of this instant (which follows) completes
             # the input a plan answers; without an operator the game state does.
             self.node.input_arrived(tick=not self.node.online.operator_streaming(recv))

@@ -38,6 +38,11 @@ published                       type                             QoS
 of the learner's equilibrium policy (cell centres, stamped one step apart), the waypoint its
 next pose, the markers the expected occupancy of each step (only for fresh plans).
 
+Each demonstrator pose is joined with the setting its header stamp falls in: a map or goal holds
+from its header stamp on, the terrain (no header) from the next map's or goal's; poses and
+markers are cut ``join_wait_s`` after they arrive, so a setting delivered late still reaches
+the poses it covers (:class:`aioc_ros.online.task_demonstrations.TaskDemonstrationSet`).
+
 Rejections (``rejected/<input>/<reason>`` on /diagnostics): inputs ``demonstrator``, ``goal``,
 ``terrain``, ``map``, ``learner_pose``, ``marker``; reasons from the adapters (``non_finite``,
 ``wrong_frame``, ``wrong_size``, ``bad_layout``, ``bad_quaternion``, ``bad_resolution``,
@@ -147,7 +152,8 @@ class NavigationPort(TaskPort):
         self.node.online.on_marker(msg.data, self._arrived())
 
     def _setting(self, key: str, stamp: float, value, recv: float) -> None:
-        if self._in_order(key, stamp) and self.node.online.on_setting(key, value, recv):
+        if self._in_order(key, stamp) and self.node.online.on_setting(key, value, recv,
+                                                                       stamp or None):
             self._accepted(key, stamp)
             self.node.input_arrived()
 
@@ -156,7 +162,8 @@ class NavigationPort(TaskPort):
         terrain = self.node.received_as('terrain', '/navigation/terrain', msg,
                                         ma.terrain_from_msg)
         if terrain is not None:
-            self._setting('terrain', 0.0, terrain, recv)  # a MultiArray has no stamp
+            self._setting('terrain', 0.0, terrain, recv)  # a MultiArray has no stamp: it
+            #                                                 takes the next map's or goal's
 
     def on_map(self, msg: OccupancyGrid) -> None:
         recv = self._arrived()

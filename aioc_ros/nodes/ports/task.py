@@ -27,6 +27,8 @@ DESCRIPTIONS = {
     'max_demonstrations': ('the demonstration set keeps the newest this many', (1, 100000)),
     'min_stamp_interval': ('header stamps closer than this (s) are a burst and rejected',
                            (0.0, 1.0)),
+    'join_wait_s': ('frames are cut this long (s) after they arrive: a setting (map, goal) '
+                    'arriving late still reaches the frames its stamp covers', (0.001, 30.0)),
     'learn': ('update w from new demonstrations', None),
     'lp_bound': ("box bound |w_k| <= C of the one-LP fit, or 'auto': chosen among "
                  "selection_bounds by validation", 'auto'),
