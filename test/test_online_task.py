@@ -115,7 +115,9 @@ def test_a_setting_change_closes_the_open_sequence(bags):
     assert on.finished_sequences(0.55) == [] and on.demonstrations.open_frames == 5
     assert on.on_setting('terrain', nav.terrain_from_cell_features(b.setting.cell_features,
                                                                    SIZE), 0.6)
-    done = on.finished_sequences(0.6)
+    # The next frame is in the new setting: cut (join_wait_s after it arrived), it closes a's.
+    assert on.on_frame(a.stamps[4] + 0.1, b.observations[0], 0.7)
+    done = on.finished_sequences(0.7 + on.config.join_wait_s)
     assert len(done) == 1 and len(done[0]) == 5
     assert done[0].setting.target == a.setting.target
     np.testing.assert_array_equal(done[0].setting.cell_features, a.setting.cell_features)

@@ -90,6 +90,9 @@ class DemonstrationSet(SequenceCutter):
             self._states.append((float(header_stamp), x, recv))
             self._resolve()
             return True
+        while self._waiting:           # frames that waited for a stamped one: none comes
+            self._waiting.popleft()
+            self.rejections.add('operator', 'no_game_state')
         if self._stale_frames and self._open is not None:
             # The new sequence's first frames were paired with the previous sequence's game
             # state (it arrived first); this is their own.
@@ -124,7 +127,8 @@ class DemonstrationSet(SequenceCutter):
         if not (PAN_MIN_DEG - c.pan_tolerance_deg <= pan_deg <= PAN_MAX_DEG + c.pan_tolerance_deg):
             self.rejections.add('operator', 'angle_out_of_range')
             return None
-        if self.stamped:
+        if self.stamped or self.latest_game_state is None:
+            # (Before any game state, the carrier is not known yet: the frame waits.)
             self._expire(recv)
             if self._newest_frame is not None and stamp < self._newest_frame - c.gap_s:
                 self._restart(stamp)
@@ -233,12 +237,17 @@ class DemonstrationSet(SequenceCutter):
     def poll(self, now: float) -> list:
         """Sequences finished up to ``now`` (receive time); frames still waiting for their game
         state keep the open sequence open until they are joined or refused."""
-        if self.stamped:
+        if self.stamped or self._waiting:
             self._expire(now)
             if self._waiting:
                 out, self._finished = self._finished, []
                 return out
         return super().poll(now)
+
+    def add_marker(self, text: str, recv: float) -> bool:
+        if self.stamped or self._waiting:
+            self._expire(recv)        # frames still waiting from before it are settled first
+        return super().add_marker(text, recv)
 
     def take_starts(self) -> list:
         """(stamp, pan) of the sequences started since the last call."""

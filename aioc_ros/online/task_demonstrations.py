@@ -37,7 +37,8 @@ class TaskDemonstrationSet(SequenceCutter):
     or before it make, folded in stamp order (so a goal sent after its map, but arriving
     first, still comes after it). An input without a stamp (the terrain, a Float64MultiArray;
     a header stamped 0) takes the stamp of the next stamped input that arrives, or, when none
-    comes within ``join_wait_s``, holds for the frames stamped after the newest one received.
+    comes within ``join_wait_s``, holds for the frames stamped after the newest one received
+    before it.
     Frames and markers are cut ``join_wait_s`` after their arrival (in arrival order, so the
     cut is the same), which lets a setting delivered late still reach the frames it covers:
     the frames of one task are then never joined with the next task's setting, nor the first
@@ -55,12 +56,13 @@ class TaskDemonstrationSet(SequenceCutter):
         self.setting_changes = 0
         self.latest_frame: Optional[tuple] = None     # (stamp, recv, observation)
         # (stamp, arrival, name, value) of setting inputs, in stamp order; unstamped ones
-        # waiting for a stamp: (recv, name, value)
+        # waiting for a stamp: (recv, stamp after the newest frame at arrival, name, value)
         self._inputs: list = []
         self._unstamped: deque = deque()
         self._arrivals = 0
         self._line: deque = deque()          # (recv, 'frame' | 'marker', payload)
         self._newest_frame: Optional[float] = None
+        self._arrived: Optional[tuple] = None          # (stamp, recv) of the last frame taken
 
     # inputs
     def add_setting(self, name: str, value: Any, recv: float,
@@ -68,8 +70,10 @@ class TaskDemonstrationSet(SequenceCutter):
         """One latched input, stamped ``stamp`` s (None or 0: unstamped, see the class)."""
         self._release(recv)
         try:
-            # Checked against the newest setting (what the value is sent for).
-            new = self.task.update_setting(self._newest(), name, value)
+            # Checked in the setting it holds in: the inputs stamped before it (the newest
+            # setting for an unstamped one).
+            base = self.setting_at(float(stamp)) if stamp else self._newest()
+            self.task.update_setting(base, name, value)
         except TaskInputError as e:
             self.rejections.add(str(name), e.reason)
             return False
@@ -79,11 +83,15 @@ class TaskDemonstrationSet(SequenceCutter):
         self.setting_received[name] = recv
         if stamp:
             while self._unstamped:
-                _, n, v = self._unstamped.popleft()
+                _, _, n, v = self._unstamped.popleft()
                 self._insert(float(stamp), n, v)
             self._insert(float(stamp), name, value)
         else:
-            self._unstamped.append((recv, name, value))
+            # Without a stamped input to follow, it holds for the frames received after it.
+            after = -math.inf if self._newest_frame is None \
+                else math.nextafter(self._newest_frame, math.inf)
+            self._unstamped.append((recv, after, name, value))
+        new = self._newest()
         if not self._same(new, self.setting):
             self.setting = new
             self.setting_changes += 1
@@ -97,7 +105,7 @@ class TaskDemonstrationSet(SequenceCutter):
     def _newest(self) -> Any:
         """The setting of every input received, stamped ones in stamp order, then the rest."""
         return self._fold([(n, v) for _, _, n, v in self._inputs]
-                          + [(n, v) for _, n, v in self._unstamped])
+                          + [(n, v) for _, _, n, v in self._unstamped])
 
     def setting_at(self, stamp: float) -> Any:
         """The setting the inputs stamped at or before ``stamp`` make (None before any)."""
@@ -123,24 +131,46 @@ class TaskDemonstrationSet(SequenceCutter):
     def add_frame(self, stamp: float, observation: np.ndarray, recv: float,
                   context: Optional[np.ndarray] = None) -> Optional[str]:
         """One demonstrator frame: ``'waiting'`` (it is cut ``join_wait_s`` later, or at
-        :meth:`poll`), None when refused at once (counted)."""
+        :meth:`poll`), None when refused at once (counted): before any setting input
+        (``no_setting``), or invalid in the newest setting."""
         self._release(recv)
         try:
+            # What is wrong with the frame in the newest setting is refused at once; it is
+            # checked again in its own setting when it is cut.
             stamp = float(stamp)
             obs = np.asarray(observation)
-        except (TypeError, ValueError):
+            f = self.task.frame(stamp, obs, context, self.setting)
+        except TaskInputError as e:
+            self.rejections.add('demonstrator', e.reason)
+            return None
+        except (TypeError, ValueError, IndexError, KeyError):
             self.rejections.add('demonstrator', 'bad_value')
             return None
-        try:            # the newest pose, for planning without a learner pose
-            f = self.task.frame(stamp, obs, context, self.setting)
-            self.latest_frame = (f.stamp, recv, f.observation)
-        except (TaskInputError, TypeError, ValueError, IndexError, KeyError):
-            pass        # counted when it is cut
+        if self.task.setting_inputs and self.setting is None:
+            self.rejections.add('demonstrator', 'no_setting')     # nothing to join it with
+            return None
+        if not self._in_order(f.stamp, recv):
+            return None
+        self.latest_frame = (f.stamp, recv, f.observation)   # for planning without a learner pose
         self._newest_frame = stamp if self._newest_frame is None else max(self._newest_frame,
                                                                           stamp)
         self._line.append((recv, 'frame', (stamp, obs, context)))
         self._release(recv)
         return 'waiting'
+
+    def _in_order(self, stamp: float, recv: float) -> bool:
+        """The cutter's refusals that arrival order decides, made at once: stamps backwards
+        and bursts (a silence of ``gap_s`` or a ``begin`` lets the stamps start over)."""
+        c, last = self.config, self._arrived
+        if last is not None and recv - last[1] <= c.gap_s:
+            if stamp < last[0]:
+                self.rejections.add(self.frame_topic, 'timestamp_backwards')
+                return False
+            if stamp - last[0] < c.min_stamp_interval:
+                self.rejections.add(self.frame_topic, 'burst')
+                return False
+        self._arrived = (stamp, recv)
+        return True
 
     def add_marker(self, text: str, recv: float) -> bool:
         """A begin/end marker, cut in its place among the frames (``join_wait_s`` later)."""
@@ -149,6 +179,8 @@ class TaskDemonstrationSet(SequenceCutter):
         if not parts or parts[0] not in ('begin', 'end'):
             self.rejections.add('marker', 'unknown_marker')
             return False
+        if parts[0] == 'begin':
+            self._arrived = None          # a new sequence may restart its stamps
         self._line.append((recv, 'marker', text))
         return True
 
@@ -157,9 +189,8 @@ class TaskDemonstrationSet(SequenceCutter):
         long for a stamped one hold from the newest frame on."""
         wait = self.config.join_wait_s
         while self._unstamped and now - self._unstamped[0][0] >= wait:
-            _, n, v = self._unstamped.popleft()
-            self._insert(-math.inf if self._newest_frame is None
-                         else math.nextafter(self._newest_frame, math.inf), n, v)
+            _, after, n, v = self._unstamped.popleft()
+            self._insert(after, n, v)
         while self._line and now - self._line[0][0] >= wait:
             recv, kind, payload = self._line.popleft()
             if kind == 'marker':
@@ -205,6 +236,11 @@ class TaskDemonstrationSet(SequenceCutter):
             self._finished.extend(finished)
             return
         self._append(frame.stamp, recv, frame, finished, setting)
+
+    @property
+    def open_frames(self) -> int:
+        """Frames of the open sequence, with those still to be cut."""
+        return super().open_frames + sum(kind == 'frame' for _, kind, _ in self._line)
 
     def poll(self, now: float) -> list:
         """Sequences finished up to ``now`` (receive time): what arrived ``join_wait_s``
