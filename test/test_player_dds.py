@@ -115,7 +115,7 @@ def test_topics_remap_start_offset_and_clock(ros_node, small_bag):
     from std_msgs.msg import String
     recorded = list(iter_raw(small_bag, topics=['/demonstration/marker']))
     markers = subscribe_raw(node, '/renamed', 'std_msgs/msg/String')
-    states = subscribe_raw(node, '/game/state', 'std_msgs/msg/Float64MultiArray')
+    states = subscribe_raw(node, '/game/presence', 'sensor_msgs/msg/JointState')
     clocks = subscribe_raw(node, '/clock', 'rosgraph_msgs/msg/Clock',
                            QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
     offset_ns = recorded[1].timestamp_ns - recorded[0].timestamp_ns + 1  # after the first 'end'
@@ -139,10 +139,10 @@ def test_topics_remap_start_offset_and_clock(ros_node, small_bag):
 def test_start_paused_until_set_paused_false(ros_node, small_bag):
     from std_srvs.srv import SetBool
     node, executor = ros_node
-    states = subscribe_raw(node, '/game/state', 'std_msgs/msg/Float64MultiArray')
+    states = subscribe_raw(node, '/game/presence', 'sensor_msgs/msg/JointState')
     client = node.create_client(SetBool, '/bag_player/set_paused')
     proc = start_player(small_bag, '--start-paused', '--wait-for-subscribers', '--rate', 4.0,
-                        '--topics', '/game/state')
+                        '--topics', '/game/presence')
     deadline = time.monotonic() + 20
     while not client.service_is_ready() and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.05)
@@ -156,7 +156,7 @@ def test_start_paused_until_set_paused_false(ros_node, small_bag):
     assert future.result().success
     rc, _out, err = spin_until_exit(executor, proc, timeout_s=20)
     assert rc == 0, err
-    assert len(states) == sum(m.topic == '/game/state' for m in iter_raw(small_bag))
+    assert len(states) == sum(m.topic == '/game/presence' for m in iter_raw(small_bag))
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
