@@ -46,8 +46,10 @@ class _Walker:
         primitive) or a field."""
         plan = self._plans.get(msgtype)
         if plan is None:
-            plan = self._plans[msgtype] = []          # (a recursive type sees itself: fine)
-            plan.extend(self._field(d) for _, d in self.ts.get_msgdef(msgtype).fields)
+            # Complete before it is shared: recorders write from several threads (ROS message
+            # types cannot contain themselves, so the recursion ends).
+            plan = [self._field(d) for _, d in self.ts.get_msgdef(msgtype).fields]
+            self._plans[msgtype] = plan
         return plan
 
     def _field(self, desc) -> tuple:

@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import queue
 import sys
+from collections import deque
 import threading
 import time
 from pathlib import Path
@@ -111,6 +112,7 @@ COMMON_PARAMETERS = {
 }
 CONTROL_TRIGGERS = ('input', 'timer')
 RECORD_CLOCKS = ('node', 'system')
+RECORD_HOLD = 1000         # messages held for the recording until the first /clock
 _OK, _FAIL = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 
 
@@ -155,7 +157,7 @@ class LearnerNode(LifecycleNode):
         self.online: Any = None
         self.recorder = None
         self._record_clock = None
-        self.recording_skipped = 0     # messages before the first /clock (record_clock 'node')
+        self.recording_skipped = 0     # pushed out of the hold before the first /clock
         self._entities: list = []
         self._active = threading.Event()
         self._stop = threading.Event()
@@ -196,6 +198,7 @@ class LearnerNode(LifecycleNode):
             from aioc_ros.data.recording import McapRecorder
             self.recorder = McapRecorder(record)
             self.recording_skipped = 0
+            self._record_held: deque = deque(maxlen=RECORD_HOLD)
             self._record_clock = (self.get_clock() if self._param('record_clock') == 'node'
                                   else Clock(clock_type=ClockType.SYSTEM_TIME))
         self._received = {k: 0 for k in self.port.received_keys}
@@ -364,15 +367,26 @@ class LearnerNode(LifecycleNode):
 
     def record(self, topic: str, msg) -> None:
         """Write ``msg`` to the recording at the time of ``record_clock``. On the node's clock
-        with use_sim_time, nothing is written before the first /clock: the node's time is 0
-        then, and one recording would span from 0 to the bag's epoch time."""
+        with use_sim_time the time is 0 until the first /clock: what arrives before it (a bag's
+        first marker, say) is held, the newest ``RECORD_HOLD`` messages, and written at the
+        first clock time, so that one recording does not span from 0 to the bag's epoch time
+        (messages pushed out of the hold are counted in ``recording/skipped_before_clock``)."""
         if self.recorder is None:
             return
         t = self._record_clock.now().nanoseconds
+        data = (topic, ma.type_name(msg), serialize_message(msg))
         if t == 0:
-            self.recording_skipped += 1
+            with self._counts_lock:
+                if len(self._record_held) == self._record_held.maxlen:
+                    self.recording_skipped += 1
+                self._record_held.append(data)
             return
-        self.recorder.write(topic, ma.type_name(msg), serialize_message(msg), t)
+        if self._record_held:
+            with self._counts_lock:
+                held, self._record_held = list(self._record_held), deque(maxlen=RECORD_HOLD)
+            for item in held:
+                self.recorder.write(*item, t)
+        self.recorder.write(*data, t)
 
     def count(self, key: str) -> None:
         with self._counts_lock:
