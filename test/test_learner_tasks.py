@@ -98,10 +98,12 @@ def test_navigation_demonstration_is_cut_and_learned(learner_node):
     node = learner_node(task='navigation')
     _send_setting(node)
     node.port.on_marker(String(data='begin demo'))
-    for k in range(5):
-        node.port.on_demonstrator(_pose(0.5 + k, 0.5, 900.0 + 0.1 * k))
+    for k in range(5):          # stamped after the setting (1000 s): poses take the setting
+        node.port.on_demonstrator(_pose(0.5 + k, 0.5, 1001.0 + 0.1 * k))   # stamped before them
     node.port.on_marker(String(data='end demo'))
-    time.sleep(0.4)                              # past marker_grace_s
+    # Past join_wait_s (frames and markers are cut that long after they arrive), then past
+    # marker_grace_s.
+    time.sleep(node.online.config.join_wait_s + 0.4)
     node._on_control()                           # closes it and queues it for learning
     from aioc_ros.experiments.replay import wait_until
     assert wait_until(lambda: node.online.learner.updates == 1, 120)

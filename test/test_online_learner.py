@@ -47,8 +47,8 @@ def test_each_bad_input_is_counted_by_reason_and_dropped():
     x = np.full(14, 0.5)
     assert not on.on_game_state(np.zeros(13), 0.0)
     assert not on.on_game_state(np.r_[np.zeros(13), np.nan], 0.0)
-    assert not on.on_operator(0.0, 1.0, 0.0)                      # no game state yet
-    assert on.on_game_state(x, 0.0)
+    assert on.on_operator(0.0, 1.0, 0.0)          # no game state yet: it waits for its own,
+    assert on.on_game_state(x, 0.0)               # which an unstamped one is not: refused
     assert on.on_operator(1.0, 1.0, 0.0)
     assert not on.on_operator(1.1, 45.0, 0.01)                    # out of range
     assert not on.on_operator(1.1, float('nan'), 0.01)
