@@ -52,10 +52,12 @@
     selection_bounds: [1.0, 3.0, 10.0, 30.0]  # candidates of lp_bound: half-decades (write them as floats)
     selection_from: 3             # first selection at this many demonstrations (then 6, 12, 24, ...)
     selection_forecasts: 0        # ridge forecast structures (best by forecast error of X first) re-scored by the executed pan error, each at its penalty and x10 either side; 0: forecast error alone (2 measured: no consistent gain, docs/main-job.md)
-    selection_fit_time: 20.0      # s after which a validation fit starts no new pricing round (0: only its lp_max_iter/2 rounds bound it)
+    selection_growth: 2           # times each candidate grid grows beyond an edge the choice sits on (windows x2, bounds one step further)
+    selection_tie_se: 1.0         # candidates within this many standard errors of the best are tied: the smaller box, longer window, held forecast wins (0: the lowest loss)
     selection_sweeps: 1           # passes of the coordinatewise search (window+forecast, then box); 2: windows compared again at the chosen box
     # persistence, recording, publishing
     state_file: ''                # e.g. ~/.ros/aioc_learner.npz (+ aioc_learner.journal/); '' = off
     record: ''                    # MCAP file of everything received and published; '' = off
     policy_period: 1.0            # s between /learner/policy messages
     diagnostics_period: 1.0       # s between /diagnostics messages
+    settle_after_s: 10.0          # s without a new demonstration, then a last choice and fit on all of them (learning/settled on /diagnostics)

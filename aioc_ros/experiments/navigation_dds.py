@@ -44,8 +44,8 @@ from ..nodes.background import BackgroundNode
 from ..online.journal import journal_folder
 from ..tasks import navigation as nav
 from .navigation_replay import REFERENCE_METHODS, compare, markdown, write_outputs
-from .replay import (ROOT, parameter_overrides, start_learner, start_player, stop, wait_for_log,
-                     wait_until)
+from .dds import (ROOT, parameter_overrides, start_learner, start_player, stop, wait_for_log,
+                  wait_until)
 
 DEFAULT_OUT = ROOT / 'results' / 'navigation'
 

@@ -36,7 +36,6 @@ import argparse
 import csv
 import json
 import shutil
-import signal
 import subprocess
 import sys
 import time
@@ -51,9 +50,11 @@ from ..data.bags import iter_raw, read_demonstrations, read_sequences
 from ..data.sequences import CameraSequence
 from ..online.journal import journal_folder
 from ..tasks import camera
-from ..nodes.background import BackgroundNode, local_dds_env
+from ..nodes.background import BackgroundNode
+# (the main jobs' process helpers; re-exported: tests and benchmarks take them from here)
+from .dds import (ROOT, dds_env, parameter_overrides, start_learner, start_player, stop,  # noqa: F401
+                  wait_for_log, wait_until)
 
-ROOT = Path(__file__).resolve().parents[2]
 TRAIN_BAG = ROOT / 'bags' / 'basketball_train'
 TEST_BAG = ROOT / 'bags' / 'basketball_test'
 FRAME_RATE = 60.0
@@ -151,20 +152,6 @@ def baselines(train: Sequence[CameraSequence], test: Sequence[StampedSequence],
     return out
 
 
-def parameter_overrides(items: Sequence[str], error) -> Dict[str, str]:
-    """``-p NAME:=VALUE`` options (ROS's override syntax), repeated, as ``{NAME: VALUE}``.
-
-    ``error`` is called with the message for an item without ``:=`` (an ArgumentParser's
-    ``error``, which exits)."""
-    params = {}
-    for item in items:
-        k, sep, v = item.partition(':=')
-        if not sep:
-            error(f'-p {item}: expected NAME:=VALUE')
-        params[k] = v
-    return params
-
-
 def learner_config(params: Optional[dict] = None):
     """The :class:`aioc_ros.online.LearnerConfig` a learner started with ``params`` (``-p``
     values, strings allowed) runs: config/learner.yaml, overridden by ``params``."""
@@ -200,7 +187,7 @@ def learner_config(params: Optional[dict] = None):
 # Parameters of the node's glue only. The offline path ticks on frames, as the node's
 # 'input' trigger does.
 _NODE_ONLY_PARAMETERS = {'use_sim_time', 'state_file', 'record', 'policy_period',
-                         'diagnostics_period', 'control_trigger'}
+                         'diagnostics_period', 'control_trigger', 'settle_after_s'}
 
 
 # -- processes over DDS ------------------------------------------------------------------------
@@ -217,11 +204,21 @@ class Monitor(BackgroundNode):
         self._ma = ma
         self.commands: List[tuple] = []      # (wall time, stamp, pan deg)
         self.plans: List[tuple] = []         # (stamp, offsets, pan)
+        self.weights: Optional[np.ndarray] = None   # the latest /learner/weights
         self.watch_learner_diagnostics()
+        from std_msgs.msg import Float64MultiArray
+        from ..nodes.learner import QOS_LATCHED
+        self.node.create_subscription(Float64MultiArray, '/learner/weights', self._on_weights,
+                                      QOS_LATCHED)
         self.node.create_subscription(JointState, '/camera/pan_command', self._on_cmd, QOS_OUTPUT)
         self.node.create_subscription(JointTrajectory, '/camera/planned_trajectory',
                                       self._on_plan, QOS_OUTPUT)
         self.start()
+
+    def _on_weights(self, msg):
+        w = np.asarray(msg.data, float)
+        with self._lock:
+            self.weights = w
 
     def _on_cmd(self, msg):
         r = self._ma.pan_from_joint_state(msg)
@@ -237,50 +234,6 @@ class Monitor(BackgroundNode):
         with self._lock:
             self.commands, self.plans = [], []
         self.forget_diag()
-
-
-dds_env = local_dds_env
-
-
-def start_learner(domain_id: int, params: dict, log: Path) -> subprocess.Popen:
-    args = [sys.executable, '-m', 'aioc_ros.nodes.learner', '--ros-args']
-    for k, v in params.items():
-        args += ['-p', f'{k}:={str(v).lower() if isinstance(v, bool) else v}']
-    return subprocess.Popen(args, env=dds_env(domain_id), stdout=open(log, 'w'),
-                            stderr=subprocess.STDOUT, cwd=str(ROOT))
-
-
-def start_player(domain_id: int, bag: Path, rate: float, log: Path) -> subprocess.Popen:
-    args = [sys.executable, '-m', 'aioc_ros.nodes.player', str(bag), '--rate', str(rate),
-            '--clock', '--wait-for-subscribers', '--delay', '1.0', '--qos-depth', '1000']
-    return subprocess.Popen(args, env=dds_env(domain_id), stdout=open(log, 'w'),
-                            stderr=subprocess.STDOUT, cwd=str(ROOT))
-
-
-def stop(proc: subprocess.Popen, timeout: float = 20.0) -> int:
-    """SIGINT, then wait (the learner saves on update, so SIGINT loses nothing)."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-    return proc.returncode
-
-
-def wait_for_log(path: Path, text: str, timeout: float) -> bool:
-    return wait_until(lambda: path.exists() and text in path.read_text(errors='replace'),
-                      timeout, 0.1)
-
-
-def wait_until(pred, timeout: float, period: float = 0.2) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(period)
-    return pred()
 
 
 def check_bags(train_bag: Path, test_bag: Path) -> tuple:
@@ -324,16 +277,31 @@ def run(out: Path, *, train_rate: float = 4.0, test_rate: float = 1.0, domain_id
         procs.append(player)
         n_train = len(train_seqs)
         player.wait()
-        done = wait_until(lambda: int(monitor.diag().get('demonstrations', 0)) >= n_train
-                          and int(monitor.diag().get('pending_updates', 1)) == 0, 600, 0.5)
+
+        def settled() -> bool:
+            # The node says so: every demonstration learned, the last choice on all of them.
+            d = monitor.diag()
+            return (int(d.get('demonstrations', 0)) >= n_train
+                    and d.get('learning/settled') == 'True')
+        done = wait_until(settled, 1800, 0.5)
         d = monitor.diag()
+        # The w it settled on (latched, published after the update that settled it).
+        wait_until(lambda: monitor.weights is not None, 10)
+        with monitor._lock:
+            weights = None if monitor.weights is None else monitor.weights.copy()
         log(f'[replay] training: {d.get("demonstrations")} demonstrations, {d.get("updates")} '
-            f'updates, {d.get("frames_accepted")} frames, rejected {d.get("rejected_total")} '
-            f'({time.monotonic() - t0:.0f} s)')
+            f'updates, {d.get("frames_accepted")} frames, rejected {d.get("rejected_total")}, '
+            f'settled {d.get("learning/settled")} ({time.monotonic() - t0:.0f} s)')
         settings = settings_of(d)
         rc_train = stop(learner)
         if not done:
-            raise RuntimeError(f'training did not finish: {d}')
+            raise RuntimeError(f'training did not settle: {d}')
+        # The model file the node saved after that update is the w it published, exactly.
+        from ..online.store import ModelStore
+        saved = ModelStore(str(state)).load(list(camera.FEATURE_NAMES)).weights
+        if weights is not None and not np.array_equal(weights, saved):
+            log('[replay] warning: the last /learner/weights differs from the saved model')
+        weights = saved
         # Phase 2: the fixed learned model steers on the test bag.
         monitor.close()
         monitor = None
@@ -371,6 +339,7 @@ def run(out: Path, *, train_rate: float = 4.0, test_rate: float = 1.0, domain_id
                               int(float(settings['settings/game_state_window'])),
                               learner_camera_limits(learner_config(learner_params)))
     summary['_settings'] = settings
+    summary['_weights'] = [float(v) for v in weights] if weights is not None else []
     # Achieved control rate in sim time: commands per second of bag time while frames flowed.
     stamps = np.asarray([c[1] for c in commands])
     gaps = np.diff(stamps) if stamps.size > 1 else np.zeros(0)
@@ -443,18 +412,23 @@ def run_offline(out: Path, *, learner_params: Optional[dict] = None, tick_offset
     config = learner_config({**(learner_params or {}), 'learn': True})
     train_seqs, _ = check_bags(train_bag, test_bag)
     t0 = time.monotonic()
-    on = OnlineAIOC(config)
-    for s in stamped_sequences(train_bag):
-        _feed(on, s)
-    report = on.learn(on.finished_sequences(float('inf')))
-    log(f'[replay --offline] training: {len(on.learner.sequences)} demonstrations, one update '
-        f'in {report.seconds:.0f} s')
+    cutter = OnlineAIOC(config)
+    try:
+        for s in stamped_sequences(train_bag):
+            _feed(cutter, s)
+        demonstrations = cutter.finished_sequences(float('inf'))
+    finally:
+        cutter.close()
+    on = train_offline(config, demonstrations)
+    log(f'[replay --offline] training: {len(on.learner.sequences)} demonstrations, settled '
+        f'({time.monotonic() - t0:.0f} s)')
     # A second node for the test phase, as in the DDS run: it starts from the learned state.
     learned = on.learner
     on.close()
     on = OnlineAIOC(replace(config, learn=False))
     on.learner.set_state(learned.weights, learned.accumulator, learned.updates, learned.sequences,
                          settings=learned.settings)
+    weights = on.learner.current_weights()
     window = on.learner.in_force()['game_state_window']
     every = max(1, int(round(config.frame_rate / config.control_rate)))
     test_seqs = stamped_sequences(test_bag)
@@ -474,6 +448,7 @@ def run_offline(out: Path, *, learner_params: Optional[dict] = None, tick_offset
     summary, preds = evaluate(train_seqs, test_seqs, plans, window,
                               learner_camera_limits(config))
     summary['_settings'] = settings_of(on.status())
+    summary['_weights'] = [float(v) for v in weights]
     solve = np.asarray([c.plan.solve_time for c in commands])
     summary['_run'] = {'commands': len(commands), 'plans': len(plans),
                        'control_rate_hz': config.frame_rate / every,
@@ -486,6 +461,23 @@ def run_offline(out: Path, *, learner_params: Optional[dict] = None, tick_offset
     _write(out, summary, test_seqs, preds)
     _plot(out, test_seqs, preds)
     return summary
+
+
+def train_offline(config, demonstrations: Sequence[CameraSequence]):
+    """An :class:`~aioc_ros.online.OnlineAIOC` that has learned ``demonstrations`` as the node
+    does: the scheduled update after them (``learn``), then the quiet step (``settle``) -- the
+    calls the node's learning thread makes (the schedule, online/schedule.py, makes the result
+    the same whatever the batching). The caller closes it."""
+    from ..online import OnlineAIOC
+    on = OnlineAIOC(config)
+    try:
+        if demonstrations:
+            on.learn(list(demonstrations))
+            on.settle()
+    except BaseException:
+        on.close()
+        raise
+    return on
 
 
 def _feed(on, seq: StampedSequence, after_frame=None) -> None:
@@ -631,6 +623,7 @@ def main(argv=None) -> int:
                       domain_id=a.domain_id, learner_params=params, **bags)
     r = summary.pop('_run')
     settings = summary.pop('_settings', {})
+    weights = summary.pop('_weights', [])
     summary.pop('_sequences', None)       # (in summary.json)
     print(f'\nTest bag {a.test_bag} ({r["test_frames"]} frames, {r["test_sequences"]} '
           f'sequences), loss per frame against the human pan:')
@@ -641,6 +634,8 @@ def main(argv=None) -> int:
           f'plan solve median {r["solve_time_median_ms"]:.1f} ms / p99 '
           f'{r["solve_time_p99_ms"]:.1f} ms, rejected inputs {r["rejected_total"]}')
     print(f'  wall time {r["total_wall_s"]:.0f} s; figures in {a.out}/commands.png, losses.png')
+    print('w of the settled model (full precision; the same from --offline):')
+    print('  ' + ' '.join(repr(float(v)) for v in weights))
     print('The node\'s settings (validation losses: deg^2 per frame on its held-out '
           'demonstrations):')
     for k, v in settings.items():

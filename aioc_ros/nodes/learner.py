@@ -99,6 +99,9 @@ COMMON_PARAMETERS = {
     'policy_period': (1.0, 'seconds between /learner/policy messages (a policy is H x S x A '
                       'values)', (0.0, 3600.0), False),
     'diagnostics_period': (1.0, 'seconds between /diagnostics messages', (0.05, 3600.0), False),
+    'settle_after_s': (10.0, 'seconds without a new demonstration after which the node settles: '
+                       'a last choice of settings and a fit on every demonstration (the '
+                       'seconds decide when, never what is learned)', (0.0, 86400.0), False),
     'control_trigger': ('input', "what starts a control tick: 'input' (the first control input "
                         "at or after the tick is due, every 1/control_rate s of the node clock: "
                         "the plan answers that input at once) or 'timer' (a free-running timer "
@@ -214,6 +217,7 @@ class LearnerNode(LifecycleNode):
                                                 daemon=True)
         self._planner_thread.start()
         self._work: queue.Queue = queue.Queue()
+        self._settling = False
         self._worker = threading.Thread(target=self._work_loop, name='aioc-learning', daemon=True)
         self._worker.start()
         self._publish_weights()
@@ -473,10 +477,14 @@ class LearnerNode(LifecycleNode):
         elif status.get("solver_failures"):
             level, message = 'warn', f'{status["solver_failures"]} solver failures (last good ' \
                                      f'policy kept)'
+        pending = self._work.unfinished_tasks
         values = {'task': self.task_name, 'active': self.active,
                   **{f'received/{k}': v for k, v in received.items()},
-                  'pending_updates': self._work.unfinished_tasks, 'control_overruns': self._overruns,
+                  'pending_updates': pending, 'control_overruns': self._overruns,
                   **status}
+        # Settled: nothing queued or open, every demonstration learned, the last choice on all.
+        values['learning/settled'] = bool(status.get('learning/settled')) and pending == 0 \
+            and not status.get('open_sequence_frames') and not self._settling
         msg = ma.diagnostic_array(self.now(), [
             ma.diagnostic_status(STATUS_NAME, level, message, values,
                                  hardware_id=self.port.hardware_id)])
@@ -486,6 +494,11 @@ class LearnerNode(LifecycleNode):
     # -- learning --------------------------------------------------------------------------
 
     def _work_loop(self) -> None:
+        """The learning thread: the schedule of :mod:`aioc_ros.online.schedule`. Sequences that
+        queued up during an update are learned by one update at the newest count (each fit is
+        a function of its prefix: skipping the counts in between changes nothing after); when
+        no demonstration has come for ``settle_after_s`` the node settles (a last choice and
+        fit on all of them). Seconds decide only when that work starts."""
         # Learning waits for activation (demonstrations queue up while inactive).
         while not self._active.wait(0.2):
             if self._stop.is_set():
@@ -494,8 +507,21 @@ class LearnerNode(LifecycleNode):
         pending = self.online.relearn_pending
         if pending:
             self._update(self.online.relearn, f'{pending} journaled demonstrations to relearn')
+        last = time.monotonic()
         while True:
-            batch = [self._work.get()]
+            try:
+                batch = [self._work.get(timeout=0.2)]
+            except queue.Empty:
+                if self._stop.is_set():
+                    return
+                quiet = time.monotonic() - last >= self._param('settle_after_s')
+                if quiet and self.active and not self.online.settled:
+                    self._settling = True
+                    try:
+                        self._update(self.online.settle, 'settled')
+                    finally:
+                        self._settling = False
+                continue
             # Sequences that queued up during the last update are learned in one update.
             while True:
                 try:
@@ -512,6 +538,7 @@ class LearnerNode(LifecycleNode):
             finally:
                 for _ in range(len(batch) + int(stop_after)):
                     self._work.task_done()
+            last = time.monotonic()
             if stop_after:
                 return
 

@@ -111,8 +111,11 @@ class LearnerConfig:
     # default): chosen by forecast error alone. Measured on five operator/body cases (2) moved
     # the test loss by -0.7%..+0.3%, none consistently, for 14% more selection time.
     selection_forecasts: int = 0
-    # seconds after which a validation fit starts no new pricing round (0: only its rounds bound it)
-    selection_fit_time: float = 20.0
+    # times each axis's grid grows beyond an edge the choice sits on (selection.py)
+    selection_growth: int = 2
+    # candidates within this many standard errors of the best are tied; the tie goes to the
+    # more regularised (selection.py); 0: the lowest validation loss wins
+    selection_tie_se: float = 1.0
     # passes of the coordinatewise search over (window, forecast) then box: with 2 the windows
     # are compared again at the box the first pass chose (the first pass compares them at the
     # middle box only)
@@ -152,7 +155,8 @@ class LearnerConfig:
         """What a selection depends on besides the data: a change makes the next one due."""
         return (tuple(self.candidates(n) for n in SELECTABLE), self.model_key(),
                 self.control_rate, self.frame_rate, self.plan_tol, self.lp_max_iter,
-                self.selection_forecasts, self.selection_fit_time, self.selection_sweeps)
+                self.selection_forecasts, self.selection_growth, self.selection_tie_se,
+                self.selection_sweeps)
 
     def resolve(self, settings: dict) -> dict:
         """The settings in force: a fixed parameter wins, else the chosen value in
@@ -229,9 +233,12 @@ class LearnerConfig:
         n = self.selection_forecasts
         if not (isinstance(n, int) and not isinstance(n, bool) and n >= 0):
             return f'selection_forecasts: a whole number >= 0, got {n!r}'
-        t = self.selection_fit_time
+        n = self.selection_growth
+        if not (isinstance(n, int) and not isinstance(n, bool) and n >= 0):
+            return f'selection_growth: a whole number >= 0, got {n!r}'
+        t = self.selection_tie_se
         if not (isinstance(t, (int, float)) and not isinstance(t, bool) and t >= 0):
-            return f'selection_fit_time: seconds >= 0 (0: no time limit), got {t!r}'
+            return f'selection_tie_se: standard errors >= 0 (0: no ties), got {t!r}'
         n = self.selection_sweeps
         if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1):
             return f'selection_sweeps: a whole number >= 1, got {n!r}'

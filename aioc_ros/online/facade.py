@@ -16,7 +16,7 @@ from .demonstrations import DemonstrationSet
 from .learner import OnlineLearner
 from .planner import Plan, RecedingHorizonPlanner, game_state_ahead
 from .rejections import Rejections
-from .persistence import JournaledLearning
+from .persistence import JournaledLearning, margin_status
 from .store import Model, StateStore
 from .tracker import CameraTracker
 
@@ -208,13 +208,14 @@ class OnlineAIOC(JournaledLearning):
                                       f'fits on {v["n_train"]}+')
             out['selection/seconds'] = v['seconds']
             out['selection/fits'] = v['fits']
-            if 'time_limited' in v:       # (state files from before the limit have none)
-                out['selection/fits_time_limited'] = v['time_limited']
+            out.update(margin_status(v))
             out.update({f'selection/loss/{k}': x for k, x in v['losses'].items()})
         return out
 
     def status(self) -> dict:
-        """Figures for /diagnostics."""
+        """Figures for /diagnostics (``learning/settled``: everything received is learned and
+        the last choice covers it all; ``selection/margin``: the runner-up's validation loss
+        relative to the chosen one's, with its standard error)."""
         with self._lock:
             return {
                 **self._planning_status(),
@@ -225,3 +226,4 @@ class OnlineAIOC(JournaledLearning):
                 'observed_transitions': self.tracker.executed + self.tracker.slipped,
                 **self._input_status(),
             }
+

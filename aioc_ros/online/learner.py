@@ -15,9 +15,9 @@ from ..tasks import camera
 from .config import LearnerConfig
 from .demonstrations import node_demonstration
 from .forecast import LAGS, GameForecast, fit_forecast, fit_forecast_validated, hold_forecast
-from .selection import selection_due
-from .update_process import (NODE_PRICE_LIMIT, NODE_TIME_LIMIT, UpdateAbandoned,
-                             UpdateProcessClient, fit_lp_job, select_job)
+from .schedule import ScheduledLearning
+from .selection import select_job
+from .update_process import NODE_PRICE_LIMIT, UpdateAbandoned, UpdateProcessClient, fit_lp_job
 
 # Warm-start strategy sets are kept for the newest this many demonstrations (each takes a few
 # MB: 305 states x T frames per strategy, up to max_strategies of them). An older one drawn
@@ -50,10 +50,12 @@ def selection_context(config: LearnerConfig) -> dict:
             'learner': {k: list(v) if isinstance(v, tuple) else v
                         for k, v in config.learner_options().items()},
             'horizon': config.horizon, 'control_rate': config.control_rate,
-            'plan_tol': config.plan_tol, 'lp_max_iter': config.lp_max_iter}
+            'plan_tol': config.plan_tol, 'lp_max_iter': config.lp_max_iter,
+            'growth': config.selection_growth, 'tie_se': config.selection_tie_se,
+            'sweeps': config.selection_sweeps, 'forecasts': config.selection_forecasts}
 
 
-class OnlineLearner(UpdateProcessClient):
+class OnlineLearner(ScheduledLearning, UpdateProcessClient):
     """Lagrange weights w learned online from a growing demonstration set.
 
     Each update takes ``steps_per_demonstration`` AdaGrad subgradient steps. A step's batch is
@@ -65,11 +67,15 @@ class OnlineLearner(UpdateProcessClient):
 
     ``settings`` (JSON, saved and restored verbatim with the model) holds what selection chose
     (:mod:`aioc_ros.online.selection`): ``game_state_window``, ``lp_bound``, ``forecast`` and
-    their validation losses. A selection runs in the update process before the update at
-    ``selection_from`` demonstrations, then at twice the count of the last one (3, 6, 12, 24,
-    ...), or at the next update when the candidates or the embodiment changed. Until the new
-    w is fitted the planner keeps the old settings: weights, window and forecast change
-    together (:meth:`current_model`).
+    their validation losses. Fits and choices follow the fixed schedule of
+    :mod:`aioc_ros.online.schedule` (:meth:`update`, :meth:`settle`): with the one-LP fit
+    (``update_method='lp'``, the default) the model after n demonstrations is a function of
+    them. Choices run in the update process. Until the new w is fitted the planner keeps the
+    old settings: weights, window and forecast change together (:meth:`current_model`).
+
+    The subgradient steps (``update_method='subgradient'``) are a chain: each update's steps
+    start from the last w, so that model depends on how demonstrations were batched into
+    updates, and it does not settle beyond its updates.
     """
 
     def __init__(self, config: LearnerConfig, seed: int = 0):
@@ -167,10 +173,25 @@ class OnlineLearner(UpdateProcessClient):
             if weights is not None:
                 self.weights = np.asarray(weights, float).copy()
 
-    def selection_due(self) -> bool:
-        c = self.config
-        return c.selects and selection_due(len(self.sequences), self.settings,
-                                           c.selection_from, selection_context(c))
+    # the schedule's hooks (schedule.py)
+    def _selects(self) -> bool:
+        return self.config.selects
+
+    def _selection_from(self) -> int:
+        return self.config.selection_from
+
+    def _context(self) -> dict:
+        return selection_context(self.config)
+
+    def _choose(self, sequences: list) -> dict:
+        # In the update process (never in the node's): one fit per candidate window and
+        # bound, and the node's control simulated on the held-out demonstrations.
+        return self._in_process(select_job, sequences, self.config)
+
+    def settle(self) -> Optional[UpdateReport]:
+        if self.config.update_method != 'lp':      # (steps: no fit on everything to make)
+            return None
+        return ScheduledLearning.settle(self)
 
     def add(self, seq: CameraSequence, entry_id: Optional[int] = None) -> None:
         """One more demonstration; beyond ``max_demonstrations`` the oldest leave the learning
@@ -194,25 +215,16 @@ class OnlineLearner(UpdateProcessClient):
                                                 self.in_force()['game_state_window'])
         return self._demos[i]
 
-    def update(self, steps: Optional[int] = None) -> Optional[UpdateReport]:
-        """Subgradient steps with the newest demonstration in every batch (or, with
-        ``update_method='lp'``, w re-solved over the whole set by the core's one-LP fit)."""
+    def _fit(self, settings: dict, start: float, selection: Optional[dict],
+             steps: Optional[int] = None) -> Optional[UpdateReport]:
+        """The fit with ``settings`` on every demonstration (the one-LP fit), or, with
+        ``update_method='subgradient'``, steps with the newest demonstration in every batch."""
         c = self.config
         n = len(self.sequences)
-        start = time.perf_counter()
-        selection = None
-        if self.selection_due():
-            # In the update process (never in the node's): one fit per candidate window and
-            # bound, and the node's control simulated on the held-out demonstrations.
-            selection = {**self._in_process(select_job, list(self.sequences), c),
-                         'selected_for': selection_context(c)}
-        if n and c.update_method == 'lp':
-            return self._update_lp(selection if selection is not None else self.settings,
-                                   selection, start)
-        if selection is not None:
-            self._install(selection)
-        else:
-            self._install(self.settings)        # the forecast learns the new demonstrations
+        settings = {**settings, 'fitted_on': self.received}
+        if c.update_method == 'lp':
+            return self._update_lp(settings, selection, start)
+        self._install(settings)        # the forecast learns the new demonstrations
         steps = c.steps_per_demonstration if steps is None else steps
         if n == 0 or steps <= 0:
             return None
@@ -250,17 +262,17 @@ class OnlineLearner(UpdateProcessClient):
     def _update_lp(self, settings: dict, selection: Optional[dict], start: float) -> UpdateReport:
         """w = argmin F over the box |w| <= lp_bound, by column/row generation (learn_lp).
 
-        Each update continues the previous one's LP in the update process (new demonstrations
-        join it, those beyond max_demonstrations leave) and prices at most NODE_PRICE_LIMIT
-        demonstrations in each of its lp_max_iter rounds, starting none after NODE_TIME_LIMIT
-        seconds, so its work stays bounded however large the set grows (plus one pricing of
-        every demonstration: the report's max_gap is the certified gap of the w it returns).
+        Cold in the update process (the demonstrations built for the last fit are reused),
+        pricing at most NODE_PRICE_LIMIT demonstrations in each of its lp_max_iter rounds, so
+        its work stays bounded however large the set grows (plus one pricing of every
+        demonstration: the report's max_gap is the certified gap of the w it returns). Rounds
+        are its only budget: its w is a function of the demonstrations and the settings.
         """
         c = self.config
         n = len(self.sequences)
         use = c.resolve(settings)
-        job = functools.partial(fit_lp_job, resume=True, price_limit=NODE_PRICE_LIMIT,
-                                time_limit=NODE_TIME_LIMIT, details=True)
+        job = functools.partial(fit_lp_job, stabilised=True, price_limit=NODE_PRICE_LIMIT,
+                                details=True)
         w, iterations, objective, gradient_norm, info = self._in_process(
             job, list(self.sequences), c.learner_options(), use['game_state_window'],
             use['lp_bound'], c.lp_max_iter)

@@ -189,8 +189,24 @@ class JournaledLearning:
         self.persistence['detail'] = self._journal_detail()
         return report
 
-    def _update(self) -> Optional[UpdateReport]:
-        report = self.learner.update()
+    def settle(self) -> Optional[UpdateReport]:
+        """The quiet step of the schedule (:mod:`aioc_ros.online.schedule`): a last choice of
+        settings on every demonstration and the fit on all of them with it; None when the
+        model is settled already (or not learning). The node calls it when no demonstration
+        has come for ``settle_after_s``; the offline replay after its last one."""
+        if not self.config.learn or self.learner.settled:
+            return None
+        return self._update(self.learner.settle)
+
+    @property
+    def settled(self) -> bool:
+        """Everything the learner received is learned and the last choice covers all of it."""
+        return self.learner.settled
+
+    def _update(self, step=None) -> Optional[UpdateReport]:
+        report = (step or self.learner.update)()
+        if report is None:
+            return None
         self.last_report = report
         ids = [e for e in self.learner.entry_ids if e is not None]
         if ids:      # the learning set is learned; older entries had been, or left it unlearned
@@ -246,6 +262,10 @@ class JournaledLearning:
             'update_gradient_norm': float('nan') if r is None else r.gradient_norm,
             'update_max_gap': float('nan') if r is None else r.max_gap,
             'update_iterations': 0 if r is None else r.iterations,
+            # the schedule (schedule.py): what the model in force is a function of
+            'learning/settled': bool(self.learner.settled),
+            'learning/received_demonstrations': int(self.learner.received),
+            'learning/learned_demonstrations': int(self.learner.learned),
         }
 
     def _input_status(self) -> dict:
@@ -256,3 +276,14 @@ class JournaledLearning:
             'rejected_total': self.rejections.total,
             **{f'rejected/{k}': v for k, v in sorted(self.rejections.snapshot().items())},
         }
+
+
+def margin_status(validation: dict) -> dict:
+    """The runner-up of a choice and the margin to it, for /diagnostics (choices saved before
+    they were kept have none)."""
+    if not validation.get('runner_up'):
+        return {}
+    return {'selection/runner_up': validation['runner_up'],
+            'selection/margin': float(validation['margin']),
+            'selection/margin_se': float(validation['margin_se']),
+            'selection/grown': ' '.join(validation.get('grown', [])) or 'none'}

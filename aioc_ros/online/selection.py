@@ -27,8 +27,17 @@ bound at the chosen window and forecast (one fit per further bound and fold). Va
 stop at half the final fit's pricing rounds (neither is converged at the cap; measured on three
 operators, fits at the full rounds changed the validation losses by up to 3 deg^2 but not which
 window the rule chooses on two of them, and on the third chose a worse one: not worth twice the
-cost), and each starts no new round after ``selection_fit_time`` seconds (the final fit has
-its own limit too): on a loaded machine one fit took 15-30 s, and a selection 368-750 s.
+cost). Rounds are the only budget: a loaded machine takes longer and chooses the same.
+
+A choice on the edge of its grid moves the edge: when the chosen window is the longest
+candidate it is tried at twice that, and a chosen bound at either end of the bounds is tried
+one grid step (the ratio of the last two candidates) further out, each axis at most
+``selection_growth`` times (only the new candidates cost fits). Candidates within validation
+noise of the best (``selection_tie_se`` standard errors of the paired per-demonstration log
+ratios, :func:`aioc_ros.online.validation.paired_difference`) are tied, and the tie goes to the
+more regularised: the smaller box, the longer window (the smoother input), the held forecast
+(nothing fitted) -- a rule fixed in advance, the same for every data set. The result keeps the
+runner-up and the margin to it (:attr:`SelectionResult.margin`).
 
 The ridge forecast's lags, advection and penalty: the forecast error of X on the same folds
 (ridge solves only, no planning) ranks them and is the pre-filter; its best is the forecast
@@ -42,7 +51,7 @@ four operator models and a slow body (docs/main-job.md) that moved the test loss
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Dict, Sequence
 
 import numpy as np
@@ -53,7 +62,7 @@ from .config import LearnerConfig
 from .forecast import LAGS, GameForecast, fit_forecast, hold_forecast, validated_errors
 from .planner import RecedingHorizonPlanner, game_state_ahead
 from .update_process import fit_lp_job
-from .validation import aggregate, block_folds, choose_coordinatewise
+from .validation import Selection, aggregate, block_folds, choose_coordinatewise
 
 
 @dataclass(frozen=True)
@@ -75,7 +84,10 @@ class SelectionResult:
     frame_losses: Dict[str, float] = None   # candidate label -> loss per scored frame
     forecast_advect: int = 0       # the ridge forecast's advection lag (0: none; forecast.py)
     chosen_label: str = ''         # the chosen candidate's key in ``losses``
-    time_limited: int = 0          # fits the time limit stopped before their rounds
+    runner_up: str = ''            # the best other candidate's key in ``losses``
+    margin: float = float('nan')   # its loss / the chosen one's - 1 (by ``rule``)
+    margin_se: float = float('nan')  # standard error of that (paired per demonstration)
+    grown: tuple = ()              # candidates added beyond the grid's edges, by label
 
     @property
     def loss(self) -> float:
@@ -93,22 +105,20 @@ class SelectionResult:
                 'validation': {'loss': float(self.loss), 'n_folds': int(self.n_folds),
                                'n_train': int(self.n_train),
                                'n_validation': int(self.n_validation), 'fits': int(self.fits),
-                               'time_limited': int(self.time_limited),
+                               'runner_up': self.runner_up, 'margin': float(self.margin),
+                               'margin_se': float(self.margin_se),
+                               'grown': list(self.grown),
                                'seconds': float(self.seconds), 'rule': self.rule,
                                'losses': {k: float(v) for k, v in self.losses.items()},
                                'frame_losses': {k: float(v) for k, v in
                                                 (self.frame_losses or {}).items()}}}
 
 
-def selection_due(n: int, settings: dict, selection_from: int, context: dict) -> bool:
-    """Whether a learner with ``n`` demonstrations and these ``settings`` chooses again: first
-    at ``selection_from``, then each time the set has doubled since the last choice (3, 6,
-    12, ...), or when what it was chosen for (``context``: candidates, model) changed. The
-    camera's learner and the task learner share this cadence."""
-    if n < selection_from:
-        return False
-    done = int(settings.get('selected_at', 0))
-    return done == 0 or n >= 2 * done or settings.get('selected_for') != context
+def select_job(sequences: Sequence[CameraSequence], config: LearnerConfig) -> dict:
+    """Settings chosen by validation (run in the update process): the learner's ``settings``."""
+    res = select_settings(sequences, config, config.candidates('game_state_window'),
+                          config.candidates('lp_bound'), config.candidates('game_forecast'))
+    return res.settings(len(sequences))
 
 
 def label(window: int, bound: float, forecast: str) -> str:
@@ -261,10 +271,8 @@ def select_settings(sequences: Sequence[CameraSequence], config: LearnerConfig,
         return forecasts_of[key, struct]
 
     rounds = max(1, config.lp_max_iter // 2)
-    time_limit = float(config.selection_fit_time) or None
     weights: dict = {}
     scored: dict = {}
-    cut: list = []
 
     def score(params, fit, val):
         (K, f), C = params['model'], params['lp_bound']
@@ -272,11 +280,7 @@ def select_settings(sequences: Sequence[CameraSequence], config: LearnerConfig,
         key = tuple(id(s) for s in fit)
         if (K, C, key, struct) not in scored:
             if (K, C, key) not in weights:
-                w, used, *_, info = fit_lp_job(fit, config.learner_options(), K, C, rounds,
-                                               time_limit=time_limit, details=True)
-                weights[K, C, key] = w
-                # (stopped before its rounds and not converged: the time limit ended it)
-                cut.append(used < rounds and not info['converged'])
+                weights[K, C, key] = fit_lp_job(fit, config.learner_options(), K, C, rounds)[0]
             planner = RecedingHorizonPlanner(config)
             fc = forecast_of(key, struct)
             errs = [(executed_pan(s, planner, weights[K, C, key], K, fc) - s.pan_deg) ** 2
@@ -287,31 +291,77 @@ def select_settings(sequences: Sequence[CameraSequence], config: LearnerConfig,
     axes = {'model': [(k, g) for k in windows for g in forecasts], 'lp_bound': bounds}
     begin = {'model': (windows[0], forecasts[0]), 'lp_bound': bounds[len(bounds) // 2],
              'ridge': first}
+    # The tie rule's order (smaller first): the more regularised candidate.
+    prefer = {'model': lambda m: (-m[0], m[1] != 'hold'), 'lp_bound': lambda b: b,
+              'ridge': lambda r: (r[1], len(r[0]), -r[2])}
+    search = dict(scheme='blocks', n_folds=3, rule=rule, tie_se=float(config.selection_tie_se),
+                  prefer=prefer)
     sel = choose_coordinatewise(axes, {k: begin[k] for k in axes}, seqs, score,
-                                scheme='blocks', n_folds=3, rule=rule,
-                                sweeps=config.selection_sweeps)
-    candidates, losses, frame_losses = sel.candidates, sel.losses, sel.frame_losses
+                                sweeps=config.selection_sweeps, **search)
+    grown = []
+    for _ in range(int(config.selection_growth)):
+        # The edges the choice sits on move out one step; only the new candidates are scored.
+        (K, f), C = sel.chosen['model'], sel.chosen['lp_bound']
+        more = {}
+        if len(windows) > 1 and K == max(windows):
+            windows.append(2 * K)
+            more['model'] = [(K, f)] + [(2 * K, g) for g in forecasts]
+        new_bound = _beyond_edge(bounds, C)
+        if new_bound is not None:
+            bounds.append(new_bound)
+            more['lp_bound'] = [C, new_bound]
+        if not more:
+            break
+        grown += ([label(2 * K, C, g) for g in forecasts] if 'model' in more else []) + \
+            ([label(K, new_bound, f)] if new_bound is not None else [])
+        sel = _merged(sel, choose_coordinatewise(more, sel.chosen, seqs, score, **search))
     chosen = dict(sel.chosen, ridge=first)
     if sel.chosen['model'][1] == 'ridge' and len(structures) > 1:
         # The forecast coordinate, from the pair chosen so far (its loss is already known).
-        more = choose_coordinatewise({'ridge': structures}, chosen, seqs, score,
-                                     scheme='blocks', n_folds=3, rule=rule)
+        more = choose_coordinatewise({'ridge': structures}, chosen, seqs, score, **search)
+        sel = _merged(replace(sel, candidates=[dict(c, ridge=first) for c in sel.candidates],
+                              chosen=chosen), more)
         chosen = more.chosen
-        for c, l, fl in zip(more.candidates, more.losses, more.frame_losses):
-            if c['ridge'] != first:
-                candidates, losses, frame_losses = (candidates + [c], losses + [l],
-                                                    frame_losses + [fl])
 
     def name(c):
         lab = label(c['model'][0], c['lp_bound'], c['model'][1])
         s = c.get('ridge', first)
         return lab if c['model'][1] != 'ridge' or s == first else f'{lab} {forecast_label(s)}'
 
+    names = [name(c) for c in sel.candidates]
+    j, d, se = sel.runner_up()
     (K, f), C = chosen['model'], chosen['lp_bound']
     lags, advect, ridge = chosen['ridge']
-    return SelectionResult(K, C, f, ridge, tuple(lags),
-                           dict(zip(map(name, candidates), losses)), len(splits),
-                           min(len(a) for a, _ in splits), len(seqs), len(weights),
+    return SelectionResult(K, C, f, ridge, tuple(lags), dict(zip(names, sel.losses)),
+                           len(splits), min(len(a) for a, _ in splits), len(seqs), len(weights),
                            time.perf_counter() - start, rule,
-                           dict(zip(map(name, candidates), frame_losses)), int(advect),
-                           name(chosen), int(sum(cut)))
+                           dict(zip(names, sel.frame_losses)), int(advect), name(chosen),
+                           names[j] if j >= 0 else '',
+                           float(np.expm1(d)) if rule == 'geometric' else float(d), float(se),
+                           tuple(grown))
+
+
+def _beyond_edge(grid: Sequence[float], value: float):
+    """One step beyond the end of ``grid`` that ``value`` sits on (the ratio of the grid's two
+    candidates at that end), or None when it sits inside or the grid has one candidate."""
+    g = sorted(grid)
+    if len(g) < 2:
+        return None
+    if value == g[-1]:
+        return float(g[-1] * g[-1] / g[-2])
+    if value == g[0]:
+        return float(g[0] * g[0] / g[1])
+    return None
+
+
+def _merged(a: Selection, b: Selection) -> Selection:
+    """``b`` (a search from ``a``'s choice) with ``a``'s candidates first, each once."""
+    cands, losses, frames, per = (list(a.candidates), list(a.losses), list(a.frame_losses),
+                                  list(a.per_sequence))
+    for c, l, fl, p in zip(b.candidates, b.losses, b.frame_losses, b.per_sequence):
+        if c not in cands:
+            cands.append(c)
+            losses.append(l)
+            frames.append(fl)
+            per.append(p)
+    return Selection(b.chosen, b.loss, cands, losses, b.splits, b.rule, frames, per)

@@ -40,6 +40,8 @@ class TaskLearnerConfig:
     solve_tol: float = 1e-3             # equilibria that score validation candidates
     selection_bounds: tuple = (1.0, 3.0, 10.0, 30.0)   # half-decades, as the camera's
     selection_from: int = 3           # first selection at this many demonstrations, then 2x...
+    selection_growth: int = 2         # times the bounds grow beyond an end the choice sits on
+    selection_tie_se: float = 1.0     # bounds within this many standard errors tie: the smallest wins
 
     def __post_init__(self):
         set_ = lambda k, v: object.__setattr__(self, k, v)   # noqa: E731 (frozen)
@@ -62,7 +64,8 @@ class TaskLearnerConfig:
         """What a selection was made for besides the data (JSON): another makes it due again."""
         return {'candidates': list(self.bound_candidates()), 'task': self.task,
                 'task_parameters': {k: repr(v) for k, v in sorted(self.task_parameters.items())},
-                'lp_max_iter': int(self.lp_max_iter), 'solve_tol': float(self.solve_tol)}
+                'lp_max_iter': int(self.lp_max_iter), 'solve_tol': float(self.solve_tol),
+                'growth': int(self.selection_growth), 'tie_se': float(self.selection_tie_se)}
 
     def make_task(self) -> Task:
         """The configured task (raises ValueError for an unknown task or parameter)."""

@@ -19,7 +19,7 @@ from typing import Any, Optional
 import numpy as np
 
 from ..tasks import DemonstrationSequence, PlanOutput, Task, TaskInputError
-from .persistence import JournaledLearning
+from .persistence import JournaledLearning, margin_status
 from .rejections import Rejections
 from .task_config import TaskLearnerConfig
 from .task_demonstrations import TaskDemonstrationSet
@@ -209,6 +209,7 @@ class OnlineTaskAIOC(JournaledLearning):
                                           f'{v["n_validation"]} scored')
                 out['selection/seconds'] = v['seconds']
                 out['selection/fits'] = v['fits']
+                out.update(margin_status(v))
                 out.update({f'selection/loss/{k}': x for k, x in v['losses'].items()})
             return out
 

@@ -1,17 +1,16 @@
 """A task's Lagrange weights w, re-fitted by the one-LP fit after each new demonstration.
 
 Every update runs :func:`aioc_ros.core.fit_lp` over the whole learning set (the newest
-``max_demonstrations``) in the update process (never the node's), continuing the previous
-update's LP there as the camera learner's update does (new demonstrations join it, those
-that left the set leave it), and bounded as that one is: at most ``NODE_PRICE_LIMIT``
-demonstrations priced per round, no round started after ``NODE_TIME_LIMIT`` seconds, and one
-pricing of every demonstration at the returned w (the report's ``max_gap`` is its certified
-gap). The
-box bound is fixed by ``lp_bound`` or, with ``'auto'``, chosen by validation
-(:mod:`.task_selection`) at ``selection_from`` demonstrations and again each time the set
-doubles (3, 6, 12, ...), or at the next update when the candidates or the task changed. Until
-a selection, the bound is the middle candidate of the grid (where the camera's selection
-starts too).
+``max_demonstrations``) in the update process (never the node's), cold, as the camera
+learner's update does (the demonstrations built for the last fit are reused), and bounded as
+that one is: at most ``NODE_PRICE_LIMIT`` demonstrations priced per round over
+``lp_max_iter`` rounds, and one pricing of every demonstration at the returned w (the
+report's ``max_gap`` is its certified gap). The box bound is fixed by ``lp_bound`` or, with
+``'auto'``, chosen by validation (:mod:`.task_selection`) on the schedule of
+:mod:`.schedule`: on the prefixes 3, 6, 12, ... (``selection_from`` and its doublings), and on
+everything when the stream goes quiet (:meth:`settle`). Until a choice, the bound is the middle
+candidate of the grid (where the camera's selection starts too). The model after n
+demonstrations is a function of them.
 """
 from __future__ import annotations
 
@@ -25,13 +24,13 @@ import numpy as np
 
 from ..tasks import DemonstrationSequence, Task
 from .learner import UpdateReport
-from .selection import selection_due
+from .schedule import ScheduledLearning
 from .task_config import TaskLearnerConfig
-from .update_process import (NODE_PRICE_LIMIT, NODE_TIME_LIMIT, UpdateProcessClient,
-                             task_fit_job, task_select_job)
+from .task_selection import task_select_job
+from .update_process import NODE_PRICE_LIMIT, UpdateProcessClient, task_fit_job
 
 
-class TaskLearner(UpdateProcessClient):
+class TaskLearner(ScheduledLearning, UpdateProcessClient):
     """w of one task, learned from a growing set of :class:`DemonstrationSequence`s."""
 
     def __init__(self, task: Task, config: TaskLearnerConfig, seed: int = 0):
@@ -110,35 +109,41 @@ class TaskLearner(UpdateProcessClient):
         self._next_key += n
         return keys
 
-    def selection_due(self) -> bool:
-        c = self.config
-        return c.fixed_bound() is None and selection_due(
-            len(self.sequences), self.settings, c.selection_from, c.selection_context())
+    # the schedule's hooks (schedule.py)
+    def _selects(self) -> bool:
+        return self.config.fixed_bound() is None
 
-    def update(self) -> Optional[UpdateReport]:
-        """Re-fit w over the learning set (choosing the bound first when due)."""
+    def _selection_from(self) -> int:
+        return self.config.selection_from
+
+    def _context(self) -> dict:
+        return self.config.selection_context()
+
+    def _choose(self, sequences: list) -> dict:
+        c = self.config
+        return self._in_process(task_select_job, self.task, sequences, c.bound_candidates(),
+                                c.lp_max_iter, c.solve_tol, c.selection_growth,
+                                c.selection_tie_se)
+
+    def _fit(self, settings: dict, start: float, selection: Optional[dict]) -> UpdateReport:
+        """The fit on every demonstration with ``settings``' bound (fixed, else chosen, else
+        the grid's middle)."""
         c = self.config
         n = len(self.sequences)
-        if n == 0:
-            return None
-        start = time.perf_counter()
-        seqs = list(self.sequences)
-        selection = None
-        settings = self.settings
-        if self.selection_due():
-            selection = {**self._in_process(task_select_job, self.task, seqs,
-                                            c.bound_candidates(), c.lp_max_iter, c.solve_tol),
-                         'selected_for': c.selection_context()}
-            settings = selection
-        C = c.fixed_bound() if c.fixed_bound() is not None else float(
-            settings.get('lp_bound', self.in_force()['lp_bound']))
-        job = functools.partial(task_fit_job, price_limit=NODE_PRICE_LIMIT,
-                                time_limit=NODE_TIME_LIMIT, details=True)
+        C = c.fixed_bound()
+        if C is None:
+            C = settings.get('lp_bound')
+        if C is None:
+            grid = c.bound_candidates()
+            C = grid[len(grid) // 2]
+        job = functools.partial(task_fit_job, resume=False, price_limit=NODE_PRICE_LIMIT,
+                                details=True)
         w, rounds, objective, gnorm, info = self._in_process(
-            job, self.task, seqs, C, c.lp_max_iter, self._token, list(self._keys))
+            job, self.task, list(self.sequences), float(C), c.lp_max_iter, self._token,
+            list(self._keys))
         with self._lock:
             self.weights = np.asarray(w, float).copy()
-            self.settings = settings
+            self.settings = {**settings, 'fitted_on': self.received}
             self.updates += 1
         return UpdateReport(rounds, n, n, objective, gnorm, info['gap'], rounds,
                             time.perf_counter() - start, selection)

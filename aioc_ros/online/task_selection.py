@@ -12,6 +12,10 @@ learn from the past, act on what comes next.
 
 The selection costs one fit per candidate on two thirds of the set, plus one equilibrium per
 held-out demonstration and candidate; it runs in the update process (update_process.py).
+
+As the camera's: a bound chosen at an end of the grid is tried one grid step further out (at
+most ``growth`` times), and bounds within ``tie_se`` standard errors of the best (paired over
+the held-out demonstrations) are tied, the tie going to the smaller box.
 """
 from __future__ import annotations
 
@@ -36,6 +40,10 @@ class BoundSelection:
     n_validation: int
     fits: int
     seconds: float
+    runner_up: str = ''            # the best other bound's key in ``losses``
+    margin: float = float('nan')   # its loss minus the chosen one's
+    margin_se: float = float('nan')  # standard error of that (paired per demonstration)
+    grown: tuple = ()              # bounds added beyond the grid's ends, by label
 
     @property
     def loss(self) -> float:
@@ -47,6 +55,8 @@ class BoundSelection:
                 'validation': {'loss': float(self.loss), 'n_train': int(self.n_train),
                                'n_validation': int(self.n_validation), 'fits': int(self.fits),
                                'seconds': float(self.seconds), 'split': 'forward',
+                               'runner_up': self.runner_up, 'margin': float(self.margin),
+                               'margin_se': float(self.margin_se), 'grown': list(self.grown),
                                'losses': {k: float(v) for k, v in self.losses.items()}}}
 
 
@@ -75,10 +85,13 @@ def validation_loss(task: Task, demonstration: Demonstration, sequence: Demonstr
 
 
 def select_bound(task: Task, sequences: Sequence[DemonstrationSequence],
-                 bounds: Sequence[float], max_iter: int, solve_tol: float) -> BoundSelection:
-    """Choose C among ``bounds`` by the forward split (one candidate: that bound)."""
+                 bounds: Sequence[float], max_iter: int, solve_tol: float, growth: int = 0,
+                 tie_se: float = 0.0) -> BoundSelection:
+    """Choose C among ``bounds`` by the forward split (one candidate: that bound); a choice at
+    an end of the grid tries one grid step further (``growth`` times at most); bounds within
+    ``tie_se`` standard errors of the best are tied and the smallest of them wins."""
     start = time.perf_counter()
-    bounds = [float(b) for b in bounds]
+    bounds = sorted(float(b) for b in bounds)
     if not bounds:
         raise ValueError('selection: needs at least one candidate bound')
     seqs = list(sequences)
@@ -88,18 +101,66 @@ def select_bound(task: Task, sequences: Sequence[DemonstrationSequence],
     ((fit_idx, val_idx),) = forward_splits(len(seqs))
     demos = [task.demonstration(s) for s in seqs]
     train = [demos[i] for i in fit_idx]
-    losses: Dict[str, float] = {}
-    warm = None
+    per: Dict[float, np.ndarray] = {}
+    warm: dict = {}
+
+    def score(C: float) -> None:
+        # Warm-started from the next smaller candidate's support (the columns stay valid
+        # policies whatever the box; the order is the grid's, whatever was scored before).
+        # Plain column generation, as before the stabilised default: another minimiser of F
+        # could change the choice (not checked).
+        below = max((b for b in warm if b < C), default=None)
+        res = fit_lp(train, bound=C, max_iter=max_iter,
+                     warm_start=warm[below] if below is not None else None,
+                     stabilisation=None, smoothing=0.0, workers=1)
+        warm[C] = res.strategies
+        per[C] = np.asarray([validation_loss(task, demos[i], seqs[i], res.weights, solve_tol)
+                             for i in val_idx])
+
+    def choice() -> float:
+        low = min(per, key=lambda b: (per[b].mean(), b))
+        if tie_se > 0 and len(per[low]) > 1:
+            # Ties go to the smaller box (the more regularised w).
+            tied = [b for b in per if b == low or _paired(per[b], per[low]) <= tie_se]
+            return min(tied)
+        return low
+
     for C in bounds:
-        # Warm-started from the previous candidate's support: the columns stay valid
-        # policies whatever the box. Plain column generation, as before the stabilised
-        # default: another minimiser of F could change the choice (not checked).
-        res = fit_lp(train, bound=C, max_iter=max_iter, warm_start=warm, stabilisation=None,
-                     smoothing=0.0, workers=1)     # the node's: leaves a core to its control
-        warm = res.strategies
-        losses[label(C)] = float(np.mean([validation_loss(task, demos[i], seqs[i], res.weights,
-                                                          solve_tol) for i in val_idx]))
-    # Ties go to the smaller box (the more regularised w).
-    best = min(bounds, key=lambda b: (losses[label(b)], b))
-    return BoundSelection(best, losses, len(fit_idx), len(val_idx), len(bounds),
-                          time.perf_counter() - start)
+        score(C)
+    grown = []
+    for _ in range(int(growth)):
+        best = choice()
+        g = sorted(per)
+        if len(g) < 2 or best not in (g[0], g[-1]):
+            break
+        C = g[-1] * g[-1] / g[-2] if best == g[-1] else g[0] * g[0] / g[1]
+        score(float(C))
+        grown.append(label(C))
+    best = choice()
+    losses = {label(b): float(per[b].mean()) for b in sorted(per)}
+    others = [b for b in per if b != best]
+    if others:
+        r = min(others, key=lambda b: (per[b].mean(), b))
+        d = per[r] - per[best]
+        margin = float(d.mean())
+        se = float(d.std(ddof=1) / np.sqrt(d.size)) if d.size > 1 else float('inf')
+        runner = label(r)
+    else:
+        runner, margin, se = '', float('nan'), float('nan')
+    return BoundSelection(best, losses, len(fit_idx), len(val_idx), len(per),
+                          time.perf_counter() - start, runner, margin, se, tuple(grown))
+
+
+def _paired(a: np.ndarray, b: np.ndarray) -> float:
+    """How many standard errors of the paired differences a's mean loss is above b's."""
+    d = a - b
+    se = d.std(ddof=1) / np.sqrt(d.size)
+    return float('inf') if se == 0 and d.mean() > 0 else (0.0 if se == 0 else d.mean() / se)
+
+
+def task_select_job(task, sequences: Sequence, bounds: Sequence[float], max_iter: int,
+                    solve_tol: float, growth: int = 0, tie_se: float = 0.0) -> dict:
+    """The box bound of a task's learner chosen by validation (run in the update process):
+    the learner's ``settings``."""
+    return select_bound(task, sequences, bounds, max_iter, solve_tol, growth,
+                        tie_se).settings(len(sequences))

@@ -20,24 +20,25 @@ from ..data.sequences import CameraSequence
 from .demonstrations import node_demonstration
 
 
-# The node's one-LP fit (the camera learner's or a task learner's: one learner per update
-# process), kept in the update process between updates (the process lives as long as the
-# node): the next update continues its column and row generation instead of restarting
-# (``fit_lp(resume=)``). Lost with the process, then the next update starts cold.
+# Kept in the update process between fits (the process lives as long as the node): the
+# demonstrations built for the last fit of a model (``key``), matched by content, so that the
+# next fit of the same model builds only the new ones; and, for ``resume`` calls only, that
+# fit's LP (``fit_lp(resume=)``), which the next ``resume`` call continues. The node's
+# scheduled fits do not resume (online/schedule.py: each is a function of its demonstrations
+# alone), so the LP state only serves callers that ask for it (benchmarks). Lost with the
+# process: the demonstrations are then built again, with the same result.
 _LIVE: dict = {'key': None, 'state': None, 'demos': {}, 'updates': 0}
-# What the node's updates price per round (with its lp_max_iter rounds): the work of an update
-# stays bounded however many demonstrations the set holds (benchmarks/bench_online_update.py).
+# What the node's fits price per round (with its lp_max_iter rounds): the work of a fit stays
+# bounded however many demonstrations the set holds (benchmarks/bench_online_update.py).
 NODE_PRICE_LIMIT = 32
-# and the seconds after which an update starts no new round: the LP's re-solves grow with the
-# set (0.07 s at 80 demonstrations, about 1 s at 100 after a few rounds), the pricing does not.
-NODE_TIME_LIMIT = 40.0
 
 
 def fit_lp_job(sequences: Sequence[CameraSequence], learner_options: dict, window: int,
                bound: float, max_iter: int, *, resume: bool = False,
                price_limit: Optional[int] = None, certify_every: int = 1,
-               time_limit: Optional[float] = None, details: bool = False) -> tuple:
-    """One one-LP update of the camera learner (run in the update process):
+               time_limit: Optional[float] = None, details: bool = False,
+               stabilised: Optional[bool] = None) -> tuple:
+    """One one-LP fit of the camera learner (run in the update process):
     ``(w, rounds, objective, |g|)``, and a dict of what it did as a fifth entry when
     ``details``.
 
@@ -45,12 +46,15 @@ def fit_lp_job(sequences: Sequence[CameraSequence], learner_options: dict, windo
     window are the same (sequences are matched by content; new ones join, missing ones leave);
     otherwise start cold. The other arguments are :func:`resumed_fit`'s.
 
-    Without ``resume`` (selection's validation fits) the fit is plain column generation as
-    before the stabilised default (``fit_lp(stabilisation=None, smoothing=0)``): a changed fit
-    could change what selection chooses, which was not checked on the operators.
+    ``stabilised``: the fit's stabilised default (box step and smoothing, ``fit_lp``), or
+    plain column generation (``fit_lp(stabilisation=None, smoothing=0)``); by default
+    stabilised when resumed, plain otherwise. Selection's validation fits are plain: a changed
+    fit could change what selection chooses, which was not checked on the operators. The
+    node's scheduled fits pass ``stabilised=True`` without resuming.
     """
     key = ('camera', repr(sorted(learner_options.items())), int(window))
-    plain = {} if resume else dict(stabilisation=None, smoothing=0.0)
+    plain = {} if (resume if stabilised is None else stabilised) else dict(
+        stabilisation=None, smoothing=0.0)
     return resumed_fit(key, [_digest(s) for s in sequences],
                        lambda i: node_demonstration(sequences[i], learner_options, window),
                        bound, max_iter, resume=resume, price_limit=price_limit,
@@ -65,8 +69,10 @@ def resumed_fit(key, ids: Sequence, build: Callable[[int], object], bound: float
     """The one-LP update of any learner (run in the update process), resumed and bounded.
 
     ``key`` names the model (a learner's embodiment and window, a task object): a
-    ``resume`` call with the key of the previous one continues its LP (``fit_lp(resume=)``),
-    another key starts cold. ``ids`` name the demonstrations (equal ids: the same
+    ``resume`` call with the key of the previous ``resume`` call continues its LP
+    (``fit_lp(resume=)``); any other call starts cold. Every call with the key of the
+    previous one reuses its built demonstrations (equal ids), resumed or not: a cold fit ends
+    where it would have ended with freshly built ones. ``ids`` name the demonstrations (equal ids: the same
     demonstration, kept with its part of the LP; new ones join, missing ones leave);
     ``build(i)`` makes the i-th demonstration when it is new. ``price_limit``: tasks priced
     per round (``fit_lp``); with ``max_iter`` it bounds the pricing work of an update
@@ -80,22 +86,22 @@ def resumed_fit(key, ids: Sequence, build: Callable[[int], object], bound: float
     """
     from ..core.learn_lp import fit_lp
     ids = list(ids)
-    same = resume and _LIVE['key'] == key
+    same = _LIVE['key'] == key
     cache = _LIVE['demos'] if same else {}
     demos = [cache.get(g) or build(i) for i, g in enumerate(ids)]
-    previous = _LIVE['state'] if same else None
+    previous = _LIVE['state'] if resume and same else None
     joined = sum(g not in cache for g in ids)
     left = len(set(cache) - set(ids))
     certify = previous is None or _LIVE['updates'] % max(1, int(certify_every)) == 0
-    if resume:
-        _LIVE.update(key=None, state=None, demos={})     # until this fit has finished
-    # One pricing thread: the update's process shares the machine with the node's control.
+    # (until this fit has finished: a fit abandoned half-way leaves nothing to continue)
+    _LIVE.update(key=None, state=None, demos={})
+    # One pricing thread: the update's process shares the machine with the node's control
+    # (and one thread prices in a fixed order: the same w whatever the machine's load).
     res = fit_lp(demos, bound=bound, max_iter=max_iter, resume=previous,
                  price_limit=price_limit, certify=certify, time_limit=time_limit,
                  **{'workers': 1, **fit_options})
-    if resume:
-        _LIVE.update(key=key, state=res.lp_state, demos=dict(zip(ids, demos)),
-                     updates=_LIVE['updates'] + 1 if previous is not None else 1)
+    _LIVE.update(key=key, state=res.lp_state if resume else None, demos=dict(zip(ids, demos)),
+                 updates=(_LIVE['updates'] + 1 if previous is not None else 1) if resume else 0)
     out = (np.asarray(res.weights, float), int(res.iterations), float(res.objective),
            float(res.gradient_norm))
     if not details:
@@ -117,38 +123,27 @@ def _digest(seq: CameraSequence) -> bytes:
     return h.digest()
 
 
-def select_job(sequences: Sequence[CameraSequence], config) -> dict:
-    """Settings chosen by validation (run in the update process): the learner's ``settings``."""
-    from .selection import select_settings
-    res = select_settings(sequences, config, config.candidates('game_state_window'),
-                          config.candidates('lp_bound'), config.candidates('game_forecast'))
-    return res.settings(len(sequences))
-
-
 def task_fit_job(task, sequences: Sequence, bound: float, max_iter: int,
                  warm_token: Optional[str] = None, keys: Optional[Sequence] = None, *,
-                 price_limit: Optional[int] = None, certify_every: int = 1,
-                 time_limit: Optional[float] = None, details: bool = False) -> tuple:
-    """One one-LP update of a task's learner (run in the update process):
+                 resume: Optional[bool] = None, price_limit: Optional[int] = None,
+                 certify_every: int = 1, time_limit: Optional[float] = None,
+                 details: bool = False) -> tuple:
+    """One one-LP fit of a task's learner (run in the update process):
     ``(w, rounds, objective, |g|)`` (and the details, as :func:`resumed_fit`).
 
     With a ``warm_token`` (the learner's name for its task object) and ``keys`` (one per
-    sequence, equal for the same sequence) it continues the previous update's LP of the
-    same token (:func:`resumed_fit`); without, it fits cold.
+    sequence, equal for the same sequence) the demonstrations built for the previous fit of
+    the same token are reused, and with ``resume`` (by default: when both are given) its LP
+    is continued (:func:`resumed_fit`); without, it fits cold from new demonstrations.
     """
-    resume = warm_token is not None and keys is not None
-    ids = list(keys) if resume else list(range(len(sequences)))
-    return resumed_fit(('task', warm_token), ids, lambda i: task.demonstration(sequences[i]),
+    cached = warm_token is not None and keys is not None
+    resume = cached if resume is None else bool(resume) and cached
+    # (without keys: an id of this call only, so that nothing of another fit is taken)
+    ids = list(keys) if cached else [(id(sequences), i) for i in range(len(sequences))]
+    key = ('task', warm_token) if cached else ('task', object())
+    return resumed_fit(key, ids, lambda i: task.demonstration(sequences[i]),
                        bound, max_iter, resume=resume, price_limit=price_limit,
                        certify_every=certify_every, time_limit=time_limit, details=details)
-
-
-def task_select_job(task, sequences: Sequence, bounds: Sequence[float], max_iter: int,
-                    solve_tol: float) -> dict:
-    """The box bound of a task's learner chosen by validation (run in the update process):
-    the learner's ``settings``."""
-    from .task_selection import select_bound
-    return select_bound(task, sequences, bounds, max_iter, solve_tol).settings(len(sequences))
 
 
 class UpdateAbandoned(RuntimeError):

@@ -27,12 +27,19 @@ Rules (``rule``), how a candidate's per-sequence losses become one number:
   (LS_C's window, three operators, three blocks) this rule was never worse in expectation than
   the per-frame mean (benchmarks/selection_rules.py).
 * ``'frames'``: the mean loss per frame over all scored frames (the loss the test reports).
+
+Ties within validation noise (``tie_se`` > 0 in :func:`choose_coordinatewise`): a candidate
+whose loss exceeds the best one's by at most ``tie_se`` standard errors of their paired
+per-sequence differences (:func:`paired_difference`) is tied with it, and among the tied
+values of an axis the caller's ``prefer`` order decides (the more regularised first, e.g. the
+smaller box): the one-standard-error rule of cross-validation, stated in advance and the same
+for every data set. Without ``tie_se`` the lowest loss wins.
 """
 from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass, field
-from typing import Callable, Dict, List, Mapping, Sequence, Tuple
+from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -56,6 +63,20 @@ class Selection:
     splits: Splits = field(default_factory=list)
     rule: str = 'geometric'
     frame_losses: List[float] = field(default_factory=list)
+    # per candidate: (loss sums, frames) of each scored sequence, in split order
+    per_sequence: List[Tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
+
+    def runner_up(self) -> Tuple[int, float, float]:
+        """The best candidate other than the chosen one: ``(index, margin, standard error)``,
+        the margin its loss minus the chosen one's on the rule's scale (:func:`paired_difference`:
+        the mean log ratio for 'geometric'); ``(-1, nan, nan)`` with one candidate."""
+        me = [i for i, c in enumerate(self.candidates) if c == self.chosen]
+        others = [i for i, c in enumerate(self.candidates) if c != self.chosen]
+        if not (me and others and self.per_sequence):
+            return -1, float('nan'), float('nan')
+        j = min(others, key=lambda i: (self.losses[i], i))
+        d, se = paired_difference(self.per_sequence[j], self.per_sequence[me[0]], self.rule)
+        return j, d, se
 
     def table(self) -> str:
         """One line per candidate: 'key=value ...: loss' with the chosen one marked."""
@@ -125,6 +146,29 @@ def aggregate(sums: Sequence[float], frames: Sequence[int], rule: str = 'geometr
     raise ValueError(f"rule: one of {', '.join(RULES)}, got {rule!r}")
 
 
+def paired_difference(a: Tuple[Sequence[float], Sequence[int]],
+                      b: Tuple[Sequence[float], Sequence[int]],
+                      rule: str = 'geometric') -> Tuple[float, float]:
+    """Candidate ``a``'s validation loss minus ``b``'s on the same scored sequences, on the
+    rule's scale, and the standard error of that difference from its per-sequence paired
+    differences: for 'geometric' the mean over sequences of log(loss_a / loss_b) per frame (the
+    log of the ratio of the two geometric means); for 'frames' the difference of the mean
+    losses per frame. ``a``, ``b``: (loss sums, frames) as :func:`sequence_losses` gives them."""
+    sa, f = (np.asarray(x, float) for x in a)
+    sb, fb = (np.asarray(x, float) for x in b)
+    if sa.shape != sb.shape or not np.array_equal(f, fb) or sa.size == 0:
+        raise ValueError('paired_difference: the same scored sequences for both candidates')
+    m = sa.size
+    if rule == 'geometric':
+        d = np.log(np.maximum(sa / f, 1e-12)) - np.log(np.maximum(sb / f, 1e-12))
+        return float(d.mean()), float(d.std(ddof=1) / np.sqrt(m)) if m > 1 else float('inf')
+    if rule == 'frames':
+        d = sa - sb
+        return (float(d.sum() / f.sum()),
+                float(np.sqrt(m) * d.std(ddof=1) / f.sum()) if m > 1 else float('inf'))
+    raise ValueError(f"rule: one of {', '.join(RULES)}, got {rule!r}")
+
+
 def sequence_losses(params: dict, sequences: Sequence, score: Score,
                     splits: Splits) -> Tuple[np.ndarray, np.ndarray]:
     """Per scored sequence, over all ``splits``: (loss sums, frames), in split order."""
@@ -163,41 +207,60 @@ def choose(candidates: Sequence[dict], sequences: Sequence, score: Score, *,
     losses = [aggregate(s, f, rule) for s, f in per]
     best = min(range(len(losses)), key=lambda i: (losses[i], i))
     return Selection(candidates[best], losses[best], candidates, losses, splits, rule,
-                     [aggregate(s, f, 'frames') for s, f in per])
+                     [aggregate(s, f, 'frames') for s, f in per], per)
 
 
 def choose_coordinatewise(axes: Mapping[str, Sequence], start: Mapping, sequences: Sequence,
                           score: Score, *, scheme: str = 'blocks', n_folds: int = 3,
-                          rule: str = 'geometric', sweeps: int = 1) -> Selection:
+                          rule: str = 'geometric', sweeps: int = 1, tie_se: float = 0.0,
+                          prefer: Optional[Mapping[str, Callable]] = None) -> Selection:
     """Choose one axis at a time, the others held at their current best (from ``start``).
 
     Costs the sum rather than the product of the grid sizes, for fits too slow to try every
-    combination. Each setting is scored once; ties keep the current value.
+    combination. Each setting is scored once. On an axis the lowest loss wins (ties: the
+    current value, then the earlier); with ``tie_se`` > 0 every value within ``tie_se``
+    standard errors of it (:func:`paired_difference`) is tied, and the first of the tied by
+    ``prefer[axis]`` (a sort key of the axis's values) wins instead.
     """
     current = dict(start)
     missing = set(axes) - set(current)
     if missing:
         raise ValueError(f'start: no value for {sorted(missing)}')
     splits = make_splits(len(sequences), scheme, n_folds)
-    seen: Dict[tuple, Tuple[float, float]] = {}
+    seen: Dict[tuple, tuple] = {}
     order: List[dict] = []
+    prefer = dict(prefer or {})
 
-    def loss_of(params: dict) -> float:
+    def scored(params: dict) -> tuple:
         key = tuple(sorted(params.items()))
         if key not in seen:
             s, f = sequence_losses(params, sequences, score, splits)
-            seen[key] = (aggregate(s, f, rule), aggregate(s, f, 'frames'))
+            seen[key] = (aggregate(s, f, rule), aggregate(s, f, 'frames'), (s, f))
             order.append(dict(params))
-        return seen[key][0]
+        return seen[key]
 
-    best = loss_of(current)
+    best = scored(current)[0]
     for _ in range(int(sweeps)):
         for name, values in axes.items():
-            for v in values:
-                trial = {**current, name: v}
-                loss = loss_of(trial)
-                if loss < best:
-                    current, best = trial, loss
+            values = list(values)
+            if current[name] not in values:
+                values = [current[name]] + values
+            trials = [{**current, name: v} for v in values]
+            losses = [scored(t)[0] for t in trials]
+            low = min(losses)
+            kept = [i for i, v in enumerate(values) if losses[i] == low and v == current[name]]
+            win = kept[0] if kept else losses.index(low)
+            if tie_se > 0 and name in prefer:
+                ref = scored(trials[win])[2]
+                tied = [i for i in range(len(values)) if i == win or
+                        _within(scored(trials[i])[2], ref, rule, tie_se)]
+                win = min(tied, key=lambda i: (prefer[name](values[i]), i))
+            current, best = trials[win], losses[win]
     keys = [tuple(sorted(c.items())) for c in order]
     return Selection(current, best, order, [seen[k][0] for k in keys], splits, rule,
-                     [seen[k][1] for k in keys])
+                     [seen[k][1] for k in keys], [seen[k][2] for k in keys])
+
+
+def _within(a, b, rule: str, k: float) -> bool:
+    d, se = paired_difference(a, b, rule)
+    return d <= k * se

@@ -90,8 +90,11 @@ PARAMETERS = {
     'selection_forecasts': ('ridge forecast structures re-scored by the executed pan error, each '
                             'at its penalty and x10 either side (0: by forecast error alone)',
                             (0, 12), False),
-    'selection_fit_time': ('seconds after which a validation fit starts no new pricing round '
-                           '(0: no limit)', (0.0, 100000.0), False),
+    'selection_growth': ('times each candidate grid grows beyond an edge the choice sits on',
+                         (0, 10), False),
+    'selection_tie_se': ('candidates within this many standard errors of the best are tied; '
+                         'the more regularised wins (0: the lowest loss wins)', (0.0, 100.0),
+                         False),
     'selection_sweeps': ('passes of the coordinatewise search: 2 compares the windows again at '
                          'the box the first pass chose', (1, 10), False),
 }
