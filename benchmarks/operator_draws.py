@@ -174,7 +174,7 @@ def draw_row(record: dict) -> dict:
             'ls_mi': s['LS_MI']['squared'],
             'ls_c_window': s[window[0]]['squared'] if window else s[BASELINE]['squared'],
             'chosen': chosen(settings), 'paired': d,
-            'time_limited': settings.get('selection/fits_time_limited', '?'),
+            'margin': settings.get('selection/margin', float('nan')),
             'wall_s': record['wall_s']}
 
 
@@ -185,7 +185,7 @@ def print_tables(operator: str, records: Sequence[dict]) -> None:
           f'95% t)')
     print('| seed | node | LS_C | LS_MI | LS_C, node\'s window | chosen K / C / forecast '
           '| node - LS_C [95% bootstrap] | relative | per-sequence mean [95% t] '
-          '| sequences won | fits time-limited | wall s |')
+          '| sequences won | margin to runner-up | wall s |')
     print('|---|---|---|---|---|---|---|---|---|---|---|---|')
     for r in rows:
         d = r['paired']
@@ -193,7 +193,7 @@ def print_tables(operator: str, records: Sequence[dict]) -> None:
               f"| {r['ls_c_window']:.2f} | {r['chosen']} "
               f"| {d.mean:+.2f} [{d.ci_low:+.2f}, {d.ci_high:+.2f}] | {100 * d.relative:+.1f}% "
               f"| {d.sequence_mean:+.2f} [{d.t_low:+.2f}, {d.t_high:+.2f}] "
-              f"| {d.wins} / {d.n} | {r['time_limited']} | {r['wall_s']:.0f} |")
+              f"| {d.wins} / {d.n} | {100 * float(r['margin']):+.1f}% | {r['wall_s']:.0f} |")
     o = over_draws([r['node'] for r in rows], [r['ls_c'] for r in rows])
     print(f'\nover {o.n} draws: node - LS_C relative, mean {100 * o.mean_relative:+.1f}% '
           f'(95% t interval over draws [{100 * o.ci_low:+.1f}%, {100 * o.ci_high:+.1f}%]), '

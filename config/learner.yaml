@@ -53,7 +53,7 @@
     selection_from: 3             # first selection at this many demonstrations (then 6, 12, 24, ...)
     selection_forecasts: 0        # ridge forecast structures (best by forecast error of X first) re-scored by the executed pan error, each at its penalty and x10 either side; 0: forecast error alone (2 measured: no consistent gain, docs/main-job.md)
     selection_growth: 2           # times each candidate grid grows beyond an edge the choice sits on (windows x2, bounds one step further)
-    selection_tie_se: 1.0         # candidates within this many standard errors of the best are tied: the smaller box, longer window, held forecast wins (0: the lowest loss)
+    selection_tie_se: 1.0         # bounds within this many standard errors of the best are tied: the smaller box wins (0: the lowest loss)
     selection_sweeps: 1           # passes of the coordinatewise search (window+forecast, then box); 2: windows compared again at the chosen box
     # persistence, recording, publishing
     state_file: ''                # e.g. ~/.ros/aioc_learner.npz (+ aioc_learner.journal/); '' = off

@@ -43,7 +43,9 @@ def _operator(n, lag_window, T=180, seed=0):
 
 
 def _config(**kw):
-    base = dict(horizon=12, min_frames=10, lp_max_iter=15)
+    # (the grid as given, lowest loss wins: the growth and tie rule are test_online_schedule's)
+    base = dict(horizon=12, min_frames=10, lp_max_iter=15, selection_growth=0,
+                selection_tie_se=0.0)
     base.update(kw)
     return LearnerConfig(**base)
 
@@ -160,7 +162,8 @@ def test_a_number_overrides_auto_and_the_rest_is_still_chosen():
     ({'selection_bounds': [1.0, 0.0]}, 'selection_bounds: a non-empty list of positive'),
     ({'selection_from': 1}, 'selection_from: at least 2'),
     ({'selection_forecasts': -1}, 'selection_forecasts: a whole number >= 0'),
-    ({'selection_fit_time': -1.0}, 'selection_fit_time: seconds >= 0'),
+    ({'selection_growth': -1}, 'selection_growth: a whole number >= 0'),
+    ({'selection_tie_se': -1.0}, 'selection_tie_se: standard errors >= 0'),
     ({'selection_sweeps': 0}, 'selection_sweeps: a whole number >= 1'),
 ])
 def test_a_bad_setting_is_refused_with_the_reason(values, message):
@@ -276,17 +279,3 @@ def test_the_forecast_is_scored_by_the_pan_error_with_the_folds_fits_reused():
     assert res.loss == min(res.losses[k] for k in pool) <= before.loss
     st = res.settings(len(seqs))
     assert st['validation']['loss'] == res.loss and st['forecast_ridge'] == res.forecast_ridge
-
-
-def test_a_validation_fit_time_limit_bounds_the_rounds():
-    """selection_fit_time: a validation fit starts no new pricing round after it (a limit far
-    below one round: one round, then the certifying pass), and the selection still chooses."""
-    seqs = _operator(6, 30, T=200, seed=1)
-    kw = dict(windows=(1, 30), bounds=(10.0,), forecasts=('hold',))
-    res = select_settings(seqs, _config(lp_max_iter=30, selection_fit_time=1e-9), **kw)
-    assert res.game_state_window in (1, 30) and np.isfinite(res.loss)
-    from aioc_ros.online.update_process import fit_lp_job
-    opts = _config().learner_options()
-    bounded = fit_lp_job(seqs[:4], opts, 30, 10.0, 15, time_limit=1e-9)
-    free = fit_lp_job(seqs[:4], opts, 30, 10.0, 15)
-    assert bounded[1] < free[1], (bounded[1], free[1])

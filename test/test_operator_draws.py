@@ -92,7 +92,7 @@ def _record(seed, node, ls_c, frames):
     summary['_settings'] = {'settings/game_state_window': 30, 'settings/lp_bound': 3.0,
                             'settings/forecast': 'ridge', 'settings/forecast/lags': '1 2 4 64',
                             'settings/forecast/advect': 64, 'settings/forecast/ridge': 0.01,
-                            'selection/fits_time_limited': 0}
+                            'selection/margin': 0.012}
     return {'operator': 'test', 'seed': seed, 'params': {}, 'wall_s': 1.0, 'summary': summary}
 
 

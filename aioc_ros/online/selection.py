@@ -33,11 +33,12 @@ A choice on the edge of its grid moves the edge: when the chosen window is the l
 candidate it is tried at twice that, and a chosen bound at either end of the bounds is tried
 one grid step (the ratio of the last two candidates) further out, each axis at most
 ``selection_growth`` times (only the new candidates cost fits). Candidates within validation
-noise of the best (``selection_tie_se`` standard errors of the paired per-demonstration log
-ratios, :func:`aioc_ros.online.validation.paired_difference`) are tied, and the tie goes to the
-more regularised: the smaller box, the longer window (the smoother input), the held forecast
-(nothing fitted) -- a rule fixed in advance, the same for every data set. The result keeps the
-runner-up and the margin to it (:attr:`SelectionResult.margin`).
+noise of the best bound (``selection_tie_se`` standard errors of the paired per-demonstration
+log ratios, :func:`aioc_ros.online.validation.paired_difference`) are tied, and the tie goes
+to the more regularised, the smaller box -- a rule fixed in advance, the same for every data
+set; windows and forecasts have no such order and go by the lowest loss. A grid grows where
+the lowest loss (not the tie's choice) sits on its edge. The result keeps the runner-up and
+the margin to it (:attr:`SelectionResult.margin`).
 
 The ridge forecast's lags, advection and penalty: the forecast error of X on the same folds
 (ridge solves only, no planning) ranks them and is the pre-filter; its best is the forecast
@@ -291,17 +292,20 @@ def select_settings(sequences: Sequence[CameraSequence], config: LearnerConfig,
     axes = {'model': [(k, g) for k in windows for g in forecasts], 'lp_bound': bounds}
     begin = {'model': (windows[0], forecasts[0]), 'lp_bound': bounds[len(bounds) // 2],
              'ridge': first}
-    # The tie rule's order (smaller first): the more regularised candidate.
-    prefer = {'model': lambda m: (-m[0], m[1] != 'hold'), 'lp_bound': lambda b: b,
-              'ridge': lambda r: (r[1], len(r[0]), -r[2])}
+    # The tie rule's order (smaller first): the more regularised box. Windows and forecasts
+    # have no such order (a longer window is smoother input but not a simpler model), so
+    # their lowest loss wins.
+    prefer = {'lp_bound': lambda b: b}
     search = dict(scheme='blocks', n_folds=3, rule=rule, tie_se=float(config.selection_tie_se),
                   prefer=prefer)
     sel = choose_coordinatewise(axes, {k: begin[k] for k in axes}, seqs, score,
                                 sweeps=config.selection_sweeps, **search)
     grown = []
     for _ in range(int(config.selection_growth)):
-        # The edges the choice sits on move out one step; only the new candidates are scored.
-        (K, f), C = sel.chosen['model'], sel.chosen['lp_bound']
+        # The edges the lowest loss sits on move out one step (not those the tie rule chose:
+        # it prefers an end of the grid, which would then grow for no better loss); only the
+        # new candidates are scored.
+        (K, f), C = _lowest(sel, 'model'), _lowest(sel, 'lp_bound')
         more = {}
         if len(windows) > 1 and K == max(windows):
             windows.append(2 * K)
@@ -339,6 +343,15 @@ def select_settings(sequences: Sequence[CameraSequence], config: LearnerConfig,
                            names[j] if j >= 0 else '',
                            float(np.expm1(d)) if rule == 'geometric' else float(d), float(se),
                            tuple(grown))
+
+
+def _lowest(sel: Selection, axis: str):
+    """The value of ``axis`` of the lowest-loss candidate among those that differ from the
+    choice on that axis only (the choice's own value when it is the lowest)."""
+    rest = {k: v for k, v in sel.chosen.items() if k != axis}
+    line = [(l, i) for i, (c, l) in enumerate(zip(sel.candidates, sel.losses))
+            if {k: v for k, v in c.items() if k != axis} == rest]
+    return sel.candidates[min(line)[1]][axis] if line else sel.chosen[axis]
 
 
 def _beyond_edge(grid: Sequence[float], value: float):

@@ -129,7 +129,8 @@ def select_bound(task: Task, sequences: Sequence[DemonstrationSequence],
         score(C)
     grown = []
     for _ in range(int(growth)):
-        best = choice()
+        # (the lowest loss's end, not the tie's choice: that prefers an end of the grid)
+        best = min(per, key=lambda b: (per[b].mean(), b))
         g = sorted(per)
         if len(g) < 2 or best not in (g[0], g[-1]):
             break
