@@ -5,7 +5,7 @@
 #   bash benchmarks/camera_operators.sh            # the three runs side by side (3 processes)
 #   bash benchmarks/camera_operators.sh --split forward --folds 1 --rule frames
 #                                                  # the validation protocol of the figures in
-#                                                  # docs/camera.md (before online/validation.py)
+#                                                  # docs/camera.md (forward split, per frame)
 # Extra arguments go to every aioc-camera run.
 # Sizes: the first 10 training and 10 test sequences, 240 frames (4 s) each, 25 LP rounds, 30
 # MMP steps; MMP/Adv settings chosen on the same camera and reused for the others (the full
