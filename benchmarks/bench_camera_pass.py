@@ -1,4 +1,4 @@
-"""One camera best response as the solver asks for it, in four ways (issue 10, eighth session).
+"""One camera best response as the solver asks for it, in four ways.
 
     python benchmarks/bench_camera_pass.py [--repeat 5] [--calls 300]
 
@@ -6,8 +6,7 @@ On the first training bag's camera game (305 states, 5 actions, T = 422), an adv
 reward against a learner mixture of 20 strategies with the feature reward of a random w,
 then its best response:
 
-* ``dense``: the reward expanded to a (T, S) array, then the pass over every state (the code
-  before the eighth session);
+* ``dense``: the reward expanded to a (T, S) array, then the pass over every state;
 * ``dense + classes``: the same array, the pass over the 61 successor classes;
 * ``low rank``: the reward as factors (``LowRankReward``), expanded step by step in the pass;
 * ``low rank + classes``: both (what the solver does now).

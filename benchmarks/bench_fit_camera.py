@@ -1,4 +1,4 @@
-"""The camera fit on the 23 training sequences, one process per code version (issue 10).
+"""The camera fit on the 23 training sequences, one process per code version.
 
     python benchmarks/bench_fit_camera.py [--code DIR] [--rounds 60] [--workers 1,2]
 
@@ -6,7 +6,7 @@ Prints the figure, asserts nothing. ``fit_lp(demos, bound=10, tol=1e-4, max_iter
 the camera experiment calls it. ``--code``: a checkout (e.g. ``git archive <commit> | tar -x
 -C DIR``) whose ``aioc_ros`` is imported instead of this tree's, to compare versions back to
 back (run once with each). ``--workers``: the pricing threads to time, one fit each, in turn
-(``auto``: ``fit_lp``'s default, two threads on two cores since the fifth session).
+(``auto``: ``fit_lp``'s default, two threads on two cores).
 """
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""``fit_lp``'s dual stabilisation on several data sets, variants back to back (issue 10).
+"""``fit_lp``'s dual stabilisation on several data sets, variants back to back.
 
     python benchmarks/bench_fit_stabilisation.py [--sets camera,grid,navigation]
         [--variants none,box:0.1,box:0.3] [--camera-rounds 60]

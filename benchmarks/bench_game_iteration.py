@@ -1,4 +1,4 @@
-"""Fixed and per-iteration cost of solve_game on the 9x9 grid suite (issue 10, sixth session).
+"""Fixed and per-iteration cost of solve_game on the 9x9 grid suite.
 
     python benchmarks/bench_game_iteration.py [--code DIR] [--size 9] [--reps 20]
 

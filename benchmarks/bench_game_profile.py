@@ -1,4 +1,4 @@
-"""Per-iteration profile of solve_game (issue 10): wall time in the phases of an iteration.
+"""Per-iteration profile of solve_game: wall time in the phases of an iteration.
 
     python benchmarks/bench_game_profile.py grid|camera-median|camera-max [--code DIR]
 

@@ -1,4 +1,4 @@
-"""Per-call cost of the compiled kernels on a 9x9 (or N x N) grid game (issue 10, sixth session).
+"""Per-call cost of the compiled kernels on a 9x9 (or N x N) grid game.
 
     python benchmarks/bench_kernel_calls.py [--code DIR] [--size 9]
 

@@ -154,7 +154,7 @@ def run(args) -> None:
           f'{args.control_rate:g} Hz, learning in the background')
     print(f'  command latency from the triggering frame: median {1e3 * np.median(lat):.1f} ms, '
           f'p99 {1e3 * np.percentile(lat, 99):.1f} ms, max {1e3 * lat.max():.1f} ms '
-          f'({lat.size} commands matched; issue 10 target p99 <= 20 ms)')
+          f'({lat.size} commands matched; target p99 <= 20 ms)')
     print(f'  of which in the node (input callback -> command published): median '
           f'{float(d60.get("command_latency_median_ms")):.1f} ms, p99 '
           f'{float(d60.get("command_latency_p99_ms")):.1f} ms; control_trigger '

@@ -5,7 +5,7 @@ tests).
 
 For each grid size (the grid experiment's tasks, slip 0.7):
 * our finite-horizon MaxEnt fit (``fit_maxent``, the experiment's settings) with the compiled
-  soft backward pass against the numpy reference (``kernels='numpy'``, the code before the
+  soft backward pass against the numpy reference (``kernels='numpy'``, no compiled
   kernel), in the same run, repeats interleaved: median times, the ratio, and the largest
   difference of the fitted weights;
 * the irl-maxent package's pass (``compute_expected_svf``, one task, w = 0.1) on 1 and on 2 BLAS

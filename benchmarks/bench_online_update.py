@@ -1,4 +1,4 @@
-"""The node's one-LP update as demonstrations accumulate, old vs new in the same run (issue 10).
+"""The node's one-LP update as demonstrations accumulate, old vs new in the same run.
 
     python benchmarks/bench_online_update.py [--counts 23,100,400] [--old-max 100]
         [--price-limit 32] [--rounds 60]

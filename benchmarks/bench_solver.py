@@ -11,7 +11,7 @@ Measures, on this machine:
   the one Algorithm 2 meets, not a trivial one);
 * one full Algorithm 2 fit (`fit`) and one single-LP fit (`fit_lp`) on 100 grid demonstrations,
   with the grid experiment's settings.
-Targets (issue 2): 9x9 under 10 ms median; 305-state T = 376 under 200 ms median.
+Targets: 9x9 under 10 ms median; 305-state T = 376 under 200 ms median.
 """
 from __future__ import annotations
 

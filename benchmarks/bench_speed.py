@@ -1,8 +1,8 @@
-"""Solver speed suite (issue 10): prints figures, asserts nothing (speed targets are not tests).
+"""Solver speed suite: prints figures, asserts nothing (speed targets are not tests).
 
     python benchmarks/bench_speed.py [--sections camera,grid,fit,online,planner] [--quick]
 
-Every figure is measured against the previous implementation IN THE SAME RUN (the machine's
+Every figure is measured against the numpy reference IN THE SAME RUN (the machine's
 speed varies by 50% with load; only same-run ratios mean anything): each case is solved by
 every variant back to back, so load changes hit all of them alike.
 
@@ -18,7 +18,7 @@ every variant back to back, so load changes hit all of them alike.
 
 * planner: the node's receding-horizon plans replayed on bags, cold and warm-started.
 
-Variants: ``reference`` is the code before issue 10 (``method='double_oracle',
+Variants: ``reference`` is the plain numpy double oracle (``method='double_oracle',
 kernels='numpy'``); the others are the methods of :func:`aioc_ros.core.solve_game`.
 """
 from __future__ import annotations
@@ -46,13 +46,13 @@ GAME_VARIANTS = {
     'stabilized': dict(method='stabilized'),
     # Smoothing from the first iteration: why the default waits 20 iterations.
     'stabilized_from_1': dict(method='stabilized', smooth_after=0),
-    # The subgame solvers (fourth session; the default is subgame='auto').
+    # The subgame solvers (the default is subgame='auto').
     'double_oracle_highs': dict(method='double_oracle', subgame='highs'),
     'stabilized_highs': dict(method='stabilized', subgame='highs'),
     'stabilized_compiled': dict(method='stabilized', subgame='compiled'),
-    # Both sides' best responses on one thread (fifth session; the default is threads='auto').
+    # Both sides' best responses on one thread (the default is threads='auto').
     'stabilized_1thread': dict(method='stabilized', threads=1),
-    # The iterations in Python instead of the compiled loop (sixth session; the default is
+    # The iterations in Python instead of the compiled loop (the default is
     # loop='auto': compiled for small dense games such as the grids).
     'stabilized_python': dict(method='stabilized', loop='python'),
 }
@@ -242,12 +242,12 @@ def _camera_fit_demos(seqs, window: int = 1, learner_options=None):
     return out
 
 
-_PLAIN = dict(stabilisation=None, smoothing=0.0)    # column generation as before session 3
+_PLAIN = dict(stabilisation=None, smoothing=0.0)    # plain column generation
 FIT_VARIANTS = {
-    'reference': dict(kernels='numpy', max_strategies=None, **_PLAIN),   # before issue 10
+    'reference': dict(kernels='numpy', max_strategies=None, **_PLAIN),   # numpy passes, no deletion
     'compiled': dict(max_strategies=None, **_PLAIN),                     # kernels only
-    'plain': dict(_PLAIN),                          # kernels + column deletion (session 2)
-    'default': dict(),                              # + box step and smoothing (session 3)
+    'plain': dict(_PLAIN),                          # kernels + column deletion
+    'default': dict(),                              # + box step and smoothing
     'default_2_threads': dict(workers=2),           # + pricing on 2 threads
 }
 

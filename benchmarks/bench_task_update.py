@@ -1,5 +1,5 @@
 """A navigation learner's one-LP update as demonstrations accumulate, old vs new in the same
-run (issue 10).
+run.
 
     python benchmarks/bench_task_update.py [--counts 23,100,400] [--step 50] [--rounds 60]
         [--bound 1.0] [--obstacles 20] [--seed 1]
@@ -40,7 +40,7 @@ def _rss_gb() -> float:
 
 
 def _old_update(task, seqs, keys, bound, rounds, warm: dict):
-    """The update as task_fit_job made it before this change."""
+    """A cold refit: every demonstration built again, warm-started from the last support."""
     demos = [task.demonstration(s) for s in seqs]
     res = fit_lp(demos, bound=bound, max_iter=rounds, warm_start=[warm.get(k) for k in keys],
                  stabilisation=None, smoothing=0.0)

@@ -1,4 +1,4 @@
-"""Is the node worse than LS_C on an operator model, or on one draw of it? (issue 11)
+"""Is the node worse than LS_C on an operator model, or on one draw of it?
 
 An operator model (``aioc_ros/data/operators.py``) is a distribution over bags; the README's
 figures are one draw of each (seed 0: 23 training + 23 test sequences). For each seed given,

@@ -1,4 +1,4 @@
-"""Does the node's validation predict its test loss?  (issue 11: why the window choice flips)
+"""Does the node's validation predict its test loss?  (Why a window choice can flip.)
 
 For each operator model (the bundled bags and the simulated ``ball_watcher`` and
 ``anticipator``, 23 + 23 sequences, seed 0) and each candidate window K x forecast at one box

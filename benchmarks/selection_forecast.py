@@ -1,4 +1,4 @@
-"""Where the node loses to LS_C: its forecast of X over the horizon (issue 11).
+"""Where the node loses to LS_C: its forecast of X over the horizon.
 
 For one operator model (23 + 23 sequences, seed 0; ``bundled``: the bundled bags) and one fixed
 window K and box C, w is fitted once on the 23 training sequences (``lp_max_iter`` rounds) and

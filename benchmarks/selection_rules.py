@@ -11,7 +11,7 @@ model: the mean test loss (deg^2 per frame; lower is better) of
   side, 42 regressors; does weighting windows in one fit replace choosing one?);
 * each rule's choices ('oracle' is the best window of each training set), with the windows
   chosen and on how many of the 20 training sets the choice is worse on the test sequences than
-  LS_C on X_t (the issue-11 bar "never worse than LS_C", read per draw).
+  LS_C on X_t (the bar "never worse than LS_C", read per draw).
 
 Rules: 'geometric' (the node's), 'per frame', 'median', 'trimmed 10%', and 'geometric 1-SE'
 (the smallest window whose geometric validation loss is within one paired standard error of

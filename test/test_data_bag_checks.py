@@ -1,4 +1,4 @@
-"""read_demonstrations says what is wrong with a bag it cannot use (issue 11, users' own data)."""
+"""read_demonstrations says what is wrong with a bag it cannot use (users' own data)."""
 import numpy as np
 import pytest
 

@@ -1,5 +1,5 @@
-"""The statistics of benchmarks/operator_draws.py (issue 11: one draw of an operator model
-against several) on small synthetic numbers; no replay runs here."""
+"""The statistics of benchmarks/operator_draws.py (one draw of an operator model against
+several) on small synthetic numbers; no replay runs here."""
 import importlib.util
 import sys
 from pathlib import Path

@@ -149,7 +149,7 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         adding policies every round when w moves (the camera fit: two per task and round);
         without deletion the LP and the stored marginals grow without bound (about 1 GB over
         60 rounds of 23 camera tasks). Exact pricing re-finds a dropped policy if it is needed
-        again, so the optimum is unchanged. None: never drop (the behaviour before issue 10).
+        again, so the optimum is unchanged. None: never drop.
     workers
         Threads that price the tasks of a round in parallel (the compiled passes release the
         GIL). The LP itself stays sequential. 1: no threads. ``'auto'`` (the default): for

@@ -71,7 +71,7 @@ OPERATORS: dict[str, OperatorModel] = {m.name: m for m in (
                        max_speed_deg=1.4, max_accel_deg=0.12, hold_decay=0.7,
                        offset_sd_deg=2.5, offset_tau_s=6.0, jitter_sd_deg=0.04)),
     OperatorModel(
-        # The held-out model (issue 11's "data nobody has seen"): written before any method was
+        # The held-out model ("data nobody has seen"): written before any method was
         # run on it and never used to choose anything. Frames mostly the players with a
         # moderate lead, reacts at a medium lag with a dead band that varies widely from one
         # sequence to the next, pans at a medium speed, with a large quick-drifting offset and

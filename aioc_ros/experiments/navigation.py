@@ -2,7 +2,7 @@
 
     python -m aioc_ros.experiments.navigation TRAIN_BAG TEST_BAG [--methods Adv MMP BC]
 
-What the node-based main job (issue 12) compares against: w fitted with the core on the
+What the node-based main job compares against: w fitted with the core on the
 training bag's demonstrations *as the node cuts them* (poses -> cells through the navigation
 task, the setting from the latched topics), then every method executed under the learner's
 dynamics (its slip and its own obstacles) on the test bag's tasks and scored exactly as the

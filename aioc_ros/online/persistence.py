@@ -2,7 +2,7 @@
 (OnlineTaskAIOC): the journal of accepted demonstrations, the model file, and the restart that
 reloads both and relearns what the model had not learned.
 
-Guarantees (issue 9): every accepted demonstration is journaled durably before any update uses
+Guarantees: every accepted demonstration is journaled durably before any update uses
 it; the model file (w, accumulator, updates, the journal entries learned, the settings, and
 for a task its name) is rewritten atomically after each update; on start the journal is
 reloaded, the newest ``max_demonstrations`` form the learning set, what the model had not

@@ -13,7 +13,7 @@ Folds and rule: :mod:`aioc_ros.online.validation`, the protocol the offline came
 uses too. The demonstrations in order, cut into three blocks of consecutive sequences; each
 block is scored by a fit on the other two, so every demonstration is scored once. A single
 split (fit on the first two thirds, score the last) scores 7 of 23 sequences, and a few hard
-sequences then decide. The demonstrations of one session are treated as exchangeable (one
+sequences then decide. The demonstrations of one recording are treated as exchangeable (one
 operator, one game); consecutive blocks, not shuffled sequences, so that neighbouring
 (correlated) sequences stay on one side. A candidate's score is the geometric mean over the
 scored demonstrations of each one's loss per frame (``rule='geometric'``): on the bundled

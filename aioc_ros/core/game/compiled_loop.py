@@ -42,7 +42,7 @@ from .subgame import COMPILED_MAX_ENTRIES
 RUNNING, CONVERGED, STALLED, OUTGROWN, FAILED = 0, 1, 2, 3, 4
 
 # Largest T * S_d * S_l (one new strategy's loss product) that loop='auto' runs compiled.
-# Measured on grids (docs/solver.md, sixth session): the compiled loop 2x faster than the
+# Measured on grids (benchmarks/bench_game_iteration.py): the compiled loop 2x faster than the
 # Python loop at 9x9 (T S^2 = 0.11 M), 1.2-1.4x at 15x15 and 21x21 (1.5 M, 8 M), equal at
 # 31x31 (56 M, one thread), where the passes are all of the time. Games with two response
 # threads (threads='auto' above PARALLEL_MIN_WORK) keep the Python loop anyway.

@@ -38,7 +38,7 @@ class StrategySets:
         # factorisation L = U V^T (StateLoss.factors), to the r columns of U or V. Full (T, S)
         # marginals are recomputed at the end for the few strategies in the support; keeping
         # them cost 0.6-1.3 GB per camera fit.
-        # The numpy reference keeps the arithmetic of the code before issue 10 (group sums).
+        # The numpy reference keeps the plain arithmetic of group sums.
         factors = loss.factors() if self.kernels == 'numba' else None
         if factors is not None:
             U, V = factors

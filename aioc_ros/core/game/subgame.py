@@ -126,7 +126,7 @@ def solve_matrix_game(payoff: np.ndarray):
 SUBGAMES = ('auto', 'compiled', 'highs')
 # 'auto': the compiled simplex while the subgame has at most this many payoff entries, HiGHS
 # above. Warm-started, the compiled solver beat HiGHS at every subgame size the camera suite
-# reaches (0.67 against 1.9 ms at 80 x 80; docs/solver.md, fourth session); beyond, a dense
+# reaches (0.67 against 1.9 ms at 80 x 80; docs/solver.md); beyond, a dense
 # tableau's O(J K) per pivot is left to HiGHS's sparse LU.
 COMPILED_MAX_ENTRIES = 160 * 160
 
