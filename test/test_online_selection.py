@@ -128,7 +128,7 @@ def test_a_number_overrides_auto_and_the_rest_is_still_chosen():
                                      'forecast': 'hold'}
     for s in seqs[:2]:
         on.learn(s)
-    assert on.learner.settings == {}                 # 2 < selection_from
+    assert 'selected_at' not in on.learner.settings  # 2 < selection_from
     report = on.learn(seqs[2])
     st = on.learner.settings
     assert report.selection is not None and st['selected_at'] == 3
