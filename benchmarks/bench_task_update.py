@@ -12,8 +12,8 @@ Prints figures, asserts nothing. Demonstrations: a navigation training bag
 * old: the task learner's update before (``task_fit_job`` then): every demonstration built
   again, ``fit_lp`` warm-started from the previous update's support strategies, every task
   priced in every one of ``--rounds`` rounds (plain column generation, as then).
-* new: ``task_fit_job`` now, as the learner calls it: the resumed LP of the previous update,
-  ``price_limit=NODE_PRICE_LIMIT``, ``time_limit=NODE_TIME_LIMIT``, certified.
+* new: ``task_fit_job`` as the learner calls it: a cold fit of the prefix (the learning
+  schedule, aioc_ros/online/schedule.py), ``price_limit=NODE_PRICE_LIMIT``, certified.
 
 Both grow the set as a node would (an update after every ``--step`` demonstrations, "growth"),
 and at each count time the update that adds one demonstration; old and new alternate, so load
@@ -54,9 +54,8 @@ def _old_update(task, seqs, keys, bound, rounds, warm: dict):
 
 
 def _new_update(task, seqs, keys, bound, rounds):
-    out = task_fit_job(task, seqs, bound, rounds, 'bench', keys,
-                       price_limit=update_process.NODE_PRICE_LIMIT,
-                       time_limit=update_process.NODE_TIME_LIMIT, details=True)
+    out = task_fit_job(task, seqs, bound, rounds, 'bench', keys, resume=False,
+                       price_limit=update_process.NODE_PRICE_LIMIT, details=True)
     return out[1], out[4]
 
 
@@ -84,7 +83,7 @@ def main(argv=None) -> None:
     task, pool = bag.task, list(bag.sequences)
     print(f'{len(pool)} navigation sequences ({task.size}x{task.size}, {args.obstacles} '
           f'obstacles), bound {args.bound}, rounds {args.rounds}, price_limit '
-          f'{update_process.NODE_PRICE_LIMIT}, time_limit {update_process.NODE_TIME_LIMIT} s; '
+          f'{update_process.NODE_PRICE_LIMIT}; '
           f'setup {time.perf_counter() - t0:.0f} s')
     print('| variant | demonstrations | time s | LP s | rounds | priced | lower | upper | gap | '
           'converged | peak RSS GB |')
