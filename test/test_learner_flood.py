@@ -16,7 +16,7 @@ import pytest
 
 import rclpy  # noqa: F401  (ros/dev extras: missing, it fails, not skips)
 
-from aioc_ros.experiments.flood import TOPICS, Flooder, _pose, malformed, valid_setting
+from aioc_ros.experiments.flood import T0, TOPICS, Flooder, _pose, malformed, valid_setting
 from aioc_ros.experiments.replay import dds_env, wait_for_log, wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -53,7 +53,8 @@ def test_malformed_input_on_every_input_is_counted_and_changes_nothing(tmp_path,
             client.publish('/demonstration/marker', String(data='begin demo'))
             for k in range(6):
                 time.sleep(0.05)
-                client.publish('/demonstrator/pose', _pose(0.5 + k, 0.5, 900.0 + 0.1 * k))
+                # (stamped after the setting, which holds from its stamp T0 on)
+                client.publish('/demonstrator/pose', _pose(0.5 + k, 0.5, T0 + 1.0 + 0.1 * k))
             client.publish('/demonstration/marker', String(data='end demo'))
             valid['/demonstration/marker'] += 2
             valid['/demonstrator/pose'] += 6
