@@ -34,6 +34,7 @@
     marker_grace_s: 0.25          # frames still accepted after an 'end' marker (s)
     min_frames: 30                # shorter sequences are dropped (counted)
     max_frames: 7200              # a longer one is cut into parts (2 min at 60 Hz; counted)
+    max_sequence_s: 120.0         # and one whose stamps span longer (s; 0 = no limit; counted)
     max_demonstrations: 200       # the set keeps the newest
     pan_tolerance_deg: 0.5        # |pan| > 30 deg + this is rejected
     min_stamp_interval: 0.002     # s; header stamps closer than this are a burst (8x the 60 Hz rate)

@@ -30,6 +30,7 @@
     marker_grace_s: 0.25
     min_frames: 2
     max_frames: 1200              # a longer one is cut into parts (2 min at 10 Hz; counted)
+    max_sequence_s: 120.0         # and one whose stamps span longer (s; 0 = no limit; counted)
     max_demonstrations: 200
     min_stamp_interval: 0.002
     # learning: w re-solved over the set by the one-LP fit after each demonstration

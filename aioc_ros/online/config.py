@@ -88,6 +88,7 @@ class LearnerConfig:
     min_frames: int = 30              # shorter sequences are not demonstrations
     max_frames: int = 7200            # a longer one is cut here (2 min at 60 Hz): a stream
     #                                   without markers or gaps stays a bounded demonstration
+    max_sequence_s: float = 120.0     # a sequence whose stamps span longer is cut too (0: off)
     max_demonstrations: int = 200     # the set keeps the newest
     pan_tolerance_deg: float = 0.5    # beyond [-30, 30] by more than this: rejected
     min_stamp_interval: float = 0.002  # s; closer header stamps are a burst (8x 60 Hz)
@@ -206,6 +207,8 @@ class LearnerConfig:
             return 'horizon: at least 2 frames'
         if self.marker_grace_s >= self.gap_s:
             return 'marker_grace_s must be shorter than gap_s'
+        if not self.max_sequence_s >= 0:
+            return f'max_sequence_s: seconds >= 0 (0: no limit), got {self.max_sequence_s!r}'
         if self.max_frames < self.min_frames:
             return f'max_frames ({self.max_frames}) below min_frames ({self.min_frames})'
         return None

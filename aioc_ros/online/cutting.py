@@ -16,10 +16,15 @@ it; what a frame holds and what a closed sequence becomes is theirs):
   delivering queued frames late), not ended. :meth:`poll` still closes a sequence after
   ``gap_s`` without frames, so that the last one of a stream is learned.
 * Sequences shorter than ``min_frames`` are dropped (``demonstration/short_sequence``).
-* A sequence that reaches ``max_frames`` is closed there and the stream goes on as its next
-  part (``<name>+1``, ``<name>+2``, ...; counted in :attr:`SequenceCutter.long_sequences_cut`):
-  a stream without markers or gaps would otherwise grow one demonstration, in memory and in
-  the learner's LP, without bound.
+* A sequence that reaches ``max_frames``, or whose stamps span ``max_sequence_s`` (0: no
+  limit), is closed there and the stream goes on as its next part (``<name>+1``, ``<name>+2``,
+  ...; counted in :attr:`SequenceCutter.long_sequences_cut`): a stream without markers or gaps
+  would otherwise grow one demonstration, in memory and in the learner's LP, without bound.
+* A clock that jumps back (a bag that loops, a restarted simulation) cuts the open sequence:
+  a stamp more than ``gap_s`` behind the last one is rejected as ``timestamp_backwards``, and
+  when the next frame continues from it (within ``gap_s``) the stream has restarted: the open
+  sequence is closed, that frame starts the next one (counted in
+  :attr:`SequenceCutter.clock_jumps_cut`), and no sequence holds frames from both sides.
 
 Rejections are counted in the shared :class:`~aioc_ros.online.rejections.Rejections` under the
 frame topic the subclass names.
@@ -37,6 +42,7 @@ class OpenSequence:
     name: str
     marked: bool = False               # named by a 'begin' marker
     first_recv: Optional[float] = None
+    first_stamp: Optional[float] = None
     frames: list = field(default_factory=list)
     setting: Any = None                # the task's setting at its first frame (if any)
     close_at: Optional[float] = None   # receive time after which an 'end' marker closes it
@@ -48,8 +54,8 @@ class SequenceCutter:
     A subclass calls :meth:`_admit` for each frame it has validated, then :meth:`_append`;
     it implements :meth:`_build`, which turns a closed :class:`OpenSequence` into what
     :meth:`poll` returns (or None, counted by the subclass, when it is not a demonstration).
-    ``config`` needs ``gap_s``, ``marker_grace_s``, ``min_frames``, ``max_frames`` and
-    ``min_stamp_interval``.
+    ``config`` needs ``gap_s``, ``marker_grace_s``, ``min_frames``, ``max_frames``,
+    ``max_sequence_s`` and ``min_stamp_interval``.
     """
 
     frame_topic = 'frame'              # what rejections of frames are counted under
@@ -62,7 +68,9 @@ class SequenceCutter:
         self._last_stamp: Optional[float] = None
         self._last_frame_recv: Optional[float] = None
         self.frames_accepted = 0
-        self.long_sequences_cut = 0        # parts closed at max_frames
+        self.long_sequences_cut = 0        # parts closed at max_frames or max_sequence_s
+        self.clock_jumps_cut = 0           # sequences closed where the stamps jumped back
+        self._jump_from: Optional[float] = None    # a stamp far behind the last one, rejected
         self._finished: list = []
 
     # frames
@@ -74,8 +82,19 @@ class SequenceCutter:
                 and not self._continues(stamp):
             self._close(finished)
             self._last_stamp = None
+        jump_from, self._jump_from = self._jump_from, None
+        if self._last_stamp is not None and stamp < self._last_stamp - c.gap_s \
+                and jump_from is not None \
+                and c.min_stamp_interval <= stamp - jump_from <= c.gap_s:
+            # The frame before went back in time and this one continues from it: the clock
+            # jumped back. Nothing before the jump joins what comes after it.
+            self._close(finished)
+            self._last_stamp = None
+            self.clock_jumps_cut += 1
         if self._last_stamp is not None:
             if stamp < self._last_stamp:
+                if stamp < self._last_stamp - c.gap_s:
+                    self._jump_from = stamp       # a jump if the next frame follows this one
                 self.rejections.add(self.frame_topic, 'timestamp_backwards')
                 return False
             if stamp - self._last_stamp < c.min_stamp_interval:
@@ -110,18 +129,21 @@ class SequenceCutter:
         if not self._open.frames:
             status = 'start'
             self._open.first_recv = recv
+            self._open.first_stamp = stamp
             self._open.setting = setting
         self._open.frames.append(row)
         self._last_stamp = stamp
         self._last_frame_recv = recv
         self.frames_accepted += 1
-        if len(self._open.frames) >= self.config.max_frames:
+        longest = getattr(self.config, 'max_sequence_s', 0.0)
+        if len(self._open.frames) >= self.config.max_frames or \
+                (longest > 0 and stamp - self._open.first_stamp >= longest):
             self._cut_long_sequence(finished)
         self._finished.extend(finished)
         return status
 
     def _cut_long_sequence(self, finished: list) -> None:
-        """Close the open sequence at ``max_frames``; its stream goes on as the next part,
+        """Close the open sequence at ``max_frames`` or ``max_sequence_s``; its stream goes on as the next part,
         under the same marker (an 'end' still pending applies to the part)."""
         o = self._open
         base, _, part = o.name.rpartition('+')

@@ -31,6 +31,7 @@ class TaskLearnerConfig:
     #                                   demonstration needs at least one move)
     max_frames: int = 1200            # a longer one is cut here (2 min at 10 Hz): a stream
     #                                   without markers or gaps stays a bounded demonstration
+    max_sequence_s: float = 120.0     # a sequence whose stamps span longer is cut too (0: off)
     max_demonstrations: int = 200     # the learning set keeps the newest
     min_stamp_interval: float = 0.002  # s; closer header stamps are a burst
     # learning (the one-LP fit, in the update process)
@@ -85,6 +86,8 @@ class TaskLearnerConfig:
             return 'marker_grace_s must be shorter than gap_s'
         if not (isinstance(self.min_frames, int) and self.min_frames >= 2):
             return f'min_frames: at least 2, got {self.min_frames!r}'
+        if not (isinstance(self.max_sequence_s, (int, float)) and self.max_sequence_s >= 0):
+            return f'max_sequence_s: seconds >= 0 (0: no limit), got {self.max_sequence_s!r}'
         if not (isinstance(self.max_frames, int) and self.max_frames >= self.min_frames):
             return f'max_frames: at least min_frames ({self.min_frames}), got {self.max_frames!r}'
         if not (isinstance(self.max_demonstrations, int) and self.max_demonstrations >= 1):

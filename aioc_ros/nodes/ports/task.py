@@ -24,6 +24,8 @@ DESCRIPTIONS = {
     'marker_grace_s': ("frames still accepted after an 'end' marker (s)", (0.0, 10.0)),
     'min_frames': ('shorter sequences are not used as demonstrations', (2, 100000)),
     'max_frames': ('a longer sequence is cut into parts of this many frames', (2, 10000000)),
+    'max_sequence_s': ('a sequence whose stamps span longer (s) is cut into parts too (0 = no '
+                       'limit)', (0.0, 1e7)),
     'max_demonstrations': ('the demonstration set keeps the newest this many', (1, 100000)),
     'min_stamp_interval': ('header stamps closer than this (s) are a burst and rejected',
                            (0.0, 1.0)),
