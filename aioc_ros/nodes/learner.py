@@ -65,6 +65,7 @@ from std_msgs.msg import Float64MultiArray
 
 import msg_adapters as ma
 from aioc_ros.online import UpdateAbandoned
+from aioc_ros.online.store import check_state_folder
 from aioc_ros.online.ticks import InputTicks
 from aioc_ros.nodes.ports import get_port
 # (re-exported: tests, benchmarks and the main jobs take the node's profiles from here)
@@ -95,6 +96,10 @@ COMMON_PARAMETERS = {
     'state_file': ('', "model file (.npz: w, accumulator, settings), saved after each update; "
                    "the demonstrations are journaled in <state_file minus .npz>.journal/ as "
                    "they close; both reloaded on configure; '' = no persistence", None, True),
+    'journal_max_mb': (256.0, 'MB on disk the journal keeps (live entries and compressed '
+                       'archive segments); beyond it the oldest archived demonstrations are '
+                       'removed, never one in the learning set or not yet learned; 0 = no limit',
+                       (0.0, 1e7), True),
     'record': ('', "MCAP file recording what the node receives and publishes; '' = off", None, True),
     'policy_period': (1.0, 'seconds between /learner/policy messages (a policy is H x S x A '
                       'values)', (0.0, 3600.0), False),
@@ -175,7 +180,11 @@ class LearnerNode(LifecycleNode):
 
     def _configure(self) -> None:
         self._stop.clear()
-        self.online = self.port.make_online(self._param('state_file'))
+        state_file = self._param('state_file')
+        if state_file:          # refused at once, not at the first demonstration it would lose
+            check_state_folder(state_file)
+        self.online = self.port.make_online(state_file)
+        self.online.set_journal_budget(self._param('journal_max_mb'))
         for level, message in self.online.load_messages:
             getattr(self.get_logger(), 'info' if level == 'info' else 'error')(message)
         if self.online.persistence['status'] != 'off':
@@ -459,13 +468,19 @@ class LearnerNode(LifecycleNode):
         # Also here (steady clock): after a bag ends, sim time stops and so does the control
         # timer, but the last sequence still has to be closed and learned.
         self._queue_finished(time.monotonic())
+        self.online.retry_writes()          # what a full disk held back, once space returns
         status = self.online.status()
         with self._counts_lock:
             received = dict(self._received)
         level, message = 'ok', 'learning' if self.online.config.learn else 'learning paused'
         if not self.active:
             message = 'inactive: demonstrations journaled, no commands, no updates'
-        if self.online.persistence['status'] == 'corrupt':
+        if status.get('disk_error'):
+            level, message = 'error', (
+                f'disk: {status["disk_error"]}; {status["journal_unwritten"]} accepted '
+                f'demonstrations held in memory until they can be written'
+                + (', model file not saved' if self.online.save_pending else ''))
+        elif self.online.persistence['status'] == 'corrupt':
             level, message = 'warn', 'state file was unreadable and moved aside'
         elif status.get("journal_set_aside"):
             level, message = 'warn', f'journal: {status["journal_set_aside"]} entries did not ' \

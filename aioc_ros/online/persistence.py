@@ -12,6 +12,7 @@ ForeignJournal) and left as it is.
 """
 from __future__ import annotations
 
+import errno
 import os
 import threading
 import time
@@ -23,6 +24,10 @@ import numpy as np
 from .journal import Journal, journal_folder
 from .learner import UpdateReport
 from .store import STATE_FORMAT, ForeignModel, Model, ModelStore, file_format, set_aside
+
+# The journal's default budget (MB on disk: live entries and archive segments). A 6 s camera
+# demonstration takes about 43 kB live; 200 in the learning set take under 10 MB.
+JOURNAL_MAX_MB = 256.0
 
 
 class JournaledLearning:
@@ -36,11 +41,14 @@ class JournaledLearning:
     # The task name saved in the model file and checked on load (None: the camera node's).
     model_task: Optional[str] = None
 
-    def _init_persistence(self, state_file: str, task=None) -> None:
+    def _init_persistence(self, state_file: str, task=None,
+                          journal_max_mb: float = JOURNAL_MAX_MB) -> None:
         # The model file (small, rewritten after each update) and the journal next to it (one
-        # file per accepted demonstration, written when the demonstration closes).
+        # file per accepted demonstration, written when the demonstration closes; compacted
+        # and pruned to journal_max_mb after each save).
         self.store = ModelStore(state_file) if state_file else None
-        self.journal = Journal(journal_folder(state_file), task) if state_file else None
+        self.journal = Journal(journal_folder(state_file), task,
+                               int(journal_max_mb * 1e6)) if state_file else None
         self.persistence = {'status': 'off' if not state_file else 'new', 'detail': ''}
         # What the start set aside ('error') or migrated ('info'), for the node to log.
         self.load_messages: List[Tuple[str, str]] = []
@@ -52,6 +60,18 @@ class JournaledLearning:
         self._journal_times: deque = deque(maxlen=600)
         self.model_save_seconds = 0.0
         self.last_report: Optional[UpdateReport] = None
+        # Accepted demonstrations a full disk kept from the journal, oldest first: learned from
+        # memory, written (in order, before any newer one) when space returns.
+        self._unwritten: deque = deque()
+        self._late: Dict[int, Tuple[object, int]] = {}   # id(seq) -> (seq, entry) written late
+        self.disk_error = ''           # the last failed write, '' once everything is written
+        self.save_pending = False      # the model file is older than the model in memory
+        self.compaction = {'archived': 0, 'removed': 0, 'seconds': 0.0}
+
+    def set_journal_budget(self, max_mb: float) -> None:
+        """The journal's budget in MB (0: no limit); applied after the next model save."""
+        if self.journal is not None:
+            self.journal.max_bytes = int(max_mb * 1e6)
 
     def _migrate(self) -> Model:
         raise ValueError('the old single-file state (aioc_ros.online/1) is the camera\'s')
@@ -84,22 +104,25 @@ class JournaledLearning:
                 self.load_messages.append(
                     ('error', f'model file unreadable: {self.store.path}: {e}; moved to {moved}'))
                 status = 'corrupt'
-        keep: deque = deque(maxlen=self.config.max_demonstrations)
+        learned = 0 if model is None else model.learned_through
         loaded = set_aside_count = 0
-        for kind, item in self.journal.load():
+        entries = []
+        # Only the learning set and what the model has not learned are read (the index).
+        for kind, item in self.journal.load(self.config.max_demonstrations, learned):
             if kind == 'entry':
                 loaded += 1
-                keep.append(item)
+                entries.append(item)
             else:
                 set_aside_count += 1
                 self.load_messages.append(('error', f'journal entry set aside: {item}'))
+        keep = entries[-self.config.max_demonstrations:]
         if model is None:
             K = len(names)
             model = Model(np.zeros(K), np.zeros(K))
         self.learner.set_state(model.weights, model.accumulator, model.updates,
                                [e.sequence for e in keep], entry_ids=[e.id for e in keep],
                                settings=model.settings)
-        self.learner.dropped = loaded - len(keep)
+        self.learner.dropped = self.journal.entries - len(keep)
         self.learned_through = model.learned_through
         self.relearn_pending = sum(1 for e in keep if e.id > model.learned_through)
         self.journal_counts = {'loaded': loaded, 'relearned': 0, 'set_aside': set_aside_count}
@@ -135,13 +158,11 @@ class JournaledLearning:
 
     def journal_sequence(self, seq) -> Optional[int]:
         """Make one accepted demonstration durable (once; later calls return the same entry
-        id); None without persistence, or when the write failed (disk full: counted as
-        ``demonstration/journal_failed``; the demonstration is still learned)."""
-        try:
-            return self._journal(seq, learned=False)
-        except OSError:
-            self.rejections.add('demonstration', 'journal_failed')
-            return None
+        id); None without persistence, or when the write failed (a full disk: counted as
+        ``demonstration/journal_failed``, reported in :attr:`disk_error`; the demonstration is
+        kept in memory, still learned, and written by :meth:`retry_writes` when space
+        returns)."""
+        return self._journal(seq, learned=False)
 
     def _journal(self, seq, learned: bool) -> Optional[int]:
         if self.journal is None:
@@ -150,23 +171,120 @@ class JournaledLearning:
             hit = self._journaled.pop(id(seq), None) if learned else self._journaled.get(id(seq))
             if hit is not None and hit[0] is seq:
                 return hit[1]
+            if any(s is seq for s in self._unwritten):
+                return None
+            # Older demonstrations waiting for disk space go first: ids keep their order.
+            if self._unwritten and not self._write_unwritten():
+                self._unwritten.append(seq)
+                self.rejections.add('demonstration', 'journal_failed')
+                return None
             start = time.perf_counter()
-            entry = self.journal.append(seq)
+            try:
+                entry = self.journal.append(seq)
+            except OSError as e:
+                self._disk_failed('journal write', e)
+                self._unwritten.append(seq)
+                self.rejections.add('demonstration', 'journal_failed')
+                return None
             self._journal_times.append(time.perf_counter() - start)
             if not learned:       # until the learner takes it (bounded by the work queue)
                 self._journaled[id(seq)] = (seq, entry)
             return entry
 
+    def _disk_failed(self, what: str, e: OSError) -> None:
+        name = errno.errorcode.get(e.errno, str(e.errno)) if e.errno else type(e).__name__
+        self.disk_error = f'{what} failed ({name}: {e.strerror or e}) at {time.strftime("%H:%M:%S")}'
+
+    def _write_unwritten(self) -> bool:
+        """Write the demonstrations a full disk kept in memory, oldest first (under
+        _journal_lock); True when none is left."""
+        while self._unwritten:
+            seq = self._unwritten[0]
+            try:
+                entry = self.journal.append(seq)
+            except OSError as e:
+                self._disk_failed('journal write', e)
+                return False
+            self._unwritten.popleft()
+            self._late[id(seq)] = (seq, entry)
+            self._journaled[id(seq)] = (seq, entry)
+        return True
+
+    def retry_writes(self) -> bool:
+        """Write what a full disk held back (journal entries first, then the model file);
+        True when everything is on disk. The node calls it with each diagnostics tick."""
+        if self.journal is None:
+            return True
+        with self._journal_lock:
+            written = self._write_unwritten()
+        if written and self.save_pending:
+            with self._lock:
+                self.save()
+        if written and not self.save_pending:
+            self.disk_error = ''
+        return written and not self.save_pending
+
+    @property
+    def unwritten(self) -> int:
+        """Accepted demonstrations in memory only (the disk was full)."""
+        return len(self._unwritten)
+
     def save(self) -> None:
-        """The model file (the demonstrations are already in the journal)."""
-        if self.store is not None:
-            start = time.perf_counter()
+        """The model file (the demonstrations are already in the journal), then the journal's
+        retention policy (:meth:`Journal.compact`). A full disk keeps the previous model file
+        intact (atomic write) and the model in memory: :attr:`save_pending`, saved again by
+        the next update or :meth:`retry_writes`."""
+        if self.store is None:
+            return
+        self._adopt_late_entries()
+        start = time.perf_counter()
+        try:
             self.store.save(Model(self.learner.current_weights(), self.learner.accumulator,
                                   self.learner.updates, self.learned_through,
                                   self.learner.settings), self.learner.feature_names,
                             self.model_task)
-            self.model_save_seconds = time.perf_counter() - start
-            self.persistence = {'status': 'saved', 'detail': self._journal_detail()}
+        except OSError as e:
+            self._disk_failed('model save', e)
+            self.save_pending = True
+            self.persistence = {'status': 'save_failed',
+                                'detail': f'{self.disk_error}; {self._journal_detail()}'}
+            return
+        self.save_pending = False
+        self.model_save_seconds = time.perf_counter() - start
+        self.persistence = {'status': 'saved', 'detail': self._journal_detail()}
+        self.compact_journal()
+
+    def _adopt_late_entries(self) -> None:
+        """Entry ids of learned demonstrations that a full disk journaled late (the learner
+        took them without one)."""
+        if not self._late:
+            return
+        with self._journal_lock:
+            late, self._late = self._late, {}
+        ids = self.learner.entry_ids
+        for k, s in enumerate(self.learner.sequences):
+            hit = late.get(id(s))
+            if ids[k] is None and hit is not None and hit[0] is s:
+                ids[k] = hit[1]
+
+    def compact_journal(self) -> None:
+        """The journal's retention policy, after the model file that says what is learned:
+        the learning set and unlearned entries are protected."""
+        in_set = [e for e in self.learner.entry_ids if e is not None]
+        protected_from = min(in_set) if in_set else self.learned_through + 1
+        start = time.perf_counter()
+        try:
+            done = self.journal.compact(protected_from, self.learned_through)
+        except OSError as e:
+            self._disk_failed('journal compaction', e)
+            return
+        for message in done['set_aside']:
+            self.journal_counts['set_aside'] += 1
+            self.load_messages.append(('error', f'journal entry set aside: {message}'))
+        if done['archived'] or done['removed']:
+            self.compaction['archived'] += done['archived']
+            self.compaction['removed'] += done['removed']
+            self.compaction['seconds'] = time.perf_counter() - start
 
     # learning (worker thread)
     def learn(self, seq) -> Optional[UpdateReport]:
@@ -220,6 +338,7 @@ class JournaledLearning:
             'frames_accepted': self.demonstrations.frames_accepted,
             'open_sequence_frames': self.demonstrations.open_frames,
             'long_sequences_cut': self.demonstrations.long_sequences_cut,
+            'clock_jumps_cut': self.demonstrations.clock_jumps_cut,
         }
 
     def _learning_status(self) -> dict:
@@ -232,6 +351,13 @@ class JournaledLearning:
             'demonstrations_dropped': self.learner.dropped,
             'journal': self._journal_summary(),
             'journal_entries': 0 if self.journal is None else self.journal.entries,
+            'journal_archived': 0 if self.journal is None else self.journal.archived_entries,
+            'journal_removed': self.compaction['removed'],
+            'journal_mb': 0.0 if self.journal is None else self.journal.bytes / 1e6,
+            'journal_max_mb': 0.0 if self.journal is None else self.journal.max_bytes / 1e6,
+            'journal_over_budget': bool(self.journal is not None and self.journal.over_budget),
+            'journal_unwritten': len(self._unwritten),
+            'disk_error': self.disk_error,
             'journal_loaded': self.journal_counts['loaded'],
             'journal_relearned': self.journal_counts['relearned'],
             'journal_set_aside': self.journal_counts['set_aside'],

@@ -32,17 +32,18 @@ def fsync_folder(folder: str) -> None:
         os.close(fd)
 
 
-def atomic_savez(path: str, **arrays) -> None:
-    """``np.savez`` to ``path`` so that a reader (or a restart after a crash) sees the old file
-    or the whole new one: a temporary file in the same folder, fsync, rename, fsync of the
-    folder."""
+def atomic_savez(path: str, compress: bool = False, **arrays) -> None:
+    """``np.savez`` (``compress``: ``np.savez_compressed``) to ``path`` so that a reader (or a
+    restart after a crash) sees the old file or the whole new one: a temporary file in the same
+    folder, fsync, rename, fsync of the folder. A failed write (a full disk: OSError ENOSPC)
+    removes its temporary file and leaves ``path`` as it was."""
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=folder, prefix='.' + os.path.basename(path) + '.',
                                suffix='.tmp')
     try:
         with os.fdopen(fd, 'wb') as fh:
-            np.savez(fh, **arrays)
+            (np.savez_compressed if compress else np.savez)(fh, **arrays)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -51,6 +52,34 @@ def atomic_savez(path: str, **arrays) -> None:
             os.unlink(tmp)
         raise
     fsync_folder(folder)
+
+
+class StateFolderError(ValueError):
+    """The folder of the state file cannot be written (the node refuses to configure)."""
+
+
+def check_state_folder(state_file: str) -> None:
+    """Raise :class:`StateFolderError` unless the folder of ``state_file`` and its journal can
+    be written: made when missing, then a probe file written, fsynced and removed there."""
+    folder = os.path.dirname(os.path.abspath(os.fspath(state_file)))
+    root, _ = os.path.splitext(os.path.abspath(os.fspath(state_file)))
+    for where in (folder, root + '.journal'):
+        try:
+            if os.path.exists(where) or where == folder:
+                os.makedirs(where, exist_ok=True)
+                fd, probe = tempfile.mkstemp(dir=where, prefix='.write-check.', suffix='.tmp')
+                try:
+                    os.write(fd, b'ok')
+                    os.fsync(fd)
+                finally:
+                    os.close(fd)
+                    os.unlink(probe)
+        except OSError as e:
+            raise StateFolderError(
+                f'state_file {state_file}: cannot write in {where} ({type(e).__name__}: '
+                f'{e.strerror or e}); the node would lose the demonstrations it accepts. Make '
+                f"the folder writable, point state_file elsewhere, or set state_file:='' (no "
+                f'persistence)') from e
 
 
 def set_aside(path: str) -> str:
