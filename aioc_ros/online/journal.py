@@ -108,13 +108,15 @@ class Journal:
     of :meth:`compact` (0: no limit, nothing archived or removed).
     """
 
-    def __init__(self, folder: str, task: Optional[Task] = None, max_bytes: int = 0):
+    def __init__(self, folder: str, task: Optional[Task] = None, max_bytes: int = 0,
+                 segment_entries: int = SEGMENT_ENTRIES):
         """``task``: the task whose sequences this journal holds (None: the camera node's
-        own format)."""
+        own format); ``segment_entries``: entries archived per segment."""
         self.folder = os.fspath(folder)
         self.archive = os.path.join(self.folder, ARCHIVE)
         self.task = task
         self.max_bytes = int(max_bytes)
+        self.segment_entries = max(1, int(segment_entries))
         self.removed = 0            # entries removed by the retention policy since start
         self.over_budget = False    # the protected entries alone exceed the budget
         self._lock = threading.Lock()       # the index: appends and compaction on two threads
@@ -362,7 +364,7 @@ class Journal:
     def compact(self, protected_from: int, learned_through: int) -> dict:
         """Apply the retention policy: live entries older than id ``protected_from`` (the
         oldest of the learning set) and learned (id up to ``learned_through``) are archived
-        :data:`SEGMENT_ENTRIES` at a time; then, over the budget, the oldest segments are
+        ``segment_entries`` at a time; then, over the budget, the oldest segments are
         removed. Without a budget nothing is done. Returns what it did (``archived``,
         ``removed``, ``set_aside`` messages); an OSError (a full disk) leaves every file as it
         was and propagates."""
@@ -373,9 +375,9 @@ class Journal:
         while True:
             with self._lock:
                 old = sorted(e for e in self._live if e < limit)
-            if not old or (len(old) < SEGMENT_ENTRIES and self.bytes <= self.max_bytes):
+            if not old or (len(old) < self.segment_entries and self.bytes <= self.max_bytes):
                 break
-            batch = old[:SEGMENT_ENTRIES]
+            batch = old[:self.segment_entries]
             arrays, ok = {'format': np.asarray(SEGMENT_FORMAT)}, []
             for entry_id in batch:
                 try:

@@ -63,7 +63,10 @@ class JournaledLearning:
         # Accepted demonstrations a full disk kept from the journal, oldest first: learned from
         # memory, written (in order, before any newer one) when space returns.
         self._unwritten: deque = deque()
-        self._late: Dict[int, Tuple[object, int]] = {}   # id(seq) -> (seq, entry) written late
+        # Entry ids written late (the learner took them without one): protected from the
+        # retention policy while they may still be in the learning set.
+        self._late_ids: deque = deque(maxlen=max(1, int(self.config.max_demonstrations)))
+        self._save_lock = threading.Lock()     # the learning thread's and a retry's saves
         self.disk_error = ''           # the last failed write, '' once everything is written
         self.save_pending = False      # the model file is older than the model in memory
         self.compaction = {'archived': 0, 'removed': 0, 'seconds': 0.0}
@@ -206,7 +209,7 @@ class JournaledLearning:
                 self._disk_failed('journal write', e)
                 return False
             self._unwritten.popleft()
-            self._late[id(seq)] = (seq, entry)
+            self._late_ids.append(entry)
             self._journaled[id(seq)] = (seq, entry)
         return True
 
@@ -218,8 +221,7 @@ class JournaledLearning:
         with self._journal_lock:
             written = self._write_unwritten()
         if written and self.save_pending:
-            with self._lock:
-                self.save()
+            self.save()
         if written and not self.save_pending:
             self.disk_error = ''
         return written and not self.save_pending
@@ -236,7 +238,10 @@ class JournaledLearning:
         the next update or :meth:`retry_writes`."""
         if self.store is None:
             return
-        self._adopt_late_entries()
+        with self._save_lock:
+            self._save()
+
+    def _save(self) -> None:
         start = time.perf_counter()
         try:
             self.store.save(Model(self.learner.current_weights(), self.learner.accumulator,
@@ -254,23 +259,11 @@ class JournaledLearning:
         self.persistence = {'status': 'saved', 'detail': self._journal_detail()}
         self.compact_journal()
 
-    def _adopt_late_entries(self) -> None:
-        """Entry ids of learned demonstrations that a full disk journaled late (the learner
-        took them without one)."""
-        if not self._late:
-            return
-        with self._journal_lock:
-            late, self._late = self._late, {}
-        ids = self.learner.entry_ids
-        for k, s in enumerate(self.learner.sequences):
-            hit = late.get(id(s))
-            if ids[k] is None and hit is not None and hit[0] is s:
-                ids[k] = hit[1]
-
     def compact_journal(self) -> None:
         """The journal's retention policy, after the model file that says what is learned:
         the learning set and unlearned entries are protected."""
-        in_set = [e for e in self.learner.entry_ids if e is not None]
+        in_set = [e for e in list(self.learner.entry_ids) if e is not None]
+        in_set += list(self._late_ids)
         protected_from = min(in_set) if in_set else self.learned_through + 1
         start = time.perf_counter()
         try:
