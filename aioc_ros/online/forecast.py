@@ -186,6 +186,63 @@ def fit_forecast(game_states: Sequence[np.ndarray], horizon: int, ridge: float,
     return _model(int(horizon), lags, int(advect), ridge, G, ZY, B.shape[0])
 
 
+class ForecastGrams:
+    """The ridge forecast's Gram matrices summed over a set of sequences that changes one
+    sequence at a time (an online learner's): a fit costs one design per sequence that joins
+    or leaves, and one solve, however many sequences the set holds.
+
+    The sums are rebuilt from the sequences once as many changes as the set holds have been
+    applied, so that the rounding of the additions and subtractions stays bounded (the fit
+    differs from :func:`fit_forecast`'s on the same sequences by rounding only).
+    """
+
+    def __init__(self, horizon: int, lags: Sequence[int] = LAGS, advect: int = 0):
+        self.key = (int(horizon), tuple(int(l) for l in lags), int(advect))
+        self._members: dict = {}           # id(X) -> X (held, so the id stays its own)
+        self._G = self._ZY = None
+        self._N = 0
+        self._changes = 0
+
+    def _part(self, X: np.ndarray):
+        H, lags, advect = self.key
+        B, A, Y = _design([X], H, lags, advect)
+        G, ZY = _grams(B, A, Y)
+        return np.array(G), ZY, B.shape[0]
+
+    def _apply(self, X: np.ndarray, sign: int) -> None:
+        G, ZY, N = self._part(X)
+        if self._G is None:
+            self._G, self._ZY, self._N = G * sign, ZY * sign, N * sign
+        else:
+            self._G += sign * G
+            self._ZY += sign * ZY
+            self._N += sign * N
+        self._changes += 1
+
+    def fit(self, game_states: Sequence[np.ndarray], ridge: float) -> GameForecast:
+        """:func:`fit_forecast` of ``game_states`` (each longer than the horizon), from the
+        sums of the previous call's set updated by the sequences that joined and left (the
+        same array objects are the same sequences)."""
+        if not ridge >= 0:
+            raise ValueError(f'ridge: must be >= 0, got {ridge}')
+        now = {id(X): X for X in game_states}
+        if not now:
+            raise ValueError(f'game_states: no sequence is longer than the horizon '
+                             f'({self.key[0]})')
+        gone = [k for k in self._members if k not in now]
+        new = [k for k in now if k not in self._members]
+        if self._G is None or self._changes + len(gone) + len(new) > max(len(now), 8):
+            self._G, self._N, self._changes = None, 0, 0
+            gone, new, self._members = [], list(now), {}
+        for k in gone:
+            self._apply(np.asarray(self._members.pop(k), float), -1)
+        for k in new:
+            self._members[k] = now[k]
+            self._apply(np.asarray(now[k], float), +1)
+        H, lags, advect = self.key
+        return _model(H, lags, advect, ridge, self._G, self._ZY, self._N)
+
+
 def _model(horizon, lags, advect, ridge, G, ZY, N) -> GameForecast:
     coef = np.stack([_ridge_solve(G[h], ZY[h], N, ridge) for h in range(G.shape[0])])
     return GameForecast('ridge', int(horizon), tuple(int(l) for l in lags), float(ridge), coef,

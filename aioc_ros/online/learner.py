@@ -14,7 +14,8 @@ from ..data.sequences import CameraSequence
 from ..tasks import camera
 from .config import LearnerConfig
 from .demonstrations import node_demonstration
-from .forecast import LAGS, GameForecast, fit_forecast, fit_forecast_validated, hold_forecast
+from .forecast import (LAGS, ForecastGrams, GameForecast, fit_forecast_validated,
+                       hold_forecast)
 from .selection import selection_due
 from .update_process import (NODE_PRICE_LIMIT, NODE_TIME_LIMIT, UpdateAbandoned,
                              UpdateProcessClient, fit_lp_job, select_job)
@@ -152,7 +153,12 @@ class OnlineLearner(UpdateProcessClient):
             cut = len(games) - max(1, len(games) // 3)
             m = fit_forecast_validated(games[:cut], games[cut:], H)
             ridge, lags, advect = m.ridge, m.lags, m.advect
-        return fit_forecast(games, H, ridge, lags, int(advect))
+        # Summed Gram matrices kept between updates: a refit costs the sequences that joined
+        # and left, not the whole set (a full refit grew the update with the set).
+        key = (int(H), tuple(int(l) for l in lags), int(advect))
+        if getattr(self, '_forecast_grams', None) is None or self._forecast_grams.key != key:
+            self._forecast_grams = ForecastGrams(H, lags, int(advect))
+        return self._forecast_grams.fit(games, ridge)
 
     def _install(self, settings: dict, weights: Optional[np.ndarray] = None) -> None:
         """New settings (and the w fitted with them) in force together."""
