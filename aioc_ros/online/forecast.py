@@ -191,9 +191,9 @@ class ForecastGrams:
     sequence at a time (an online learner's): a fit costs one design per sequence that joins
     or leaves, and one solve, however many sequences the set holds.
 
-    The sums are rebuilt from the sequences once as many changes as the set holds have been
-    applied, so that the rounding of the additions and subtractions stays bounded (the fit
-    differs from :func:`fit_forecast`'s on the same sequences by rounding only).
+    The fit differs from :func:`fit_forecast`'s on the same sequences by the rounding of the
+    additions and subtractions only (float64 sums of positive terms: relative 1e-13 after
+    thousands of updates in the tests).
     """
 
     def __init__(self, horizon: int, lags: Sequence[int] = LAGS, advect: int = 0):
@@ -201,7 +201,6 @@ class ForecastGrams:
         self._members: dict = {}           # id(X) -> X (held, so the id stays its own)
         self._G = self._ZY = None
         self._N = 0
-        self._changes = 0
 
     def _part(self, X: np.ndarray):
         H, lags, advect = self.key
@@ -217,7 +216,6 @@ class ForecastGrams:
             self._G += sign * G
             self._ZY += sign * ZY
             self._N += sign * N
-        self._changes += 1
 
     def fit(self, game_states: Sequence[np.ndarray], ridge: float) -> GameForecast:
         """:func:`fit_forecast` of ``game_states`` (each longer than the horizon), from the
@@ -231,8 +229,8 @@ class ForecastGrams:
                              f'({self.key[0]})')
         gone = [k for k in self._members if k not in now]
         new = [k for k in now if k not in self._members]
-        if self._G is None or self._changes + len(gone) + len(new) > max(len(now), 8):
-            self._G, self._N, self._changes = None, 0, 0
+        if self._G is None or len(gone) + len(new) > len(now):       # cheaper afresh
+            self._G, self._N = None, 0
             gone, new, self._members = [], list(now), {}
         for k in gone:
             self._apply(np.asarray(self._members.pop(k), float), -1)
