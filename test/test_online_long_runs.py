@@ -1,6 +1,7 @@
 """A learner that runs for days, without ROS: the journal's budget and compaction, the start-up
 that reads the learning set only, a full disk (ENOSPC), an unwritable state folder, and
 sequences cut where the clock jumps back or at max_sequence_s."""
+import contextlib
 import errno
 import os
 import subprocess
@@ -196,14 +197,22 @@ def test_a_full_disk_keeps_demonstrations_in_memory_and_writes_them_when_space_r
     assert _names(again) == acknowledged
 
 
-@pytest.mark.skipif(os.geteuid() != 0, reason='mounting a tmpfs needs root')
-def test_a_real_full_tmpfs_loses_no_acknowledged_demonstration(tmp_path):
-    mnt = tmp_path / 'small'
+@contextlib.contextmanager
+def _tmpfs(mnt, options):
+    """A tmpfs of our own at ``mnt`` (skips when mount refuses), unmounted afterwards."""
     mnt.mkdir()
-    if subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=256k', 'tmpfs', str(mnt)],
+    if subprocess.run(['mount', '-t', 'tmpfs', '-o', options, 'tmpfs', str(mnt)],
                       capture_output=True).returncode != 0:
         pytest.skip('mount -t tmpfs refused here')
     try:
+        yield mnt
+    finally:
+        subprocess.run(['umount', '-l', str(mnt)])
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason='mounting a tmpfs needs root')
+def test_a_real_full_tmpfs_loses_no_acknowledged_demonstration(tmp_path):
+    with _tmpfs(tmp_path / 'small', 'size=256k') as mnt:
         path = mnt / 'learner.npz'
         on = OnlineAIOC(_config(max_demonstrations=100), state_file=str(path))
         on.set_journal_budget(0)
@@ -223,8 +232,6 @@ def test_a_real_full_tmpfs_loses_no_acknowledged_demonstration(tmp_path):
         assert on.retry_writes()
         again = OnlineAIOC(_config(max_demonstrations=100), state_file=str(path))
         assert _names(again) == names
-    finally:
-        subprocess.run(['umount', '-l', str(mnt)])
 
 
 # -- an unwritable state folder -----------------------------------------------------------
@@ -244,16 +251,9 @@ def test_an_unwritable_state_folder_is_refused_with_the_reason(tmp_path, monkeyp
 
 @pytest.mark.skipif(os.geteuid() != 0, reason='a read-only mount needs root')
 def test_a_read_only_mount_is_refused(tmp_path):
-    mnt = tmp_path / 'ro'
-    mnt.mkdir()
-    if subprocess.run(['mount', '-t', 'tmpfs', '-o', 'ro,size=64k', 'tmpfs', str(mnt)],
-                      capture_output=True).returncode != 0:
-        pytest.skip('mount -t tmpfs refused here')
-    try:
+    with _tmpfs(tmp_path / 'ro', 'ro,size=64k') as mnt:
         with pytest.raises(StateFolderError, match='Read-only file system'):
             check_state_folder(str(mnt / 'learner.npz'))
-    finally:
-        subprocess.run(['umount', '-l', str(mnt)])
 
 
 # -- clocks that jump, sequences that never end -------------------------------------------
