@@ -32,13 +32,18 @@ class _Client(BackgroundNode):
         super().__init__('lifecycle_client', domain)
         self.get_state = self.node.create_client(GetState, '/learner/get_state')
         self.change_state = self.node.create_client(ChangeState, '/learner/change_state')
-        self.diagnostics = []
+        self.diagnostics = []           # (receive time, header stamp, the learner's values)
         self.node.create_subscription(
             DiagnosticArray, '/diagnostics',
             lambda m: self.diagnostics.append(
-                (time.monotonic(), ma.diagnostics_to_dict(m).get(STATUS_NAME, {}))),
+                (time.monotonic(), m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec,
+                 ma.diagnostics_to_dict(m).get(STATUS_NAME, {}))),
             QOS_OUTPUT)
         self.start()
+
+    def publishers(self, topic: str) -> int:
+        """Publishers of ``topic`` in the ROS graph as this process has discovered it."""
+        return self.node.count_publishers(topic)
 
     def _call(self, client, request, timeout=30.0):
         assert client.wait_for_service(timeout_sec=timeout), client.srv_name
@@ -58,7 +63,11 @@ class _Client(BackgroundNode):
         return self._call(self.change_state, req).success
 
     def diagnostics_since(self, t: float) -> list:
-        return [d for (tr, d) in list(self.diagnostics) if tr >= t]
+        return [d for (tr, _, d) in list(self.diagnostics) if tr >= t]
+
+    def stamped_between(self, t0: float, t1: float) -> list:
+        """Diagnostics stamped (the learner's clock, wall time here) within [t0, t1]."""
+        return [d for (_, ts, d) in list(self.diagnostics) if t0 <= ts <= t1]
 
 
 def test_transitions_through_the_lifecycle_services(tmp_path):
@@ -73,13 +82,18 @@ def test_transitions_through_the_lifecycle_services(tmp_path):
         assert wait_for_log(log, 'learner waiting', 60), log.read_text()
         client = _Client(domain)
         assert client.state() == 'unconfigured'
-        time.sleep(1.0)
-        assert not client.diagnostics                   # nothing configured, nothing published
+        # Unconfigured, it publishes no diagnostics: once this process has discovered the
+        # learner's lifecycle publisher, it sees no /diagnostics publisher and no message.
+        assert wait_until(lambda: client.publishers('/learner/transition_event') == 1, 30)
+        assert client.publishers('/diagnostics') == 0
+        configure_sent = time.time()
         assert client.transition(Transition.TRANSITION_CONFIGURE)
         assert client.state() == 'inactive'
         t = time.monotonic()
         assert wait_until(lambda: client.diagnostics_since(t), 20), log.read_text()
+        assert client.publishers('/diagnostics') == 1
         assert client.diagnostics_since(t)[-1]['active'] == 'False'
+        assert not client.stamped_between(0.0, configure_sent)   # none from before configure
         assert client.transition(Transition.TRANSITION_ACTIVATE)
         assert client.state() == 'active'
         t = time.monotonic()
@@ -88,14 +102,18 @@ def test_transitions_through_the_lifecycle_services(tmp_path):
         assert client.transition(Transition.TRANSITION_DEACTIVATE)
         assert client.state() == 'inactive'
         assert client.transition(Transition.TRANSITION_CLEANUP)
+        cleaned_up = time.time()
         assert client.state() == 'unconfigured'
-        time.sleep(0.5)                                  # in flight before the cleanup
-        t = time.monotonic()
-        time.sleep(1.5)
-        assert not client.diagnostics_since(t)          # entities destroyed
+        # Entities destroyed: the /diagnostics publisher leaves the graph.
+        assert wait_until(lambda: client.publishers('/diagnostics') == 0, 30)
         assert not client.transition(Transition.TRANSITION_ACTIVATE)   # not from unconfigured
+        assert client.state() == 'unconfigured'                         # ... and still up
+        configure_sent = time.time()
         assert client.transition(Transition.TRANSITION_CONFIGURE)       # configures again
         assert client.state() == 'inactive'
+        assert wait_until(lambda: client.stamped_between(configure_sent, float('inf')), 20)
+        # Nothing was published between the cleanup and the new configure.
+        assert not client.stamped_between(cleaned_up, configure_sent)
         assert client.transition(Transition.TRANSITION_INACTIVE_SHUTDOWN)
         assert client.state() == 'finalized'
         proc.send_signal(signal.SIGINT)
@@ -148,3 +166,47 @@ def test_a_configure_that_fails_leaves_the_node_unconfigured(learner_node):
     assert 'pan_min' in str(node._configure_error)
     with pytest.raises(ValueError, match='pan_min'):
         learner_node(pan_min=10, pan_max=5)
+
+
+def _change_state_handler(node):
+    """The callback of the node's lifecycle change_state service (what the executor calls)."""
+    (service,) = [s for s in node.services if s.srv_type is ChangeState]
+    return service.callback
+
+
+def _request(transition_id: int) -> ChangeState.Request:
+    req = ChangeState.Request()
+    req.transition.id = transition_id
+    return req
+
+
+def test_a_transition_the_state_does_not_have_is_answered_failure(learner_node):
+    """rclpy 7.1's change_state handler raises (RCLError out of the executor: the node would
+    die) for a transition id the current state does not have; the node answers failure and
+    stays where it is, and a valid transition through the same handler still works."""
+    node = learner_node(autostart=False)
+    handle = _change_state_handler(node)
+    for transition in (Transition.TRANSITION_ACTIVATE, Transition.TRANSITION_DEACTIVATE,
+                       Transition.TRANSITION_CLEANUP, 200):
+        assert not handle(_request(transition), ChangeState.Response()).success
+    assert node.online is None                                  # still unconfigured
+    assert handle(_request(Transition.TRANSITION_CONFIGURE), ChangeState.Response()).success
+    assert node.online is not None and not node.active
+    assert not handle(_request(Transition.TRANSITION_CONFIGURE), ChangeState.Response()).success
+    assert handle(_request(Transition.TRANSITION_ACTIVATE), ChangeState.Response()).success
+    assert node.active
+
+
+def test_rclpys_own_change_state_handler_raises_for_an_unavailable_transition(context):
+    """The rclpy behaviour the guard above answers (rclpy 7.1.6, ROS 2 Jazzy): on a plain
+    LifecycleNode the handler raises. When rclpy answers failure itself, this test fails and
+    the guard (LearnerNode._refuse_unavailable_transitions) is no longer needed."""
+    from rclpy.lifecycle import LifecycleNode
+    node = LifecycleNode('plain_lifecycle', context=context)
+    try:
+        handle = _change_state_handler(node)
+        with pytest.raises(RuntimeError, match='[Tt]ransition'):
+            handle(_request(Transition.TRANSITION_ACTIVATE), ChangeState.Response())
+        assert handle(_request(Transition.TRANSITION_CONFIGURE), ChangeState.Response()).success
+    finally:
+        node.destroy_node()

@@ -54,6 +54,7 @@ from typing import Any, Optional
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from lifecycle_msgs.srv import ChangeState
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -160,6 +161,7 @@ class LearnerNode(LifecycleNode):
         self._counts_lock = threading.Lock()
         self._received: dict = {}
         self._configure_error: Optional[BaseException] = None
+        self._refuse_unavailable_transitions()
         if self._param('autostart'):
             if self.trigger_configure() != _OK:
                 raise self._configure_error or RuntimeError('learner: configure failed')
@@ -257,15 +259,25 @@ class LearnerNode(LifecycleNode):
         self._release()
         return _OK
 
-    def _LifecycleNodeMixin__change_state(self, transition_id: int) -> TransitionCallbackReturn:
-        # rclpy 7.1 raises RCLError out of the executor (the node dies) when a change_state
-        # request names a transition the current state does not have: answer failure instead.
-        available = {t[0] for t in self._state_machine.available_transitions}
-        if transition_id not in available:
-            self.log('warn', f'lifecycle: transition {transition_id} is not available in state '
-                             f'{self._state_machine.current_state[1]!r}; refused')
-            return _FAIL
-        return LifecycleNode._LifecycleNodeMixin__change_state(self, transition_id)
+    def _refuse_unavailable_transitions(self) -> None:
+        """Answer failure to a change_state request for a transition the current state does
+        not have: rclpy 7.1's own handler raises out of the executor then (RCLError from
+        ``trigger_transition_by_id``), which ends the node. The handler is wrapped through
+        the public ``Node.services`` and ``Service.callback``."""
+        for service in self.services:
+            if service.srv_type is ChangeState:
+                service.callback = self._guarded_change_state(service.callback)
+
+    def _guarded_change_state(self, handler):
+        def change_state(request, response):
+            try:
+                return handler(request, response)
+            except RuntimeError as e:       # rclpy's RCLError: no such transition from here
+                self.log('warn', f'lifecycle: transition {request.transition.id} '
+                                 f'{request.transition.label!r} refused: {e}')
+                response.success = False
+                return response
+        return change_state
 
     @property
     def active(self) -> bool:
