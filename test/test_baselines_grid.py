@@ -5,7 +5,7 @@ import pytest
 from aioc_ros.baselines.bc import bc_policy, fit_bc
 from aioc_ros.baselines.maxent import (fit_maxent, fit_maxent_package, maxent_package_policy,
                                        maxent_policy, soft_backward)
-from aioc_ros.baselines.mmp import fit_mmp, mmp_policy
+from aioc_ros.baselines.mmp import augmented_loss, fit_mmp, mmp_objective_terms, mmp_policy
 from aioc_ros.core import DecisionProcess, Features, ProductFeatures, StateLoss
 from aioc_ros.tasks.gridworld import make_tasks, relative_keys
 
@@ -45,7 +45,19 @@ def test_mmp_is_generic_time_varying_features_and_grouped_loss():
     feats = ProductFeatures(rng.uniform(size=(T, 2)), rng.uniform(size=(S, 3)))
     states = [rng.integers(0, S, size=T) for _ in range(3)]
     res = fit_mmp([proc] * 3, feats, states, loss, max_iter=20)
-    assert res.weights.shape == (6,) and res.objective <= res.history['objective'][0]
+    assert res.weights.shape == (6,)
+
+    def F(w):                   # MMP's objective (mmp.py), from its per-demonstration terms
+        hinge = [mmp_objective_terms(w, proc, feats, feats.counts(s),
+                                     augmented_loss(loss, s, S))[0] for s in states]
+        return float(np.mean(hinge) + 0.5 * 1e-2 * w @ w)
+    # The problem lets F fall below its start: the best step along one weight (w >= 0) does.
+    F0 = F(np.zeros(6))
+    line = min(F(t * np.eye(6)[k]) for k in range(6) for t in np.linspace(0, 1, 21))
+    assert F0 - line > 0.01
+    # The fit does at least as well as that line search; its reported F is F at its w.
+    assert F(res.weights) == pytest.approx(res.objective, abs=1e-9)
+    assert res.objective <= line + 1e-9
     assert mmp_policy(res.weights, proc, feats).policy.shape == (T, S)
     with pytest.raises(ValueError):
         fit_mmp([proc], feats, [np.zeros(T + 1, int)], loss)

@@ -48,7 +48,13 @@ def test_fit_decreases_the_objective_and_reports_history(rng):
     demos = random_demos(rng)
     res = fit(demos, max_iter=50, step_size=0.5)
     F0 = objective(demos, np.zeros(3))
-    assert res.objective <= F0 + 1e-12
+    # The exact LP gives min F: the problem lets F fall well below its start, and the fit
+    # closes at least 95% of that gap in its 50 steps (its reported F is F at its w).
+    best = fit_lp(demos, bound=50.0)
+    assert best.converged and np.abs(best.weights).max() < 49.0      # an interior minimum
+    assert F0 - best.objective > 0.05
+    assert objective(demos, res.weights) == pytest.approx(res.objective, abs=1e-9)
+    assert res.objective - best.objective <= 0.05 * (F0 - best.objective)
     assert res.history['objective'][0] == pytest.approx(F0, abs=1e-6)
     assert len(res.history['objective']) == res.iterations
     assert res.objective == pytest.approx(res.history['objective'].min())

@@ -121,8 +121,20 @@ def test_online_updates_move_w_and_reduce_the_feature_gap():
         reports.append(on.learn(s))
     assert on.learner.updates == 3 and len(on.learner.sequences) == 3
     assert np.linalg.norm(on.learner.current_weights()) > 0
-    assert reports[-1].demonstrations_used == 3 and reports[-1].max_gap >= 0
+    assert reports[-1].demonstrations_used == 3
     assert reports[-1].gradient_norm < reports[0].gradient_norm * 2   # no blow-up
+    # The feature gap (mean equilibrium feature expectation minus the demonstrated counts,
+    # F's gradient) over the three demonstrations, at the start and at the learned w.
+    from aioc_ros.core import evaluate, objective
+    from aioc_ros.online.demonstrations import node_demonstration
+    demos = [node_demonstration(s, on.config.learner_options(), 1) for s in seqs]
+    counts = np.mean([d.feature_counts for d in demos], axis=0)
+
+    def gap(w):
+        return np.linalg.norm(np.mean(evaluate(demos, w)[1], axis=0) - counts)
+    w, w0 = on.learner.current_weights(), np.zeros(len(counts))
+    assert gap(w) < 0.5 * gap(w0)                     # measured: 31.2 -> 10.4
+    assert objective(demos, w) < objective(demos, w0)
 
 
 def test_plan_is_feasible_for_the_learner_dynamics_and_starts_at_its_state():
