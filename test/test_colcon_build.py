@@ -3,7 +3,10 @@
 This is what `ros2 run aioc_ros <exe>` executes on a full ROS install: the file
 install/aioc_ros/lib/aioc_ros/<exe> found through the ament index.
 """
+import contextlib
+import io
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -11,10 +14,21 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.colcon
+DEMO_ARGS = '--tasks 3 --size 5'
+# Wall times in the demo's output ("in 0.21 s", "218.5ms"): the only figures that differ by run.
+_TIMES = re.compile(r'in \d+\.\d+ s|\d+\.\dms')
+
+
+def _figures(text: str) -> np.ndarray:
+    """Every number the demo prints (F values, game values, bounds, gaps, iterations, losses),
+    its wall times left out."""
+    return np.array([float(x) for x in re.findall(r'-?\d+(?:\.\d+)?(?:e[-+]\d+)?',
+                                                   _TIMES.sub('', text))])
 
 
 def test_colcon_build_installs_runnable_ros_executables(tmp_path):
@@ -44,14 +58,24 @@ def test_colcon_build_installs_runnable_ros_executables(tmp_path):
 
     # Run the installed executable the way `ros2 run` does after sourcing the workspace, and
     # check it imports the installed copy, not the source tree.
-    script = (f'. install/setup.sh && {lib}/aioc-demo --tasks 3 --size 5 && '
+    demo = subprocess.run(['bash', '-c', f'. install/setup.sh && {lib}/aioc-demo {DEMO_ARGS}'],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert demo.returncode == 0, demo.stdout[-3000:] + demo.stderr[-3000:]
+    # The installed demo computes what the source tree's does, figure for figure.
+    from aioc_ros.experiments.demo import main as demo_here
+    here = io.StringIO()
+    with contextlib.redirect_stdout(here):
+        assert demo_here(DEMO_ARGS.split()) == 0
+    installed, expected = _figures(demo.stdout), _figures(here.getvalue())
+    assert len(expected) > 20 and len(installed) == len(expected), demo.stdout
+    np.testing.assert_allclose(installed, expected, rtol=0, atol=2e-5, err_msg=demo.stdout)
+    script = (f'. install/setup.sh && '
               f'python -c "import aioc_ros, ament_index_python as a; print(aioc_ros.__file__); '
               f'print(a.get_package_share_directory(\'aioc_ros\'))" && '
               f'{lib}/player --help')
     run = subprocess.run(['bash', '-c', script], cwd=tmp_path / 'src' / '..', env=env,
                          capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
-    assert 'certified' in run.stdout or 'gap' in run.stdout
     assert str(tmp_path / 'install') in run.stdout          # installed module and share dir
     assert '--rate' in run.stdout                           # the player's options
 
