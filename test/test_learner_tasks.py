@@ -5,6 +5,8 @@ import time
 import numpy as np
 import pytest
 
+import rclpy
+
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
 
@@ -12,6 +14,8 @@ import msg_adapters as ma
 from aioc_ros.experiments.flood import _obstacle_map, _pose, valid_setting
 from aioc_ros.nodes import learner as learner_mod
 from aioc_ros.nodes.learner import LearnerNode
+
+from listening import listener  # noqa: F401  (fixture)
 
 pytestmark = pytest.mark.ros
 
@@ -49,16 +53,29 @@ def test_navigation_parameters_are_prefixed_checked_and_rebuild_the_model(learne
 
 
 def test_navigation_setting_and_pose_give_a_plan_path_waypoint_and_markers(learner_node,
-                                                                          tmp_path):
+                                                                          listener, tmp_path):
     rec = tmp_path / 'nav.mcap'
-    node = learner_node(task='navigation', record=str(rec))
-    published = []
-    node.publish = lambda pub, msg: published.append((pub.topic_name, msg)) or True
+    from nav_msgs.msg import Path
+    from geometry_msgs.msg import PoseStamped
+    from visualization_msgs.msg import MarkerArray
+    from aioc_ros.nodes.ports.navigation import QOS_MARKERS
+    from aioc_ros.nodes.qos import QOS_OUTPUT
+    # Configured, not active: the node's own control ticks publish nothing, this test's does.
+    node = learner_node(task='navigation', record=str(rec), autostart=False)
+    assert node.trigger_configure() == rclpy.lifecycle.TransitionCallbackReturn.SUCCESS
+    outputs = {'/learner/plan': (Path, QOS_OUTPUT), '/learner/next_waypoint':
+               (PoseStamped, QOS_OUTPUT), '/learner/expected_occupancy': (MarkerArray, QOS_MARKERS)}
+    received = {t: listener.subscribe(ty, t, qos) for t, (ty, qos) in outputs.items()}
+    port = node.port
+    assert listener.matched(port.plan_pub, port.waypoint_pub, port.markers_pub)
     _send_setting(node)
     assert node.online.rejections.snapshot() == {}
     cmd = node.online.control(time.monotonic())
     assert cmd is not None and node.port.publish_command(cmd)
-    topics = dict(published)
+    # What a subscriber got: one message on each topic.
+    assert listener.spin_until(lambda: all(received.values())), {t: len(r) for t, r in
+                                                                 received.items()}
+    topics = {t: r[0] for t, r in received.items()}
     path = ma.poses_from_path(topics['/learner/plan'])
     H = node.online.task.horizon
     assert path.shape == (H, 4)
