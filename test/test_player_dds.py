@@ -37,15 +37,16 @@ def small_bag(tmp_path_factory):
 
 
 @pytest.fixture
-def ros_node(monkeypatch):
-    """A node in this process on the player tests' domain, loopback discovery only."""
+def ros_node(monkeypatch, request):
+    """A node in this process in its module's ``DOMAIN_ID`` (each player test module has its
+    own), loopback discovery only."""
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     for key, value in LOCAL_DDS.items():        # the same transport as the player process
         monkeypatch.setenv(key, value)
     monkeypatch.delenv('ROS_LOCALHOST_ONLY', raising=False)
     context = Context()
-    rclpy.init(context=context, domain_id=DOMAIN_ID)
+    rclpy.init(context=context, domain_id=request.module.DOMAIN_ID)
     node = rclpy.create_node('player_test_listener', context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)

@@ -16,6 +16,8 @@ from aioc_ros.data import navigation_bags as nb  # noqa: E402
 from aioc_ros.data.bags import iter_raw  # noqa: E402
 from aioc_ros.tasks import gridworld as gw  # noqa: E402
 
+DOMAIN_ID = 45      # this module's (the ros_node fixture's and the player's)
+
 
 @pytest.fixture(scope='module')
 def nav_bag(tmp_path_factory):
@@ -37,7 +39,8 @@ def test_player_plays_a_navigation_bag_into_the_task(ros_node, nav_bag):  # noqa
     recorded = list(iter_raw(bag))
     topics = {m.topic: m.msgtype for m in recorded}
     received = {t: subscribe_raw(node, t, ty) for t, ty in topics.items()}
-    proc = start_player(bag, '--wait-for-subscribers', '--delay', 1.0, '--rate', 4.0)
+    proc = start_player(bag, '--wait-for-subscribers', '--delay', 1.0, '--rate', 4.0,
+                        domain_id=DOMAIN_ID)
     rc, _out, err = spin_until_exit(executor, proc, timeout_s=30)
     assert rc == 0, err
     for topic, msgtype in topics.items():
@@ -76,7 +79,7 @@ def test_player_latches_the_topics_the_bag_recorded_latched(ros_node, nav_bag): 
                         '/learner/map': 'transient_local', '/navigation/goal': 'volatile',
                         '/demonstrator/pose': 'volatile', '/demonstration/marker': 'volatile'}
     node, executor = ros_node
-    proc = start_player(bag, '--start-paused')       # publishers made, nothing played
+    proc = start_player(bag, '--start-paused', domain_id=DOMAIN_ID)   # publishers, no play
 
     def offered():
         infos = {t: node.get_publishers_info_by_topic(t) for t in recorded}

@@ -1,6 +1,4 @@
 """Player pieces without DDS: argument handling, message classes, the playback clock."""
-import time
-
 import pytest
 
 import rclpy  # noqa: F401  (ros extra, installed by test.sh: missing, it fails, not skips)
@@ -45,17 +43,35 @@ def test_message_class():
         message_class('no_such_pkg/msg/X')
 
 
-def test_playback_clock_rate_and_pause():
+class _Wall:
+    """A wall clock that moves only when the test moves it (the player's time.monotonic)."""
+
+    def __init__(self, t: float = 100.0):
+        self.t = t
+
+    def monotonic(self) -> float:
+        return self.t
+
+
+def test_playback_clock_rate_and_pause(monkeypatch):
+    from aioc_ros.nodes import player
+    wall = _Wall()
+    monkeypatch.setattr(player, 'time', wall)
     clock = PlaybackClock(1_000, rate=2.0, paused=False)
-    time.sleep(0.05)
-    t = clock.now_ns()
-    assert 1_000 + 0.09e9 <= t <= 1_000 + 0.5e9
+    wall.t += 0.25
+    assert clock.now_ns() == 1_000 + 500_000_000            # 0.25 s of wall time at rate 2
     clock.set_paused(True)
     frozen = clock.now_ns()
+    assert frozen == 1_000 + 500_000_000 and clock.paused
     assert clock.wait_s(frozen + 10) is None
-    time.sleep(0.02)
-    assert clock.now_ns() == frozen
+    wall.t += 5.0
+    assert clock.now_ns() == frozen                         # paused: bag time stands
     clock.set_paused(False)
-    assert 0 < clock.wait_s(frozen + int(1e9)) <= 0.5  # 1 s of bag time at rate 2
+    assert clock.wait_s(frozen + int(1e9)) == pytest.approx(0.5)   # 1 s of bag time at rate 2
+    wall.t += 0.25
+    assert clock.wait_s(frozen + int(1e9)) == pytest.approx(0.25)
+    assert clock.wait_s(frozen) <= 0                        # due
     clock.restart(5)
-    assert clock.now_ns() < 5 + 0.05e9
+    assert clock.now_ns() == 5
+    wall.t += 1.0
+    assert clock.now_ns() == 5 + 2_000_000_000
