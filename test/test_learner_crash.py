@@ -271,7 +271,7 @@ def test_twenty_sigkills_at_random_moments_lose_nothing(tmp_path):
 def test_sigint_and_sigterm_while_learning_exit_cleanly(tmp_path, sig):
     """Stopped while demonstrations stream in, updates run (in the update process), the journal
     and the model are written and plans are solved: exit 0, no traceback, no process left."""
-    domain = 65 if sig == signal.SIGINT else 66
+    domain = 62 if sig == signal.SIGINT else 63     # (64: the module's other test; 66: flood)
     state = tmp_path / 'learner.npz'
     log = tmp_path / 'learner.log'
     operator = _Operator(domain)

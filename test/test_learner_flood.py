@@ -3,7 +3,7 @@ with a counted, named reason (``rejected/<input>/<reason>``), w is unchanged, th
 publishing, and it exits 0 on SIGINT. A few thousand messages here; benchmarks/bench_flood.py
 sends 100,000 per input at the publisher's fastest rate.
 
-Domains 66-67.
+Domains 66-67 (the navigation node, the camera node).
 """
 import signal
 import subprocess
@@ -43,28 +43,38 @@ def test_malformed_input_on_every_input_is_counted_and_changes_nothing(tmp_path,
         client = Flooder(task, domain)
         assert wait_until(lambda: client.diag(), 60), log.read_text()
         valid = {topic: 0 for topic in TOPICS[task].values()}
-        for topic, msg in valid_setting(task):
+        key_of = {topic: key for key, topic in TOPICS[task].items()}
+
+        def send(topic, msg):
+            """Publish, then wait until the node has counted it: inputs on different topics
+            reach it in the order sent (a goal after its map, poses after their marker)."""
             client.publish(topic, msg)
             valid[topic] += 1
-            time.sleep(0.05)
+            assert wait_until(lambda: int(client.diag().get(f'received/{key_of[topic]}', 0))
+                              >= valid[topic], 30), (topic, client.diag())
+        for topic, msg in valid_setting(task):
+            send(topic, msg)
         client.stream_learner_pose()
         if task == 'navigation':
             # One valid demonstration, learned, so that w is not the zero start.
-            client.publish('/demonstration/marker', String(data='begin demo'))
+            send('/demonstration/marker', String(data='begin demo'))
             for k in range(6):
-                time.sleep(0.05)
                 client.publish('/demonstrator/pose', _pose(0.5 + k, 0.5, 900.0 + 0.1 * k))
-            client.publish('/demonstration/marker', String(data='end demo'))
-            valid['/demonstration/marker'] += 2
-            valid['/demonstrator/pose'] += 6
+            valid['/demonstrator/pose'] += 6      # one publisher: in order among themselves
+            send('/demonstration/marker', String(data='end demo'))
             assert wait_until(lambda: int(client.diag().get('updates', 0)) >= 1, 120), \
                 client.diag()
+            assert wait_until(lambda: np.any(client.weights[-1] != 0), 60)   # the learned w
             assert wait_until(lambda: client.outputs > 0, 60), client.diag()   # planning
-        time.sleep(1.0)
+        # The status and w as the flood starts: a status stamped after the last input counted.
+        counted = float(client.diag()['stamp'])
+        assert wait_until(lambda: float(client.diag()['stamp']) > counted, 30)
         before = client.diag()
         w_before = client.weights[-1].copy()
+        # Paced (a pause every 200 messages), the rate at which the deep reliable queues lose
+        # nothing; unpaced, 170 of 500 poses reached the node on a loaded 2-core machine
+        # (benchmarks/bench_flood.py measures the fastest rate).
         result = client.flood(PER_INPUT, pause_every=200, pause_s=0.02)
-        flood_end = time.monotonic()
 
         def settled():
             a = client.diag()
@@ -80,13 +90,12 @@ def test_malformed_input_on_every_input_is_counted_and_changes_nothing(tmp_path,
         assert np.array_equal(client.weights[-1], w_before)
         if task == 'navigation':
             assert np.any(w_before != 0)
-            # Still planning from the valid setting after the flood.
-            assert wait_until(lambda: client.last_output > flood_end + 0.5, 30)
+            # Still planning from the valid setting after the flood: new plans come.
+            outputs = client.outputs
+            assert wait_until(lambda: client.outputs > outputs, 30)
         else:
-            t = time.monotonic()
-            assert wait_until(lambda: float(client.diag().get('stamp', 0)) > 0
-                              and client.diag() != after, 10)
-            assert time.monotonic() - t < 10
+            # Still publishing its status after the flood.
+            assert wait_until(lambda: float(client.diag()['stamp']) > float(after['stamp']), 30)
         expected = malformed(task)
         for key, topic in TOPICS[task].items():
             got = _rejected(after, key)
