@@ -191,7 +191,7 @@ class LearnerNode(LifecycleNode):
         self.online = self.port.make_online(state_file)
         self.online.set_journal_budget(self._param('journal_max_mb'))
         for level, message in self.online.load_messages:
-            getattr(self.get_logger(), 'info' if level == 'info' else 'error')(message)
+            self.log('info' if level == 'info' else 'error', message)
         if self.online.persistence['status'] != 'off':
             self.get_logger().info(f'state {self.online.persistence["status"]}: '
                                    f'{self.online.persistence["detail"]}')
@@ -456,8 +456,17 @@ class LearnerNode(LifecycleNode):
     def log(self, level: str, message: str) -> None:
         """Log from a worker thread, unless the context has ended (the log would go to /rosout
         through an invalid publisher: 'Failed to publish log message to rosout')."""
-        if self.context.ok():
-            getattr(self.get_logger(), level)(message)
+        if not self.context.ok():
+            return
+        # One call line per severity: rclpy's logger keys its state by the calling line and
+        # raises ValueError when one line logs at another severity than before.
+        logger = self.get_logger()
+        if level == 'error':
+            logger.error(message)
+        elif level == 'warn':
+            logger.warning(message)
+        else:
+            logger.info(message)
 
     def publish(self, publisher, msg) -> bool:
         """Publish unless the context has ended (shutdown may come at any moment on another
