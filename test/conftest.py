@@ -32,7 +32,7 @@ def rng():
 
 @pytest.fixture
 def context(request):
-    """An rclpy context of the test's own, in its module's ``DOMAIN`` (node tests use 50-69,
+    """An rclpy context of the test's own, in its module's ``DOMAIN`` (node tests use 50-69 and 71-79,
     one domain per module, so that process tests of different modules cannot cross-talk)."""
     import rclpy
     ctx = rclpy.context.Context()

@@ -1,7 +1,7 @@
 """The learner node killed at random moments: every demonstration it accepted is back after the
 restart, the state always loads, no process of the node is left, no traceback.
 
-A process test over DDS on localhost (domain 64; learner node tests use 50-69). This process
+A process test over DDS on localhost (domains 62-64; learner node tests use 50-69). This process
 streams short demonstrations to ``python -m aioc_ros.nodes.learner`` and SIGKILLs it at a random
 moment after streaming starts: while frames arrive, while an update runs (in the update process
 with ``update_method: lp``, in the learning thread with ``subgradient``), while the journal or

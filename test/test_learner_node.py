@@ -1,7 +1,7 @@
 """The learner node: bad inputs, parameters, persistence, recording, signals, DDS end to end.
 
 In-process tests call the node's callbacks directly (no spinning needed for what they check);
-process tests run ``python -m aioc_ros.nodes.learner`` over DDS on localhost in domains 50-69.
+process tests run ``python -m aioc_ros.nodes.learner`` over DDS on localhost in domains 51-54.
 """
 import signal
 import subprocess
