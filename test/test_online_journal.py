@@ -11,6 +11,7 @@ import pytest
 
 from aioc_ros.online import (Journal, LearnerConfig, ModelStore, OnlineAIOC, STATE_FORMAT,
                              journal_folder)
+from aioc_ros.online.schedule import chosen_part
 from aioc_ros.tasks import camera
 from test_online_learner import FR, _feed, _sequence
 
@@ -112,14 +113,16 @@ def test_model_file_holds_settings_verbatim_and_stays_small(tmp_path):
         on.learn(_sequence(60, i, f's{i}'))
     assert path.stat().st_size == size_1          # the model does not grow with the set
     again = OnlineAIOC(_config(), state_file=str(path))
-    assert again.learner.settings == settings
+    # (with the schedule's own bookkeeping: 'fitted_on', the count the last fit was made on)
+    assert chosen_part(again.learner.settings) == settings
+    assert again.learner.settings['fitted_on'] == 5
     model = ModelStore(str(path)).load(camera.FEATURE_NAMES)
     assert model.updates == 5 and model.learned_through == 5
     np.testing.assert_array_equal(model.accumulator, on.learner.accumulator)
     on.learner.settings = {'bad': object()}       # not JSON: refused, not saved half-way
     with pytest.raises(TypeError):
         on.save()
-    assert ModelStore(str(path)).load(camera.FEATURE_NAMES).settings == settings
+    assert chosen_part(ModelStore(str(path)).load(camera.FEATURE_NAMES).settings) == settings
 
 
 def test_max_demonstrations_drops_the_oldest_from_the_learning_set_not_from_the_journal(tmp_path):

@@ -283,15 +283,18 @@ def test_lp_updates_continue_the_previous_lp_and_certify_the_new_w():
     from aioc_ros.online import update_process
     seqs = [_sequence(40, i, f's{i}') for i in range(5)]
     opts = _config().learner_options()
+    # A cold fit of the four first: a call without resume leaves nothing to continue, so
+    # it comes before the resumed chain.
+    cold = update_process.fit_lp_job(seqs[:4], opts, 1, 10.0, 300, details=True)[4]
+    assert not cold['resumed']
     first = update_process.fit_lp_job(seqs[:3], opts, 1, 10.0, 300, resume=True, details=True)
-    assert not first[4]['resumed'] and first[4]['joined'] == 3
+    # (not resumed: the cold call left no LP; its three built demonstrations are reused)
+    assert not first[4]['resumed'] and (first[4]['joined'], first[4]['left']) == (0, 1)
     # One joins: the same LP goes on, two tasks priced per round at most.
     second = update_process.fit_lp_job(seqs[:4], opts, 1, 10.0, 300, resume=True,
                                        price_limit=2, details=True)
     d = second[4]
     assert d['resumed'] and (d['joined'], d['left']) == (1, 0)
-    cold = update_process.fit_lp_job(seqs[:4], opts, 1, 10.0, 300, details=True)[4]
-    assert not cold['resumed']
     # Both certify an interval holding min F (the column generation tails off on these
     # long-horizon games and need not converge): the intervals must overlap.
     for a, b in ((d, cold), (cold, d)):
