@@ -15,7 +15,7 @@ from aioc_ros.online.journal import Journal, journal_folder
 
 import rclpy  # noqa: F401  (ros/dev extras, installed by test.sh: missing, it fails, not skips)
 
-DOMAIN = 63               # the in-process tests' context (conftest)
+DOMAIN = 77               # the in-process tests' context (conftest)
 REPO_TEST_BAG = 'bags/basketball_test'
 
 

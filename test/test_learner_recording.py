@@ -1,7 +1,7 @@
 """The learner's recording (``record:=FILE.mcap``): one time base, every message decodable by
 rosbags (strict CDR) and mcap_ros2, replayable by the project's player.
 
-A process test over DDS on localhost (domain 62; learner node tests use 50-69): the player
+A process test over DDS on localhost (domain 76; learner node tests use 50-69 and 71-79): the player
 replays a short bag with ``--clock`` to a learner with ``use_sim_time``; in-process tests check
 the time bases without DDS.
 """
@@ -16,7 +16,7 @@ from aioc_ros.data.bags import bag_info, iter_raw, read_sequences, write_sequenc
 
 import rclpy  # noqa: F401  (ros/dev extras, installed by test.sh: missing, it fails, not skips)
 
-DOMAIN = 62
+DOMAIN = 76
 ROOT = __import__('pathlib').Path(__file__).resolve().parents[1]
 
 

@@ -121,8 +121,20 @@ def test_online_updates_move_w_and_reduce_the_feature_gap():
         reports.append(on.learn(s))
     assert on.learner.updates == 3 and len(on.learner.sequences) == 3
     assert np.linalg.norm(on.learner.current_weights()) > 0
-    assert reports[-1].demonstrations_used == 3 and reports[-1].max_gap >= 0
+    assert reports[-1].demonstrations_used == 3
     assert reports[-1].gradient_norm < reports[0].gradient_norm * 2   # no blow-up
+    # The feature gap (mean equilibrium feature expectation minus the demonstrated counts,
+    # F's gradient) over the three demonstrations, at the start and at the learned w.
+    from aioc_ros.core import evaluate, objective
+    from aioc_ros.online.demonstrations import node_demonstration
+    demos = [node_demonstration(s, on.config.learner_options(), 1) for s in seqs]
+    counts = np.mean([d.feature_counts for d in demos], axis=0)
+
+    def gap(w):
+        return np.linalg.norm(np.mean(evaluate(demos, w)[1], axis=0) - counts)
+    w, w0 = on.learner.current_weights(), np.zeros(len(counts))
+    assert gap(w) < 0.5 * gap(w0)                     # measured: 31.2 -> 10.4
+    assert objective(demos, w) < objective(demos, w0)
 
 
 def test_plan_is_feasible_for_the_learner_dynamics_and_starts_at_its_state():
@@ -283,15 +295,18 @@ def test_lp_updates_continue_the_previous_lp_and_certify_the_new_w():
     from aioc_ros.online import update_process
     seqs = [_sequence(40, i, f's{i}') for i in range(5)]
     opts = _config().learner_options()
+    # A cold fit of the four first: a call without resume leaves nothing to continue, so
+    # it comes before the resumed chain.
+    cold = update_process.fit_lp_job(seqs[:4], opts, 1, 10.0, 300, details=True)[4]
+    assert not cold['resumed']
     first = update_process.fit_lp_job(seqs[:3], opts, 1, 10.0, 300, resume=True, details=True)
-    assert not first[4]['resumed'] and first[4]['joined'] == 3
+    # (not resumed: the cold call left no LP; its three built demonstrations are reused)
+    assert not first[4]['resumed'] and (first[4]['joined'], first[4]['left']) == (0, 1)
     # One joins: the same LP goes on, two tasks priced per round at most.
     second = update_process.fit_lp_job(seqs[:4], opts, 1, 10.0, 300, resume=True,
                                        price_limit=2, details=True)
     d = second[4]
     assert d['resumed'] and (d['joined'], d['left']) == (1, 0)
-    cold = update_process.fit_lp_job(seqs[:4], opts, 1, 10.0, 300, details=True)[4]
-    assert not cold['resumed']
     # Both certify an interval holding min F (the column generation tails off on these
     # long-horizon games and need not converge): the intervals must overlap.
     for a, b in ((d, cold), (cold, d)):

@@ -55,6 +55,7 @@ from typing import Any, Optional
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from lifecycle_msgs.srv import ChangeState
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -66,6 +67,7 @@ from std_msgs.msg import Float64MultiArray
 
 import msg_adapters as ma
 from aioc_ros.online import UpdateAbandoned
+from aioc_ros.online.store import check_state_folder
 from aioc_ros.online.ticks import InputTicks
 from aioc_ros.nodes.ports import get_port
 # (re-exported: tests, benchmarks and the main jobs take the node's profiles from here)
@@ -96,6 +98,10 @@ COMMON_PARAMETERS = {
     'state_file': ('', "model file (.npz: w, accumulator, settings), saved after each update; "
                    "the demonstrations are journaled in <state_file minus .npz>.journal/ as "
                    "they close; both reloaded on configure; '' = no persistence", None, True),
+    'journal_max_mb': (256.0, 'MB on disk the journal keeps (live entries and compressed '
+                       'archive segments); beyond it the oldest archived demonstrations are '
+                       'removed, never one in the learning set or not yet learned; 0 = no limit',
+                       (0.0, 1e7), True),
     'record': ('', "MCAP file recording what the node receives and publishes; '' = off", None, True),
     'record_clock': ('node', "time base of the recording: 'node' (the node's clock: with "
                      "use_sim_time the bag's time, and nothing is written before the first "
@@ -167,6 +173,7 @@ class LearnerNode(LifecycleNode):
         self._counts_lock = threading.Lock()
         self._received: dict = {}
         self._configure_error: Optional[BaseException] = None
+        self._refuse_unavailable_transitions()
         if self._param('autostart'):
             if self.trigger_configure() != _OK:
                 raise self._configure_error or RuntimeError('learner: configure failed')
@@ -190,9 +197,13 @@ class LearnerNode(LifecycleNode):
 
     def _configure(self) -> None:
         self._stop.clear()
-        self.online = self.port.make_online(self._param('state_file'))
+        state_file = self._param('state_file')
+        if state_file:          # refused at once, not at the first demonstration it would lose
+            check_state_folder(state_file)
+        self.online = self.port.make_online(state_file)
+        self.online.set_journal_budget(self._param('journal_max_mb'))
         for level, message in self.online.load_messages:
-            getattr(self.get_logger(), 'info' if level == 'info' else 'error')(message)
+            self.log('info' if level == 'info' else 'error', message)
         if self.online.persistence['status'] != 'off':
             self.get_logger().info(f'state {self.online.persistence["status"]}: '
                                    f'{self.online.persistence["detail"]}')
@@ -264,15 +275,25 @@ class LearnerNode(LifecycleNode):
         self._release()
         return _OK
 
-    def _LifecycleNodeMixin__change_state(self, transition_id: int) -> TransitionCallbackReturn:
-        # rclpy 7.1 raises RCLError out of the executor (the node dies) when a change_state
-        # request names a transition the current state does not have: answer failure instead.
-        available = {t[0] for t in self._state_machine.available_transitions}
-        if transition_id not in available:
-            self.log('warn', f'lifecycle: transition {transition_id} is not available in state '
-                             f'{self._state_machine.current_state[1]!r}; refused')
-            return _FAIL
-        return LifecycleNode._LifecycleNodeMixin__change_state(self, transition_id)
+    def _refuse_unavailable_transitions(self) -> None:
+        """Answer failure to a change_state request for a transition the current state does
+        not have: rclpy 7.1's own handler raises out of the executor then (RCLError from
+        ``trigger_transition_by_id``), which ends the node. The handler is wrapped through
+        the public ``Node.services`` and ``Service.callback``."""
+        for service in self.services:
+            if service.srv_type is ChangeState:
+                service.callback = self._guarded_change_state(service.callback)
+
+    def _guarded_change_state(self, handler):
+        def change_state(request, response):
+            try:
+                return handler(request, response)
+            except RuntimeError as e:       # rclpy's RCLError: no such transition from here
+                self.log('warn', f'lifecycle: transition {request.transition.id} '
+                                 f'{request.transition.label!r} refused: {e}')
+                response.success = False
+                return response
+        return change_state
 
     @property
     def active(self) -> bool:
@@ -469,8 +490,17 @@ class LearnerNode(LifecycleNode):
     def log(self, level: str, message: str) -> None:
         """Log from a worker thread, unless the context has ended (the log would go to /rosout
         through an invalid publisher: 'Failed to publish log message to rosout')."""
-        if self.context.ok():
-            getattr(self.get_logger(), level)(message)
+        if not self.context.ok():
+            return
+        # One call line per severity: rclpy's logger keys its state by the calling line and
+        # raises ValueError when one line logs at another severity than before.
+        logger = self.get_logger()
+        if level == 'error':
+            logger.error(message)
+        elif level == 'warn':
+            logger.warning(message)
+        else:
+            logger.info(message)
 
     def publish(self, publisher, msg) -> bool:
         """Publish unless the context has ended (shutdown may come at any moment on another
@@ -497,13 +527,19 @@ class LearnerNode(LifecycleNode):
         # Also here (steady clock): after a bag ends, sim time stops and so does the control
         # timer, but the last sequence still has to be closed and learned.
         self._queue_finished(time.monotonic())
+        self.online.retry_writes()          # what a full disk held back, once space returns
         status = self.online.status()
         with self._counts_lock:
             received = dict(self._received)
         level, message = 'ok', 'learning' if self.online.config.learn else 'learning paused'
         if not self.active:
             message = 'inactive: demonstrations journaled, no commands, no updates'
-        if self.online.persistence['status'] == 'corrupt':
+        if status.get('disk_error'):
+            level, message = 'error', (
+                f'disk: {status["disk_error"]}; {status["journal_unwritten"]} accepted '
+                f'demonstrations held in memory until they can be written'
+                + (', model file not saved' if self.online.save_pending else ''))
+        elif self.online.persistence['status'] == 'corrupt':
             level, message = 'warn', 'state file was unreadable and moved aside'
         elif status.get("journal_set_aside"):
             level, message = 'warn', f'journal: {status["journal_set_aside"]} entries did not ' \
