@@ -36,7 +36,7 @@ from . import kernels as _k
 from ._blas import one_blas_thread
 from .game.double_oracle import _check_game
 from .game.strategy_sets import StrategySets, _fit_horizon
-from .game.subgame import new_highs
+from .game.highs_lp import new_highs
 from .kernels import check_kernels
 from .learn import Demonstration, FitResult, _progress
 from .low_rank import LowRankReward, Reward, blend
@@ -177,7 +177,14 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
     time_limit
         Start no new round after this many seconds (then certify as below): a bound on the
         wall time of a fit whose LP re-solves grow with the number of tasks (the node's
-        update). None: rounds only.
+        update). None: rounds only. It changes the answer: where the fit stops depends on
+        the machine's speed, and a fit stopped by time and continued with ``resume=`` does
+        not retrace the uninterrupted fit (every fit ends by shrinking each task's strategy
+        sets to their support, and the smoothing's tail detection starts afresh), so it ends
+        at another certified w of the same tolerance. For reproducible fits bound the work
+        with ``max_iter`` and ``price_limit`` (rounds and tasks). The pricing threads
+        (``workers``) do not change the answer: each task is priced on one thread, and its
+        new strategies join the LP in task order after the round.
     certify
         When the last round did not price every task at the final solution, price the rest
         (without re-solving) so that ``result.gap`` certifies the returned w. False: ``gap`` is

@@ -10,16 +10,19 @@ with ``Phi_k = E[sum_t phi(S_t) | adversary policy k]``. Only ``psi`` depends on
 ``sum_j l[j, k] q_j - v <= -psi_k``: a new w changes only row bounds, so HiGHS re-solves from
 the previous basis and the strategy sets carry over between w steps (Algorithm 2).
 
-The package, one part each: :mod:`.stacks` (growable storage), :mod:`.subgame` (the matrix
+The package, one part each: :mod:`.stacks` (growable storage), :mod:`.highs_lp` (the subgame
+LP in HiGHS), :mod:`.subgame` (the matrix
 game over the strategy sets: HiGHS or the compiled simplex), :mod:`.strategy_sets` (the
 policies found so far and their payoffs), :mod:`.double_oracle` (``solve_game``, the plain and
 multi-response double oracle), :mod:`.stabilized` (the default method).
 """
 from .double_oracle import METHODS, GameResult, solve_game
 from .strategy_sets import StrategySets, q_pad
-from .subgame import COMPILED_MAX_ENTRIES, SUBGAMES, new_highs, solve_matrix_game
+from .highs_lp import new_highs, solve_matrix_game
+from .subgame import COMPILED_MAX_ENTRIES, SUBGAMES
 # The subgame classes, by these names, for the benchmarks that time their solves.
-from .subgame import _Subgame, _SubgameLP  # noqa: F401
+from .highs_lp import _SubgameLP  # noqa: F401
+from .subgame import _Subgame  # noqa: F401
 
 __all__ = ['COMPILED_MAX_ENTRIES', 'GameResult', 'METHODS', 'SUBGAMES', 'StrategySets', 'new_highs',
            'q_pad', 'solve_game', 'solve_matrix_game']

@@ -13,7 +13,7 @@ from ..low_rank import LowRankReward, Reward
 from ..process import DecisionProcess
 from ..structures import Features, StateLoss
 from .stacks import _Payoffs, _Stack, solve_rows
-from .subgame import _SubgameLP
+from .highs_lp import _SubgameLP
 
 
 _NO_BASE = np.zeros((1, 1))
