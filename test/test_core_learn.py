@@ -259,3 +259,17 @@ def test_fit_lp_bad_stabilisation_arguments_name_themselves(rng):
         fit_lp(demos, smoothing=1.0)
     with pytest.raises(ValueError, match='trust_radius'):
         fit_lp(demos, trust_radius=0.0)
+
+
+def test_fit_lp_is_the_same_fit_on_one_or_two_pricing_threads(rng):
+    """Priced strategies join their task's sets on the pricing threads, but each task is
+    priced by one thread and the LP takes the new columns and rows in task order: the
+    weights, objective and history do not depend on which thread finishes first."""
+    demos = random_demos(rng, n=6, T=6, Sd=8, Sl=6, K=3)
+    one = fit_lp(demos, bound=5.0, workers=1, max_iter=40)
+    for _ in range(2):
+        two = fit_lp(demos, bound=5.0, workers=2, max_iter=40)
+        np.testing.assert_array_equal(one.weights, two.weights)
+        assert one.objective == two.objective and one.iterations == two.iterations
+        np.testing.assert_array_equal(one.history['objective'], two.history['objective'])
+        np.testing.assert_array_equal(one.history['added'], two.history['added'])
