@@ -65,6 +65,7 @@ from std_msgs.msg import Float64MultiArray
 
 import msg_adapters as ma
 from aioc_ros.online import UpdateAbandoned
+from aioc_ros.online.store import check_state_folder
 from aioc_ros.online.ticks import InputTicks
 from aioc_ros.nodes.ports import get_port
 # (re-exported: tests, benchmarks and the main jobs take the node's profiles from here)
@@ -95,10 +96,17 @@ COMMON_PARAMETERS = {
     'state_file': ('', "model file (.npz: w, accumulator, settings), saved after each update; "
                    "the demonstrations are journaled in <state_file minus .npz>.journal/ as "
                    "they close; both reloaded on configure; '' = no persistence", None, True),
+    'journal_max_mb': (256.0, 'MB on disk the journal keeps (live entries and compressed '
+                       'archive segments); beyond it the oldest archived demonstrations are '
+                       'removed, never one in the learning set or not yet learned; 0 = no limit',
+                       (0.0, 1e7), True),
     'record': ('', "MCAP file recording what the node receives and publishes; '' = off", None, True),
     'policy_period': (1.0, 'seconds between /learner/policy messages (a policy is H x S x A '
                       'values)', (0.0, 3600.0), False),
     'diagnostics_period': (1.0, 'seconds between /diagnostics messages', (0.05, 3600.0), False),
+    'settle_after_s': (10.0, 'seconds without a new demonstration after which the node settles: '
+                       'a last choice of settings and a fit on every demonstration (the '
+                       'seconds decide when, never what is learned)', (0.0, 86400.0), False),
     'control_trigger': ('input', "what starts a control tick: 'input' (the first control input "
                         "at or after the tick is due, every 1/control_rate s of the node clock: "
                         "the plan answers that input at once) or 'timer' (a free-running timer "
@@ -175,7 +183,11 @@ class LearnerNode(LifecycleNode):
 
     def _configure(self) -> None:
         self._stop.clear()
-        self.online = self.port.make_online(self._param('state_file'))
+        state_file = self._param('state_file')
+        if state_file:          # refused at once, not at the first demonstration it would lose
+            check_state_folder(state_file)
+        self.online = self.port.make_online(state_file)
+        self.online.set_journal_budget(self._param('journal_max_mb'))
         for level, message in self.online.load_messages:
             getattr(self.get_logger(), 'info' if level == 'info' else 'error')(message)
         if self.online.persistence['status'] != 'off':
@@ -214,6 +226,7 @@ class LearnerNode(LifecycleNode):
                                                 daemon=True)
         self._planner_thread.start()
         self._work: queue.Queue = queue.Queue()
+        self._settling = False
         self._worker = threading.Thread(target=self._work_loop, name='aioc-learning', daemon=True)
         self._worker.start()
         self._publish_weights()
@@ -459,13 +472,19 @@ class LearnerNode(LifecycleNode):
         # Also here (steady clock): after a bag ends, sim time stops and so does the control
         # timer, but the last sequence still has to be closed and learned.
         self._queue_finished(time.monotonic())
+        self.online.retry_writes()          # what a full disk held back, once space returns
         status = self.online.status()
         with self._counts_lock:
             received = dict(self._received)
         level, message = 'ok', 'learning' if self.online.config.learn else 'learning paused'
         if not self.active:
             message = 'inactive: demonstrations journaled, no commands, no updates'
-        if self.online.persistence['status'] == 'corrupt':
+        if status.get('disk_error'):
+            level, message = 'error', (
+                f'disk: {status["disk_error"]}; {status["journal_unwritten"]} accepted '
+                f'demonstrations held in memory until they can be written'
+                + (', model file not saved' if self.online.save_pending else ''))
+        elif self.online.persistence['status'] == 'corrupt':
             level, message = 'warn', 'state file was unreadable and moved aside'
         elif status.get("journal_set_aside"):
             level, message = 'warn', f'journal: {status["journal_set_aside"]} entries did not ' \
@@ -473,10 +492,14 @@ class LearnerNode(LifecycleNode):
         elif status.get("solver_failures"):
             level, message = 'warn', f'{status["solver_failures"]} solver failures (last good ' \
                                      f'policy kept)'
+        pending = self._work.unfinished_tasks
         values = {'task': self.task_name, 'active': self.active,
                   **{f'received/{k}': v for k, v in received.items()},
-                  'pending_updates': self._work.unfinished_tasks, 'control_overruns': self._overruns,
+                  'pending_updates': pending, 'control_overruns': self._overruns,
                   **status}
+        # Settled: nothing queued or open, every demonstration learned, the last choice on all.
+        values['learning/settled'] = bool(status.get('learning/settled')) and pending == 0 \
+            and not status.get('open_sequence_frames') and not self._settling
         msg = ma.diagnostic_array(self.now(), [
             ma.diagnostic_status(STATUS_NAME, level, message, values,
                                  hardware_id=self.port.hardware_id)])
@@ -486,6 +509,11 @@ class LearnerNode(LifecycleNode):
     # -- learning --------------------------------------------------------------------------
 
     def _work_loop(self) -> None:
+        """The learning thread: the schedule of :mod:`aioc_ros.online.schedule`. Sequences that
+        queued up during an update are learned by one update at the newest count (each fit is
+        a function of its prefix: skipping the counts in between changes nothing after); when
+        no demonstration has come for ``settle_after_s`` the node settles (a last choice and
+        fit on all of them). Seconds decide only when that work starts."""
         # Learning waits for activation (demonstrations queue up while inactive).
         while not self._active.wait(0.2):
             if self._stop.is_set():
@@ -494,8 +522,21 @@ class LearnerNode(LifecycleNode):
         pending = self.online.relearn_pending
         if pending:
             self._update(self.online.relearn, f'{pending} journaled demonstrations to relearn')
+        last = time.monotonic()
         while True:
-            batch = [self._work.get()]
+            try:
+                batch = [self._work.get(timeout=0.2)]
+            except queue.Empty:
+                if self._stop.is_set():
+                    return
+                quiet = time.monotonic() - last >= self._param('settle_after_s')
+                if quiet and self.active and not self.online.settled:
+                    self._settling = True
+                    try:
+                        self._update(self.online.settle, 'settled')
+                    finally:
+                        self._settling = False
+                continue
             # Sequences that queued up during the last update are learned in one update.
             while True:
                 try:
@@ -512,6 +553,7 @@ class LearnerNode(LifecycleNode):
             finally:
                 for _ in range(len(batch) + int(stop_after)):
                     self._work.task_done()
+            last = time.monotonic()
             if stop_after:
                 return
 

@@ -31,6 +31,7 @@ class TaskLearnerConfig:
     #                                   demonstration needs at least one move)
     max_frames: int = 1200            # a longer one is cut here (2 min at 10 Hz): a stream
     #                                   without markers or gaps stays a bounded demonstration
+    max_sequence_s: float = 120.0     # a sequence whose stamps span longer is cut too (0: off)
     max_demonstrations: int = 200     # the learning set keeps the newest
     min_stamp_interval: float = 0.002  # s; closer header stamps are a burst
     # learning (the one-LP fit, in the update process)
@@ -40,6 +41,8 @@ class TaskLearnerConfig:
     solve_tol: float = 1e-3             # equilibria that score validation candidates
     selection_bounds: tuple = (1.0, 3.0, 10.0, 30.0)   # half-decades, as the camera's
     selection_from: int = 3           # first selection at this many demonstrations, then 2x...
+    selection_growth: int = 2         # times the bounds grow beyond an end the choice sits on
+    selection_tie_se: float = 1.0     # bounds within this many standard errors tie: the smallest wins
 
     def __post_init__(self):
         set_ = lambda k, v: object.__setattr__(self, k, v)   # noqa: E731 (frozen)
@@ -62,7 +65,8 @@ class TaskLearnerConfig:
         """What a selection was made for besides the data (JSON): another makes it due again."""
         return {'candidates': list(self.bound_candidates()), 'task': self.task,
                 'task_parameters': {k: repr(v) for k, v in sorted(self.task_parameters.items())},
-                'lp_max_iter': int(self.lp_max_iter), 'solve_tol': float(self.solve_tol)}
+                'lp_max_iter': int(self.lp_max_iter), 'solve_tol': float(self.solve_tol),
+                'growth': int(self.selection_growth), 'tie_se': float(self.selection_tie_se)}
 
     def make_task(self) -> Task:
         """The configured task (raises ValueError for an unknown task or parameter)."""
@@ -85,6 +89,8 @@ class TaskLearnerConfig:
             return 'marker_grace_s must be shorter than gap_s'
         if not (isinstance(self.min_frames, int) and self.min_frames >= 2):
             return f'min_frames: at least 2, got {self.min_frames!r}'
+        if not (isinstance(self.max_sequence_s, (int, float)) and self.max_sequence_s >= 0):
+            return f'max_sequence_s: seconds >= 0 (0: no limit), got {self.max_sequence_s!r}'
         if not (isinstance(self.max_frames, int) and self.max_frames >= self.min_frames):
             return f'max_frames: at least min_frames ({self.min_frames}), got {self.max_frames!r}'
         if not (isinstance(self.max_demonstrations, int) and self.max_demonstrations >= 1):

@@ -68,6 +68,8 @@ PARAMETERS = {
     'marker_grace_s': ("frames still accepted after an 'end' marker (s)", (0.0, 10.0), False),
     'min_frames': ('shorter sequences are not used as demonstrations', (2, 100000), False),
     'max_frames': ('a longer sequence is cut into parts of this many frames', (2, 10000000), False),
+    'max_sequence_s': ('a sequence whose stamps span longer (s) is cut into parts too (0 = no '
+                       'limit)', (0.0, 1e7), False),
     'max_demonstrations': ('the demonstration set keeps the newest this many', (1, 100000), False),
     'pan_tolerance_deg': ('pan beyond [-30, 30] deg by more than this is rejected', (0.0, 10.0), False),
     'min_stamp_interval': ('header stamps closer than this (s) are a burst and rejected', (0.0, 1.0), False),
@@ -90,8 +92,11 @@ PARAMETERS = {
     'selection_forecasts': ('ridge forecast structures re-scored by the executed pan error, each '
                             'at its penalty and x10 either side (0: by forecast error alone)',
                             (0, 12), False),
-    'selection_fit_time': ('seconds after which a validation fit starts no new pricing round '
-                           '(0: no limit)', (0.0, 100000.0), False),
+    'selection_growth': ('times each candidate grid grows beyond an edge the choice sits on',
+                         (0, 10), False),
+    'selection_tie_se': ('candidates within this many standard errors of the best are tied; '
+                         'the more regularised wins (0: the lowest loss wins)', (0.0, 100.0),
+                         False),
     'selection_sweeps': ('passes of the coordinatewise search: 2 compares the windows again at '
                          'the box the first pass chose', (1, 10), False),
 }
