@@ -134,6 +134,28 @@ def _crash(tab, basis, warm, rows, pivot_tol):
 
 
 @_jit
+def _bracket(A, psi, q, r):
+    """``(value, upper, lower)`` of mixtures q (J,), r (K,) in ``A + psi``: their payoff, the
+    best reply to q and the best reply to r (a solution is optimal when the two agree)."""
+    J, K = q.shape[0], r.shape[0]
+    upper = -np.inf
+    value = 0.0
+    for k in range(K):
+        s = 0.0
+        for j in range(J):
+            s += q[j] * A[j, k]
+        upper = max(upper, s + psi[k])
+        value += (s + psi[k]) * r[k]
+    lower = np.inf
+    for j in range(J):
+        s = 0.0
+        for k in range(K):
+            s += (A[j, k] + psi[k]) * r[k]
+        lower = min(lower, s)
+    return value, upper, lower
+
+
+@_jit
 def _simplex(A, psi, max_pivots, pivot_tol, check_tol, q, r, warm, rows, basis):
     """Solve ``min_q max_r q^T (A + psi) r`` for A (J, K) (a view of the first J x K entries
     of a larger buffer is fine) plus the per-column offset psi (K,). Fills q (J,), r (K,) and
@@ -210,40 +232,37 @@ def _simplex(A, psi, max_pivots, pivot_tol, check_tol, q, r, warm, rows, basis):
             for i in range(K):
                 x += tab[k, J + i]
             q[basis[k]] = max(x, 0.0)
-    sq = 0.0
-    for j in range(J):
-        sq += q[j]
-    sr = 0.0
     for k in range(K):
         r[k] = max(obj[J + k], 0.0)
+    status, value = _checked(A, psi, q, r, span, check_tol)
+    return status, value, pivots
+
+
+@_jit
+def _checked(A, psi, q, r, span, check_tol):
+    """Normalise the LP's q (J,) and r (K,) (non-negative) to mixtures and check them:
+    ``(OPTIMAL or CHECK_FAILED, value)``.
+
+    The certificate of a solve: the best reply to q gains at most ``upper``, the best reply
+    to r loses at least ``lower``, and the value is the mixtures' own payoff (between the
+    two). Read from the mixtures, not from 1 / 1^T x: where degenerate basic variables were
+    clamped at 0 the mixtures stay optimal but that sum is off (1e-6 relative seen)."""
+    sq = 0.0
+    for j in range(q.shape[0]):
+        sq += q[j]
+    sr = 0.0
+    for k in range(r.shape[0]):
         sr += r[k]
     if not (sq > 0 and sr > 0):
-        return CHECK_FAILED, np.nan, pivots
-    for j in range(J):
+        return CHECK_FAILED, np.nan
+    for j in range(q.shape[0]):
         q[j] /= sq
-    for k in range(K):
+    for k in range(r.shape[0]):
         r[k] /= sr
-    # The certificate of this solve: the best reply to q gains at most ``upper``, the best
-    # reply to r loses at least ``lower``, and the value is the mixtures' own payoff (between
-    # the two). Read from the mixtures, not from 1 / 1^T x: where degenerate basic variables
-    # were clamped at 0 the mixtures stay optimal but that sum is off (1e-6 relative seen).
-    upper = -np.inf
-    value = 0.0
-    for k in range(K):
-        s = 0.0
-        for j in range(J):
-            s += q[j] * A[j, k]
-        upper = max(upper, s + psi[k])
-        value += (s + psi[k]) * r[k]
-    lower = np.inf
-    for j in range(J):
-        s = 0.0
-        for k in range(K):
-            s += (A[j, k] + psi[k]) * r[k]
-        lower = min(lower, s)
+    value, upper, lower = _bracket(A, psi, q, r)
     if upper - lower > check_tol * max(span, abs(value)):
-        return CHECK_FAILED, value, pivots
-    return OPTIMAL, value, pivots
+        return CHECK_FAILED, value
+    return OPTIMAL, value
 
 
 @dataclass

@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..kernels import jit_cached as _jit
-from ..matrix_game import CHECK_FAILED, OPTIMAL, PIVOT_LIMIT
+from ..matrix_game import CHECK_FAILED, OPTIMAL, PIVOT_LIMIT, _checked
 
 RESCALE = 3                      # status: a new payoff is outside the tableau's scale
 _LO_SCALED, _HI_SCALED = 0.25, 1000.0
@@ -32,6 +32,17 @@ _LO_SCALED, _HI_SCALED = 0.25, 1000.0
 @_jit
 def _entry(X, S, i, e, J):
     return X[i, e] if e < J else S[i, e - J]
+
+
+@_jit
+def _subtract_row(X, S, rhs, dst, src, f, J, n_slacks):
+    """Row ``dst`` -= f * row ``src`` over the J x columns and the first n_slacks slacks."""
+    xd, sd, xs, ss = X[dst], S[dst], X[src], S[src]
+    for c in range(J):
+        xd[c] -= f * xs[c]
+    for c in range(n_slacks):
+        sd[c] -= f * ss[c]
+    rhs[dst] -= f * rhs[src]
 
 
 @_jit
@@ -53,16 +64,11 @@ def _pivot(X, S, rhs, dx, ds, basis, J, K, p, e):
             continue
         f = _entry(X, S, i, e, J)
         if f != 0.0:
-            xi, si = X[i], S[i]
-            for c in range(J):
-                xi[c] -= f * xp[c]
-            for c in range(K):
-                si[c] -= f * sp[c]
-            rhs[i] -= f * rhs[p]
+            _subtract_row(X, S, rhs, i, p, f, J, K)
             if e < J:
-                xi[e] = 0.0
+                X[i, e] = 0.0
             else:
-                si[e - J] = 0.0
+                S[i, e - J] = 0.0
     f = dx[e] if e < J else ds[e - J]
     if f != 0.0:
         for c in range(J):
@@ -126,12 +132,7 @@ def add_rows(X, S, rhs, ds, basis, A, psi, lo, inv, J, K0, K1):
             if b >= 0:
                 f = xk[b]
                 if f != 0.0:
-                    xi, si = X[i], S[i]
-                    for c in range(J):
-                        xk[c] -= f * xi[c]
-                    for c in range(k):
-                        sk[c] -= f * si[c]
-                    rhs[k] -= f * rhs[i]
+                    _subtract_row(X, S, rhs, k, i, f, J, k)
                     xk[b] = 0.0
         basis[k] = -1 - k
     return True
@@ -221,40 +222,16 @@ def solve(X, S, rhs, dx, ds, basis, J, K, A, psi, max_pivots, pivot_tol, check_t
         b = basis[i]
         if b >= 0:
             q[b] = max(rhs[i], 0.0)
-    sq = 0.0
-    for j in range(J):
-        sq += q[j]
-    sr = 0.0
-    for k in range(K):
-        r[k] = max(ds[k], 0.0)
-        sr += r[k]
-    if not (sq > 0 and sr > 0):
-        return CHECK_FAILED, np.nan, pivots
-    for j in range(J):
-        q[j] /= sq
-    for k in range(K):
-        r[k] /= sr
-    upper = -np.inf
-    value = 0.0
     lo, hi = np.inf, -np.inf
     for k in range(K):
-        s = 0.0
         for j in range(J):
             a = A[j, k] + psi[k]
-            s += q[j] * A[j, k]
             lo = min(lo, a)
             hi = max(hi, a)
-        upper = max(upper, s + psi[k])
-        value += (s + psi[k]) * r[k]
-    lower = np.inf
-    for j in range(J):
-        s = 0.0
-        for k in range(K):
-            s += (A[j, k] + psi[k]) * r[k]
-        lower = min(lower, s)
-    if upper - lower > check_tol * max(hi - lo, abs(value)):
-        return CHECK_FAILED, value, pivots
-    return OPTIMAL, value, pivots
+    for k in range(K):
+        r[k] = max(ds[k], 0.0)
+    status, value = _checked(A, psi, q, r, hi - lo, check_tol)
+    return status, value, pivots
 
 
 class Tableau:
