@@ -1,7 +1,7 @@
 """The learner node killed at random moments: every demonstration it accepted is back after the
 restart, the state always loads, no process of the node is left, no traceback.
 
-A process test over DDS on localhost (domain 64; learner node tests use 50-69). This process
+A process test over DDS on localhost (domains 62-64; learner node tests use 50-69). This process
 streams short demonstrations to ``python -m aioc_ros.nodes.learner`` and SIGKILLs it at a random
 moment after streaming starts: while frames arrive, while an update runs (in the update process
 with ``update_method: lp``, in the learning thread with ``subgradient``), while the journal or
@@ -271,7 +271,7 @@ def test_twenty_sigkills_at_random_moments_lose_nothing(tmp_path):
 def test_sigint_and_sigterm_while_learning_exit_cleanly(tmp_path, sig):
     """Stopped while demonstrations stream in, updates run (in the update process), the journal
     and the model are written and plans are solved: exit 0, no traceback, no process left."""
-    domain = 65 if sig == signal.SIGINT else 66
+    domain = 62 if sig == signal.SIGINT else 63     # (64: the module's other test; 66: flood)
     state = tmp_path / 'learner.npz'
     log = tmp_path / 'learner.log'
     operator = _Operator(domain)
