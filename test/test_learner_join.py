@@ -3,14 +3,14 @@
 A bag's messages, deserialized by rclpy as a subscription delivers them, go through the learner
 node's camera port callbacks (in-process node, configured, not active: demonstrations are cut
 and journaled, nothing is learned). The journal then holds what
-:func:`aioc_ros.online.demonstrations.demonstrations_from_bag` (the offline replay's path) cuts
+:func:`aioc_ros.online.bag_input.demonstrations_from_bag` (the offline replay's path) cuts
 from the same bag: equal arrays, also when the two frame topics arrive interleaved otherwise.
 """
 import numpy as np
 import pytest
 
 from aioc_ros.data.bags import iter_raw, read_sequences, write_sequences
-from aioc_ros.online.demonstrations import demonstrations_from_bag
+from aioc_ros.online.bag_input import demonstrations_from_bag
 from aioc_ros.online.journal import Journal, journal_folder
 
 import rclpy  # noqa: F401  (ros/dev extras, installed by test.sh: missing, it fails, not skips)

@@ -10,8 +10,8 @@ from aioc_ros.data.bags import (GAME_STATE_TOPIC, OPERATOR_TOPIC, camera_inputs,
                                 read_sequences, write_sequences)
 from aioc_ros.data.basketball import simulate_dataset
 from aioc_ros.online import LearnerConfig, OnlineAIOC, OnlineTaskAIOC, TaskLearnerConfig
-from aioc_ros.online.demonstrations import demonstrations_from_bag, stamp_seconds
-from aioc_ros.online.task_demonstrations import feed_navigation_bag
+from aioc_ros.online.bag_input import demonstrations_from_bag, stamp_seconds
+from aioc_ros.online.bag_input import feed_navigation_bag
 
 
 @pytest.fixture(scope='module')

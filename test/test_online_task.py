@@ -409,6 +409,8 @@ def test_task_fit_job_resumes_its_lp_and_prices_at_most_price_limit_per_round(ba
     _, _, train, _ = bags
     task, seqs = train.task, list(train.sequences)
     kw = dict(price_limit=2, details=True)
+    # A fit without a token keeps nothing to continue, so the cold reference comes first.
+    cold = up.task_fit_job(task, seqs[:5], 1.0, 300)
     first = up.task_fit_job(task, seqs[:4], 1.0, 300, 'token-a', [0, 1, 2, 3], **kw)[4]
     w, rounds, _, _, d = up.task_fit_job(task, seqs[:5], 1.0, 300, 'token-a',
                                          [0, 1, 2, 3, 4], **kw)
@@ -416,7 +418,6 @@ def test_task_fit_job_resumes_its_lp_and_prices_at_most_price_limit_per_round(ba
     assert d['resumed'] and d['joined'] == 1 and d['left'] == 0 and d['converged']
     assert d['priced'] <= 2 * rounds + 5            # its rounds, then one certifying pricing
     demos = [task.demonstration(s) for s in seqs[:5]]
-    cold = up.task_fit_job(task, seqs[:5], 1.0, 300)            # no token: a cold fit
     assert objective(demos, w) == pytest.approx(objective(demos, cold[0]), abs=1e-6)
     # The oldest leaves, and another token (a new task object) starts cold.
     d = up.task_fit_job(task, seqs[1:5], 1.0, 300, 'token-a', [1, 2, 3, 4], **kw)[4]

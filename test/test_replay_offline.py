@@ -13,6 +13,7 @@ from aioc_ros.data.basketball import simulate_dataset
 from aioc_ros.baselines import regression as reg
 from aioc_ros.experiments.replay import (baselines, learner_camera_limits, learner_config,
                                         run_offline, stamped_sequences)
+from aioc_ros.tasks import camera
 
 NODE = 'Adv_SL (online node)'
 
@@ -27,6 +28,9 @@ def test_offline_replay_on_small_bags_writes_everything_and_plans_every_sixth_fr
     run = summary.pop('_run')
     settings = summary.pop('_settings')
     per_sequence = summary.pop('_sequences')
+    weights = summary.pop('_weights')            # the learned w the job prints
+    assert len(weights) == len(camera.FEATURE_NAMES) and np.all(np.isfinite(weights))
+    assert np.any(np.asarray(weights) != 0)
     assert settings['settings/game_state_window'] == 30
     assert settings['settings/game_state_window/source'] == 'fixed'
     frames = len(seqs[3])

@@ -62,7 +62,7 @@ def feed_training(online, path: os.PathLike | str) -> List:
     """Every message of a training bag into ``online`` (an OnlineTaskAIOC) in bag order, the
     receive time being the bag's stamp; each finished demonstration is journaled and learned
     before the next message is delivered. Returns the update reports."""
-    from ..online.task_demonstrations import feed_navigation_bag
+    from ..online.bag_input import feed_navigation_bag
 
     reports = []
     recv = 0.0

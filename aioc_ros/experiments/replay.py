@@ -48,7 +48,7 @@ import numpy as np
 from ..baselines import regression as reg
 from ..data.bags import OPERATOR_TOPIC, iter_raw, read_demonstrations, read_sequences
 from ..data.sequences import CameraSequence
-from ..online.demonstrations import feed_camera_bag
+from ..online.bag_input import feed_camera_bag
 from ..online.journal import journal_folder
 from ..tasks import camera
 from ..nodes.background import BackgroundNode
@@ -404,7 +404,7 @@ def run_offline(out: Path, *, learner_params: Optional[dict] = None, tick_offset
     this process: deterministic, no DDS, no timing.
 
     The bags' messages arrive at their bag times, as the node's camera port takes them
-    (:func:`~aioc_ros.online.demonstrations.feed_camera_bag`); training learns w once
+    (:func:`~aioc_ros.online.bag_input.feed_camera_bag`); training learns w once
     over the whole set (what the node's last update does); on the test bag a control tick
     follows every ``frame_rate / control_rate``-th frame, from frame ``tick_offset`` of the
     stream, and answers that frame. The evaluation is the DDS run's.

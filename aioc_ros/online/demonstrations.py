@@ -4,7 +4,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import replace
-from typing import Callable, Optional, Tuple
+from typing import Optional, Tuple
 
 import numpy as np
 
@@ -270,53 +270,3 @@ def node_demonstration(seq: CameraSequence, learner_options: dict, window: int) 
     if window > 1:
         seq = replace(seq, game_state=camera.window_mean(seq.game_state, window))
     return camera.demonstration_from_sequence(seq, learner_options, with_start=True)
-
-
-def feed_camera_bag(online, path, after: Optional[Callable] = None) -> int:
-    """Every camera message of the bag at ``path`` into ``online`` (an :class:`OnlineAIOC`, or
-    anything with its ``on_game_state``, ``on_operator`` and ``on_marker``), in bag order, each
-    received at its bag time: what the learner node's camera port does with the same messages,
-    converted the same way (header stamps as ``sec + nanosec 1e-9`` s, the pan's radians by
-    ``math.degrees``), without DDS. ``after(message, recv)`` runs after each message (the
-    offline replay ticks its control there). Returns the number of messages fed.
-
-    This is the one path from a bag's messages to demonstrations outside the node:
-    :func:`demonstrations_from_bag` and the offline replays use it.
-    """
-    from ..data.bags import (GAME_STATE_TOPIC, LEGACY_GAME_STATE_TOPIC, OPERATOR_TOPIC,
-                             camera_inputs)
-    n = 0
-    for m in camera_inputs(path):
-        recv = stamp_seconds(m.timestamp_ns)
-        if m.topic == GAME_STATE_TOPIC:
-            online.on_game_state(m.value, recv, recv, stamp_seconds(m.stamp_ns))
-        elif m.topic == LEGACY_GAME_STATE_TOPIC:
-            online.on_game_state(m.value, recv, recv)
-        elif m.topic == OPERATOR_TOPIC:
-            online.on_operator(stamp_seconds(m.stamp_ns), math.degrees(m.value), recv)
-        else:
-            online.on_marker(m.value, recv)
-        n += 1
-        if after is not None:
-            after(m, recv)
-    return n
-
-
-def stamp_seconds(ns: int) -> float:
-    """Seconds of a stamp in nanoseconds, computed as the node computes a header's
-    (``msg_adapters.stamp_to_seconds``: ``sec + nanosec * 1e-9``), so both give the same float."""
-    return int(ns) // 1_000_000_000 + (int(ns) % 1_000_000_000) * 1e-9
-
-
-def demonstrations_from_bag(path, config: Optional[LearnerConfig] = None) -> list:
-    """The demonstrations (:class:`CameraSequence`) the learner node cuts from the bag at
-    ``path`` with ``config`` (default: LearnerConfig()): :func:`feed_camera_bag` into an
-    :class:`~aioc_ros.online.OnlineAIOC`, then everything closed."""
-    from dataclasses import replace as _replace
-    from .facade import OnlineAIOC
-    online = OnlineAIOC(_replace(config or LearnerConfig(), learn=False))
-    try:
-        feed_camera_bag(online, path)
-        return online.finished_sequences(float('inf'))
-    finally:
-        online.close()

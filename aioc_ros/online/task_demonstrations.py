@@ -19,7 +19,7 @@ from __future__ import annotations
 import bisect
 import math
 from collections import deque
-from typing import Any, Callable, Optional
+from typing import Any, Optional
 
 import numpy as np
 
@@ -261,27 +261,3 @@ class TaskDemonstrationSet(SequenceCutter):
             self.rejections.add('demonstration', 'invalid')
             return None
         return seq
-
-
-def feed_navigation_bag(online, path, after: Optional[Callable] = None) -> int:
-    """Every message of a navigation bag into ``online`` (an
-    :class:`~aioc_ros.online.OnlineTaskAIOC`) in bag order, each received at its bag time, as
-    the learner node's navigation port hands them over (setting inputs with their header
-    stamps, the terrain without). ``after(message, recv)`` runs after each message. Returns
-    the number of messages fed: the one path from a navigation bag to demonstrations outside
-    the node (the offline replay's)."""
-    from ..data.navigation_bags import MARKER_TOPIC, POSE_TOPIC, navigation_messages
-    n = 0
-    for m in navigation_messages(path):
-        recv = m.timestamp_ns * 1e-9
-        if m.topic == MARKER_TOPIC:
-            online.on_marker(m.value, recv)
-        elif m.topic == POSE_TOPIC:
-            stamp, xy = m.value
-            online.on_frame(stamp, np.asarray(xy, float), recv)
-        else:
-            online.on_setting(m.input, m.value, recv, m.stamp or None)
-        n += 1
-        if after is not None:
-            after(m, recv)
-    return n
