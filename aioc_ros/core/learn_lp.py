@@ -26,7 +26,7 @@ from __future__ import annotations
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import List, Optional, Sequence, Union
+from typing import Callable, List, Optional, Sequence, Union
 
 import highspy
 import numpy as np
@@ -116,7 +116,8 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
            resume: Optional[LPState] = None, price_limit: Optional[int] = None,
            certify: bool = True, time_limit: Optional[float] = None,
            stabilisation: Optional[str] = 'box', trust_radius: float = 0.1,
-           smoothing: float = 0.5) -> FitResult:
+           smoothing: float = 0.5,
+           callback: Optional[Callable[[LPState], None]] = None) -> FitResult:
     """Fit w by solving the constrained game of Definition 3 directly as one LP.
 
     Parameters
@@ -211,6 +212,11 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         four rewards per task ((T, S) arrays, or T x r factors on low-rank sets). 0: off. Default 0.5 (``bench_fit_stabilisation.py``: the
         camera fit's gap after 60 rounds 0.057 instead of 0.154; the grid and navigation fits
         converge before it starts).
+    callback
+        ``callback(lp_state)`` after each round that does not end the fit (the LP then holds
+        what that round priced in; each task's strategy sets are ``lp_state.tasks[n].sets``,
+        in the order of ``demonstrations``): to save a fit's progress (the node's update
+        checkpoints, online/update_process.py). It must not change the state.
 
     Returns a :class:`FitResult` whose ``objective`` is the LP optimum, equal to ``min F(w)``
     over the box at convergence, and whose ``feature_gap`` is
@@ -525,6 +531,8 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         if ftol > 0 and len(recent) > patience and max(recent) - min(recent) <= ftol * scale:
             message = f'objective moved less than ftol for {patience} rounds (not proven optimal)'
             break
+        if callback is not None:
+            callback(state)
     if bar is not None:
         bar.close()
     lower, upper, w_eval = bounds_now() if x is not None else (np.nan, np.nan, w)
