@@ -19,6 +19,7 @@ from .rejections import Rejections
 from .persistence import JournaledLearning, margin_status
 from .store import Model, StateStore
 from .tracker import CameraTracker
+from .update_process import checkpoint_file
 
 
 @dataclass(frozen=True)
@@ -47,6 +48,7 @@ class OnlineAIOC(JournaledLearning):
         self.tracker = CameraTracker(config)
         self.planner = RecedingHorizonPlanner(config)
         self._init_persistence(state_file)
+        self.learner.fit_checkpoint = checkpoint_file(state_file) if state_file else None
         self.last_plan: Optional[Plan] = None
         self.solver_failures = 0
         self.superseded_plans = 0      # solved across a sequence start, not published

@@ -97,6 +97,9 @@ class OnlineLearner(ScheduledLearning, UpdateProcessClient):
         self._lock = threading.Lock()      # guards weights for readers on other threads
         self._init_update_process()
         self.forecast: GameForecast = hold_forecast(config.horizon)
+        # Where the one-LP fits save their progress (update_process.FitCheckpoint; the
+        # facade puts it next to the model file): a fit cut short by a kill resumes there.
+        self.fit_checkpoint: Optional[str] = None
 
     def in_force(self) -> dict:
         """game_state_window, lp_bound and forecast in use (config.resolve of the settings)."""
@@ -272,13 +275,14 @@ class OnlineLearner(ScheduledLearning, UpdateProcessClient):
         pricing at most NODE_PRICE_LIMIT demonstrations in each of its lp_max_iter rounds, so
         its work stays bounded however large the set grows (plus one pricing of every
         demonstration: the report's max_gap is the certified gap of the w it returns). Rounds
-        are its only budget: its w is a function of the demonstrations and the settings.
+        are its only budget: its w is a function of the demonstrations and the settings (to
+        the tolerance of FitCheckpoint when a kill cut the fit short and it resumed).
         """
         c = self.config
         n = len(self.sequences)
         use = c.resolve(settings)
         job = functools.partial(fit_lp_job, stabilised=True, price_limit=NODE_PRICE_LIMIT,
-                                details=True)
+                                details=True, checkpoint=self.fit_checkpoint)
         w, iterations, objective, gradient_norm, info = self._in_process(
             job, list(self.sequences), c.learner_options(), use['game_state_window'],
             use['lp_bound'], c.lp_max_iter)

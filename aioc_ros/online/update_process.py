@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import json
 import multiprocessing
 import os
 import signal
 import sys
 import threading
 import time
+import zipfile
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Callable, Optional, Sequence
@@ -37,7 +39,7 @@ def fit_lp_job(sequences: Sequence[CameraSequence], learner_options: dict, windo
                bound: float, max_iter: int, *, resume: bool = False,
                price_limit: Optional[int] = None, certify_every: int = 1,
                time_limit: Optional[float] = None, details: bool = False,
-               stabilised: Optional[bool] = None) -> tuple:
+               stabilised: Optional[bool] = None, checkpoint: Optional[str] = None) -> tuple:
     """One one-LP fit of the camera learner (run in the update process):
     ``(w, rounds, objective, |g|)``, and a dict of what it did as a fifth entry when
     ``details``.
@@ -51,6 +53,8 @@ def fit_lp_job(sequences: Sequence[CameraSequence], learner_options: dict, windo
     stabilised when resumed, plain otherwise. Selection's validation fits are plain: a changed
     fit could change what selection chooses, which was not checked on the operators. The
     node's scheduled fits pass ``stabilised=True`` without resuming.
+
+    ``checkpoint``: a file where a cold fit saves its progress (:class:`FitCheckpoint`).
     """
     key = ('camera', repr(sorted(learner_options.items())), int(window))
     plain = {} if (resume if stabilised is None else stabilised) else dict(
@@ -59,13 +63,14 @@ def fit_lp_job(sequences: Sequence[CameraSequence], learner_options: dict, windo
                        lambda i: node_demonstration(sequences[i], learner_options, window),
                        bound, max_iter, resume=resume, price_limit=price_limit,
                        certify_every=certify_every, time_limit=time_limit, details=details,
-                       **plain)
+                       checkpoint=checkpoint, **plain)
 
 
 def resumed_fit(key, ids: Sequence, build: Callable[[int], object], bound: float,
                 max_iter: int, *, resume: bool = False, price_limit: Optional[int] = None,
                 certify_every: int = 1, time_limit: Optional[float] = None,
-                details: bool = False, **fit_options) -> tuple:
+                details: bool = False, checkpoint: Optional[str] = None,
+                **fit_options) -> tuple:
     """The one-LP update of any learner (run in the update process), resumed and bounded.
 
     ``key`` names the model (a learner's embodiment and window, a task object): a
@@ -81,8 +86,13 @@ def resumed_fit(key, ids: Sequence, build: Callable[[int], object], bound: float
     certified gap) on every k-th resumed update, and always when starting cold.
     The details: ``gap`` (certified bound on F(w) - min F over the box, NaN when not
     certified), ``lower``/``upper`` (on min F / F(w)), ``resumed``, ``joined``, ``left``,
-    ``priced`` (best-response pairs), ``lp_time``, ``fit_time`` (seconds), ``converged``.
+    ``priced`` (best-response pairs), ``lp_time``, ``fit_time`` (seconds), ``converged``,
+    ``restored`` (rounds taken over from a checkpoint, 0 when none).
     ``fit_options`` go to ``fit_lp`` as they are.
+
+    ``checkpoint``: a file (next to the model file) where a cold fit saves its progress
+    after its rounds; a cold fit with the same key, demonstrations and arguments continues
+    from it with the rounds left (:class:`FitCheckpoint`). Not with ``resume``.
     """
     from ..core.learn_lp import fit_lp
     ids = list(ids)
@@ -97,22 +107,198 @@ def resumed_fit(key, ids: Sequence, build: Callable[[int], object], bound: float
     _LIVE.update(key=None, state=None, demos={})
     # One pricing thread: the update's process shares the machine with the node's control
     # (and one thread prices in a fixed order: the same w whatever the machine's load).
-    res = fit_lp(demos, bound=bound, max_iter=max_iter, resume=previous,
-                 price_limit=price_limit, certify=certify, time_limit=time_limit,
-                 **{'workers': 1, **fit_options})
+    options = dict(bound=bound, price_limit=price_limit, certify=certify,
+                   time_limit=time_limit, **{'workers': 1, **fit_options})
+    saved, restored = None, 0
+    if checkpoint is not None:
+        if resume:
+            raise ValueError('checkpoint: for cold fits only (resume continues a live LP)')
+        saved = FitCheckpoint(checkpoint, _fit_key(key, ids, max_iter, options), max_iter)
+        done = saved.result()
+        if done is not None:           # this very fit had finished before a kill
+            _LIVE.update(key=key, state=None, demos=dict(zip(ids, demos)), updates=0)
+            return done if details else done[:4]
+        previous, restored = saved.restore(demos, options)
+    res = fit_lp(demos, max_iter=max_iter - restored, resume=previous,
+                 callback=saved, **options)
     _LIVE.update(key=key, state=res.lp_state if resume else None, demos=dict(zip(ids, demos)),
                  updates=(_LIVE['updates'] + 1 if previous is not None else 1) if resume else 0)
-    out = (np.asarray(res.weights, float), int(res.iterations), float(res.objective),
-           float(res.gradient_norm))
-    if not details:
-        return out
     h = res.history
-    lower, upper = (float(b) for b in h['bounds'])
-    return out + ({'gap': float(res.gap), 'lower': lower, 'upper': upper,
-                   'resumed': previous is not None, 'joined': joined, 'left': left,
-                   'priced': int(h['priced'].sum() + h.get('certify_priced', [0])[0]),
-                   'lp_time': float(h['lp_time'].sum()), 'fit_time': float(res.fit_time),
-                   'converged': bool(res.converged)},)
+    w, (lower, upper), gap = np.asarray(res.weights, float), (float(b) for b in h['bounds']), \
+        float(res.gap)
+    if restored:
+        w, lower, upper = saved.best(w, lower, upper)
+        gap = max(upper - lower, 0.0) if np.isfinite(lower) and np.isfinite(upper) else np.nan
+    out = (w, restored + int(res.iterations), float(res.objective), float(res.gradient_norm))
+    info = {'gap': gap, 'lower': lower, 'upper': upper,
+            'resumed': previous is not None and not restored, 'joined': joined, 'left': left,
+            'priced': int(h['priced'].sum() + h.get('certify_priced', [0])[0]),
+            'lp_time': float(h['lp_time'].sum()), 'fit_time': float(res.fit_time),
+            'converged': bool(res.converged), 'restored': restored}
+    if saved is not None:
+        saved.finish(out, info)
+    return out + (info,) if details else out
+
+
+CHECKPOINT_FORMAT = 'aioc_ros.fit-checkpoint/1'
+# A checkpoint is written when the time since the last one is at least this many times what
+# the last one took: at most a fifth of a fit's time goes to its checkpoints, however large
+# its strategy sets (seconds decide only when progress is saved, never what a fit computes).
+CHECKPOINT_SPACING = 4.0
+
+
+def checkpoint_file(model_file: str) -> str:
+    """Where the node's update saves the progress of its fit: next to the model file."""
+    return os.fspath(model_file) + '.fit-checkpoint.npz'
+
+
+def _fit_key(key, ids: Sequence, max_iter: int, options: dict) -> str:
+    """What a checkpoint belongs to: the model, its demonstrations (their ids: content
+    digests), the round budget and every option of the fit."""
+    h = hashlib.blake2b(digest_size=20)
+    h.update(repr((CHECKPOINT_FORMAT, key, int(max_iter),
+                   sorted((k, repr(v)) for k, v in options.items()))).encode())
+    for g in ids:
+        h.update(g if isinstance(g, bytes) else repr(g).encode())
+        h.update(b'|')
+    return h.hexdigest()
+
+
+class _Policies:
+    """A saved policy stack, as ``fit_lp(warm_start=)`` reads a task's strategy sets."""
+
+    def __init__(self, view: np.ndarray):
+        self.view = view
+
+
+class _SavedSets:
+    """One task's saved strategies: what ``fit_lp(warm_start=)`` takes of a
+    :class:`~aioc_ros.core.game.strategy_sets.StrategySets` (its processes and policies)."""
+
+    def __init__(self, demo, adversary: np.ndarray, learner: np.ndarray):
+        self.demonstrator, self.learner = demo.demonstrator, demo.learner
+        self.adversary_policies, self.learner_policies = _Policies(adversary), _Policies(learner)
+
+    @property
+    def sizes(self) -> tuple:
+        return len(self.learner_policies.view), len(self.adversary_policies.view)
+
+
+class FitCheckpoint:
+    """The progress of one cold one-LP fit in a file, so that a fit cut short by a kill
+    continues where it was (``fit_lp(callback=self)`` saves it after its rounds).
+
+    Saved, atomically (:func:`~aioc_ros.online.store.atomic_savez`): the fit's key
+    (:func:`_fit_key`), the rounds done, each task's strategy sets (the LP's columns and
+    rows: its adversary and learner policies) and the stabilisation's centre, box radius,
+    certified bounds and pricing rotation; once the fit has finished, its result instead.
+    A restart that makes the same fit takes the result, or rebuilds the LP from the saved
+    policies and runs the rounds left. The resumed fit is not bit-for-bit the uninterrupted
+    one: the LP is re-solved from a cold basis (another optimal vertex where it is
+    degenerate), the smoothing's tail detection and the tasks' deletion memory start afresh.
+    The restored centre and bounds are certificates of these demonstrations, so the resumed
+    fit returns a w whose certified upper bound on F is at most the one saved. A file that
+    does not read, or of another fit, is ignored (and overwritten by this fit's progress).
+    """
+
+    def __init__(self, path: str, key: str, max_iter: int):
+        self.path, self.key, self.max_iter = os.fspath(path), key, int(max_iter)
+        self.rounds = 0                  # rounds done (restored ones included)
+        self.saves = 0
+        self.saved_bounds = None         # (best lower, centre's upper, centre) restored
+        self._last_end = time.perf_counter()
+        self._last_cost = 0.0
+        self._arrays = self._read()
+
+    def _read(self) -> Optional[dict]:
+        try:
+            with np.load(self.path, allow_pickle=False) as z:
+                if str(z['format']) != CHECKPOINT_FORMAT or str(z['key']) != self.key:
+                    return None
+                return {k: z[k] for k in z.files}
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+            return None           # none, or a foreign or torn file
+
+    def result(self) -> Optional[tuple]:
+        """``(w, rounds, objective, |g|, details)`` of this fit when it had finished."""
+        a = self._arrays
+        if a is None or not bool(a['done']):
+            return None
+        info = json.loads(str(a['info']))
+        return (np.asarray(a['w'], float), int(a['rounds']), float(a['objective']),
+                float(a['gradient_norm']), info)
+
+    def restore(self, demos: Sequence, options: dict):
+        """``(lp_state, rounds)`` to continue from: the saved strategy sets in a new LP with
+        the saved stabilisation state; ``(None, 0)`` without a usable checkpoint."""
+        from ..core.learn_lp import fit_lp
+        a = self._arrays
+        if a is None or int(a['n']) != len(demos) or not 0 < int(a['rounds']) < self.max_iter:
+            return None, 0
+        sets = [_SavedSets(d, a[f'adversary_{n}'], a[f'learner_{n}'])
+                for n, d in enumerate(demos)]
+        try:
+            # A fit of no rounds builds the LP of the saved policies (fit_lp's warm start).
+            state = fit_lp(demos, warm_start=sets, max_iter=0,
+                           **{**options, 'certify': False}).lp_state
+        except ValueError:               # policies of other processes: start cold
+            return None, 0
+        # The box where it was. Its bounds are not given to the LP state: the smoothing
+        # keeps, per task, the rewards at the best bounds, which are not saved; the fit finds
+        # its own, and :meth:`best` adds the saved ones to its result.
+        state.center = np.asarray(a['center'], float).copy()
+        state.radius, state.rotation = float(a['radius']), int(a['rotation'])
+        self.rounds = int(a['rounds'])
+        self.saved_bounds = (float(a['best_lower']), float(a['center_upper']), state.center.copy())
+        return state, self.rounds
+
+    def best(self, w: np.ndarray, lower: float, upper: float) -> tuple:
+        """``(w, lower, upper)`` of a restored fit with the saved certificates: the best
+        lower bound on min F of both parts, and the saved centre when its certified upper
+        bound on F is lower than the resumed fit's (as the uninterrupted fit returns its
+        best certified centre)."""
+        if self.saved_bounds is None:
+            return w, lower, upper
+        saved_lower, saved_upper, center = self.saved_bounds
+        lower = max(lower, saved_lower) if np.isfinite(lower) else saved_lower
+        if saved_upper < upper or not np.isfinite(upper):
+            w, upper = center, saved_upper
+        return w, lower, upper
+
+    def __call__(self, state) -> None:
+        """After a round of the fit (``fit_lp(callback=)``): saved when it is due."""
+        self.rounds += 1
+        now = time.perf_counter()
+        # (Not after the last round: only the certification is left, and a restored fit
+        # needs a round to re-solve its LP.)
+        if self.rounds >= self.max_iter or now - self._last_end < CHECKPOINT_SPACING * self._last_cost:
+            return
+        arrays = {f'adversary_{n}': np.array(t.sets.adversary_policies.view)
+                  for n, t in enumerate(state.tasks)}
+        arrays.update({f'learner_{n}': np.array(t.sets.learner_policies.view)
+                       for n, t in enumerate(state.tasks)})
+        center = state.center if state.center is not None else np.zeros(state.n_features)
+        self._save(done=False, n=len(state.tasks), center=center,
+                   center_upper=state.center_upper, best_lower=state.best_lower,
+                   radius=state.radius, rotation=state.rotation, **arrays)
+        self._last_cost = time.perf_counter() - now
+        self._last_end = time.perf_counter()
+
+    def finish(self, out: tuple, info: dict) -> None:
+        """The fit's result, kept until another fit's progress replaces it: a kill between
+        the fit's end and the model's save costs nothing."""
+        w, rounds, objective, gnorm = out
+        self._save(done=True, w=w, rounds=rounds, objective=objective, gradient_norm=gnorm,
+                   info=json.dumps(info))
+
+    def _save(self, **arrays) -> None:
+        from .store import atomic_savez
+        arrays.setdefault('rounds', self.rounds)
+        try:
+            atomic_savez(self.path, format=CHECKPOINT_FORMAT, key=self.key, **arrays)
+        except OSError:          # a full disk: the fit goes on, only its progress is not kept
+            return
+        self.saves += 1
 
 
 def _digest(seq: CameraSequence) -> bytes:
