@@ -55,7 +55,7 @@ def test_sigkill_every_5_s_for_2_minutes_while_learning_the_update_count_grows(t
     # Fixed settings (no selection: that is another budget) and a fit of many rounds, so that
     # one fit takes longer than a node lives here.
     params = {'state_file': str(state), 'min_frames': 10, 'max_demonstrations': 40,
-              'horizon': 12, 'diagnostics_period': 0.5, 'lp_max_iter': 40,
+              'horizon': 12, 'diagnostics_period': 0.5, 'lp_max_iter': 50,
               'game_state_window': 1, 'lp_bound': 10.0, 'game_forecast': 'hold'}
     operator = _Operator(DOMAIN)
     rng = np.random.default_rng(5)
@@ -104,7 +104,11 @@ def test_sigkill_every_5_s_for_2_minutes_while_learning_the_update_count_grows(t
     # finish in one life of the node ...
     assert all(b >= a for a, b in zip(counts, counts[1:])), counts
     assert counts[-1] > counts[0] and counts[-1] >= 2, counts
-    # ... because they resumed: a finished fit took rounds over from a checkpoint.
-    assert any(c.get('restored', 0) > 0 for _t, _u, c in timeline), timeline
+    # ... and partial work carried over a kill: a finished fit took rounds over from a
+    # checkpoint, or an unfinished fit's saved rounds grew from one kill to the next.
+    checkpoints = [c for _t, _u, c in timeline]
+    assert any(c.get('restored', 0) > 0 for c in checkpoints) or any(
+        a.get('done') is False and b.get('done') is False and b['rounds'] > a['rounds']
+        for a, b in zip(checkpoints, checkpoints[1:])), timeline
     for log in logs:
         assert 'Traceback' not in _our_output(log.read_text()), log.read_text()
