@@ -82,7 +82,7 @@ setup(
         # Tasks the learner node can drive (aioc_ros.tasks.base.get_task); third-party
         # packages add theirs to the same group.
         'aioc_ros.tasks': [
-            'camera = aioc_ros.tasks.camera_task:CameraTask',
+            'camera = aioc_ros.tasks.camera.task:CameraTask',
             'navigation = aioc_ros.tasks.navigation:NavigationTask',
         ],
     },

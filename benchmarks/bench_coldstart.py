@@ -27,7 +27,7 @@ t0 = time.perf_counter()
 import numpy as np
 from aioc_ros.core import solve_game
 from aioc_ros.tasks import camera
-from aioc_ros.data.sequences import CameraSequence
+from aioc_ros.tasks.camera.sequences import CameraSequence
 t1 = time.perf_counter()
 kernels = sys.argv[1]
 rng = np.random.default_rng(0)

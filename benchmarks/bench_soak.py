@@ -36,7 +36,7 @@ import psutil
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from aioc_ros.data.sequences import CameraSequence  # noqa: E402
+from aioc_ros.tasks.camera.sequences import CameraSequence  # noqa: E402
 from aioc_ros.online import LearnerConfig, OnlineAIOC  # noqa: E402
 
 FR = 60.0

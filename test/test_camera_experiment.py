@@ -88,7 +88,7 @@ def test_full_run_adv_sl_beats_ls(tmp_path):
 
 def _short(n=4, frames=90, seed=0):
     from aioc_ros.data.basketball import simulate_dataset
-    from aioc_ros.data.sequences import CameraSequence
+    from aioc_ros.tasks.camera.sequences import CameraSequence
     return [CameraSequence(s.game_state[:frames], s.pan_deg[:frames], s.rate_hz, s.name)
             for s in simulate_dataset(n, seed=seed, min_length=300, mean_length=300)]
 
@@ -169,7 +169,7 @@ def test_selection_reports_the_chosen_settings(tmp_path):
 
 def test_bag_dir_errors_say_what_is_wrong(tmp_path, capsys):
     from aioc_ros.data.bags import write_sequences
-    from aioc_ros.data.sequences import CameraSequence
+    from aioc_ros.tasks.camera.sequences import CameraSequence
     seqs = _short(3)
     write_sequences(tmp_path / 'basketball_train', seqs[:1])
     write_sequences(tmp_path / 'basketball_test', seqs[2:])

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from aioc_ros.baselines import regression as reg
-from aioc_ros.data.sequences import CameraSequence
+from aioc_ros.tasks.camera.sequences import CameraSequence
 
 
 def _linear_sequences(n=4, T=60, seed=0, noise=0.0):

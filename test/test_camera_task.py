@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from aioc_ros.core import solve_game
-from aioc_ros.data.sequences import CameraSequence
+from aioc_ros.tasks.camera.sequences import CameraSequence
 from aioc_ros.tasks import camera as cam
 
 

@@ -4,7 +4,7 @@ import pytest
 
 from aioc_ros.data import bags
 from aioc_ros.data.bags import BagError, iter_raw, read_demonstrations, write_sequences
-from aioc_ros.data.sequences import CameraSequence
+from aioc_ros.tasks.camera.sequences import CameraSequence
 
 
 def _seqs(n=3, frames=20, width=14, seed=0):

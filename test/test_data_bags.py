@@ -8,7 +8,7 @@ from aioc_ros.data import bags
 from aioc_ros.data.bags import (BagError, bag_info, iter_raw, read_sequences,
                                 write_sequences)
 from aioc_ros.data.basketball import simulate_dataset
-from aioc_ros.data.sequences import CameraSequence
+from aioc_ros.tasks.camera.sequences import CameraSequence
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -15,7 +15,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
 import msg_adapters as ma
-from aioc_ros.data.sequences import CameraSequence
+from aioc_ros.tasks.camera.sequences import CameraSequence
 from aioc_ros.experiments.replay import wait_until
 from aioc_ros.nodes.learner import QOS_LATCHED, QOS_OUTPUT, STATUS_NAME
 

@@ -5,7 +5,7 @@ import signal
 import numpy as np
 import pytest
 
-from aioc_ros.data.sequences import CameraSequence
+from aioc_ros.tasks.camera.sequences import CameraSequence
 from aioc_ros.online import (LearnerConfig, OnlineAIOC, Plan, RecedingHorizonPlanner,
                              StateStore)
 from aioc_ros.tasks import camera

@@ -5,7 +5,7 @@ within validation noise go to the more regularised candidate."""
 import numpy as np
 import pytest
 
-from aioc_ros.data.sequences import CameraSequence
+from aioc_ros.tasks.camera.sequences import CameraSequence
 from aioc_ros.online import LearnerConfig, OnlineAIOC, OnlineTaskAIOC, TaskLearnerConfig
 from aioc_ros.online.schedule import choice_count, ladder
 from aioc_ros.online.validation import (Selection, choose_coordinatewise, paired_difference)

@@ -3,7 +3,7 @@ fixed number, and the chosen settings through restarts and diagnostics."""
 import numpy as np
 import pytest
 
-from aioc_ros.data.sequences import CameraSequence
+from aioc_ros.tasks.camera.sequences import CameraSequence
 from aioc_ros.online import LearnerConfig, OnlineAIOC
 from aioc_ros.online.config import UNSELECTED
 from aioc_ros.online.planner import RecedingHorizonPlanner

@@ -356,7 +356,7 @@ def test_corrupt_entries_are_set_aside_and_another_tasks_files_refused(bags, tmp
 
 
 def _camera_sequence():
-    from aioc_ros.data.sequences import CameraSequence
+    from aioc_ros.tasks.camera.sequences import CameraSequence
     return CameraSequence(np.zeros((3, 14)), np.zeros(3), rate_hz=60.0, name='cam')
 
 

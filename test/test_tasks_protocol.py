@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from aioc_ros.core import solve_game
-from aioc_ros.data.sequences import CameraSequence
+from aioc_ros.tasks.camera.sequences import CameraSequence
 from aioc_ros.tasks import base
 from aioc_ros.tasks.base import (DemonstrationSequence, Task, TaskInputError, available_tasks,
                                  get_task, make_task, mode_rollout)
-from aioc_ros.tasks.camera_task import CameraTask
+from aioc_ros.tasks.camera.task import CameraTask
 from aioc_ros.tasks.navigation import NavigationTask
 
 

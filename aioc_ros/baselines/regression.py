@@ -20,7 +20,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from ..data.sequences import PAN_MAX_DEG, PAN_MIN_DEG, CameraSequence
+from ..tasks.camera.sequences import PAN_MAX_DEG, PAN_MIN_DEG, CameraSequence
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,7 @@ from typing import Any, Iterable, Iterator, NamedTuple, Optional, Sequence
 
 import numpy as np
 
-from aioc_ros.data.sequences import (FRAME_RATE_HZ, N_GAME_FEATURES, PAN_MAX_DEG, PAN_MIN_DEG,
+from aioc_ros.tasks.camera.sequences import (FRAME_RATE_HZ, N_GAME_FEATURES, PAN_MAX_DEG, PAN_MIN_DEG,
                                      CameraSequence)
 
 GAME_STATE_TOPIC = '/game/presence'            # stamped (JointState)

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from aioc_ros.data.sequences import (FRAME_RATE_HZ, N_GAME_FEATURES, PAN_MAX_DEG, PAN_MIN_DEG,
+from aioc_ros.tasks.camera.sequences import (FRAME_RATE_HZ, N_GAME_FEATURES, PAN_MAX_DEG, PAN_MIN_DEG,
                                      CameraSequence)
 
 # Court geometry in metres (a high-school court is 25.6 x 15.2 m; a round 28 x 15 keeps the

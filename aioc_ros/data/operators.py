@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from aioc_ros.data.basketball import GameParams, OperatorParams, simulate_dataset
-from aioc_ros.data.sequences import CameraSequence
+from aioc_ros.tasks.camera.sequences import CameraSequence
 
 
 @dataclass(frozen=True)

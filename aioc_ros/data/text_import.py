@@ -22,7 +22,7 @@ from typing import Sequence
 
 import numpy as np
 
-from aioc_ros.data.sequences import FRAME_RATE_HZ, PAN_MAX_DEG, PAN_MIN_DEG, CameraSequence
+from aioc_ros.tasks.camera.sequences import FRAME_RATE_HZ, PAN_MAX_DEG, PAN_MIN_DEG, CameraSequence
 
 
 class TextFormatError(ValueError):

@@ -46,7 +46,7 @@ import numpy as np
 
 from ..baselines import regression as reg
 from ..core import fit, fit_lp, predict
-from ..data.sequences import CameraSequence
+from ..tasks.camera.sequences import CameraSequence
 from ..tasks import camera as cam
 from ..online.validation import (RULES, SCHEMES, Selection, choose, choose_coordinatewise,
                                  format_params, grid)

@@ -47,7 +47,7 @@ import numpy as np
 
 from ..baselines import regression as reg
 from ..data.bags import OPERATOR_TOPIC, iter_raw, read_demonstrations, read_sequences
-from ..data.sequences import CameraSequence
+from ..tasks.camera.sequences import CameraSequence
 from ..online.bag_input import feed_camera_bag
 from ..online.journal import journal_folder
 from ..tasks import camera

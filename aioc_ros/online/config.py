@@ -4,7 +4,7 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 from typing import Optional, Union
 
-from ..data.sequences import PAN_MAX_DEG, PAN_MIN_DEG
+from ..tasks.camera.sequences import PAN_MAX_DEG, PAN_MIN_DEG
 from ..tasks import camera
 
 AUTO = 'auto'

@@ -9,7 +9,7 @@ from typing import Optional, Tuple
 import numpy as np
 
 from ..core import Demonstration
-from ..data.sequences import CameraSequence, N_GAME_FEATURES, PAN_MAX_DEG, PAN_MIN_DEG
+from ..tasks.camera.sequences import CameraSequence, N_GAME_FEATURES, PAN_MAX_DEG, PAN_MIN_DEG
 from ..tasks import camera
 from .config import LearnerConfig
 from .cutting import OpenSequence, SequenceCutter

@@ -10,7 +10,7 @@ from typing import Optional
 
 import numpy as np
 
-from ..data.sequences import PAN_MAX_DEG, PAN_MIN_DEG
+from ..tasks.camera.sequences import PAN_MAX_DEG, PAN_MIN_DEG
 from .config import SELECTABLE, LearnerConfig
 from .demonstrations import DemonstrationSet
 from .learner import OnlineLearner

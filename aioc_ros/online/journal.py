@@ -43,7 +43,7 @@ from typing import Dict, Iterator, List, Optional, Tuple, Union
 
 import numpy as np
 
-from ..data.sequences import CameraSequence, N_GAME_FEATURES
+from ..tasks.camera.sequences import CameraSequence, N_GAME_FEATURES
 from ..tasks import DemonstrationSequence, Task, TaskInputError
 from .store import atomic_savez, fsync_folder, read_npz, set_aside
 

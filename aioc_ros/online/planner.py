@@ -7,7 +7,7 @@ from typing import Optional
 import numpy as np
 
 from ..core import GameResult, solve_game
-from ..data.sequences import N_GAME_FEATURES
+from ..tasks.camera.sequences import N_GAME_FEATURES
 from ..tasks import camera
 from .config import LearnerConfig
 from .forecast import GameForecast

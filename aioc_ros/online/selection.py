@@ -57,7 +57,7 @@ from typing import Dict, Sequence
 
 import numpy as np
 
-from ..data.sequences import CameraSequence
+from ..tasks.camera.sequences import CameraSequence
 from ..tasks import camera
 from .config import LearnerConfig
 from .forecast import LAGS, GameForecast, fit_forecast, hold_forecast, validated_errors

@@ -12,7 +12,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from ..data.sequences import CameraSequence, N_GAME_FEATURES
+from ..tasks.camera.sequences import CameraSequence, N_GAME_FEATURES
 
 STATE_FORMAT = 'aioc_ros.online/1'      # the old single file: model and demonstration set
 MODEL_FORMAT = 'aioc_ros.model/1'

@@ -18,7 +18,7 @@ from typing import Callable, Optional, Sequence
 
 import numpy as np
 
-from ..data.sequences import CameraSequence
+from ..tasks.camera.sequences import CameraSequence
 from .demonstrations import node_demonstration
 
 

@@ -42,7 +42,7 @@ from ..core import DecisionProcess, Demonstration, Features, StateLoss
 ENTRY_POINT_GROUP = 'aioc_ros.tasks'
 # Built-ins resolve without an installed distribution (a source checkout, colcon's build dir).
 BUILTIN_TASKS = {
-    'camera': 'aioc_ros.tasks.camera_task:CameraTask',
+    'camera': 'aioc_ros.tasks.camera.task:CameraTask',
     'navigation': 'aioc_ros.tasks.navigation:NavigationTask',
 }
 

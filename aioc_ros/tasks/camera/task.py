@@ -16,10 +16,10 @@ from typing import Any, Mapping, Optional
 
 import numpy as np
 
-from ..core import DecisionProcess, Demonstration, Features, StateLoss
-from ..data.sequences import N_GAME_FEATURES, PAN_MAX_DEG, PAN_MIN_DEG, CameraSequence
-from . import camera
-from .base import (DemonstrationFrame, DemonstrationSequence, Game, PlanOutput, TaskInputError,
+from ...core import DecisionProcess, Demonstration, Features, StateLoss
+from .sequences import N_GAME_FEATURES, PAN_MAX_DEG, PAN_MIN_DEG, CameraSequence
+from . import model as camera
+from ..base import (DemonstrationFrame, DemonstrationSequence, Game, PlanOutput, TaskInputError,
                    mode_rollout, resolve_parameters)
 
 # The learner camera's parameters, named as the node's (config/learner.yaml). The window

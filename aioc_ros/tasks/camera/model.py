@@ -36,8 +36,8 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-from ..core import DecisionProcess, Demonstration, ProductFeatures, StateLoss
-from ..data.sequences import N_GAME_FEATURES, PAN_MAX_DEG, PAN_MIN_DEG, CameraSequence
+from ...core import DecisionProcess, Demonstration, ProductFeatures, StateLoss
+from .sequences import N_GAME_FEATURES, PAN_MAX_DEG, PAN_MIN_DEG, CameraSequence
 
 N_PAN = 61
 N_VELOCITY = 5
