@@ -87,21 +87,26 @@ class _Operator(BackgroundNode):
 
 
 def _journal_on_disk(folder):
-    """entry id -> (name, pan) of every entry that reads, and how many files do not
-    (read-only)."""
+    """entry id -> (name, pan) of every entry that reads, live or in the journal's archive
+    segments, and how many files do not (read-only)."""
     j = Journal(folder)
     good, bad = {}, 0
-    for f in sorted(os.listdir(folder)):
-        if re.fullmatch(r'\d{8}\.npz', f):
-            try:
-                e = j.read(int(f[:8]))
-            except ValueError:
-                bad += 1
-                continue
-            good[e.id] = (e.sequence.name, e.sequence.pan_deg)
-        elif f.startswith('.') and f.endswith('.tmp'):
+    for i in j.ids():
+        try:
+            e = j.read(i)
+        except ValueError:
+            bad += 1
+            continue
+        good[e.id] = (e.sequence.name, e.sequence.pan_deg)
+    for f in os.listdir(folder):
+        if f.startswith('.') and f.endswith('.tmp'):
             bad += 1              # a write the kill interrupted (never reported as accepted)
     return good, bad
+
+
+def _live(folder, ids):
+    """Those of ``ids`` whose entry is a live file (not archived)."""
+    return [i for i in ids if os.path.exists(os.path.join(folder, f'{i:08d}.npz'))]
 
 
 def _was_sent(pan, sent):
@@ -114,12 +119,24 @@ def _was_sent(pan, sent):
     return False
 
 
+def _learned_through(state) -> int:
+    return ModelStore(str(state)).load(camera.FEATURE_NAMES).learned_through \
+        if state.exists() else 0
+
+
+def _loaded(state, good_ids, learning_set):
+    """Entries a start reads (the journal's index, then only these): the newest
+    ``learning_set`` and every one the saved model has not learned."""
+    learned = _learned_through(state)
+    ids = sorted(good_ids)
+    return len(set(ids[-learning_set:]) | {i for i in ids if i > learned})
+
+
 def _pending(state, good_ids, learning_set):
     """Entries the saved model has not learned that the restart must relearn: those among the
     newest ``learning_set`` (max_demonstrations; older ones leave the learning set by the
     documented drop policy and stay in the journal)."""
-    learned = ModelStore(str(state)).load(camera.FEATURE_NAMES).learned_through \
-        if state.exists() else 0
+    learned = _learned_through(state)
     return sum(1 for i in sorted(good_ids)[-learning_set:] if i > learned)
 
 
@@ -151,6 +168,7 @@ def _kill_cycles(tmp_path, kills, seed):
             ids = [int(f[:8]) for f in os.listdir(folder) if re.fullmatch(r'\d{8}\.npz', f)] \
                 if os.path.isdir(folder) else []
             to_relearn = _pending(state, ids, params['max_demonstrations'])
+            to_load = _loaded(state, _live(folder, expected_good), params['max_demonstrations'])
             proc = start_learner(DOMAIN, {**params, 'update_method': method}, log)
             try:
                 assert wait_for_log(log, 'learner up', 60), log.read_text()
@@ -162,7 +180,7 @@ def _kill_cycles(tmp_path, kills, seed):
                     assert m is None or int(m.group(1)) == 0
                 else:
                     assert m, text
-                    assert int(m.group(1)) == len(expected_good), (m.group(0), cycle)
+                    assert int(m.group(1)) == to_load, (m.group(0), cycle, to_load)
                     assert int(m.group(3)) == expected_bad, (m.group(0), cycle)
                     assert int(m.group(4) or 0) == to_relearn, (m.group(0), to_relearn)
                 model_saves_cut += 'temporary file(s) of model saves' in text
