@@ -295,6 +295,9 @@ def test_player_to_learner_over_dds_commands_at_the_configured_rate(tmp_path):
 
 
 @pytest.mark.slow
+# The whole job through DDS: training settles when the schedule's choices and fits are done,
+# 8-13 minutes on two cores; the suite's 600 s per test is for everything else.
+@pytest.mark.timeout(2400)
 def test_main_job_online_learner_against_ls_c_and_ls_mi(tmp_path):
     """The whole main job (both bags, ~3 min): the node's commands vs LS_C and LS_MI online."""
     from aioc_ros.experiments.replay import run

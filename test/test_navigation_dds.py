@@ -37,6 +37,7 @@ def test_unknown_task_of_the_main_job_is_an_error(capsys):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1800)    # a whole main job on the learning schedule
 def test_navigation_job_meets_the_bar(tmp_path):
     """The issue's bar on the full job: 100 test tasks, 40 learner-only obstacles."""
     out = tmp_path / 'nav'

@@ -388,6 +388,7 @@ def test_a_small_offline_replay_learns_and_beats_a_uniform_learner(bags, tmp_pat
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1800)    # a whole main job on the learning schedule
 def test_the_offline_main_job_meets_the_bar(tmp_path):
     """The full job (100 + 100 tasks, 40 learner-only obstacles, seed 0): the node beats MMP
     and BC with paired 95% intervals below zero and is within 10% of the offline Adv."""

@@ -111,6 +111,7 @@ def test_learner_config_reads_the_yaml_and_converts_command_line_values():
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1800)    # a whole main job on the learning schedule
 @pytest.mark.parametrize('window', ['auto', 60, 1])
 def test_offline_main_job_beats_ls_c_and_ls_mi(tmp_path, window):
     """Bundled bags (~1 min each with a fixed window; 'auto' selects the settings on the
