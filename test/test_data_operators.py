@@ -16,7 +16,8 @@ def test_bundled_is_the_default_simulator():
 
 
 def test_unknown_name_lists_the_known_ones():
-    with pytest.raises(ValueError, match='known: bundled, ball_watcher, anticipator, held_out'):
+    with pytest.raises(ValueError, match='known: bundled, ball_watcher, anticipator, held_out, zone_smooth, '
+                                         'press_overshoot'):
         get_operator('nobody')
     assert operator_names()[0] == 'bundled' and len(operator_names()) >= 3
 
@@ -26,7 +27,8 @@ def test_other_models_differ_in_operator_and_game(name):
     m = get_operator(name)
     base = get_operator('bundled')
     assert m.operator.lag_s != base.operator.lag_s
-    assert m.operator.dead_band_deg != base.operator.dead_band_deg
+    # A different dead band, or none (a continuous operator).
+    assert getattr(m.operator, 'dead_band_deg', None) != base.operator.dead_band_deg
     assert m.operator.ball_weight != base.operator.ball_weight      # what it follows
     assert m.game.false_positive_rate != base.game.false_positive_rate
     assert m.game.miss_start_prob != base.game.miss_start_prob
@@ -36,6 +38,64 @@ def test_other_models_differ_in_operator_and_game(name):
         assert len(s) == len(r) and s.game_state.shape == (len(s), 14)
         assert np.all(np.abs(s.pan_deg) <= 30) and np.all(np.isfinite(s.game_state))
         assert not np.allclose(s.pan_deg, r.pan_deg)
+
+
+def _possession_changes(game, seconds: float, seed: int) -> tuple:
+    """(possession changes, players) in `seconds` of `game` at 60 Hz."""
+    sim = game.new_game(np.random.default_rng(seed), 1 / 60)
+    changes, offence = 0, sim.offence
+    for _ in range(int(seconds * 60)):
+        sim.step()
+        changes += sim.offence != offence
+        offence = sim.offence
+    return changes, sim.pos.shape[0]
+
+
+def test_games_differ_in_kind():
+    # The zone game keeps the ball at one end for long, the press swings it end to end, with
+    # four players a side.
+    zone, n_zone = _possession_changes(get_operator('zone_smooth').game, 240, 0)
+    bundled, n_bundled = _possession_changes(GameParams(), 240, 0)
+    press, n_press = _possession_changes(get_operator('press_overshoot').game, 240, 0)
+    assert zone < bundled < press
+    assert n_zone == n_bundled == 10 and n_press == 8
+    x_sum = np.mean([s.game_state.sum(axis=1).mean()
+                     for s in get_operator('press_overshoot').simulate(3)])
+    assert 0.6 < x_sum < 0.9                      # 8 players (and false positives) / 10
+
+
+def test_zone_defence_holds_its_end():
+    # In the half court every defender stands within the zone's few metres of its basket.
+    sim = get_operator('zone_smooth').game.new_game(np.random.default_rng(1), 1 / 60)
+    seen = 0
+    for _ in range(60 * 60):
+        sim.step()
+        if sim.phase == 'halfcourt' and sim.phase_time > 3.0:
+            dfn = sim._team_idx(1 - sim.offence)
+            basket = 28.0 - 1.6 if sim.offence == 0 else 1.6
+            assert np.all(np.abs(sim.pos[dfn, 0] - basket) < 10.0)
+            seen += 1
+    assert seen > 600
+
+
+def _step_response(operator) -> np.ndarray:
+    """The operator's pan after the target jumps from 0 to 20 deg, without noise."""
+    from dataclasses import replace
+    quiet = replace(operator, offset_sd_deg=0.0, jitter_sd_deg=0.0)
+    return quiet.pan(np.r_[np.zeros(30), np.full(270, 20.0)], np.random.default_rng(0))
+
+
+def test_operator_styles():
+    smooth = _step_response(get_operator('zone_smooth').operator)
+    over = _step_response(get_operator('press_overshoot').operator)
+    bundled = _step_response(OperatorParams())
+    # Smooth: starts late, never overshoots, never stops short of the target for long.
+    assert np.all(np.diff(smooth) >= -1e-12) and smooth.max() <= 20.0 + 1e-9
+    assert smooth[30 + 25] < 0.5 and abs(smooth[-1] - 20.0) < 0.5
+    # Overshoot: swings past the target (more than 20%) and comes back to it.
+    assert over.max() > 24.0 and abs(over[-1] - 20.0) < 3.0
+    # The bundled operator stops near the target (its braking rule): far less past it.
+    assert bundled.max() - 20.0 < (over.max() - 20.0) / 4
 
 
 def test_models_move_differently():

@@ -72,6 +72,11 @@ class GameParams:
     false_positive_rate: float = 0.25  # per frame (Poisson)
     position_noise_m: float = 0.3
 
+    def new_game(self, rng: np.random.Generator, dt: float) -> '_Game':
+        """A game in its first frame (man-to-man defence, 5 on 5); other game models override
+        this."""
+        return _Game(rng, self, dt)
+
 
 @dataclass(frozen=True)
 class OperatorParams:
@@ -94,18 +99,25 @@ class OperatorParams:
     offset_tau_s: float = 3.0
     jitter_sd_deg: float = 0.06       # per frame hand jitter
 
+    def pan(self, focus_deg: np.ndarray, rng: np.random.Generator,
+            rate_hz: float = FRAME_RATE_HZ) -> np.ndarray:
+        """The operator's pan following `focus_deg` (:func:`operator_pan`); other operator
+        models override this."""
+        return operator_pan(focus_deg, rng, self, rate_hz)
+
 
 def _basket_x(team: int) -> float:
     """x of the basket that `team` attacks."""
     return COURT_LENGTH_M - BASKET_INSET_M if team == 0 else BASKET_INSET_M
 
 
-def _spots(team: int, offence: bool) -> np.ndarray:
-    """(5, 2) half-court spots for `team` at the end where the offence attacks."""
+def _spots(team: int, offence: bool, formation: np.ndarray = _FORMATION) -> np.ndarray:
+    """(n, 2) half-court spots of `formation` for `team` at the end where the offence
+    attacks."""
     attack = team if offence else 1 - team
     bx = _basket_x(attack)
     toward_centre = -1.0 if attack == 0 else 1.0
-    spots = np.column_stack([bx + toward_centre * _FORMATION[:, 0], _FORMATION[:, 1]])
+    spots = np.column_stack([bx + toward_centre * formation[:, 0], formation[:, 1]])
     if not offence:
         # Defenders stand between their man's spot and the basket.
         spots = spots + 0.35 * (np.array([bx, COURT_WIDTH_M / 2]) - spots)
@@ -366,9 +378,9 @@ def simulate_sequence(rng: np.random.Generator, n_frames: int, *, name: str = ''
     n_frames = int(n_frames)
     n_burn = int(round(burn_in_s * rate_hz))
     total = n_burn + n_frames
-    sim = _Game(rng, game, 1.0 / rate_hz)
-    pos = np.empty((total, N_PLAYERS, 2))
-    vel = np.empty((total, N_PLAYERS, 2))
+    sim = game.new_game(rng, 1.0 / rate_hz)
+    pos = np.empty((total,) + sim.pos.shape)
+    vel = np.empty((total,) + sim.pos.shape)
     ball = np.empty((total, 2))
     for t in range(total):
         sim.step()
@@ -376,7 +388,7 @@ def simulate_sequence(rng: np.random.Generator, n_frames: int, *, name: str = ''
     centroid = pos.mean(axis=1) + operator.lead_s * vel.mean(axis=1)
     focus = operator.ball_weight * ball + (1 - operator.ball_weight) * centroid
     desired = np.clip(pan_toward(focus, operator.camera_distance_m), PAN_MIN_DEG, PAN_MAX_DEG)
-    pan = operator_pan(desired, rng, operator, rate_hz)
+    pan = operator.pan(desired, rng, rate_hz)
     features = presence_features(pos[:, :, 0], rng, game)
     return CameraSequence(game_state=features[n_burn:], pan_deg=pan[n_burn:], rate_hz=rate_hz,
                           name=name)
@@ -421,3 +433,263 @@ def simulate_dataset(n_sequences: int = 46, seed: int = 0, *, mean_length: int =
     return [simulate_sequence(np.random.default_rng(child), int(n), name=f'seq_{k:03d}',
                               rate_hz=rate_hz, game=game, operator=operator)
             for k, (child, n) in enumerate(zip(children, lengths))]
+
+
+# -- other games and operators ------------------------------------------------------------------
+# Models that differ from the bundled one in the game as well as in the operator, for testing
+# whether settings chosen on one data set carry over (aioc_ros/data/operators.py). Written from
+# their descriptions, not fitted to any method's result.
+
+# A 2-3 zone as (distance from the defended basket along x, y): two guards up top, two wings
+# and the centre along the baseline.
+_ZONE_2_3 = np.array([[6.0, 5.0], [6.0, 10.0], [1.8, 2.2], [1.2, 7.5], [1.8, 12.8]])
+
+
+@dataclass(frozen=True)
+class ZoneGameParams(GameParams):
+    """A slow half-court game against a 2-3 zone, where possession rarely changes.
+
+    The defence does not mark players: it holds the zone's five spots in front of its basket,
+    and the whole zone drifts slowly (low-pass, `zone_tau_s`) toward the ball, by
+    `zone_follow` of the ball's offset from the zone's centre. Few shots, few steals, many
+    offensive rebounds: a possession lasts about ten seconds, longer than most clips, so a clip
+    is mostly one half-court set with the ball swung around the perimeter. The offence's
+    players drift slowly and far around their spots (`wander_m`, `wander_tau_s`).
+    """
+
+    pass_rate: float = 1.3
+    shot_rate: float = 0.12
+    min_set_s: float = 4.0
+    steal_rate: float = 0.01
+    make_prob: float = 0.4
+    defensive_rebound_prob: float = 0.45
+    fast_break_prob: float = 0.1
+    jog_speed: float = 3.8
+    set_speed: float = 2.2
+    wander_m: float = 2.2
+    wander_tau_s: float = 3.5
+    miss_start_prob: float = 0.03      # many short occlusions (a packed zone hides players)
+    miss_end_prob: float = 0.4
+    false_positive_rate: float = 0.12
+    position_noise_m: float = 0.2
+    zone_follow: float = 0.35
+    zone_tau_s: float = 2.5
+
+    def new_game(self, rng: np.random.Generator, dt: float) -> '_ZoneGame':
+        return _ZoneGame(rng, self, dt)
+
+
+class _ZoneGame(_Game):
+    """The bundled game with a zone defence in the half court (transitions unchanged)."""
+
+    def __init__(self, rng: np.random.Generator, params: ZoneGameParams, dt: float):
+        super().__init__(rng, params, dt)
+        self.zone_shift = np.zeros(2)
+
+    def _targets(self) -> tuple[np.ndarray, np.ndarray]:
+        targets, speeds = super()._targets()
+        if self.phase == 'halfcourt':
+            p = self.p
+            zone = _spots(self.offence, True, _ZONE_2_3)   # at the basket the offence attacks
+            centre = zone.mean(axis=0)
+            want = p.zone_follow * (self.ball - centre)
+            self.zone_shift += (want - self.zone_shift) * min(1.0, self.dt / p.zone_tau_s)
+            targets[self._team_idx(1 - self.offence)] = zone + self.zone_shift
+        return targets, speeds
+
+
+# Four-player half-court spots: point guard, two wings, one big.
+_FORMATION_4 = np.array([[7.5, 7.5], [5.0, 2.5], [5.0, 12.5], [2.0, 7.5]])
+
+
+@dataclass(frozen=True)
+class PressGameParams(GameParams):
+    """A fast 4-on-4 game with a full-court press: the court swings end to end.
+
+    Eight players (X_t still counts detections per zone / 10, so it sums to about 0.8).
+    Defenders never retreat to their spots: they pick up their man wherever he is, tight
+    (`press_tightness` of the way from the man to the basket), so both teams run together.
+    Many steals and fast breaks, quick shots: possession changes every two to three seconds.
+    A noisy detector (many false positives, position noise).
+    """
+
+    team_size: int = 4
+    pass_rate: float = 1.2
+    shot_rate: float = 0.6
+    min_set_s: float = 0.8
+    steal_rate: float = 0.15
+    make_prob: float = 0.5
+    defensive_rebound_prob: float = 0.75
+    fast_break_prob: float = 0.9
+    sprint_speed: float = 7.8
+    jog_speed: float = 5.5
+    set_speed: float = 3.4
+    accel: float = 7.0
+    miss_start_prob: float = 0.04
+    miss_end_prob: float = 0.2
+    false_positive_rate: float = 0.5
+    position_noise_m: float = 0.5
+    press_tightness: float = 0.15
+
+    def new_game(self, rng: np.random.Generator, dt: float) -> '_PressGame':
+        return _PressGame(rng, self, dt)
+
+
+class _PressGame(_Game):
+    """The bundled game's events (passes, shots, rebounds, steals, leakers) with
+    `team_size` players a side and a full-court man-to-man press."""
+
+    def __init__(self, rng: np.random.Generator, params: PressGameParams, dt: float):
+        if params.team_size != len(_FORMATION_4):
+            raise ValueError(f'team_size: {len(_FORMATION_4)} (the formation), got '
+                             f'{params.team_size}')
+        self.rng, self.p, self.dt = rng, params, dt
+        n = params.team_size
+        self.offence = int(rng.integers(2))
+        self.phase = 'halfcourt' if rng.random() < 0.4 else 'transition'
+        self.fast_break = False
+        self.phase_time = 0.0
+        self.leaker = -1
+        pos = np.empty((2 * n, 2))
+        for team in (0, 1):
+            spots = _spots(team, team == self.offence, _FORMATION_4)
+            if self.phase == 'transition':
+                spots = spots.copy()
+                spots[:, 0] = COURT_LENGTH_M / 2 + rng.normal(0, 4, n)
+            pos[team * n:(team + 1) * n] = spots + rng.normal(0, 1, (n, 2))
+        self.pos = pos
+        self.vel = np.zeros_like(pos)
+        self.wander = rng.normal(0, params.wander_m, (2 * n, 2))
+        self.holder = self._team_idx(self.offence)[0]
+        self.flight = None
+        self.ball = self.pos[self.holder].copy()
+
+    def _team_idx(self, team: int) -> np.ndarray:
+        n = self.p.team_size
+        return np.arange(team * n, (team + 1) * n)
+
+    def _targets(self) -> tuple[np.ndarray, np.ndarray]:
+        p = self.p
+        n_players = self.pos.shape[0]
+        targets = np.empty((n_players, 2))
+        speeds = np.empty(n_players)
+        off, dfn = self._team_idx(self.offence), self._team_idx(1 - self.offence)
+        targets[off] = _spots(self.offence, True, _FORMATION_4) + self.wander[off]
+        bx = np.array([_basket_x(self.offence), COURT_WIDTH_M / 2])
+        # The press: each defender stays on his man, anywhere on the court.
+        targets[dfn] = (self.pos[off] + p.press_tightness * (bx - self.pos[off])
+                        + 0.3 * self.wander[dfn])
+        if self.phase == 'halfcourt':
+            speeds[:] = p.set_speed
+        else:
+            speeds[:] = p.sprint_speed if self.fast_break else p.jog_speed
+            if self.leaker >= 0:
+                in_front = -np.sign(bx[0] - COURT_LENGTH_M / 2) * 1.0
+                targets[self.leaker] = bx + np.array([in_front, 0.0])
+                speeds[self.leaker] = p.sprint_speed * 1.08
+        return targets, speeds
+
+
+@dataclass(frozen=True)
+class SmoothOperatorParams:
+    """A lagging, smooth operator: no dead band, always easing toward the target.
+
+    Reacts to what happened `lag_s` ago (drawn per sequence), and pans continuously at a rate
+    proportional to the framing error, as a first-order low-pass of time constant `tau_s`
+    (drawn per sequence), bounded in speed and acceleration: never still, never abrupt, always
+    behind. A very slowly drifting framing offset, little jitter. Angles in degrees, times in
+    seconds.
+    """
+
+    camera_distance_m: float = 12.0
+    ball_weight: float = 0.45
+    lead_s: float = 0.0
+    lag_s: tuple = (0.5, 0.8)
+    tau_s: tuple = (0.7, 1.2)
+    max_speed_deg: float = 1.2        # per frame
+    max_accel_deg: float = 0.08       # per frame^2
+    offset_sd_deg: float = 1.5
+    offset_tau_s: float = 8.0
+    jitter_sd_deg: float = 0.03
+
+    def pan(self, focus_deg: np.ndarray, rng: np.random.Generator,
+            rate_hz: float = FRAME_RATE_HZ) -> np.ndarray:
+        focus_deg = np.asarray(focus_deg, dtype=float)
+        n = focus_deg.shape[0]
+        lag = int(round(rng.uniform(*self.lag_s) * rate_hz))
+        gain = 1.0 / (rng.uniform(*self.tau_s) * rate_hz)     # per frame
+        seen = np.concatenate([np.full(lag, focus_deg[0]), focus_deg])[:n].tolist()
+        a = 1.0 / (self.offset_tau_s * rate_hz)
+        offset_noise = rng.normal(0, self.offset_sd_deg * np.sqrt(2 * a), n).tolist()
+        jitter = rng.normal(0, self.jitter_sd_deg, n).tolist()
+        theta = float(np.clip(seen[0], PAN_MIN_DEG, PAN_MAX_DEG))
+        vel, offset = 0.0, float(rng.normal(0, self.offset_sd_deg))
+        pan = np.empty(n)
+        for t in range(n):  # a feedback loop: inherently sequential
+            offset += -a * offset + offset_noise[t]
+            error = seen[t] + offset - theta
+            want = max(-self.max_speed_deg, min(self.max_speed_deg, gain * error))
+            vel += max(-self.max_accel_deg, min(self.max_accel_deg, want - vel))
+            theta += vel + jitter[t]
+            if not PAN_MIN_DEG <= theta <= PAN_MAX_DEG:
+                theta, vel = max(PAN_MIN_DEG, min(PAN_MAX_DEG, theta)), 0.0
+            pan[t] = theta
+        return pan
+
+
+@dataclass(frozen=True)
+class OvershootOperatorParams:
+    """An operator who overshoots: quick, springy pans that swing past the target and back.
+
+    Holds still while the framing error is within a dead band (drawn per sequence); beyond it,
+    the pan is an under-damped spring toward the target (natural frequency `omega_rad_s` and
+    damping ratio `damping`, drawn per sequence: about 25-45% overshoot, a period near one
+    second), bounded in speed, until it settles. Short lag, frames mostly the ball with a
+    lead along the players' run. Angles in degrees, times in seconds.
+    """
+
+    camera_distance_m: float = 12.0
+    ball_weight: float = 0.7
+    lead_s: float = 0.6
+    lag_s: tuple = (0.12, 0.25)
+    dead_band_deg: tuple = (1.5, 3.0)
+    settle_deg: float = 0.5
+    omega_rad_s: tuple = (5.0, 7.0)
+    damping: tuple = (0.25, 0.4)
+    max_speed_deg: float = 2.2        # per frame
+    offset_sd_deg: float = 0.8
+    offset_tau_s: float = 4.0
+    jitter_sd_deg: float = 0.08
+
+    def pan(self, focus_deg: np.ndarray, rng: np.random.Generator,
+            rate_hz: float = FRAME_RATE_HZ) -> np.ndarray:
+        focus_deg = np.asarray(focus_deg, dtype=float)
+        n = focus_deg.shape[0]
+        lag = int(round(rng.uniform(*self.lag_s) * rate_hz))
+        dead_band = rng.uniform(*self.dead_band_deg)
+        omega = rng.uniform(*self.omega_rad_s) / rate_hz       # per frame
+        zeta = rng.uniform(*self.damping)
+        seen = np.concatenate([np.full(lag, focus_deg[0]), focus_deg])[:n].tolist()
+        a = 1.0 / (self.offset_tau_s * rate_hz)
+        offset_noise = rng.normal(0, self.offset_sd_deg * np.sqrt(2 * a), n).tolist()
+        jitter = rng.normal(0, self.jitter_sd_deg, n).tolist()
+        theta = float(np.clip(seen[0], PAN_MIN_DEG, PAN_MAX_DEG))
+        vel, offset, moving = 0.0, float(rng.normal(0, self.offset_sd_deg)), False
+        pan = np.empty(n)
+        for t in range(n):  # a feedback loop: inherently sequential
+            offset += -a * offset + offset_noise[t]
+            error = seen[t] + offset - theta
+            if moving:
+                moving = abs(error) > self.settle_deg or abs(vel) > 0.1
+            else:
+                moving = abs(error) > dead_band
+            if moving:
+                vel += omega * omega * error - 2.0 * zeta * omega * vel
+                vel = max(-self.max_speed_deg, min(self.max_speed_deg, vel))
+            else:
+                vel *= 0.5
+            theta += vel + jitter[t]
+            if not PAN_MIN_DEG <= theta <= PAN_MAX_DEG:
+                theta, vel = max(PAN_MIN_DEG, min(PAN_MAX_DEG, theta)), 0.0
+            pan[t] = theta
+        return pan

@@ -15,7 +15,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from aioc_ros.data.basketball import GameParams, OperatorParams, simulate_dataset
+from typing import Union
+
+from aioc_ros.data.basketball import (GameParams, OperatorParams, OvershootOperatorParams,
+                                      PressGameParams, SmoothOperatorParams, ZoneGameParams,
+                                      simulate_dataset)
 from aioc_ros.data.sequences import CameraSequence
 
 
@@ -25,8 +29,8 @@ class OperatorModel:
 
     name: str
     description: str
-    game: GameParams
-    operator: OperatorParams
+    game: GameParams                  # or a subclass: another game (new_game)
+    operator: Union[OperatorParams, SmoothOperatorParams, OvershootOperatorParams]
 
     def simulate(self, n_sequences: int = 46, seed: int = 0) -> list[CameraSequence]:
         """The model's sequences seq_000... (deterministic given `seed`)."""
@@ -89,6 +93,33 @@ OPERATORS: dict[str, OperatorModel] = {m.name: m for m in (
                        dead_band_deg=(3.0, 10.0), settle_deg=1.0, gain_per_s=18.0,
                        max_speed_deg=1.7, max_accel_deg=0.2, hold_decay=0.6,
                        offset_sd_deg=1.8, offset_tau_s=2.0, jitter_sd_deg=0.1)),
+    # Two models that differ from the four above in the game itself, not only in its rates,
+    # and in how the operator moves; like held_out, written before any method was run on
+    # them, and nothing is chosen on them.
+    OperatorModel(
+        # A slow half-court game against a 2-3 zone that drifts slowly toward the ball;
+        # possession changes about every ten seconds, so most clips are one set. The operator
+        # has no dead band: a lagging low-pass of the framing error (never still, always
+        # behind), no anticipation, a very slowly drifting offset. Camera further back.
+        'zone_smooth',
+        'zone defence drifting with the ball, rare possession changes (about every 10 s), '
+        'short frequent occlusions; operator 0.45 ball + 0.55 centroid, no lead, 0.5-0.8 s '
+        'lag, no dead band: first-order pan with a 0.7-1.2 s time constant, up to 1.2 '
+        'deg/frame, accel 0.08, offset 1.5 deg drifting over 8 s; camera 14 m back',
+        ZoneGameParams(),
+        SmoothOperatorParams(camera_distance_m=14.0)),
+    OperatorModel(
+        # A fast 4-on-4 game with a full-court press: many steals and fast breaks, possession
+        # every two to three seconds, both teams running together; a noisy detector. The
+        # operator follows the ball with a lead along the run and overshoots: springy
+        # under-damped pans past the target and back, with a small dead band.
+        'press_overshoot',
+        '4 on 4, full-court press, many steals and fast breaks, noisy detector; operator '
+        '0.7 ball + 0.3 centroid, 0.6 s lead, 0.12-0.25 s lag, 1.5-3 deg dead band, '
+        'under-damped pans (5-7 rad/s, damping 0.25-0.4: 25-45% overshoot), up to 2.2 '
+        'deg/frame, offset 0.8 deg',
+        PressGameParams(),
+        OvershootOperatorParams()),
 )}
 
 
