@@ -192,8 +192,17 @@ def chosen(settings: dict) -> str:
              f"{settings.get('settings/forecast/advect', '?')}:"
              f"{settings.get('settings/forecast/ridge', float('nan')):g}")
     n = settings.get('selection/demonstrations', '?')
+    extra = ''
+    losses = sorted(v for k, v in settings.items()
+                    if k.startswith('selection/loss/') and isinstance(v, (int, float)))
+    if len(losses) > 1:
+        # How far ahead of the runner-up the choice validated (a small margin is a coin flip).
+        extra += f', runner-up +{100 * (losses[1] / losses[0] - 1):.1f}%'
+    limited = settings.get('selection/fits_time_limited')
+    if limited not in (None, '?', 0):
+        extra += f', {limited} fits time-limited'
     return (f"{settings.get('settings/game_state_window', '?')} / "
-            f"{settings.get('settings/lp_bound', '?')} / {f} (on {n})")
+            f"{settings.get('settings/lp_bound', '?')} / {f} (on {n}{extra})")
 
 
 def _window_key(summary: dict) -> Optional[str]:
@@ -254,7 +263,8 @@ def _yes(x) -> str:
 
 def markdown(rows: Sequence[dict], header: str) -> str:
     lines = [header, '',
-             '| model | node run | node | chosen K / C / forecast (on n demonstrations) '
+             '| model | node run | node | chosen K / C / forecast (on n demonstrations, validation '
+             'margin to the runner-up) '
              '| LS_C on X_t | LS_MI on X_t | LS_C on the node\'s window '
              '| offline Adv_SL | offline MMP_SL '
              '| node vs LS_C | node vs LS_MI | node vs Adv_SL '

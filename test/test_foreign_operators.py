@@ -93,6 +93,10 @@ def test_bars_by_hand():
     assert a['vs_ls_c'] == pytest.approx(-0.2) and a['vs_ls_mi'] == pytest.approx(-1 / 9)
     assert a['bar_baselines'] and a['bar_adv_sl'] and a['ls_c_window'] == 7.5
     assert a['chosen'] == '60 / 1.0 / hold (on 23)'
+    assert fo.chosen({'settings/game_state_window': 1, 'selection/demonstrations': 15,
+                      'selection/loss/K=1': 10.5, 'selection/loss/K=60': 10.0,
+                      'selection/loss/K=30': 12.0, 'selection/fits_time_limited': 2}) \
+        == '1 / ? / ? (on 15, runner-up +5.0%, 2 fits time-limited)'
     assert not b_dds['bar_baselines'] and not b_dds['bar_adv_sl']
     assert b_off['bar_baselines'] and not b_off['bar_adv_sl']
     assert 'error' in c and c['adv_sl'] != c['adv_sl']          # no camera step: nan
