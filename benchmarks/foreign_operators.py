@@ -139,11 +139,29 @@ def run_main_job(data: dict, folder: Path, *, dds: bool, domain_id: int,
         rc = subprocess.call(cmd, cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT)
     wall = time.monotonic() - t0
     if rc != 0 or not summary.is_file():
-        tail = folder.with_suffix('.log').read_text().strip().splitlines()[-3:]
-        return {'error': f'exit status {rc}: ' + ' | '.join(tail), 'wall_s': wall,
-                'command': cmd}
+        lines = folder.with_suffix('.log').read_text().strip().splitlines()
+        return {'error': f'exit status {rc}: {failure_reason(lines[-1] if lines else "")}',
+                'wall_s': wall, 'command': cmd}
     return {'summary': json.loads(summary.read_text()), 'wall_s': wall, 'command': cmd,
             'load_after': _load()}
+
+
+def failure_reason(line: str) -> str:
+    """The last line of a failed main job, shortened: for a training phase that did not
+    finish, what the node had received and learned (from its ``/diagnostics``)."""
+    import ast
+    head, sep, rest = line.partition('training did not finish: ')
+    if sep:
+        try:
+            d = ast.literal_eval(rest)
+        except (ValueError, SyntaxError):
+            d = None
+        if isinstance(d, dict):
+            keys = ('frames_accepted', 'demonstrations', 'demonstrations_used', 'updates',
+                    'pending_updates', 'rejected_total')
+            return 'training did not finish: ' + ', '.join(
+                f'{k} {d[k]}' for k in keys if k in d)
+    return line[:300]
 
 
 # -- 4: offline aioc-camera with validated settings -------------------------------------------

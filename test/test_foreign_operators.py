@@ -110,3 +110,11 @@ def test_unknown_model_is_refused(capsys):
         fo.main(['--models', 'nobody'])
     assert e.value.code == 2
     assert 'known: bundled' in capsys.readouterr().err
+
+
+def test_failure_reason_summarises_an_unfinished_training():
+    line = ("RuntimeError: training did not finish: {'level': 0, 'frames_accepted': '4945', "
+            "'demonstrations': '46', 'updates': '2', 'pending_updates': '25', 'plans': '835'}")
+    assert fo.failure_reason(line) == ('training did not finish: frames_accepted 4945, '
+                                       'demonstrations 46, updates 2, pending_updates 25')
+    assert fo.failure_reason('replay: error: bag: no such bag') == 'replay: error: bag: no such bag'
