@@ -36,6 +36,7 @@ about 15-30 min per model; ``--camera-args "--split forward --folds 1 --adv-iter
     nice -n 10 python benchmarks/foreign_operators.py                   # everything, defaults
     python benchmarks/foreign_operators.py --models held_out --no-dds   # offline parts only
     python benchmarks/foreign_operators.py --reuse                      # keep finished steps
+    python benchmarks/foreign_operators.py --table-only                 # reprint the table
 """
 from __future__ import annotations
 
@@ -353,6 +354,9 @@ def main(argv=None) -> int:
                    help='keep the steps that finished in OUT under the same options instead '
                         'of re-running them (OUT/MODEL/STEP.json); two runs with disjoint '
                         'steps (e.g. --no-camera and --no-dds --no-offline) can share OUT')
+    p.add_argument('--table-only', action='store_true',
+                   help='run nothing: the table of the steps in OUT under these options, '
+                        'failed ones included')
     a = p.parse_args(argv)
     from aioc_ros.data.operators import operator_names
     models = [m.strip() for m in a.models.split(',') if m.strip()]
@@ -381,11 +385,12 @@ def main(argv=None) -> int:
         def kept(step: str) -> Optional[dict]:
             """The step's record from an earlier run with the same options (``--reuse``)."""
             path = folder / f'{step}.json'
-            if not (a.reuse and path.is_file()):
+            if not ((a.reuse or a.table_only) and path.is_file()):
                 return None
             old = json.loads(path.read_text())
             same = old.get('depends') == {**depends['data'], **depends[step]}
-            return old if same and 'error' not in old else None
+            # (a failed step is run again, but shown as it failed by --table-only)
+            return old if same and ('error' not in old or a.table_only) else None
 
         def keep(step: str, record: dict) -> dict:
             record = {**record, 'depends': {**depends['data'], **depends[step]}}
@@ -395,6 +400,8 @@ def main(argv=None) -> int:
         try:
             folder.mkdir(parents=True, exist_ok=True)
             d = kept('data')
+            if a.table_only and d is None:
+                raise RuntimeError(f'no data in {folder} under these options (--table-only)')
             if d is None or not Path(d['train_bag']).exists():
                 _log(f'[foreign] {model}: simulating, writing the text file, aioc-bags import '
                      f'--split {split} ...')
@@ -407,6 +414,8 @@ def main(argv=None) -> int:
                 if not wanted:
                     continue
                 job = kept(step)
+                if job is None and a.table_only:
+                    continue
                 if job is not None:
                     r[step] = job
                     _log(f'[foreign] {model}: {step} kept ({folder / step})')
@@ -426,13 +435,16 @@ def main(argv=None) -> int:
                          f"load {job['load_after']})")
             if a.camera:
                 cam = kept('camera')
-                if cam is not None:
+                if cam is None and a.table_only:
+                    pass
+                elif cam is not None:
                     _log(f'[foreign] {model}: aioc-camera kept')
                 else:
                     _log(f'[foreign] {model}: offline aioc-camera, validated settings '
                          f'(load {_load()}) ...')
                     cam = keep('camera', run_camera(d, folder / 'camera', camera_args))
-                r['camera'] = cam
+                if cam is not None:
+                    r['camera'] = cam
         except Exception as exc:                       # report it, go on with the next model
             r['error'] = f'{type(exc).__name__}: {exc}'
             _log(f'[foreign] {model}: FAILED: {r["error"]}')

@@ -64,6 +64,10 @@ def test_smallest_path_end_to_end_and_reuse(tmp_path, capsys):
     again = capsys.readouterr().out
     assert 'offline kept' in again and 'aioc-camera kept' in again
     assert list(csv.DictReader(open(tmp_path / 'table.csv'))) == rows
+    # --table-only runs nothing and prints the same table.
+    assert fo.main(argv + ['--table-only']) == 0
+    assert 'the main job' not in capsys.readouterr().out
+    assert list(csv.DictReader(open(tmp_path / 'table.csv'))) == rows
     # ... and re-runs a step whose options changed.
     assert fo.main(argv[:-2] + ['--camera-args', '--no-select --adv-iter 2 --mmp-iter 2',
                                 '--no-offline', '--out', str(tmp_path), '--reuse']) == 0
