@@ -111,7 +111,8 @@ def make_data(model: str, seed: int, n_sequences: int, split: int, folder: Path)
                            + '; '.join(problems[:3]))
     record = {'model': model, 'description': m.description, 'seed': seed,
               'sequences': len(sequences), 'train': split, 'test': len(sequences) - split,
-              'frames': int(sum(len(s) for s in sequences)), 'text': str(text),
+              'frames': int(sum(len(s) for s in sequences)),
+              'train_frames': int(sum(len(s) for s in sequences[:split])), 'text': str(text),
               'train_bag': str(bags / 'basketball_train'),
               'test_bag': str(bags / 'basketball_test'), 'wall_s': time.monotonic() - t0}
     (folder / 'data.json').write_text(json.dumps(record, indent=1))
@@ -144,7 +145,20 @@ def run_main_job(data: dict, folder: Path, *, dds: bool, domain_id: int,
         return {'error': f'exit status {rc}: {failure_reason(lines[-1] if lines else "")}',
                 'wall_s': wall, 'command': cmd}
     return {'summary': json.loads(summary.read_text()), 'wall_s': wall, 'command': cmd,
-            'load_after': _load()}
+            'load_after': _load(),
+            'training': training_received(folder.with_suffix('.log').read_text())}
+
+
+def training_received(log: str) -> Optional[dict]:
+    """What the node learned from, from the main job's log line ``[replay] training: N
+    demonstrations, U updates, F frames``: through DDS, frames lost on the way show here."""
+    import re
+    m = re.search(r'training: (\d+) demonstrations, (?:one update|(\d+) updates)'
+                  r'(?:, (\d+) frames)?', log)
+    if m is None:
+        return None
+    return {'demonstrations': int(m.group(1)),
+            'frames': int(m.group(3)) if m.group(3) else None}
 
 
 def failure_reason(line: str) -> str:
@@ -203,25 +217,36 @@ def run_camera(data: dict, folder: Path, camera_args: Sequence[str] = (),
 
 # -- the table ---------------------------------------------------------------------------------
 
+def _number(value) -> Optional[float]:
+    """A setting as a float (``/diagnostics`` carries strings, offline runs numbers)."""
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return None
+
+
 def chosen(settings: dict) -> str:
     """The node's settings as K / C / forecast, and on how many demonstrations it chose."""
     f = settings.get('settings/forecast', '?')
     if f == 'ridge' and 'settings/forecast/lags' in settings:
+        ridge = _number(settings.get('settings/forecast/ridge'))
         f = (f"ridge {str(settings['settings/forecast/lags']).split()[-1]}:"
              f"{settings.get('settings/forecast/advect', '?')}:"
-             f"{settings.get('settings/forecast/ridge', float('nan')):g}")
+             f"{'?' if ridge is None else format(ridge, 'g')}")
     n = settings.get('selection/demonstrations', '?')
     extra = ''
-    losses = sorted(v for k, v in settings.items()
-                    if k.startswith('selection/loss/') and isinstance(v, (int, float)))
+    losses = sorted(v for v in (_number(x) for k, x in settings.items()
+                                if k.startswith('selection/loss/')) if v is not None)
     if len(losses) > 1:
         # How far ahead of the runner-up the choice validated (a small margin is a coin flip).
         extra += f', runner-up +{100 * (losses[1] / losses[0] - 1):.1f}%'
-    limited = settings.get('selection/fits_time_limited')
-    if limited not in (None, '?', 0):
-        extra += f', {limited} fits time-limited'
-    return (f"{settings.get('settings/game_state_window', '?')} / "
-            f"{settings.get('settings/lp_bound', '?')} / {f} (on {n}{extra})")
+    limited = _number(settings.get('selection/fits_time_limited'))
+    if limited:
+        extra += f', {limited:g} fits time-limited'
+    window, bound = (_number(settings.get(k)) for k in ('settings/game_state_window',
+                                                         'settings/lp_bound'))
+    return (f"{'?' if window is None else format(window, 'g')} / "
+            f"{'?' if bound is None else format(bound, 'g')} / {f} (on {n}{extra})")
 
 
 def _window_key(summary: dict) -> Optional[str]:
@@ -253,6 +278,12 @@ def table_rows(results: dict) -> list:
                 continue
             s = job['summary']
             w = _window_key(s)
+            got, data = job.get('training') or {}, r.get('data', {})
+            if got.get('frames') is not None:
+                # Through DDS: the frames and demonstrations the node learned from.
+                row['received'] = (f"{got['frames']} of {data.get('train_frames', '?')} frames, "
+                                   f"{got['demonstrations']} of {data.get('train', '?')} "
+                                   f"demonstrations")
             row.update(node=s[NODE]['squared'], ls_c=s['LS_C']['squared'],
                        ls_mi=s['LS_MI']['squared'],
                        ls_c_window=s[w]['squared'] if w else s['LS_C']['squared'],
@@ -287,12 +318,12 @@ def markdown(rows: Sequence[dict], header: str) -> str:
              '| LS_C on X_t | LS_MI on X_t | LS_C on the node\'s window '
              '| offline Adv_SL | offline MMP_SL '
              '| node vs LS_C | node vs LS_MI | node vs Adv_SL '
-             '| >= 10% below both | within 15% of Adv_SL | wall s |',
-             '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
+             '| >= 10% below both | within 15% of Adv_SL | training received (DDS) | wall s |',
+             '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
     for r in rows:
         if 'error' in r:
-            lines.append(f"| {r['model']} | {r['run']} | failed: {r['error'][:120]} "
-                         f"|  |  |  |  | {_f(r['adv_sl'])} | {_f(r['mmp_sl'])} |  |  |  |  |  "
+            lines.append(f"| {r['model']} | {r['run']} | failed | {r['error'][:200]} "
+                         f"|  |  |  | {_f(r['adv_sl'])} | {_f(r['mmp_sl'])} |  |  |  |  |  |  "
                          f"| {_f(r['wall_s'], '.0f')} |")
             continue
         lines.append(
@@ -301,7 +332,7 @@ def markdown(rows: Sequence[dict], header: str) -> str:
             f"| {_f(r['adv_sl'])} | {_f(r['mmp_sl'])} "
             f"| {_pct(r['vs_ls_c'])} | {_pct(r['vs_ls_mi'])} | {_pct(r['vs_adv_sl'])} "
             f"| {_yes(r['bar_baselines'])} | {_yes(r['bar_adv_sl'])} "
-            f"| {_f(r['wall_s'], '.0f')} |")
+            f"| {r.get('received', '-')} | {_f(r['wall_s'], '.0f')} |")
     settings = {r['model']: r for r in rows}
     if any(r['adv_sl_settings'] for r in settings.values()):
         lines += ['', '| model | offline Adv_SL settings | MMP_SL settings '
@@ -315,7 +346,7 @@ def markdown(rows: Sequence[dict], header: str) -> str:
 COLUMNS = ('model', 'run', 'node', 'chosen', 'ls_c', 'ls_mi', 'ls_c_window', 'adv_sl',
            'adv_sl_settings', 'mmp_sl', 'mmp_sl_settings', 'ls_c_validated',
            'ls_c_validated_settings', 'vs_ls_c', 'vs_ls_mi', 'vs_adv_sl', 'bar_baselines',
-           'bar_adv_sl', 'wall_s', 'error')
+           'bar_adv_sl', 'received', 'wall_s', 'error')
 
 
 def write_csv(path: Path, rows: Sequence[dict]) -> None:

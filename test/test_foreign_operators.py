@@ -96,7 +96,14 @@ def test_bars_by_hand():
     a, b_dds, b_off, c = rows
     assert a['vs_ls_c'] == pytest.approx(-0.2) and a['vs_ls_mi'] == pytest.approx(-1 / 9)
     assert a['bar_baselines'] and a['bar_adv_sl'] and a['ls_c_window'] == 7.5
-    assert a['chosen'] == '60 / 1.0 / hold (on 23)'
+    assert a['chosen'] == '60 / 1 / hold (on 23)'
+    # /diagnostics carries strings
+    assert fo.chosen({'settings/game_state_window': '30', 'settings/lp_bound': '10',
+                      'settings/forecast': 'ridge', 'settings/forecast/lags': '1 2 4 8 16',
+                      'settings/forecast/advect': '16', 'settings/forecast/ridge': '1',
+                      'selection/demonstrations': '21', 'selection/loss/K=1': '15.6',
+                      'selection/loss/K=30': '15.9', 'selection/fits_time_limited': '0'}) \
+        == '30 / 10 / ridge 16:16:1 (on 21, runner-up +1.9%)'
     assert fo.chosen({'settings/game_state_window': 1, 'selection/demonstrations': 15,
                       'selection/loss/K=1': 10.5, 'selection/loss/K=60': 10.0,
                       'selection/loss/K=30': 12.0, 'selection/fits_time_limited': 2}) \
@@ -106,7 +113,11 @@ def test_bars_by_hand():
     assert 'error' in c and c['adv_sl'] != c['adv_sl']          # no camera step: nan
     text = fo.markdown(rows, 'header')
     assert '| a | DDS | **8.00** |' in text and '+14.3%' in text and '**no**' in text
-    assert 'failed: exit status 2: no such bag' in text
+    assert '| failed | exit status 2: no such bag' in text
+    assert fo.training_received('[replay] training: 44 demonstrations, 3 updates, 6012 frames, '
+                                'rejected 1 (429 s)') == {'demonstrations': 44, 'frames': 6012}
+    assert fo.training_received('[replay --offline] training: 23 demonstrations, one update '
+                                'in 80 s') == {'demonstrations': 23, 'frames': None}
 
 
 def test_unknown_model_is_refused(capsys):
