@@ -237,7 +237,12 @@ def chosen(settings: dict) -> str:
     extra = ''
     losses = sorted(v for v in (_number(x) for k, x in settings.items()
                                 if k.startswith('selection/loss/')) if v is not None)
-    if len(losses) > 1:
+    margin = _number(settings.get('selection/margin'))
+    if margin is not None:
+        # The node's own: the runner-up's validation loss / the chosen one's - 1.
+        extra += (f", runner-up {settings.get('selection/runner_up', '?')} "
+                  f"+{100 * margin:.1f}%")
+    elif len(losses) > 1:
         # How far ahead of the runner-up the choice validated (a small margin is a coin flip).
         extra += f', runner-up +{100 * (losses[1] / losses[0] - 1):.1f}%'
     limited = _number(settings.get('selection/fits_time_limited'))

@@ -104,6 +104,10 @@ def test_bars_by_hand():
                       'selection/demonstrations': '21', 'selection/loss/K=1': '15.6',
                       'selection/loss/K=30': '15.9', 'selection/fits_time_limited': '0'}) \
         == '30 / 10 / ridge 16:16:1 (on 21, runner-up +1.9%)'
+    assert fo.chosen({'selection/demonstrations': 23, 'selection/loss/a': 1.0,
+                      'selection/loss/b': 2.0, 'selection/runner_up': 'K=60 C=1',
+                      'selection/margin': 0.004}) \
+        == '? / ? / ? (on 23, runner-up K=60 C=1 +0.4%)'
     assert fo.chosen({'settings/game_state_window': 1, 'selection/demonstrations': 15,
                       'selection/loss/K=1': 10.5, 'selection/loss/K=60': 10.0,
                       'selection/loss/K=30': 12.0, 'selection/fits_time_limited': 2}) \
