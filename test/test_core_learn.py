@@ -48,7 +48,13 @@ def test_fit_decreases_the_objective_and_reports_history(rng):
     demos = random_demos(rng)
     res = fit(demos, max_iter=50, step_size=0.5)
     F0 = objective(demos, np.zeros(3))
-    assert res.objective <= F0 + 1e-12
+    # The exact LP gives min F: the problem lets F fall well below its start, and the fit
+    # closes at least 95% of that gap in its 50 steps (its reported F is F at its w).
+    best = fit_lp(demos, bound=50.0)
+    assert best.converged and np.abs(best.weights).max() < 49.0      # an interior minimum
+    assert F0 - best.objective > 0.05
+    assert objective(demos, res.weights) == pytest.approx(res.objective, abs=1e-9)
+    assert res.objective - best.objective <= 0.05 * (F0 - best.objective)
     assert res.history['objective'][0] == pytest.approx(F0, abs=1e-6)
     assert len(res.history['objective']) == res.iterations
     assert res.objective == pytest.approx(res.history['objective'].min())
@@ -259,3 +265,17 @@ def test_fit_lp_bad_stabilisation_arguments_name_themselves(rng):
         fit_lp(demos, smoothing=1.0)
     with pytest.raises(ValueError, match='trust_radius'):
         fit_lp(demos, trust_radius=0.0)
+
+
+def test_fit_lp_is_the_same_fit_on_one_or_two_pricing_threads(rng):
+    """Priced strategies join their task's sets on the pricing threads, but each task is
+    priced by one thread and the LP takes the new columns and rows in task order: the
+    weights, objective and history do not depend on which thread finishes first."""
+    demos = random_demos(rng, n=6, T=6, Sd=8, Sl=6, K=3)
+    one = fit_lp(demos, bound=5.0, workers=1, max_iter=40)
+    for _ in range(2):
+        two = fit_lp(demos, bound=5.0, workers=2, max_iter=40)
+        np.testing.assert_array_equal(one.weights, two.weights)
+        assert one.objective == two.objective and one.iterations == two.iterations
+        np.testing.assert_array_equal(one.history['objective'], two.history['objective'])
+        np.testing.assert_array_equal(one.history['added'], two.history['added'])

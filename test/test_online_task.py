@@ -115,7 +115,9 @@ def test_a_setting_change_closes_the_open_sequence(bags):
     assert on.finished_sequences(0.55) == [] and on.demonstrations.open_frames == 5
     assert on.on_setting('terrain', nav.terrain_from_cell_features(b.setting.cell_features,
                                                                    SIZE), 0.6)
-    done = on.finished_sequences(0.6)
+    # The next frame is in the new setting: cut (join_wait_s after it arrived), it closes a's.
+    assert on.on_frame(a.stamps[4] + 0.1, b.observations[0], 0.7)
+    done = on.finished_sequences(0.7 + on.config.join_wait_s)
     assert len(done) == 1 and len(done[0]) == 5
     assert done[0].setting.target == a.setting.target
     np.testing.assert_array_equal(done[0].setting.cell_features, a.setting.cell_features)
@@ -354,7 +356,7 @@ def test_corrupt_entries_are_set_aside_and_another_tasks_files_refused(bags, tmp
 
 
 def _camera_sequence():
-    from aioc_ros.data.sequences import CameraSequence
+    from aioc_ros.tasks.camera.sequences import CameraSequence
     return CameraSequence(np.zeros((3, 14)), np.zeros(3), rate_hz=60.0, name='cam')
 
 
@@ -407,6 +409,8 @@ def test_task_fit_job_resumes_its_lp_and_prices_at_most_price_limit_per_round(ba
     _, _, train, _ = bags
     task, seqs = train.task, list(train.sequences)
     kw = dict(price_limit=2, details=True)
+    # A fit without a token keeps nothing to continue, so the cold reference comes first.
+    cold = up.task_fit_job(task, seqs[:5], 1.0, 300)
     first = up.task_fit_job(task, seqs[:4], 1.0, 300, 'token-a', [0, 1, 2, 3], **kw)[4]
     w, rounds, _, _, d = up.task_fit_job(task, seqs[:5], 1.0, 300, 'token-a',
                                          [0, 1, 2, 3, 4], **kw)
@@ -414,7 +418,6 @@ def test_task_fit_job_resumes_its_lp_and_prices_at_most_price_limit_per_round(ba
     assert d['resumed'] and d['joined'] == 1 and d['left'] == 0 and d['converged']
     assert d['priced'] <= 2 * rounds + 5            # its rounds, then one certifying pricing
     demos = [task.demonstration(s) for s in seqs[:5]]
-    cold = up.task_fit_job(task, seqs[:5], 1.0, 300)            # no token: a cold fit
     assert objective(demos, w) == pytest.approx(objective(demos, cold[0]), abs=1e-6)
     # The oldest leaves, and another token (a new task object) starts cold.
     d = up.task_fit_job(task, seqs[1:5], 1.0, 300, 'token-a', [1, 2, 3, 4], **kw)[4]

@@ -37,15 +37,16 @@ def small_bag(tmp_path_factory):
 
 
 @pytest.fixture
-def ros_node(monkeypatch):
-    """A node in this process on the player tests' domain, loopback discovery only."""
+def ros_node(monkeypatch, request):
+    """A node in this process in its module's ``DOMAIN_ID`` (each player test module has its
+    own), loopback discovery only."""
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     for key, value in LOCAL_DDS.items():        # the same transport as the player process
         monkeypatch.setenv(key, value)
     monkeypatch.delenv('ROS_LOCALHOST_ONLY', raising=False)
     context = Context()
-    rclpy.init(context=context, domain_id=DOMAIN_ID)
+    rclpy.init(context=context, domain_id=request.module.DOMAIN_ID)
     node = rclpy.create_node('player_test_listener', context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
@@ -115,7 +116,7 @@ def test_topics_remap_start_offset_and_clock(ros_node, small_bag):
     from std_msgs.msg import String
     recorded = list(iter_raw(small_bag, topics=['/demonstration/marker']))
     markers = subscribe_raw(node, '/renamed', 'std_msgs/msg/String')
-    states = subscribe_raw(node, '/game/state', 'std_msgs/msg/Float64MultiArray')
+    states = subscribe_raw(node, '/game/presence', 'sensor_msgs/msg/JointState')
     clocks = subscribe_raw(node, '/clock', 'rosgraph_msgs/msg/Clock',
                            QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
     offset_ns = recorded[1].timestamp_ns - recorded[0].timestamp_ns + 1  # after the first 'end'
@@ -139,10 +140,10 @@ def test_topics_remap_start_offset_and_clock(ros_node, small_bag):
 def test_start_paused_until_set_paused_false(ros_node, small_bag):
     from std_srvs.srv import SetBool
     node, executor = ros_node
-    states = subscribe_raw(node, '/game/state', 'std_msgs/msg/Float64MultiArray')
+    states = subscribe_raw(node, '/game/presence', 'sensor_msgs/msg/JointState')
     client = node.create_client(SetBool, '/bag_player/set_paused')
     proc = start_player(small_bag, '--start-paused', '--wait-for-subscribers', '--rate', 4.0,
-                        '--topics', '/game/state')
+                        '--topics', '/game/presence')
     deadline = time.monotonic() + 20
     while not client.service_is_ready() and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.05)
@@ -156,7 +157,7 @@ def test_start_paused_until_set_paused_false(ros_node, small_bag):
     assert future.result().success
     rc, _out, err = spin_until_exit(executor, proc, timeout_s=20)
     assert rc == 0, err
-    assert len(states) == sum(m.topic == '/game/state' for m in iter_raw(small_bag))
+    assert len(states) == sum(m.topic == '/game/presence' for m in iter_raw(small_bag))
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])

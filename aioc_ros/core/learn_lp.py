@@ -26,7 +26,7 @@ from __future__ import annotations
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import List, Optional, Sequence, Union
+from typing import Callable, List, Optional, Sequence, Union
 
 import highspy
 import numpy as np
@@ -36,7 +36,7 @@ from . import kernels as _k
 from ._blas import one_blas_thread
 from .game.double_oracle import _check_game
 from .game.strategy_sets import StrategySets, _fit_horizon
-from .game.subgame import new_highs
+from .game.highs_lp import new_highs
 from .kernels import check_kernels
 from .learn import Demonstration, FitResult, _progress
 from .low_rank import LowRankReward, Reward, blend
@@ -116,7 +116,8 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
            resume: Optional[LPState] = None, price_limit: Optional[int] = None,
            certify: bool = True, time_limit: Optional[float] = None,
            stabilisation: Optional[str] = 'box', trust_radius: float = 0.1,
-           smoothing: float = 0.5) -> FitResult:
+           smoothing: float = 0.5,
+           callback: Optional[Callable[[LPState], None]] = None) -> FitResult:
     """Fit w by solving the constrained game of Definition 3 directly as one LP.
 
     Parameters
@@ -177,7 +178,14 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
     time_limit
         Start no new round after this many seconds (then certify as below): a bound on the
         wall time of a fit whose LP re-solves grow with the number of tasks (the node's
-        update). None: rounds only.
+        update). None: rounds only. It changes the answer: where the fit stops depends on
+        the machine's speed, and a fit stopped by time and continued with ``resume=`` does
+        not retrace the uninterrupted fit (every fit ends by shrinking each task's strategy
+        sets to their support, and the smoothing's tail detection starts afresh), so it ends
+        at another certified w of the same tolerance. For reproducible fits bound the work
+        with ``max_iter`` and ``price_limit`` (rounds and tasks). The pricing threads
+        (``workers``) do not change the answer: each task is priced on one thread, and its
+        new strategies join the LP in task order after the round.
     certify
         When the last round did not price every task at the final solution, price the rest
         (without re-solving) so that ``result.gap`` certifies the returned w. False: ``gap`` is
@@ -211,6 +219,11 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         four rewards per task ((T, S) arrays, or T x r factors on low-rank sets). 0: off. Default 0.5 (``bench_fit_stabilisation.py``: the
         camera fit's gap after 60 rounds 0.057 instead of 0.154; the grid and navigation fits
         converge before it starts).
+    callback
+        ``callback(lp_state)`` after each round that does not end the fit (the LP then holds
+        what that round priced in; each task's strategy sets are ``lp_state.tasks[n].sets``,
+        in the order of ``demonstrations``): to save a fit's progress (the node's update
+        checkpoints, online/update_process.py). It must not change the state.
 
     Returns a :class:`FitResult` whose ``objective`` is the LP optimum, equal to ``min F(w)``
     over the box at convergence, and whose ``feature_gap`` is
@@ -525,6 +538,8 @@ def fit_lp(demonstrations: Sequence[Demonstration], *, bound: float = 10.0, tol:
         if ftol > 0 and len(recent) > patience and max(recent) - min(recent) <= ftol * scale:
             message = f'objective moved less than ftol for {patience} rounds (not proven optimal)'
             break
+        if callback is not None:
+            callback(state)
     if bar is not None:
         bar.close()
     lower, upper, w_eval = bounds_now() if x is not None else (np.nan, np.nan, w)

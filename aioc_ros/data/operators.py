@@ -14,13 +14,12 @@ reproducible from it.
 from __future__ import annotations
 
 from dataclasses import dataclass
-
 from typing import Union
 
 from aioc_ros.data.basketball import (GameParams, OperatorParams, OvershootOperatorParams,
                                       PressGameParams, SmoothOperatorParams, ZoneGameParams,
                                       simulate_dataset)
-from aioc_ros.data.sequences import CameraSequence
+from aioc_ros.tasks.camera.sequences import CameraSequence
 
 
 @dataclass(frozen=True)

@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import queue
 import sys
+from collections import deque
 import threading
 import time
 from pathlib import Path
@@ -54,6 +55,7 @@ from typing import Any, Optional
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from lifecycle_msgs.srv import ChangeState
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -65,6 +67,7 @@ from std_msgs.msg import Float64MultiArray
 
 import msg_adapters as ma
 from aioc_ros.online import UpdateAbandoned
+from aioc_ros.online.store import check_state_folder
 from aioc_ros.online.ticks import InputTicks
 from aioc_ros.nodes.ports import get_port
 # (re-exported: tests, benchmarks and the main jobs take the node's profiles from here)
@@ -95,10 +98,21 @@ COMMON_PARAMETERS = {
     'state_file': ('', "model file (.npz: w, accumulator, settings), saved after each update; "
                    "the demonstrations are journaled in <state_file minus .npz>.journal/ as "
                    "they close; both reloaded on configure; '' = no persistence", None, True),
+    'journal_max_mb': (256.0, 'MB on disk the journal keeps (live entries and compressed '
+                       'archive segments); beyond it the oldest archived demonstrations are '
+                       'removed, never one in the learning set or not yet learned; 0 = no limit',
+                       (0.0, 1e7), True),
     'record': ('', "MCAP file recording what the node receives and publishes; '' = off", None, True),
+    'record_clock': ('node', "time base of the recording: 'node' (the node's clock: with "
+                     "use_sim_time the bag's time, and nothing is written before the first "
+                     "/clock) or 'system' (every message at its receive time on the system "
+                     "clock, as ros2 bag record does by default)", None, True),
     'policy_period': (1.0, 'seconds between /learner/policy messages (a policy is H x S x A '
                       'values)', (0.0, 3600.0), False),
     'diagnostics_period': (1.0, 'seconds between /diagnostics messages', (0.05, 3600.0), False),
+    'settle_after_s': (10.0, 'seconds without a new demonstration after which the node settles: '
+                       'a last choice of settings and a fit on every demonstration (the '
+                       'seconds decide when, never what is learned)', (0.0, 86400.0), False),
     'control_trigger': ('input', "what starts a control tick: 'input' (the first control input "
                         "at or after the tick is due, every 1/control_rate s of the node clock: "
                         "the plan answers that input at once) or 'timer' (a free-running timer "
@@ -106,6 +120,8 @@ COMMON_PARAMETERS = {
                         None, False),
 }
 CONTROL_TRIGGERS = ('input', 'timer')
+RECORD_CLOCKS = ('node', 'system')
+RECORD_HOLD = 1000         # messages held for the recording until the first /clock
 _OK, _FAIL = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 
 
@@ -114,6 +130,9 @@ def _check_common(changes: dict) -> Optional[str]:
     trigger = changes.get('control_trigger', CONTROL_TRIGGERS[0])
     if trigger not in CONTROL_TRIGGERS:
         return f'control_trigger: expected one of {CONTROL_TRIGGERS}, got {trigger!r}'
+    clock = changes.get('record_clock', RECORD_CLOCKS[0])
+    if clock not in RECORD_CLOCKS:
+        return f'record_clock: expected one of {RECORD_CLOCKS}, got {clock!r}'
     return None
 
 
@@ -137,7 +156,7 @@ class LearnerNode(LifecycleNode):
         super().__init__('learner', **kwargs)
         for name, (default, description, bounds, read_only) in COMMON_PARAMETERS.items():
             self.declare_described(name, default, description, bounds, read_only)
-        reason = _check_common({'control_trigger': self._param('control_trigger')})
+        reason = _check_common({k: self._param(k) for k in ('control_trigger', 'record_clock')})
         if reason is not None:
             raise ValueError(f'learner: {reason}')
         self.task_name = self._param('task')
@@ -146,12 +165,15 @@ class LearnerNode(LifecycleNode):
         self.add_post_set_parameters_callback(self._after_set_parameters)
         self.online: Any = None
         self.recorder = None
+        self._record_clock = None
+        self.recording_skipped = 0     # pushed out of the hold before the first /clock
         self._entities: list = []
         self._active = threading.Event()
         self._stop = threading.Event()
         self._counts_lock = threading.Lock()
         self._received: dict = {}
         self._configure_error: Optional[BaseException] = None
+        self._refuse_unavailable_transitions()
         if self._param('autostart'):
             if self.trigger_configure() != _OK:
                 raise self._configure_error or RuntimeError('learner: configure failed')
@@ -175,9 +197,13 @@ class LearnerNode(LifecycleNode):
 
     def _configure(self) -> None:
         self._stop.clear()
-        self.online = self.port.make_online(self._param('state_file'))
+        state_file = self._param('state_file')
+        if state_file:          # refused at once, not at the first demonstration it would lose
+            check_state_folder(state_file)
+        self.online = self.port.make_online(state_file)
+        self.online.set_journal_budget(self._param('journal_max_mb'))
         for level, message in self.online.load_messages:
-            getattr(self.get_logger(), 'info' if level == 'info' else 'error')(message)
+            self.log('info' if level == 'info' else 'error', message)
         if self.online.persistence['status'] != 'off':
             self.get_logger().info(f'state {self.online.persistence["status"]}: '
                                    f'{self.online.persistence["detail"]}')
@@ -185,6 +211,10 @@ class LearnerNode(LifecycleNode):
         if record:
             from aioc_ros.data.recording import McapRecorder
             self.recorder = McapRecorder(record)
+            self.recording_skipped = 0
+            self._record_held: deque = deque(maxlen=RECORD_HOLD)
+            self._record_clock = (self.get_clock() if self._param('record_clock') == 'node'
+                                  else Clock(clock_type=ClockType.SYSTEM_TIME))
         self._received = {k: 0 for k in self.port.received_keys}
         self._last_input_wall: Optional[float] = None
         self._input_ticks = InputTicks()
@@ -214,6 +244,7 @@ class LearnerNode(LifecycleNode):
                                                 daemon=True)
         self._planner_thread.start()
         self._work: queue.Queue = queue.Queue()
+        self._settling = False
         self._worker = threading.Thread(target=self._work_loop, name='aioc-learning', daemon=True)
         self._worker.start()
         self._publish_weights()
@@ -244,15 +275,25 @@ class LearnerNode(LifecycleNode):
         self._release()
         return _OK
 
-    def _LifecycleNodeMixin__change_state(self, transition_id: int) -> TransitionCallbackReturn:
-        # rclpy 7.1 raises RCLError out of the executor (the node dies) when a change_state
-        # request names a transition the current state does not have: answer failure instead.
-        available = {t[0] for t in self._state_machine.available_transitions}
-        if transition_id not in available:
-            self.log('warn', f'lifecycle: transition {transition_id} is not available in state '
-                             f'{self._state_machine.current_state[1]!r}; refused')
-            return _FAIL
-        return LifecycleNode._LifecycleNodeMixin__change_state(self, transition_id)
+    def _refuse_unavailable_transitions(self) -> None:
+        """Answer failure to a change_state request for a transition the current state does
+        not have: rclpy 7.1's own handler raises out of the executor then (RCLError from
+        ``trigger_transition_by_id``), which ends the node. The handler is wrapped through
+        the public ``Node.services`` and ``Service.callback``."""
+        for service in self.services:
+            if service.srv_type is ChangeState:
+                service.callback = self._guarded_change_state(service.callback)
+
+    def _guarded_change_state(self, handler):
+        def change_state(request, response):
+            try:
+                return handler(request, response)
+            except RuntimeError as e:       # rclpy's RCLError: no such transition from here
+                self.log('warn', f'lifecycle: transition {request.transition.id} '
+                                 f'{request.transition.label!r} refused: {e}')
+                response.success = False
+                return response
+        return change_state
 
     @property
     def active(self) -> bool:
@@ -349,10 +390,28 @@ class LearnerNode(LifecycleNode):
     def now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def record(self, topic: str, msg, stamp_s: Optional[float] = None) -> None:
-        if self.recorder is not None:
-            t = int((self.now() if stamp_s is None else stamp_s) * 1e9)
-            self.recorder.write(topic, ma.type_name(msg), serialize_message(msg), t)
+    def record(self, topic: str, msg) -> None:
+        """Write ``msg`` to the recording at the time of ``record_clock``. On the node's clock
+        with use_sim_time the time is 0 until the first /clock: what arrives before it (a bag's
+        first marker, say) is held, the newest ``RECORD_HOLD`` messages, and written at the
+        first clock time, so that one recording does not span from 0 to the bag's epoch time
+        (messages pushed out of the hold are counted in ``recording/skipped_before_clock``)."""
+        if self.recorder is None:
+            return
+        t = self._record_clock.now().nanoseconds
+        data = (topic, ma.type_name(msg), serialize_message(msg))
+        if t == 0:
+            with self._counts_lock:
+                if len(self._record_held) == self._record_held.maxlen:
+                    self.recording_skipped += 1
+                self._record_held.append(data)
+            return
+        if self._record_held:
+            with self._counts_lock:
+                held, self._record_held = list(self._record_held), deque(maxlen=RECORD_HOLD)
+            for item in held:
+                self.recorder.write(*item, t)
+        self.recorder.write(*data, t)
 
     def count(self, key: str) -> None:
         with self._counts_lock:
@@ -431,8 +490,17 @@ class LearnerNode(LifecycleNode):
     def log(self, level: str, message: str) -> None:
         """Log from a worker thread, unless the context has ended (the log would go to /rosout
         through an invalid publisher: 'Failed to publish log message to rosout')."""
-        if self.context.ok():
-            getattr(self.get_logger(), level)(message)
+        if not self.context.ok():
+            return
+        # One call line per severity: rclpy's logger keys its state by the calling line and
+        # raises ValueError when one line logs at another severity than before.
+        logger = self.get_logger()
+        if level == 'error':
+            logger.error(message)
+        elif level == 'warn':
+            logger.warning(message)
+        else:
+            logger.info(message)
 
     def publish(self, publisher, msg) -> bool:
         """Publish unless the context has ended (shutdown may come at any moment on another
@@ -459,13 +527,19 @@ class LearnerNode(LifecycleNode):
         # Also here (steady clock): after a bag ends, sim time stops and so does the control
         # timer, but the last sequence still has to be closed and learned.
         self._queue_finished(time.monotonic())
+        self.online.retry_writes()          # what a full disk held back, once space returns
         status = self.online.status()
         with self._counts_lock:
             received = dict(self._received)
         level, message = 'ok', 'learning' if self.online.config.learn else 'learning paused'
         if not self.active:
             message = 'inactive: demonstrations journaled, no commands, no updates'
-        if self.online.persistence['status'] == 'corrupt':
+        if status.get('disk_error'):
+            level, message = 'error', (
+                f'disk: {status["disk_error"]}; {status["journal_unwritten"]} accepted '
+                f'demonstrations held in memory until they can be written'
+                + (', model file not saved' if self.online.save_pending else ''))
+        elif self.online.persistence['status'] == 'corrupt':
             level, message = 'warn', 'state file was unreadable and moved aside'
         elif status.get("journal_set_aside"):
             level, message = 'warn', f'journal: {status["journal_set_aside"]} entries did not ' \
@@ -473,10 +547,18 @@ class LearnerNode(LifecycleNode):
         elif status.get("solver_failures"):
             level, message = 'warn', f'{status["solver_failures"]} solver failures (last good ' \
                                      f'policy kept)'
+        pending = self._work.unfinished_tasks
         values = {'task': self.task_name, 'active': self.active,
                   **{f'received/{k}': v for k, v in received.items()},
-                  'pending_updates': self._work.unfinished_tasks, 'control_overruns': self._overruns,
+                  'pending_updates': pending, 'control_overruns': self._overruns,
                   **status}
+        # Settled: nothing queued or open, every demonstration learned, the last choice on all.
+        values['learning/settled'] = bool(status.get('learning/settled')) and pending == 0 \
+            and not status.get('open_sequence_frames') and not self._settling
+        if self.recorder is not None:
+            values.update({'recording/messages': self.recorder.count,
+                           'recording/skipped_before_clock': self.recording_skipped,
+                           'recording/undecodable': self.recorder.undecodable})
         msg = ma.diagnostic_array(self.now(), [
             ma.diagnostic_status(STATUS_NAME, level, message, values,
                                  hardware_id=self.port.hardware_id)])
@@ -486,6 +568,11 @@ class LearnerNode(LifecycleNode):
     # -- learning --------------------------------------------------------------------------
 
     def _work_loop(self) -> None:
+        """The learning thread: the schedule of :mod:`aioc_ros.online.schedule`. Sequences that
+        queued up during an update are learned by one update at the newest count (each fit is
+        a function of its prefix: skipping the counts in between changes nothing after); when
+        no demonstration has come for ``settle_after_s`` the node settles (a last choice and
+        fit on all of them). Seconds decide only when that work starts."""
         # Learning waits for activation (demonstrations queue up while inactive).
         while not self._active.wait(0.2):
             if self._stop.is_set():
@@ -494,8 +581,21 @@ class LearnerNode(LifecycleNode):
         pending = self.online.relearn_pending
         if pending:
             self._update(self.online.relearn, f'{pending} journaled demonstrations to relearn')
+        last = time.monotonic()
         while True:
-            batch = [self._work.get()]
+            try:
+                batch = [self._work.get(timeout=0.2)]
+            except queue.Empty:
+                if self._stop.is_set():
+                    return
+                quiet = time.monotonic() - last >= self._param('settle_after_s')
+                if quiet and self.active and not self.online.settled:
+                    self._settling = True
+                    try:
+                        self._update(self.online.settle, 'settled')
+                    finally:
+                        self._settling = False
+                continue
             # Sequences that queued up during the last update are learned in one update.
             while True:
                 try:
@@ -512,6 +612,7 @@ class LearnerNode(LifecycleNode):
             finally:
                 for _ in range(len(batch) + int(stop_after)):
                     self._work.task_done()
+            last = time.monotonic()
             if stop_after:
                 return
 

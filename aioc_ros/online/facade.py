@@ -10,15 +10,16 @@ from typing import Optional
 
 import numpy as np
 
-from ..data.sequences import PAN_MAX_DEG, PAN_MIN_DEG
+from ..tasks.camera.sequences import PAN_MAX_DEG, PAN_MIN_DEG
 from .config import SELECTABLE, LearnerConfig
 from .demonstrations import DemonstrationSet
 from .learner import OnlineLearner
 from .planner import Plan, RecedingHorizonPlanner, game_state_ahead
 from .rejections import Rejections
-from .persistence import JournaledLearning
+from .persistence import JournaledLearning, margin_status
 from .store import Model, StateStore
 from .tracker import CameraTracker
+from .update_process import checkpoint_file
 
 
 @dataclass(frozen=True)
@@ -47,6 +48,7 @@ class OnlineAIOC(JournaledLearning):
         self.tracker = CameraTracker(config)
         self.planner = RecedingHorizonPlanner(config)
         self._init_persistence(state_file)
+        self.learner.fit_checkpoint = checkpoint_file(state_file) if state_file else None
         self.last_plan: Optional[Plan] = None
         self.solver_failures = 0
         self.superseded_plans = 0      # solved across a sequence start, not published
@@ -90,18 +92,30 @@ class OnlineAIOC(JournaledLearning):
         return self.tracker.slip_estimate() if config.learner_model == 'observed' else None
 
     # inputs (each returns False when the input was dropped; reasons are counted)
-    def on_game_state(self, x: np.ndarray, recv: float, stamp: Optional[float] = None) -> bool:
+    def on_game_state(self, x: np.ndarray, recv: float, stamp: Optional[float] = None,
+                      header_stamp: Optional[float] = None) -> bool:
         """``recv``: arrival on the steady clock (freshness, silences); ``stamp``: arrival on
-        the node clock (what a command answers when no operator frame carries a stamp)."""
+        the node clock (what a command answers when no operator frame carries a stamp);
+        ``header_stamp``: the frame time a stamped game state carries (None: unstamped, joined
+        by arrival; see :class:`~aioc_ros.online.demonstrations.DemonstrationSet`)."""
         with self._lock:
-            return self.demonstrations.add_game_state(x, recv, stamp)
+            ok = self.demonstrations.add_game_state(x, recv, stamp, header_stamp)
+            self._sequence_starts()
+            return ok
 
     def on_operator(self, stamp: float, pan_deg: float, recv: float) -> bool:
+        """One operator frame; True when accepted or waiting for its game state."""
         with self._lock:
             status = self.demonstrations.add_operator(stamp, pan_deg, recv)
-            if status == 'start' and self.config.start_at_operator:
-                self.tracker.reset(stamp, pan_deg)
+            self._sequence_starts()
             return status is not None
+
+    def _sequence_starts(self) -> None:
+        # A sequence starts when its first frame is joined with its game state, which may be
+        # on the game state's arrival: Adv_SL starts the camera at the operator's pan there.
+        starts = self.demonstrations.take_starts()
+        if starts and self.config.start_at_operator:
+            self.tracker.reset(*starts[-1])
 
     def operator_streaming(self, now: float, within_s: float = 5.0) -> bool:
         """Whether an operator is streaming frames (the latest within ``within_s`` of ``now``,
@@ -208,13 +222,14 @@ class OnlineAIOC(JournaledLearning):
                                       f'fits on {v["n_train"]}+')
             out['selection/seconds'] = v['seconds']
             out['selection/fits'] = v['fits']
-            if 'time_limited' in v:       # (state files from before the limit have none)
-                out['selection/fits_time_limited'] = v['time_limited']
+            out.update(margin_status(v))
             out.update({f'selection/loss/{k}': x for k, x in v['losses'].items()})
         return out
 
     def status(self) -> dict:
-        """Figures for /diagnostics."""
+        """Figures for /diagnostics (``learning/settled``: everything received is learned and
+        the last choice covers it all; ``selection/margin``: the runner-up's validation loss
+        relative to the chosen one's, with its standard error)."""
         with self._lock:
             return {
                 **self._planning_status(),
@@ -225,3 +240,4 @@ class OnlineAIOC(JournaledLearning):
                 'observed_transitions': self.tracker.executed + self.tracker.slipped,
                 **self._input_status(),
             }
+
