@@ -16,7 +16,7 @@ from .demonstrations import DemonstrationSet
 from .learner import OnlineLearner
 from .planner import Plan, RecedingHorizonPlanner, game_state_ahead
 from .rejections import Rejections
-from .persistence import JournaledLearning, margin_status
+from .persistence import JournaledLearning, selection_status
 from .store import Model, StateStore
 from .tracker import CameraTracker
 from .update_process import checkpoint_file
@@ -217,13 +217,8 @@ class OnlineAIOC(JournaledLearning):
         v = st.get('validation')
         out['selection/demonstrations'] = int(st.get('selected_at', 0))
         if v:
-            out['selection/loss'] = v['loss']
-            out['selection/split'] = (f'{v["n_folds"]} folds: {v["n_validation"]} scored, '
-                                      f'fits on {v["n_train"]}+')
-            out['selection/seconds'] = v['seconds']
-            out['selection/fits'] = v['fits']
-            out.update(margin_status(v))
-            out.update({f'selection/loss/{k}': x for k, x in v['losses'].items()})
+            out.update(selection_status(v, f'{v["n_folds"]} folds: {v["n_validation"]} '
+                                           f'scored, fits on {v["n_train"]}+'))
         return out
 
     def status(self) -> dict:

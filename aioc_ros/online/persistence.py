@@ -397,6 +397,16 @@ class JournaledLearning:
         }
 
 
+def selection_status(validation: dict, split: str) -> dict:
+    """The last choice of settings for /diagnostics: its validation loss, how the
+    demonstrations were split (``split``), its cost, the runner-up and every candidate's
+    loss."""
+    return {'selection/loss': validation['loss'], 'selection/split': split,
+            'selection/seconds': validation['seconds'], 'selection/fits': validation['fits'],
+            **margin_status(validation),
+            **{f'selection/loss/{k}': x for k, x in validation['losses'].items()}}
+
+
 def margin_status(validation: dict) -> dict:
     """The runner-up of a choice and the margin to it, for /diagnostics (choices saved before
     they were kept have none)."""

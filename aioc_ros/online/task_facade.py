@@ -19,7 +19,7 @@ from typing import Any, Optional
 import numpy as np
 
 from ..tasks import DemonstrationSequence, PlanOutput, Task, TaskInputError
-from .persistence import JournaledLearning, margin_status
+from .persistence import JournaledLearning, selection_status
 from .rejections import Rejections
 from .task_config import TaskLearnerConfig
 from .task_demonstrations import TaskDemonstrationSet
@@ -207,13 +207,8 @@ class OnlineTaskAIOC(JournaledLearning):
                 **self._input_status(),
             }
             if v:
-                out['selection/loss'] = v['loss']
-                out['selection/split'] = (f'forward: fit on {v["n_train"]}, '
-                                          f'{v["n_validation"]} scored')
-                out['selection/seconds'] = v['seconds']
-                out['selection/fits'] = v['fits']
-                out.update(margin_status(v))
-                out.update({f'selection/loss/{k}': x for k, x in v['losses'].items()})
+                out.update(selection_status(v, f'forward: fit on {v["n_train"]}, '
+                                               f'{v["n_validation"]} scored'))
             return out
 
 
