@@ -624,7 +624,7 @@ def main(argv=None) -> int:
           f'plan solve median {r["solve_time_median_ms"]:.1f} ms / p99 '
           f'{r["solve_time_p99_ms"]:.1f} ms, rejected inputs {r["rejected_total"]}')
     print(f'  wall time {r["total_wall_s"]:.0f} s; figures in {a.out}/commands.png, losses.png')
-    print('w of the settled model (full precision; the same from --offline):')
+    print('w of the settled model (full precision):')
     print('  ' + ' '.join(repr(float(v)) for v in weights))
     print('The node\'s settings (validation losses: deg^2 per frame on its held-out '
           'demonstrations):')
