@@ -210,3 +210,32 @@ def test_a_goal_arriving_before_its_map_still_follows_it(nav_bags):
     assert_same_tasks(online, online.finished_sequences(float('inf')),
                       nb.read_navigation_bag(train).sequences)
     assert online.rejections.total == 0
+
+
+def test_settings_of_a_second_bag_on_an_earlier_time_base_replace_the_first(nav_bags):
+    """A second bag's settings stamped long before the first bag's newest (another time base,
+    as the navigation job's test phase sends after its training bag): the node plans in the
+    new task's setting, not in the first bag's last one, which is newest by stamp."""
+    train, test = nav_bags
+    online = nav_online()
+    feed_navigation_bag(online, train)
+    assert online.demonstrations.setting is not None
+    newest = max(m.stamp for m in nb.navigation_messages(train) if m.input and m.stamp)
+    shift = newest - min(m.stamp for m in nb.navigation_messages(test) if m.input and m.stamp) \
+        + 10 * 60.0                 # the second bag's stamps ten minutes before the first's
+    recv = 1e6
+    tasks = 0
+    alone = nav_online()
+    for m in nb.navigation_messages(test):
+        if not m.input:
+            continue
+        recv += 0.01
+        stamp = m.stamp - shift if m.stamp else None
+        assert online.on_setting(m.input, m.value, recv, stamp)
+        alone.on_setting(m.input, m.value, recv, stamp)
+        if m.topic == nb.GOAL_TOPIC:            # a task's setting is complete with its goal
+            tasks += 1
+            a = online.task.setting_arrays(online.demonstrations.setting)
+            b = alone.task.setting_arrays(alone.demonstrations.setting)
+            assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+    assert tasks >= 2 and online.demonstrations.setting_restarts == 1

@@ -29,6 +29,11 @@ from .rejections import Rejections
 from .task_config import TaskLearnerConfig
 
 
+# A setting stamped this far (s) before the newest one, and changing what it holds in, is a
+# stream started over on another time base (a second bag after the first), not a late input.
+RESTART_S = 60.0
+
+
 class TaskDemonstrationSet(SequenceCutter):
     """Frames and latched settings in; :class:`DemonstrationSequence`s out (:meth:`poll`).
 
@@ -54,6 +59,7 @@ class TaskDemonstrationSet(SequenceCutter):
         self.setting: Any = None             # the newest setting (what the learner plans in)
         self.setting_received: dict = {}     # input name -> receive time of its latest value
         self.setting_changes = 0
+        self.setting_restarts = 0            # setting stamps that started over (RESTART_S)
         self.latest_frame: Optional[tuple] = None     # (stamp, recv, observation)
         # (stamp, arrival, name, value) of setting inputs, in stamp order; unstamped ones
         # waiting for a stamp: (recv, stamp after the newest frame at arrival, name, value)
@@ -81,6 +87,11 @@ class TaskDemonstrationSet(SequenceCutter):
             self.rejections.add(str(name), 'bad_value')
             return False
         self.setting_received[name] = recv
+        if stamp and self._restarts(float(stamp), name, value):
+            # The setting stamps started over (another bag, a restarted simulation): nothing
+            # stamped on the old time base joins what comes after the jump.
+            self._inputs = []
+            self.setting_restarts += 1
         if stamp:
             while self._unstamped:
                 _, _, n, v = self._unstamped.popleft()
@@ -96,6 +107,19 @@ class TaskDemonstrationSet(SequenceCutter):
             self.setting = new
             self.setting_changes += 1
         return True
+
+    def _restarts(self, stamp: float, name: str, value: Any) -> bool:
+        """A stamped input far behind the newest one (more than ``RESTART_S``) that changes
+        the setting it would hold in: its stream started over on another time base. (A
+        latched input re-sent with its old stamp changes nothing, so it is no restart.)"""
+        if not self._inputs or stamp >= self._inputs[-1][0] - RESTART_S:
+            return False
+        base = self.setting_at(stamp)
+        try:
+            changed = self.task.update_setting(base, name, value)
+        except (TaskInputError, TypeError, ValueError, IndexError, KeyError):
+            return False
+        return not self._same(changed, base)
 
     def _insert(self, stamp: float, name: str, value: Any) -> None:
         self._arrivals += 1
