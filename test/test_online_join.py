@@ -1,5 +1,6 @@
 """Inputs joined by stamp: a camera frame with its game state, a navigation pose with its setting,
 whatever the interleaving of the topics (within join_wait_s); unjoined inputs refused and counted."""
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -29,14 +30,8 @@ def assert_same_sequences(a, b):
 
 def feed(online, inputs):
     """(recv, CameraInput) pairs into the facade as the node's port hands them over."""
-    import math
     for recv, m in inputs:
-        if m.topic == GAME_STATE_TOPIC:
-            online.on_game_state(m.value, recv, recv, stamp_seconds(m.stamp_ns))
-        elif m.topic == OPERATOR_TOPIC:
-            online.on_operator(stamp_seconds(m.stamp_ns), math.degrees(m.value), recv)
-        else:
-            online.on_marker(m.value, recv)
+        feed_one(online, recv, m)
     return online.finished_sequences(float('inf'))
 
 
@@ -239,3 +234,39 @@ def test_settings_of_a_second_bag_on_an_earlier_time_base_replace_the_first(nav_
             b = alone.task.setting_arrays(alone.demonstrations.setting)
             assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
     assert tasks >= 2 and online.demonstrations.setting_restarts == 1
+
+
+@pytest.mark.parametrize('stall_s', [0.7, 1.5])
+def test_stalls_of_the_node_longer_than_gap_s_cut_no_demonstration_in_two(camera_bag, stall_s):
+    """The node's executor stalls (a loaded machine): for ``stall_s`` s every 3 s nothing is
+    handled; when it resumes, the timer that closes sequences on silence runs first, then the
+    queued messages in order. A sequence a 'begin' opened waits for its 'end' (or a stamp
+    gap), not for ``gap_s`` of silence: the node cuts what the offline path cuts."""
+    want = demonstrations_from_bag(camera_bag)
+    online = OnlineAIOC(replace(LearnerConfig(), learn=False))
+    inputs = list(camera_inputs(camera_bag))
+    got, polled = [], inputs[0].timestamp_ns * 1e-9
+    try:
+        for m in inputs:
+            arrive = m.timestamp_ns * 1e-9
+            phase = arrive % 3.0
+            recv = arrive if phase >= stall_s else arrive - phase + stall_s
+            while polled + 0.1 <= recv:           # the timer, ahead of the queued messages
+                polled += 0.1
+                got += online.finished_sequences(polled)
+            feed_one(online, recv, m)
+        got += online.finished_sequences(float('inf'))
+    finally:
+        online.close()
+    assert stall_s > LearnerConfig().gap_s
+    assert_same_sequences(got, want)
+
+
+def feed_one(online, recv, m):
+    """One CameraInput received at ``recv``, as the node's port hands it over."""
+    if m.topic == GAME_STATE_TOPIC:
+        online.on_game_state(m.value, recv, recv, stamp_seconds(m.stamp_ns))
+    elif m.topic == OPERATOR_TOPIC:
+        online.on_operator(stamp_seconds(m.stamp_ns), math.degrees(m.value), recv)
+    else:
+        online.on_marker(m.value, recv)

@@ -14,7 +14,8 @@ it; what a frame holds and what a closed sequence becomes is theirs):
   are rejected. A frame that ends a receive silence but whose stamp continues the open
   sequence (no stamp gap) stays in it: the stream was delayed (a loaded publisher or node
   delivering queued frames late), not ended. :meth:`poll` still closes a sequence after
-  ``gap_s`` without frames, so that the last one of a stream is learned.
+  ``gap_s`` without frames (``MARKED_SILENCE_S`` for a sequence a ``begin`` opened and no
+  ``end`` closed yet), so that the last one of a stream is learned.
 * Sequences shorter than ``min_frames`` are dropped (``demonstration/short_sequence``).
 * A sequence that reaches ``max_frames``, or whose stamps span ``max_sequence_s`` (0: no
   limit), is closed there and the stream goes on as its next part (``<name>+1``, ``<name>+2``,
@@ -33,6 +34,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from typing import Any, List, Optional
+
+
+# Receive-time silence (s) after which a sequence opened by a 'begin' marker and not ended is
+# closed anyway (the operator's stream stopped without an 'end').
+MARKED_SILENCE_S = 5.0
 
 
 @dataclass
@@ -177,12 +183,18 @@ class SequenceCutter:
 
     # closing
     def poll(self, now: float) -> list:
-        """Sequences finished by markers, gaps or silence up to ``now`` (receive time)."""
+        """Sequences finished by markers, gaps or silence up to ``now`` (receive time). A
+        sequence opened by a ``begin`` and not yet ended waits ``MARKED_SILENCE_S`` of silence
+        (not ``gap_s``): its end is its marker or a stamp gap, and a silence in receive time
+        is more likely a stall of this process (the queued frames not yet delivered) than its
+        end; closing there would cut one demonstration in two."""
         o = self._open
+        silence = max(self.config.gap_s, MARKED_SILENCE_S) \
+            if o is not None and o.marked and o.close_at is None else self.config.gap_s
         if o is not None and o.frames and (
                 (o.close_at is not None and now >= o.close_at)
                 or (self._last_frame_recv is not None
-                    and now - self._last_frame_recv > self.config.gap_s)):
+                    and now - self._last_frame_recv > silence)):
             self._close(self._finished)
         out, self._finished = self._finished, []
         return out
