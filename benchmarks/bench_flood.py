@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from aioc_ros.experiments.flood import TOPICS, Flooder, _pose, valid_setting  # noqa: E402
-from aioc_ros.experiments.replay import dds_env, wait_for_log, wait_until  # noqa: E402
+from aioc_ros.experiments.dds import cleanup, dds_env, wait_for_log, wait_until  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -104,11 +104,7 @@ def main(argv=None) -> int:
         print(f'exit status on SIGINT: {rc}; Traceback in the log: '
               f'{"Traceback" in log.read_text()}')
     finally:
-        if client is not None:
-            client.close()
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        cleanup(proc, client)
     return 0
 
 

@@ -17,7 +17,7 @@ import pytest
 import rclpy  # noqa: F401  (ros/dev extras: missing, it fails, not skips)
 
 from aioc_ros.experiments.flood import T0, TOPICS, Flooder, _pose, malformed, valid_setting
-from aioc_ros.experiments.replay import dds_env, wait_for_log, wait_until
+from aioc_ros.experiments.dds import cleanup, dds_env, wait_for_log, wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.ros
@@ -123,8 +123,4 @@ def test_malformed_input_on_every_input_is_counted_and_changes_nothing(tmp_path,
         assert proc.wait(30) == 0, log.read_text()
         assert 'Traceback' not in log.read_text()
     finally:
-        if client is not None:
-            client.close()
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        cleanup(proc, client)

@@ -18,7 +18,7 @@ import psutil  # noqa: F401  (ros/dev extras, installed by test.sh: missing, it 
 
 from test_learner_crash import _Operator, _our_output  # noqa: E402
 
-from aioc_ros.experiments.replay import start_learner, wait_for_log, wait_until  # noqa: E402
+from aioc_ros.experiments.dds import cleanup, start_learner, wait_for_log, wait_until  # noqa: E402
 from aioc_ros.online import ModelStore  # noqa: E402
 from aioc_ros.online.update_process import checkpoint_file  # noqa: E402
 from aioc_ros.tasks import camera  # noqa: E402
@@ -93,9 +93,7 @@ def test_sigkill_every_5_s_for_2_minutes_while_learning_the_update_count_grows(t
                              _checkpoint(state)))
             cycle += 1
     finally:
-        if proc is not None and proc.poll() is None:
-            proc.kill()
-        operator.close()
+        cleanup(proc, operator)
     print(f'\n{len(timeline)} SIGKILLs every {PERIOD_S} s: (s, updates, checkpoint) after each:'
           + ''.join(f'\n  {t}' for t in timeline))
     counts = [u for _t, u, _c in timeline]

@@ -11,7 +11,7 @@ from nav_msgs.msg import OccupancyGrid  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from aioc_ros.experiments.flood import valid_setting  # noqa: E402
-from aioc_ros.experiments.replay import start_learner, wait_for_log, wait_until  # noqa: E402
+from aioc_ros.experiments.dds import cleanup, start_learner, wait_for_log, wait_until  # noqa: E402
 from aioc_ros.nodes.background import BackgroundNode  # noqa: E402
 from aioc_ros.nodes.learner import QOS_LATCHED  # noqa: E402
 
@@ -56,7 +56,4 @@ def test_a_map_and_terrain_latched_before_the_node_started_are_received(tmp_path
         assert proc.wait(30) == 0, log.read_text()
         assert 'Traceback' not in log.read_text()
     finally:
-        if proc is not None and proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        server.close()
+        cleanup(proc, server)

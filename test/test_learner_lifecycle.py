@@ -17,7 +17,7 @@ from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 
 import msg_adapters as ma
-from aioc_ros.experiments.replay import dds_env, wait_for_log, wait_until
+from aioc_ros.experiments.dds import cleanup, dds_env, wait_for_log, wait_until
 from aioc_ros.nodes.background import BackgroundNode
 from aioc_ros.nodes.learner import QOS_OUTPUT, STATUS_NAME
 
@@ -120,11 +120,7 @@ def test_transitions_through_the_lifecycle_services(tmp_path):
         assert proc.wait(20) == 0, log.read_text()
         assert 'Traceback' not in log.read_text()
     finally:
-        if client is not None:
-            client.close()
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        cleanup(proc, client)
 
 
 DOMAIN = 56               # the in-process tests' context (conftest)

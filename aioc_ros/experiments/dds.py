@@ -8,7 +8,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Dict, Sequence
+from typing import Dict, Optional, Sequence
 
 from ..nodes.background import local_dds_env
 
@@ -57,6 +57,18 @@ def stop(proc: subprocess.Popen, timeout: float = 20.0) -> int:
             proc.kill()
             proc.wait()
     return proc.returncode
+
+
+def cleanup(proc: Optional[subprocess.Popen], *clients) -> None:
+    """The cleanup of a run that may have failed half-way: close each client (anything with a
+    ``close()``; None is skipped), then kill the process if it is still up. No SIGINT: a run
+    that ends well stops its process with :func:`stop` first, and a failed one must not wait."""
+    for client in clients:
+        if client is not None:
+            client.close()
+    if proc is not None and proc.poll() is None:
+        proc.kill()
+        proc.wait()
 
 
 def wait_for_log(path: Path, text: str, timeout: float) -> bool:
