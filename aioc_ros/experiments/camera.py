@@ -48,6 +48,7 @@ from ..baselines import regression as reg
 from ..core import fit, fit_lp, predict
 from ..tasks.camera.sequences import CameraSequence
 from ..tasks import camera as cam
+from ..online.config import LearnerConfig
 from ..online.validation import (RULES, SCHEMES, Selection, choose, choose_coordinatewise,
                                  format_params, grid)
 
@@ -111,10 +112,11 @@ class ExperimentConfig:
     split: str = 'blocks'                     # validation splits (online/validation.py)
     folds: int = 3                            # blocks (or forward folds)
     rule: str = 'geometric'                   # per-sequence losses -> one (validation.py)
-    windows: Tuple[int, ...] = (1, 15, 60)    # game_state_window grid (frames)
+    # The node's candidate grids (one place): a validated Adv_SL here chooses as the node does.
+    windows: Tuple[int, ...] = LearnerConfig.selection_windows   # game_state_window (frames)
     ridges: Tuple[float, ...] = (0.0, 1e-3, 1e-2, 1e-1)   # LS* ridge per frame
     mmp_l2s: Tuple[float, ...] = (1e-3, 1e-2, 1e-1)
-    adv_bounds: Tuple[float, ...] = (3.0, 10.0, 30.0)   # fit_lp box
+    adv_bounds: Tuple[float, ...] = LearnerConfig.selection_bounds   # fit_lp box
     adv_l2s: Tuple[float, ...] = (0.0, 1e-3, 1e-2)      # subgradient fit
     jobs: int = 1                             # variants in parallel (joblib)
     planners_select_on_same: bool = False     # MMP/Adv settings chosen on `same`, reused
@@ -726,7 +728,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help='validation loss of a candidate: geometric (mean over sequences of '
                         'the log loss per frame, the node\'s) or frames (per scored frame)')
     p.add_argument('--windows', default=','.join(map(str, d.windows)),
-                   help='game_state_window grid in frames (default 1,15,60)')
+                   help='game_state_window grid in frames (default: the node\'s selection_windows)')
     p.add_argument('--ridges', default=','.join(f'{x:g}' for x in d.ridges),
                    help='LS/LS_C/LS_MI ridge grid (per frame)')
     p.add_argument('--mmp-l2s', default=','.join(f'{x:g}' for x in d.mmp_l2s))
