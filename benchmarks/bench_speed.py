@@ -309,7 +309,7 @@ def bench_planner(args) -> None:
     import inspect
 
     from aioc_ros.online import LearnerConfig
-    from aioc_ros.online.forecast import GameForecast
+    from aioc_ros.tasks.camera.forecast import GameForecast
     from aioc_ros.online.planner import RecedingHorizonPlanner
     from aioc_ros.online.update_process import fit_lp_job
     seqs = _training_sequences()

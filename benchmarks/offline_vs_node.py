@@ -37,7 +37,7 @@ sys.path.insert(0, str(ROOT / 'benchmarks'))
 from aioc_ros.core import fit_lp, predict  # noqa: E402
 from aioc_ros.experiments import camera as exp  # noqa: E402
 from aioc_ros.experiments.replay import learner_config  # noqa: E402
-from aioc_ros.online.forecast import fit_forecast  # noqa: E402
+from aioc_ros.tasks.camera.forecast import fit_forecast  # noqa: E402
 from aioc_ros.online.planner import RecedingHorizonPlanner  # noqa: E402
 from aioc_ros.online.selection import _forecast_structure, executed_pan, folds  # noqa: E402
 from aioc_ros.tasks import camera  # noqa: E402

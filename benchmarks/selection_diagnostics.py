@@ -33,7 +33,7 @@ sys.path.insert(0, str(ROOT))
 from aioc_ros.data.bags import read_sequences  # noqa: E402
 from aioc_ros.data.operators import get_operator  # noqa: E402
 from aioc_ros.experiments.replay import learner_config  # noqa: E402
-from aioc_ros.online.forecast import fit_forecast, hold_forecast  # noqa: E402
+from aioc_ros.tasks.camera.forecast import fit_forecast, hold_forecast  # noqa: E402
 from aioc_ros.online.planner import RecedingHorizonPlanner  # noqa: E402
 from aioc_ros.online.selection import _forecast_structure, executed_pan, folds  # noqa: E402
 from aioc_ros.online.update_process import fit_lp_job  # noqa: E402

@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from aioc_ros.experiments.replay import learner_config  # noqa: E402
-from aioc_ros.online.forecast import LAG_SETS, fit_forecast, forecast_error, hold_forecast  # noqa: E402,E501
+from aioc_ros.tasks.camera.forecast import LAG_SETS, fit_forecast, forecast_error, hold_forecast  # noqa: E402,E501
 from aioc_ros.online.planner import RecedingHorizonPlanner  # noqa: E402
 from aioc_ros.online.selection import _forecast_structure, executed_pan, folds  # noqa: E402
 from aioc_ros.online.update_process import fit_lp_job  # noqa: E402

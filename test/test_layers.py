@@ -118,3 +118,23 @@ def test_no_module_imports_from_a_layer_above_its_own():
 def test_every_module_is_in_a_layer():
     unplaced = {layer(m) for m in import_graph()} - set(RANK) - {'aioc_ros', '__init__'}
     assert unplaced == set()
+
+
+def test_every_import_of_ours_names_a_module_of_ours():
+    """An import of the package that names no file of it (a module moved, its relative
+    imports left behind) fails only when the code path runs; here, at once."""
+    modules = _modules()
+    missing = []
+    for module, (path, package) in modules.items():
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.ImportFrom):
+                target = _target(module, package, node.level, node.module)
+                names = [target]
+            elif isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            else:
+                continue
+            for name in names:
+                if name.split('.')[0] in PACKAGES and name not in modules:
+                    missing.append(f'{module}: {name}')
+    assert missing == []

@@ -1,7 +1,7 @@
 """The learner node's mathematics as plain Python (no rclpy): docs/CONVENTIONS.md, layer online.
 
 One module each: ``config`` (LearnerConfig), ``rejections``, ``demonstrations``, ``learner``,
-``update_process``, ``forecast`` (X over the horizon), ``selection`` (settings by validation),
+``update_process``, ``selection`` (settings by validation),
 ``ticks`` (when an input starts a control tick),
 ``planner``, ``tracker``, ``journal``, ``store``, and ``facade`` (OnlineAIOC).
 
@@ -17,7 +17,7 @@ What the node does, in the paper's terms (section 5.2 and Algorithm 2):
   whose accumulator persists across updates.
 * :class:`RecedingHorizonPlanner` -- the learner camera's equilibrium policy over the next H
   frames from its current state with the current w (:func:`aioc_ros.core.solve_game`). The
-  future game state is the learned forecast (:mod:`.forecast`: the latest X held, or a ridge
+  future game state is the learned forecast (:mod:`aioc_ros.tasks.camera.forecast`: the latest X held, or a ridge
   regression on a short history of X; the receding horizon re-plans with fresh X at every
   control tick). With ``game_state_window`` K > 1 the features use the causal mean of X over
   the last K frames, in the demonstrations and in the plans alike; over the horizon those

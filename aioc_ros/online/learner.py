@@ -14,10 +14,9 @@ from ..tasks.camera.sequences import CameraSequence
 from ..tasks import camera
 from .config import LearnerConfig
 from .demonstrations import node_demonstration
-from .forecast import (LAGS, ForecastGrams, GameForecast, fit_forecast_validated,
-                       hold_forecast)
+from ..tasks.camera.forecast import LAGS, ForecastGrams, GameForecast, hold_forecast
 from .schedule import ScheduledLearning
-from .selection import select_job
+from .selection import fit_forecast_validated, select_job
 from .update_process import NODE_PRICE_LIMIT, UpdateAbandoned, UpdateProcessClient, fit_lp_job
 
 # Warm-start strategy sets are kept for the newest this many demonstrations (each takes a few

@@ -10,7 +10,7 @@ from ..core import GameResult, solve_game
 from ..tasks.camera.sequences import N_GAME_FEATURES
 from ..tasks import camera
 from .config import LearnerConfig
-from .forecast import GameForecast
+from ..tasks.camera.forecast import GameForecast
 
 
 def game_state_ahead(history: np.ndarray, window: int, forecast: GameForecast) -> np.ndarray:

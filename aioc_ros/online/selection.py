@@ -2,7 +2,7 @@
 
 The settings -- ``game_state_window`` K (the causal mean of X the features use), the box bound
 C of the one-LP fit, and the forecast of X over the horizon (``hold`` or ``ridge``,
-:mod:`aioc_ros.online.forecast`) -- are chosen by the loss the node is judged by: w is fitted
+:mod:`aioc_ros.tasks.camera.forecast`) -- are chosen by the loss the node is judged by: w is fitted
 on some demonstrations, and the node's control is simulated on the others exactly as
 ``replay --offline`` runs it (a tick every ``frame_rate / control_rate`` frames from the
 sequence's first frame, the camera starting at the operator's first pan at rest, each plan
@@ -53,14 +53,15 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, replace
-from typing import Dict, Sequence
+from typing import Dict, Optional, Sequence
 
 import numpy as np
 
 from ..tasks.camera.sequences import CameraSequence
 from ..tasks import camera
 from .config import LearnerConfig
-from .forecast import LAGS, GameForecast, fit_forecast, hold_forecast, validated_errors
+from ..tasks.camera.forecast import (LAGS, RIDGE_GRID, STRUCTURES, GameForecast, fit_forecast,
+                                    hold_forecast, validated_errors)
 from .planner import RecedingHorizonPlanner, game_state_ahead
 from .update_process import fit_lp_job
 from .validation import Selection, aggregate, block_folds, choose_coordinatewise
@@ -120,6 +121,21 @@ def select_job(sequences: Sequence[CameraSequence], config: LearnerConfig) -> di
     res = select_settings(sequences, config, config.candidates('game_state_window'),
                           config.candidates('lp_bound'), config.candidates('game_forecast'))
     return res.settings(len(sequences))
+
+
+def fit_forecast_validated(train: Sequence[np.ndarray], validation: Sequence[np.ndarray],
+                           horizon: int, ridges: Sequence[float] = RIDGE_GRID,
+                           lags: Optional[Sequence[int]] = None,
+                           structures: Sequence[tuple] = STRUCTURES,
+                           rule: str = 'geometric') -> GameForecast:
+    """The ridge forecast fitted on ``train`` with the structure (lags, advection) and penalty
+    of least forecast error on ``validation`` (by ``rule`` over its sequences, as the node's
+    settings are chosen); ``lags`` given: only those lags, no advection."""
+    if lags is not None:
+        structures = ((tuple(lags), 0),)
+    errors = validated_errors(train, validation, horizon, ridges, structures)
+    (lg, a, r) = min(errors, key=lambda k: aggregate(*errors[k], rule))
+    return fit_forecast(train, horizon, r, lg, a)
 
 
 def label(window: int, bound: float, forecast: str) -> str:

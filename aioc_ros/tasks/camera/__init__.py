@@ -1,5 +1,6 @@
 """The pan camera: its decision process and features (``model``), its demonstrations
-(``sequences``) and the task behind the protocol of ``tasks/base.py`` (``task``).
+(``sequences``), the forecast of the game state X over the planning horizon (``forecast``)
+and the task behind the protocol of ``tasks/base.py`` (``task``).
 
 ``from aioc_ros.tasks import camera`` gives the model's names (``camera.state_index``, ...).
 """

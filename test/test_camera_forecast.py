@@ -1,9 +1,9 @@
 """The forecast of X over the horizon: learned from the game states, shrinking to 'hold'."""
 import numpy as np
 
-from aioc_ros.online.forecast import (fit_forecast, fit_forecast_validated, forecast_error,
-                                      hold_forecast)
+from aioc_ros.tasks.camera.forecast import fit_forecast, forecast_error, hold_forecast
 from aioc_ros.online.planner import game_state_ahead
+from aioc_ros.online.selection import fit_forecast_validated
 from aioc_ros.tasks import camera
 
 FR = 60.0

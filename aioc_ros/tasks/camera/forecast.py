@@ -17,7 +17,7 @@ The planner needs X over the next H frames; the node sees only the past. Two pre
   model of X cannot move a profile by a distance it has to estimate (that is a product of the
   drift and the profile's slope), and this one regressor per zone gives it that.
   The lags, the advection and the penalty are chosen by the forecast error of X on held-out
-  demonstrations (``fit_forecast_validated``, and the node's folds in
+  demonstrations (:func:`validated_errors` gives the errors; the choice is the node's,
   :mod:`aioc_ros.online.selection`).
 
 Pure numpy on one BLAS thread (the products are small and many: a multi-threaded OpenBLAS on
@@ -31,7 +31,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from ..core._blas import one_blas_thread
+from ...core._blas import one_blas_thread
 
 LAGS = (1, 2, 4, 8, 16)
 KINDS = ('hold', 'ridge')
@@ -281,13 +281,12 @@ def _sq_errors(model: GameForecast, game_states: Sequence[np.ndarray]):
 
 
 @one_blas_thread
-def forecast_error(model: GameForecast, game_states: Sequence[np.ndarray],
-                   rule: str = 'frames') -> float:
+def forecast_error(model: GameForecast, game_states: Sequence[np.ndarray]) -> float:
     """Mean squared error of the forecast X over the horizon (every step, every frame with a
-    whole horizon after it) on held-out sequences; ``rule='geometric'``: the geometric mean
-    over the sequences of each one's mean (validation.aggregate)."""
-    from .validation import aggregate
-    return aggregate(*_sq_errors(model, game_states), rule)
+    whole horizon after it) on held-out sequences. (Per sequence, :func:`validated_errors`
+    gives the sums and counts a validation rule aggregates.)"""
+    sums, counts = _sq_errors(model, game_states)
+    return float(np.sum(sums) / np.sum(counts))
 
 
 RIDGE_GRID = (1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0)
@@ -310,20 +309,3 @@ def validated_errors(train: Sequence[np.ndarray], validation: Sequence[np.ndarra
             m = _model(horizon, lags, advect, r, G, ZY, N)
             out[tuple(lags), int(advect), float(r)] = _sq_errors(m, validation)
     return out
-
-
-@one_blas_thread
-def fit_forecast_validated(train: Sequence[np.ndarray], validation: Sequence[np.ndarray],
-                           horizon: int, ridges: Sequence[float] = RIDGE_GRID,
-                           lags: Optional[Sequence[int]] = None,
-                           structures: Sequence[tuple] = STRUCTURES,
-                           rule: str = 'geometric') -> GameForecast:
-    """The ridge forecast fitted on ``train`` with the structure (lags, advection) and penalty
-    of least forecast error on ``validation`` (by ``rule`` over its sequences, as the node's
-    settings are chosen); ``lags`` given: only those lags, no advection."""
-    from .validation import aggregate
-    if lags is not None:
-        structures = ((tuple(lags), 0),)
-    errors = validated_errors(train, validation, horizon, ridges, structures)
-    (lg, a, r) = min(errors, key=lambda k: aggregate(*errors[k], rule))
-    return fit_forecast(train, horizon, r, lg, a)
