@@ -287,6 +287,9 @@ def test_lp_update_method_re_solves_w_over_the_set():
     r3 = on.learn(_sequence(40, 4, 'd'))
     assert r3.demonstrations_used == 4 and on.learner.update_process_pid() != pid
     assert r3.max_gap >= 0          # certified: every demonstration priced at the new w
+    # /diagnostics reports that gap relative to the fit's objective (how far from converged)
+    assert on.status()['update_relative_gap'] == pytest.approx(
+        r3.max_gap / max(1.0, abs(r3.objective)))
     on.close()
     assert on.learner.update_process_pid() is None
 

@@ -380,6 +380,9 @@ class JournaledLearning:
             'update_objective': float('nan') if r is None else r.objective,
             'update_gradient_norm': float('nan') if r is None else r.gradient_norm,
             'update_max_gap': float('nan') if r is None else r.max_gap,
+            # that gap over max(1, |F|): how far the fit in force is from converged
+            'update_relative_gap': float('nan') if r is None
+            else r.max_gap / max(1.0, abs(r.objective)),
             'update_iterations': 0 if r is None else r.iterations,
             # the schedule (schedule.py): what the model in force is a function of
             'learning/settled': bool(self.learner.settled),
