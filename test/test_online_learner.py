@@ -178,8 +178,10 @@ def test_control_follows_the_plan_and_keeps_the_last_good_policy_on_failure():
         on.on_game_state(seq.game_state[k], t)
         on.on_operator(t, seq.pan_deg[k], t)
         t += 1 / FR
+    # Two ticks queued, by stamp: the sequence's first frame and its seventh (10 Hz of 60).
+    assert on.pending_ticks() == 2
     cmd = on.control(t)
-    assert cmd is not None and cmd.fresh and cmd.stamp == pytest.approx(t - 1 / FR)
+    assert cmd is not None and cmd.fresh and cmd.stamp == 0.0
     assert abs(cmd.pan_deg - np.rint(seq.pan_deg[0])) <= 2
 
     def broken(*a, **k):
@@ -187,9 +189,10 @@ def test_control_follows_the_plan_and_keeps_the_last_good_policy_on_failure():
     on.planner.plan = broken
     again = on.control(t)
     assert again is not None and not again.fresh and again.plan is cmd.plan
+    assert again.stamp == pytest.approx(6 / FR)
     assert on.solver_failures == 1
-    # No fresh input: no command.
-    assert on.control(t + 10.0) is None
+    # Nothing queued and no fresh input: no command.
+    assert on.pending_ticks() == 0 and on.control(t + 10.0) is None
 
 
 def test_reconfigure_rebuilds_the_learner_model_and_refuses_bad_values():
@@ -334,32 +337,45 @@ def test_lp_updates_certify_every_kth_resumed_update():
     assert third['resumed'] and np.isfinite(third['gap']) and third['priced'] == 4
 
 
-def test_a_plan_solved_across_a_sequence_start_is_not_used():
-    """The plan of a tick that was solving when a new sequence started must not steer it:
-    the camera starts the new sequence at its operator's first pan (Adv_SL)."""
-    on = OnlineAIOC(_config())
-    a, b = _sequence(30, 1, 'a'), _sequence(30, 2, 'b')
-    b.pan_deg[:] = np.clip(b.pan_deg - b.pan_deg[0] - 20.0, -30, 30)    # starts at -20 deg
-    t = _feed(on, a, 0.0)
-    old_solve = on.planner.plan
-    started = {}
+def test_a_tick_solved_across_a_sequence_start_answers_its_own_frame():
+    """The tick of a's last due frame is still solving when b's first frame arrives: it
+    answers a's frame from a's state, and b's first tick plans from b's own start (Adv_SL: the
+    operator's first pan), as when the two were solved with nothing in between."""
+    def run(interleave: bool):
+        on = OnlineAIOC(_config())
+        a, b = _sequence(30, 1, 'a'), _sequence(30, 2, 'b')
+        b.pan_deg[:] = np.clip(b.pan_deg - b.pan_deg[0] - 20.0, -30, 30)    # starts at -20 deg
+        t = _feed(on, a, 0.0)
+        cmds = [on.control(t) for _ in range(on.pending_ticks() - 1)]
+        old_solve = on.planner.plan
 
-    def slow_plan(*args):
-        plan = old_solve(*args)
-        if not started:            # the next sequence's first frame arrives during the solve
-            started['t'] = t + 1.0
+        def start_b():
             on.on_marker('begin b', t + 1.0)
             on.on_game_state(b.game_state[0], t + 1.0)
             on.on_operator(t + 1.0, b.pan_deg[0], t + 1.0)
-        return plan
-    on.planner.plan = slow_plan
-    assert on.control(t) is None and on.superseded_plans == 1
-    on.planner.plan = old_solve
-    state = on.tracker.current(t + 1.0)
-    assert camera.state_pan_deg(np.intp(state)) == np.rint(b.pan_deg[0])
-    cmd = on.control(t + 1.0)
-    assert cmd is not None and cmd.plan.states[0] == state
-    assert abs(cmd.pan_deg - b.pan_deg[0]) <= 2.5
+
+        def slow_plan(*args):
+            plan = old_solve(*args)
+            start_b()              # the next sequence's first frame arrives during the solve
+            return plan
+        on.planner.plan = slow_plan if interleave else old_solve
+        cmds.append(on.control(t))
+        on.planner.plan = old_solve
+        if not interleave:
+            start_b()
+        cmds.append(on.control(t + 1.0))
+        assert on.pending_ticks() == 0
+        return on, cmds, a, b
+
+    on, cmds, a, b = run(interleave=True)
+    last_a, first_b = cmds[-2:]
+    assert last_a.stamp == pytest.approx(24 / FR) and on.superseded_plans == 1
+    assert last_a.plan.states[0] == cmds[-3].plan.state_at(last_a.stamp, FR)
+    assert first_b.stamp == pytest.approx(30 / FR + 1.0)
+    assert camera.state_pan_deg(np.intp(first_b.plan.states[0])) == np.rint(b.pan_deg[0])
+    assert abs(first_b.pan_deg - b.pan_deg[0]) <= 2.5
+    _, calm, _, _ = run(interleave=False)
+    assert [(c.stamp, c.pan_deg) for c in cmds] == [(c.stamp, c.pan_deg) for c in calm]
 
 
 def test_first_frame_paired_with_the_previous_sequences_game_state_is_repaired():
@@ -369,10 +385,23 @@ def test_first_frame_paired_with_the_previous_sequences_game_state_is_repaired()
     t = _feed(on, a, 0.0)
     t1 = t + 1.0
     # The operator's first frame of b overtakes its game state.
+    while on.pending_ticks():
+        on.control(t)
     on.on_operator(t1, b.pan_deg[0], t1)
+    # Its tick waits for the frame's own game state.
     assert on.demonstrations.game_state_is_stale and on.control(t1) is None
+    assert on.pending_ticks() == 1
+    seen = {}
+    solve = on.planner.plan
+
+    def spy(stamp, state, game_state, w):
+        seen['X'] = game_state
+        return solve(stamp, state, game_state, w)
+    on.planner.plan = spy
     on.on_game_state(b.game_state[0], t1 + 0.001)
     assert not on.demonstrations.game_state_is_stale
+    assert on.control(t1 + 0.001).stamp == t1
+    np.testing.assert_array_equal(seen['X'][0], b.game_state[0])
     for k in range(1, len(b)):
         tk = t1 + k / FR
         on.on_game_state(b.game_state[k], tk)
@@ -394,8 +423,11 @@ def test_game_state_window_is_applied_to_demonstrations_and_to_plans():
         seen['X'] = game_state
         return solve(stamp, state, game_state, w)
     on.planner.plan = spy
-    assert on.control(t) is not None
-    np.testing.assert_allclose(seen['X'], camera.forecast_window_mean(seq.game_state[-8:], 8, 12))
+    # The last tick (frame 36): the 8 frames up to it, nothing after it.
+    cmds = [on.control(t) for _ in range(on.pending_ticks())]
+    assert cmds[-1].stamp == pytest.approx(36 / FR)
+    np.testing.assert_allclose(seen['X'],
+                               camera.forecast_window_mean(seq.game_state[29:37], 8, 12))
     on.learner.add(on.finished_sequences(t + 10.0)[0])
     filtered = replace(seq, game_state=camera.window_mean(seq.game_state, 8))
     want = camera.demonstration_from_sequence(filtered, on.config.learner_options(),
@@ -427,11 +459,13 @@ def test_a_receive_stall_within_a_sequence_neither_cuts_it_nor_resets_the_camera
         recv = 10.0 + k / FR + (stall if k >= pause_at else 0.0)
         on.on_game_state(X[k], recv)
         on.on_operator(stamp, pan[k], recv)
-        if k in (pause_at - 1, pause_at):
+        while on.pending_ticks():
             cmds.append(on.control(recv))
     assert len(on.demonstrations.started) == 1
     assert on.tracker.anchor[0] == 100.0                      # the first frame's reset only
-    before, after = cmds
+    # The ticks of frames 42 and 48, either side of the stall.
+    assert [round((c.stamp - 100.0) * FR) for c in cmds] == list(range(0, T, 6))
+    before, after = cmds[7], cmds[8]
     # The operator is far from the camera at the stall: a reset there would show.
     assert abs(pan[pause_at] - before.pan_deg) > 4.0
     frames = round((after.stamp - before.stamp) * FR)

@@ -46,7 +46,7 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 
 from ..baselines import regression as reg
-from ..data.bags import OPERATOR_TOPIC, iter_raw, read_demonstrations, read_sequences
+from ..data.bags import iter_raw, read_demonstrations, read_sequences
 from ..tasks.camera.sequences import CameraSequence
 from ..online.bag_input import feed_camera_bag
 from ..online.journal import journal_folder
@@ -398,16 +398,18 @@ def sequence_losses(test: Sequence[StampedSequence], preds: dict) -> dict:
 
 # -- the same maths without DDS ----------------------------------------------------------------
 
-def run_offline(out: Path, *, learner_params: Optional[dict] = None, tick_offset: int = 0,
+def run_offline(out: Path, *, learner_params: Optional[dict] = None,
                 train_bag: Path = TRAIN_BAG, test_bag: Path = TEST_BAG, log=print) -> dict:
     """The node's mathematics (:class:`aioc_ros.online.OnlineAIOC`) fed the bags' frames in
     this process: deterministic, no DDS, no timing.
 
     The bags' messages arrive at their bag times, as the node's camera port takes them
     (:func:`~aioc_ros.online.bag_input.feed_camera_bag`); training learns w once
-    over the whole set (what the node's last update does); on the test bag a control tick
-    follows every ``frame_rate / control_rate``-th frame, from frame ``tick_offset`` of the
-    stream, and answers that frame. The evaluation is the DDS run's.
+    over the whole set (what the node's last update does); on the test bag, after each message,
+    every tick it queued is answered (:meth:`OnlineAIOC.control`: the frames chosen by stamp,
+    each sequence's first and then every ``frame_rate / control_rate``-th, each planned from
+    the inputs up to its stamp), as the node's planning thread answers them. The evaluation is
+    the DDS run's.
     """
     from ..online import OnlineAIOC
     out.mkdir(parents=True, exist_ok=True)
@@ -431,30 +433,29 @@ def run_offline(out: Path, *, learner_params: Optional[dict] = None, tick_offset
                          settings=learned.settings)
     weights = on.learner.current_weights()
     window = on.learner.in_force()['game_state_window']
-    every = max(1, int(round(config.frame_rate / config.control_rate)))
     test_seqs = stamped_sequences(test_bag)
-    plans, commands, k = [], [], 0
+    plans, commands = [], []
 
     def tick(m, recv):
-        nonlocal k
-        if m.topic != OPERATOR_TOPIC:
-            return
-        if k >= tick_offset and (k - tick_offset) % every == 0:
+        # The node's planning thread: every queued tick, oldest first.
+        while on.pending_ticks():
             cmd = on.control(recv)
-            if cmd is not None:
-                H = cmd.plan.pan_deg.size
-                plans.append((cmd.stamp, np.arange(1, H) / config.frame_rate,
-                              cmd.plan.pan_deg[1:]))
-                commands.append(cmd)
-        k += 1
+            if cmd is None:
+                return
+            H = cmd.plan.pan_deg.size
+            plans.append((cmd.stamp, np.arange(1, H) / config.frame_rate, cmd.plan.pan_deg[1:]))
+            commands.append(cmd)
     feed_camera_bag(on, test_bag, tick)
+    stamps = np.asarray([c.stamp for c in commands])
+    gaps = np.diff(stamps) if stamps.size > 1 else np.zeros(0)
+    gaps = gaps[(gaps > 0) & (gaps < 0.5)]          # within sequences, in frame time
     summary, preds = evaluate(train_seqs, test_seqs, plans, window,
                               learner_camera_limits(config))
     summary['_settings'] = settings_of(on.status())
     summary['_weights'] = [float(v) for v in weights]
     solve = np.asarray([c.plan.solve_time for c in commands])
     summary['_run'] = {'commands': len(commands), 'plans': len(plans),
-                       'control_rate_hz': config.frame_rate / every,
+                       'control_rate_hz': 1.0 / float(np.mean(gaps)) if gaps.size else 0.0,
                        'test_frames': int(sum(s.stamps.size for s in test_seqs)),
                        'test_sequences': len(test_seqs),
                        'total_wall_s': time.monotonic() - t0,
@@ -587,8 +588,6 @@ def main(argv=None) -> int:
                    help='extra learner parameter (repeatable)')
     p.add_argument('--offline', action='store_true',
                    help='the node\'s maths in this process, without DDS (deterministic)')
-    p.add_argument('--tick-offset', type=int, default=0,
-                   help='with --offline: the first test frame a control tick follows')
     p.add_argument('--train-bag', type=Path, default=TRAIN_BAG,
                    help='bag the node learns from (default: the bundled basketball_train)')
     p.add_argument('--test-bag', type=Path, default=TEST_BAG,
@@ -607,7 +606,7 @@ def main(argv=None) -> int:
         return 2
     bags = dict(train_bag=a.train_bag, test_bag=a.test_bag)
     if a.offline:
-        summary = run_offline(a.out, learner_params=params, tick_offset=a.tick_offset, **bags)
+        summary = run_offline(a.out, learner_params=params, **bags)
     else:
         summary = run(a.out, train_rate=a.train_rate, test_rate=a.test_rate,
                       domain_id=a.domain_id, learner_params=params, **bags)

@@ -428,17 +428,19 @@ class LearnerNode(LifecycleNode):
             self.online.reject(key, e.reason)
             return None
 
-    def input_arrived(self, tick: bool = True) -> None:
+    def input_arrived(self, tick: bool = True, queued: bool = False) -> None:
         """A control input arrived (the command latency is measured from here).
 
-        With ``control_trigger`` 'input', it starts the control tick when one is due
-        (``tick``: the port's say whether this input completes what a plan needs, e.g. the
-        camera's game state waits for the operator's frame of the same instant when the
-        operator streams)."""
+        With ``control_trigger`` 'input', it starts the control tick: at once when the facade
+        has queued ticks (``queued``: frames chosen by stamp, the camera's), else when one is
+        due by the node clock (``tick``: the port's say whether this input completes what a
+        plan needs, e.g. the camera's game state when no operator streams)."""
         wall = time.perf_counter()
         self._last_input_wall = wall
-        if tick and self._trigger == 'input' and \
-                self._input_ticks.due(self.now(), 1.0 / self.online.config.control_rate):
+        if self._trigger != 'input':
+            return
+        if queued or (tick and self._input_ticks.due(self.now(),
+                                                     1.0 / self.online.config.control_rate)):
             self._request_tick(time.monotonic(), wall)
 
     # -- control ---------------------------------------------------------------------------
@@ -453,6 +455,9 @@ class LearnerNode(LifecycleNode):
 
     def _request_tick(self, now: float, input_wall: Optional[float]) -> None:
         if not self.active:
+            discard = getattr(self.online, 'discard_ticks', None)
+            if discard is not None:
+                discard()                 # not controlling: nothing answers them later
             return
         with self._tick_lock:
             if self._tick is not None:
@@ -475,17 +480,27 @@ class LearnerNode(LifecycleNode):
                 self.log('error', f'control tick failed: {e}')
 
     def _control(self, now: float, input_wall: Optional[float]) -> None:
-        cmd = self.online.control(now)
-        if cmd is None or not self.port.publish_command(cmd):
-            return
-        if input_wall is not None:
-            self.online.note_latency(time.perf_counter() - input_wall)
-        period = self._param('policy_period')
-        if cmd.fresh and period > 0 and now - self._last_policy_time >= period:
-            self._last_policy_time = now
-            policy = ma.policy_to_msg(cmd.plan.policy)
-            if self.publish(self.policy_pub, policy):
-                self.record('/learner/policy', policy)
+        # Every queued tick, oldest first (a facade without a queue answers one per tick).
+        pending = getattr(self.online, 'pending_ticks', None)
+        while True:
+            cmd = self.online.control(now)
+            if cmd is None:
+                return
+            if self.port.publish_command(cmd):
+                recv = getattr(cmd, 'recv', None)
+                if recv is not None:          # from the arrival of the frame it answers
+                    self.online.note_latency(time.monotonic() - recv)
+                elif input_wall is not None:
+                    self.online.note_latency(time.perf_counter() - input_wall)
+                period = self._param('policy_period')
+                if cmd.fresh and period > 0 and now - self._last_policy_time >= period:
+                    self._last_policy_time = now
+                    policy = ma.policy_to_msg(cmd.plan.policy)
+                    if self.publish(self.policy_pub, policy):
+                        self.record('/learner/policy', policy)
+            if pending is None or not pending() or not self.active or self._stop.is_set():
+                return
+            now = time.monotonic()
 
     def log(self, level: str, message: str) -> None:
         """Log from a worker thread, unless the context has ended (the log would go to /rosout

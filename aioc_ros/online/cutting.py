@@ -138,6 +138,7 @@ class SequenceCutter:
             self._open.first_stamp = stamp
             self._open.setting = setting
         self._open.frames.append(row)
+        self._appended(self._open, stamp, recv)
         self._last_stamp = stamp
         self._last_frame_recv = recv
         self.frames_accepted += 1
@@ -211,6 +212,9 @@ class SequenceCutter:
         seq = self._build(o)
         if seq is not None:
             finished.append(seq)
+
+    def _appended(self, o: OpenSequence, stamp: float, recv: float) -> None:
+        """Hook: a frame stamped ``stamp`` was appended to ``o`` (its last row)."""
 
     def _closing(self) -> None:
         """Hook: the open sequence is being closed (the subclass resets what it pairs)."""

@@ -14,6 +14,7 @@ from ..tasks import camera
 from .config import LearnerConfig
 from .cutting import OpenSequence, SequenceCutter
 from .rejections import Rejections
+from .ticks import MAX_PENDING_TICKS, ControlInput, StampTicks
 
 
 class DemonstrationSet(SequenceCutter):
@@ -59,6 +60,11 @@ class DemonstrationSet(SequenceCutter):
         self._newest_state: Optional[float] = None     # stamp of the newest stamped game state
         self._newest_frame: Optional[float] = None     # stamp of the newest operator frame
         self.joined = 0
+        # Frames a control tick answers (chosen by stamp, per sequence), not yet planned.
+        self.ticks: deque = deque()
+        self.ticks_dropped = 0             # pushed out of a full queue (the planner lagged)
+        self._tick_sequence: Optional[OpenSequence] = None
+        self._schedule = StampTicks()
 
     # inputs
     def add_game_state(self, x: np.ndarray, recv: float, stamp: Optional[float] = None,
@@ -209,6 +215,26 @@ class DemonstrationSet(SequenceCutter):
                 self.joined += 1
             else:
                 self._finished.extend(finished)
+
+    def _appended(self, o: OpenSequence, stamp: float, recv: float) -> None:
+        """Queue the frame for a control tick when its stamp is due in its sequence's
+        schedule (:class:`~aioc_ros.online.ticks.StampTicks`, phase from its first frame)."""
+        if o is not self._tick_sequence:
+            self._tick_sequence, self._schedule = o, StampTicks()
+        c = self.config
+        if self._schedule.due(stamp, 1.0 / c.control_rate, 1.0 / c.frame_rate):
+            if len(self.ticks) >= MAX_PENDING_TICKS:
+                self.ticks.popleft()
+                self.ticks_dropped += 1
+            self.ticks.append(ControlInput(float(stamp), float(recv), o.frames,
+                                           len(o.frames) - 1))
+
+    def tick_ready(self, tick: ControlInput) -> bool:
+        """False while the frame's game state is the previous sequence's (unstamped game
+        states, a first frame that overtook its own): it is repaired when that comes."""
+        if not self._stale_frames or self._open is None or tick.rows is not self._open.frames:
+            return True
+        return tick.index < len(tick.rows) - self._stale_frames
 
     def _expire(self, now: float) -> None:
         """Refuse frames that waited ``join_wait_s`` for their game state; forget game states

@@ -31,6 +31,7 @@ class Command:
     velocity_deg_s: float
     plan: Plan
     fresh: bool                # False when the solver failed and the last good plan is reused
+    recv: Optional[float] = None   # steady-clock arrival of the input it answers (latency)
 
 
 class OnlineAIOC(JournaledLearning):
@@ -51,7 +52,7 @@ class OnlineAIOC(JournaledLearning):
         self.learner.fit_checkpoint = checkpoint_file(state_file) if state_file else None
         self.last_plan: Optional[Plan] = None
         self.solver_failures = 0
-        self.superseded_plans = 0      # solved across a sequence start, not published
+        self.superseded_plans = 0      # answered a frame before the latest sequence start
         self.plans = 0
         self._solve_times: deque = deque(maxlen=600)
         self._latencies: deque = deque(maxlen=600)
@@ -147,9 +148,29 @@ class OnlineAIOC(JournaledLearning):
                 self.planner = RecedingHorizonPlanner(c, after)
         return True
 
-    # control (timer)
+    # control (ticks)
+    def pending_ticks(self) -> int:
+        """Frames queued for a control tick (chosen by stamp) and not yet answered."""
+        with self._lock:
+            return len(self.demonstrations.ticks)
+
+    def discard_ticks(self) -> None:
+        """Forget the queued ticks (the node is not controlling: nothing answers them)."""
+        with self._lock:
+            self.demonstrations.ticks.clear()
+
     def control(self, now: float) -> Optional[Command]:
-        """The command for the latest input, or None when there is no fresh input.
+        """The command for the oldest queued tick, or None when there is nothing to answer.
+
+        While operator frames stream, a tick answers a frame chosen by its header stamp
+        (:class:`~aioc_ros.online.ticks.StampTicks`: each sequence's first frame, then one
+        every ``1 / control_rate`` s of stamps), and its plan sees exactly the inputs up to that
+        stamp: the game states of its sequence up to its frame, the camera state as of its
+        stamp (:meth:`CameraTracker.current`), the plan of the tick before it. Ticks are queued
+        and answered in stamp order, so a tick that runs late (a stall, a burst of frames)
+        still answers its own frame, and the commands are the same whenever they are solved.
+        Without an operator stream the latest game state is answered (its arrival on the node
+        clock is the stamp), when it is not older than ``stale_s``.
 
         ``now`` is on the clock of the inputs' ``recv`` (the node uses the steady clock, so that
         silences and freshness are judged in real time whether or not sim time runs).
@@ -160,20 +181,26 @@ class OnlineAIOC(JournaledLearning):
         # w, the window its features were fitted with and the forecast, as one triple: a
         # selection changes them together.
         w, window, forecast = self.learner.current_model()
+        frames = max(window, forecast.history_frames)
         with self._lock:
-            recv = self.demonstrations.latest_game_recv
-            history = self.demonstrations.recent_game_state(max(window, forecast.history_frames))
-            if history is None or recv is None or now - recv > c.stale_s \
-                    or self.demonstrations.game_state_is_stale:
-                return None
+            d = self.demonstrations
+            if d.ticks:
+                tick = d.ticks[0]
+                if not d.tick_ready(tick):
+                    return None
+                d.ticks.popleft()
+                history, stamp, recv = tick.game_state_history(frames), tick.stamp, tick.recv
+            else:
+                recv = d.latest_game_recv
+                frame = d.latest_frame
+                if recv is None or now - recv > c.stale_s or d.game_state_is_stale or (
+                        frame is not None and abs(frame[1] - recv) <= c.stale_s):
+                    return None      # (while frames stream, their ticks are the commands)
+                history = d.recent_game_state(frames)
+                stamp = d.latest_game_stamp
             # The predictor: the learned forecast of X over the horizon (or X held), seen
             # through the window.
             x = game_state_ahead(history, window, forecast)
-            frame = self.demonstrations.latest_frame
-            # Answer the frame's own stamp when the operator stream is live (exact frame time),
-            # else the game state's receive time.
-            stamp = frame[0] if frame is not None and abs(frame[1] - recv) <= c.stale_s \
-                else self.demonstrations.latest_game_stamp
             state = self.tracker.current(stamp)
             planner = self.planner
         try:
@@ -186,19 +213,19 @@ class OnlineAIOC(JournaledLearning):
             if plan is None:
                 return None
         with self._lock:
-            if self.tracker.superseded(plan):
-                # A sequence started while this plan was being solved: it would steer the new
-                # sequence from where the previous one ended (and move the camera there).
-                self.superseded_plans += 1
-                return None
             if fresh:
+                if self.tracker.superseded(plan):
+                    # Its sequence ended while it waited or solved: it answers its own frame,
+                    # and the next sequence's ticks plan from that sequence's reset.
+                    self.superseded_plans += 1
                 self.tracker.plan = plan
                 self.last_plan = plan
                 self.plans += 1
                 self._solve_times.append(plan.solve_time)
         k = 1 if fresh else int(np.clip(round((stamp - plan.stamp) * c.frame_rate) + 1, 1,
                                         plan.states.size - 1))
-        return Command(stamp, float(plan.pan_deg[k]), float(plan.velocity_deg_s[k]), plan, fresh)
+        return Command(stamp, float(plan.pan_deg[k]), float(plan.velocity_deg_s[k]), plan, fresh,
+                       recv)
 
     def _settings_status(self) -> dict:
         """The settings in force (and whether fixed or chosen), and the last selection's
@@ -229,6 +256,8 @@ class OnlineAIOC(JournaledLearning):
             return {
                 **self._planning_status(),
                 'superseded_plans': self.superseded_plans,
+                'ticks_pending': len(self.demonstrations.ticks),
+                'ticks_dropped': self.demonstrations.ticks_dropped,
                 **self._learning_status(),
                 **self._settings_status(),
                 'learner_slip': self.planner.learner_options['slip'],

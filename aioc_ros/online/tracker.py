@@ -1,6 +1,7 @@
-"""The learner camera's current state, and its observed transitions against the plan."""
+"""The learner camera's state as of a stamp, and its observed transitions against the plan."""
 from __future__ import annotations
 
+from collections import deque
 from typing import Optional, Tuple
 
 import numpy as np
@@ -11,12 +12,20 @@ from .planner import Plan
 
 
 class CameraTracker:
-    """The learner camera's current state, and observed transitions against the plan."""
+    """The learner camera's state as of a stamp (:meth:`current`), and observed transitions
+    against the plan.
+
+    Resets, plans and readings are kept with their stamps, so that a tick answered late (the
+    planner lagged, or a sequence started during its solve) plans from the state its own frame
+    had: the latest reset at or before it, the plan of the tick before it when that was made
+    after the reset, or a reading taken up to two frames before it."""
 
     def __init__(self, config: LearnerConfig):
         self.config = config
         self.reading: Optional[Tuple[float, int]] = None     # (recv, state) of /camera/joint_states
-        self.anchor: Optional[Tuple[float, int]] = None       # (stamp, state) of a reset
+        self._readings: deque = deque(maxlen=16)              # the latest ones, oldest first
+        self.anchor: Optional[Tuple[float, int]] = None       # (stamp, state) of the latest reset
+        self._anchors: deque = deque(maxlen=64)               # resets, in stamp order
         self.plan: Optional[Plan] = None
         self.executed = 0
         self.slipped = 0
@@ -25,8 +34,10 @@ class CameraTracker:
     def reset(self, stamp: float, pan_deg: float) -> None:
         """A sequence starts: the camera is placed at ``pan_deg`` at rest (Adv_SL)."""
         lo, hi = self.config.pan_min, self.config.pan_max
+        if self._anchors and stamp < self._anchors[-1][0]:
+            self._anchors.clear()          # the clock started over (a bag played again)
         self.anchor = (stamp, int(camera.state_index(np.clip(pan_deg, lo, hi), 0)))
-        self.plan = None
+        self._anchors.append(self.anchor)
 
     def observe(self, recv: float, pan_deg: float, velocity_deg_s: Optional[float]) -> None:
         """A reading of the real learner camera."""
@@ -43,6 +54,9 @@ class CameraTracker:
             elif v_obs == camera.state_velocity(np.intp(prev[1])):
                 self.slipped += 1
         self.reading = (recv, s)
+        if self._readings and recv < self._readings[-1][0]:
+            self._readings.clear()
+        self._readings.append(self.reading)
 
     def slip_estimate(self) -> Optional[float]:
         n = self.executed + self.slipped
@@ -54,13 +68,24 @@ class CameraTracker:
         """True for a plan made before the latest reset (it steered the previous sequence)."""
         return plan is not None and self.anchor is not None and plan.stamp < self.anchor[0]
 
-    def current(self, now: float) -> int:
-        """State now: a fresh reading (within two frames), else the plan's, else the reset's."""
+    def current(self, stamp: float) -> int:
+        """State as of ``stamp``: a reading within two frames before it, else the plan's (made
+        at or before it, after the reset it follows), else that reset's."""
         fr = self.config.frame_rate
-        if self.reading is not None and now - self.reading[0] <= 2.0 / fr:
-            return self.reading[1]
-        if self.plan is not None and not self.superseded(self.plan):
-            return self.plan.state_at(now, fr)
-        if self.anchor is not None:
-            return self.anchor[1]
+        eps = 0.5 / fr
+        for t, s in reversed(self._readings):
+            if t <= stamp + eps:
+                if stamp - t <= 2.0 / fr:
+                    return s
+                break
+        anchor = None
+        for a in reversed(self._anchors):
+            if a[0] <= stamp + 1e-9:
+                anchor = a
+                break
+        p = self.plan
+        if p is not None and p.stamp <= stamp + 1e-9 and (anchor is None or p.stamp >= anchor[0]):
+            return p.state_at(stamp, fr)
+        if anchor is not None:
+            return anchor[1]
         return int(camera.state_index(np.clip(0, self.config.pan_min, self.config.pan_max), 0))

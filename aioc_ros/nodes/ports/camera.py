@@ -181,15 +181,19 @@ class CameraPort:
 
     def _game_state(self, x, header_stamp) -> None:
         recv = time.monotonic()
-        if self.node.online.on_game_state(x, recv, self.node.now(), header_stamp):
-            # While the operator streams, its frame of this instant (which follows) completes
-            # the input a plan answers; without an operator the game state does.
-            self.node.input_arrived(tick=not self.node.online.operator_streaming(recv))
+        online = self.node.online
+        if online.on_game_state(x, recv, self.node.now(), header_stamp):
+            # While the operator streams, the frames it completes carry the ticks (chosen by
+            # stamp: a game state may complete a frame that waited for it); without an operator
+            # the game state ticks by its arrival.
+            self.node.input_arrived(tick=not online.operator_streaming(recv),
+                                    queued=online.pending_ticks() > 0)
 
     def on_operator(self, msg: JointState) -> None:
         r = self.node.received_as('operator', '/operator/joint_states', msg, self._pan_reading)
-        if r is not None and self.node.online.on_operator(r.stamp, r.pan_deg, time.monotonic()):
-            self.node.input_arrived()
+        online = self.node.online
+        if r is not None and online.on_operator(r.stamp, r.pan_deg, time.monotonic()):
+            self.node.input_arrived(tick=False, queued=online.pending_ticks() > 0)
 
     def on_marker(self, msg: String) -> None:
         self.node.count('marker')
