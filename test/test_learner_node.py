@@ -62,7 +62,14 @@ def test_bad_inputs_are_counted_dropped_and_the_node_survives(learner_node):
     # Still alive: good frames are accepted and a command comes out.
     node.port.on_operator(ma.joint_state_from_pan(1.0, 0.0, 10.0 + 1 / 60))
     assert node.online.demonstrations.frames_accepted == 2
-    assert node.online.control(time.monotonic()) is not None
+    # The sequence's first frame queued a tick: the node's planning thread or this call
+    # answers it.
+    start = time.monotonic()
+    while node.online.plans == 0 and time.monotonic() - start < 30.0:
+        if node.online.pending_ticks():
+            node.online.control(time.monotonic())
+        time.sleep(0.01)
+    assert node.online.plans >= 1
     status = node.online.status()
     assert status['rejected_total'] == 11
     assert status['rejected/operator/burst'] == 1

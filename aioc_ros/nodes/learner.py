@@ -34,13 +34,16 @@ node before it was managed.
 
 Threads: the executor (single-threaded: rclpy's multi-threaded one costs more per message than
 the callbacks themselves) only runs light callbacks -- input conversion and validation, and a
-control tick that hands the current time to the planning thread. A tick starts on the first
-control input at or after it is due (``control_trigger`` 'input', the default: due every
-1/control_rate s of the node clock, so the plan answers that input at once; measured in
-docs/learner-node.md) or on a free-running timer ('timer': the latest input then waits up to one
-input period for it). Planning (a receding-horizon solve) runs on its own thread and publishes
-from there; a tick that finds it still busy is counted as an overrun and skipped, so input
-callbacks never wait for a solve. w updates run on
+control tick that hands the current time to the planning thread. The camera's ticks answer
+frames chosen by header stamp (each sequence's first, then one every 1/control_rate s of stamps;
+``aioc_ros/online/ticks.py``), queued by the facade as their frames are joined; with
+``control_trigger`` 'input' (the default) the input that queues one starts the tick at once,
+with 'timer' a free-running timer does (the frame then waits up to one timer period). Inputs
+without a frame stream (navigation's poses, a camera steered by game states alone) tick by the
+node clock of their arrival. Planning (a receding-horizon solve) runs on its own thread, answers
+every queued tick in stamp order and publishes from there (a tick requested while it is busy is
+counted as an overrun; a queued one is still answered, late), so input callbacks never wait for
+a solve. w updates run on
 a third thread fed by a queue, so learning never blocks the executor or the control loop.
 """
 from __future__ import annotations
@@ -113,10 +116,11 @@ COMMON_PARAMETERS = {
     'settle_after_s': (10.0, 'seconds without a new demonstration after which the node settles: '
                        'a last choice of settings and a fit on every demonstration (the '
                        'seconds decide when, never what is learned)', (0.0, 86400.0), False),
-    'control_trigger': ('input', "what starts a control tick: 'input' (the first control input "
-                        "at or after the tick is due, every 1/control_rate s of the node clock: "
-                        "the plan answers that input at once) or 'timer' (a free-running timer "
-                        "at control_rate: the latest input waits up to one input period)",
+    'control_trigger': ('input', "what starts a control tick: 'input' (the input that completes "
+                        "a frame a tick answers, chosen by stamp, or for inputs without frames "
+                        "the first one due by the node clock: the plan answers it at once) or "
+                        "'timer' (a free-running timer at control_rate: the input waits up to "
+                        "one period)",
                         None, False),
 }
 CONTROL_TRIGGERS = ('input', 'timer')
