@@ -355,9 +355,59 @@ def run(out: Path, *, train_rate: float = 4.0, test_rate: float = 1.0, domain_id
                        'solve_time_p99_ms': float(d.get('solve_time_p99_ms', 'nan')),
                        'command_latency_p99_ms': float(d.get('command_latency_p99_ms', 'nan')),
                        'rejected_total': int(d.get('rejected_total', 0))}
+    # The same test phase without DDS, on the model this node learned (its state file and
+    # journal): the commands are a function of the stamped inputs, so the node's must be these.
+    twin = test_phase_offline_on(state, learner_config({'update_method': 'lp',
+                                                        **(learner_params or {})}), test_bag)
+    node_pan = np.concatenate(preds['Adv_SL (online node)'])
+    twin_pan = np.concatenate([executed_pan(s, twin) for s in test_seqs])
+    human = np.concatenate([s.pan_deg for s in test_seqs])
+    summary['_run']['offline_test_phase'] = {
+        'squared': float(np.mean((twin_pan - human) ** 2)), 'commands': len(twin),
+        'frames_differing': int(np.sum(twin_pan != node_pan))}
     _write(out, summary, test_seqs, preds)
     _plot(out, test_seqs, preds)
     return summary
+
+
+def test_phase_offline_on(state: Path, config, test_bag: Path) -> list:
+    """The plans of the test phase run without DDS on the model saved in ``state`` (a node's
+    state file and its journal; copied, so that they stay as the node left them), with learning
+    off: :func:`test_phase`."""
+    import tempfile
+    from ..online import OnlineAIOC
+    with tempfile.TemporaryDirectory(prefix='replay_twin_') as tmp:
+        copy = Path(tmp) / state.name
+        shutil.copy(state, copy)
+        if Path(journal_folder(str(state))).is_dir():
+            shutil.copytree(journal_folder(str(state)), journal_folder(str(copy)))
+        on = OnlineAIOC(replace(config, learn=False), state_file=str(copy))
+        try:
+            plans, _ = test_phase(on, config, test_bag)
+        finally:
+            on.close()
+    return plans
+
+
+def test_phase(on, config, test_bag: Path) -> tuple:
+    """The test bag into ``on`` (an :class:`~aioc_ros.online.OnlineAIOC`) as the node's port
+    takes it, and after each message every tick it queued answered (:meth:`OnlineAIOC.control`:
+    the frames chosen by stamp, each sequence's first and then every
+    ``frame_rate / control_rate``-th, each planned from the inputs up to its stamp), as the
+    node's planning thread answers them: ``(plans, commands)``, plans as :func:`executed_pan`
+    takes them."""
+    plans, commands = [], []
+
+    def tick(m, recv):
+        while on.pending_ticks():
+            cmd = on.control(recv)
+            if cmd is None:
+                return
+            H = cmd.plan.pan_deg.size
+            plans.append((cmd.stamp, np.arange(1, H) / config.frame_rate, cmd.plan.pan_deg[1:]))
+            commands.append(cmd)
+    feed_camera_bag(on, test_bag, tick)
+    return plans, commands
 
 
 def settings_of(status: dict) -> dict:
@@ -405,11 +455,9 @@ def run_offline(out: Path, *, learner_params: Optional[dict] = None,
 
     The bags' messages arrive at their bag times, as the node's camera port takes them
     (:func:`~aioc_ros.online.bag_input.feed_camera_bag`); training learns w once
-    over the whole set (what the node's last update does); on the test bag, after each message,
-    every tick it queued is answered (:meth:`OnlineAIOC.control`: the frames chosen by stamp,
-    each sequence's first and then every ``frame_rate / control_rate``-th, each planned from
-    the inputs up to its stamp), as the node's planning thread answers them. The evaluation is
-    the DDS run's.
+    over the whole set (what the node's last update does); the test phase is
+    :func:`test_phase` (every tick queued by stamp answered after each message, as the node's
+    planning thread answers them). The evaluation is the DDS run's.
     """
     from ..online import OnlineAIOC
     out.mkdir(parents=True, exist_ok=True)
@@ -434,18 +482,7 @@ def run_offline(out: Path, *, learner_params: Optional[dict] = None,
     weights = on.learner.current_weights()
     window = on.learner.in_force()['game_state_window']
     test_seqs = stamped_sequences(test_bag)
-    plans, commands = [], []
-
-    def tick(m, recv):
-        # The node's planning thread: every queued tick, oldest first.
-        while on.pending_ticks():
-            cmd = on.control(recv)
-            if cmd is None:
-                return
-            H = cmd.plan.pan_deg.size
-            plans.append((cmd.stamp, np.arange(1, H) / config.frame_rate, cmd.plan.pan_deg[1:]))
-            commands.append(cmd)
-    feed_camera_bag(on, test_bag, tick)
+    plans, commands = test_phase(on, config, test_bag)
     stamps = np.asarray([c.stamp for c in commands])
     gaps = np.diff(stamps) if stamps.size > 1 else np.zeros(0)
     gaps = gaps[(gaps > 0) & (gaps < 0.5)]          # within sequences, in frame time
@@ -622,6 +659,11 @@ def main(argv=None) -> int:
     print(f'  commands: {r["commands"]}, control rate {r["control_rate_hz"]:.2f} Hz (sim time), '
           f'plan solve median {r["solve_time_median_ms"]:.1f} ms / p99 '
           f'{r["solve_time_p99_ms"]:.1f} ms, rejected inputs {r["rejected_total"]}')
+    twin = r.get('offline_test_phase')
+    if twin is not None:
+        print(f'  the test phase without DDS on the model this node learned: '
+              f'{twin["squared"]:.2f} deg^2, {twin["commands"]} commands; frames where the '
+              f'node\'s pan differs from it: {twin["frames_differing"]} of {r["test_frames"]}')
     print(f'  wall time {r["total_wall_s"]:.0f} s; figures in {a.out}/commands.png, losses.png')
     print('w of the settled model (full precision):')
     print('  ' + ' '.join(repr(float(v)) for v in weights))
