@@ -100,13 +100,19 @@ def test_parameters_bad_values_refused_with_reason_good_ones_rebuild_the_model(l
 
 
 def test_control_ticks_on_the_due_input_or_on_the_timer_as_configured(learner_node, monkeypatch):
-    """control_trigger 'input' (default): the operator frame due every 1/control_rate s starts
-    the tick and its latency is measured from it; the timer does not tick. 'timer': inputs do
-    not tick, the timer does. Anything else is refused with the reason."""
+    """control_trigger 'input' (default): the operator frame that queues a tick (chosen by
+    stamp: the sequence's first frame, then every sixth) starts it and its latency is measured
+    from it; the timer does not tick. 'timer': inputs do not tick, the timer does. Anything
+    else is refused with the reason."""
     node = learner_node()
     assert node.get_parameter('control_trigger').value == 'input'
     requests = []
-    monkeypatch.setattr(node, '_request_tick', lambda now, wall: requests.append(wall))
+
+    def request(now, wall):          # the planning thread: every queued tick answered
+        requests.append(wall)
+        while node.online.pending_ticks():
+            node.online.control(time.monotonic())
+    monkeypatch.setattr(node, '_request_tick', request)
     clock = {'t': 200.0}
     monkeypatch.setattr(node, 'now', lambda: clock['t'])
     ticked = []
@@ -118,19 +124,20 @@ def test_control_ticks_on_the_due_input_or_on_the_timer_as_configured(learner_no
         if len(requests) > n:
             ticked.append(k)
             assert requests[-1] == node._last_input_wall  # latency from the triggering frame
-    # The first game state ticks (no operator yet); then every 6th operator frame.
-    assert len(requests) == 10, len(requests)
-    assert ticked == list(range(6, 60, 6)), ticked
+    # The first game state ticks (no operator yet); then the sequence's first operator frame
+    # and every 6th after it.
+    assert len(requests) == 11, len(requests)
+    assert ticked == list(range(0, 60, 6)), ticked
     node._on_control()
-    assert len(requests) == 10                            # the timer only closes sequences
+    assert len(requests) == 11                            # the timer only closes sequences
     r = node.set_parameters([Parameter('control_trigger', value='sometimes')])[0]
     assert not r.successful and 'control_trigger' in r.reason
     assert node.set_parameters([Parameter('control_trigger', value='timer')])[0].successful
     node.port.on_game_state(ma.game_state_to_msg(np.full(14, 0.2)))
     node.port.on_operator(ma.joint_state_from_pan(1.0, 0.0, 202.0))
-    assert len(requests) == 10
-    node._on_control()
     assert len(requests) == 11
+    node._on_control()
+    assert len(requests) == 12
 
 
 def test_settings_take_auto_or_a_number_and_refuse_anything_else_with_the_reason(learner_node):
