@@ -59,6 +59,9 @@ from .dds import (ROOT, dds_env, parameter_overrides, start_learner, start_playe
 TRAIN_BAG = ROOT / 'bags' / 'basketball_train'
 TEST_BAG = ROOT / 'bags' / 'basketball_test'
 FRAME_RATE = 60.0
+# Two pans are the same when they differ by less than this (deg): a plan through DDS is sent in
+# radians, so the node's pans come back rounded by the conversion (about 1e-14 deg).
+PAN_EQUAL_DEG = 1e-9
 
 
 # -- ground truth from the bag: stamped frames cut at markers ----------------------------------
@@ -364,7 +367,7 @@ def run(out: Path, *, train_rate: float = 4.0, test_rate: float = 1.0, domain_id
     human = np.concatenate([s.pan_deg for s in test_seqs])
     summary['_run']['offline_test_phase'] = {
         'squared': float(np.mean((twin_pan - human) ** 2)), 'commands': len(twin),
-        'frames_differing': int(np.sum(twin_pan != node_pan))}
+        'frames_differing': int(np.sum(np.abs(twin_pan - node_pan) > PAN_EQUAL_DEG))}
     _write(out, summary, test_seqs, preds)
     _plot(out, test_seqs, preds)
     return summary
