@@ -56,19 +56,24 @@ def _sequence(T, seed, name):
 def test_command_latency_is_measured_from_the_input_the_command_answers(
         learner_node, feed_camera_sequence, listener):  # noqa: F811
     node = _configured(learner_node, stale_s=60.0)
-    feed_camera_sequence(node.port, 20)                  # a game state to plan from
-    before = time.perf_counter()
-    node._control(time.monotonic(), before - 0.5)        # its input arrived 0.5 s earlier
-    after = time.perf_counter()
-    node._control(time.monotonic(), None)                # a timer tick without an input
+    start = time.monotonic()
+    feed_camera_sequence(node.port, 20)                  # ticks queued: frames 0, 6, 12, 18
+    fed = time.monotonic()
+    assert node.online.pending_ticks() == 4
+    first = node.online.demonstrations.ticks[0].recv      # the first frame's arrival
+    while node.online.pending_ticks():                  # (inactive: one command per call)
+        node._control(time.monotonic(), None)            # all four, oldest first
+    after = time.monotonic()
+    node._control(time.monotonic(), None)                # nothing queued: no command
     status = node.online.status()
-    assert status['plans'] == 2                           # both commanded ...
+    assert status['plans'] == 4
+    # Each latency runs from the arrival of the frame its command answers.
     median, p99 = status['command_latency_median_ms'], status['command_latency_p99_ms']
-    assert 500.0 <= median <= 1e3 * (after - before + 0.5)
-    assert p99 == median                                  # ... one latency measured
+    assert 0.0 < median <= p99 <= 1e3 * (after - start)
+    assert p99 >= 1e3 * (fed - first)                     # the first frame's command came after
     values = _published_status(node, listener)
-    assert float(values['command_latency_median_ms']) == pytest.approx(median)
-    assert float(values['command_latency_p99_ms']) == pytest.approx(p99)
+    assert float(values['command_latency_median_ms']) == pytest.approx(median, abs=1e-3)
+    assert float(values['command_latency_p99_ms']) == pytest.approx(p99, abs=1e-3)
 
 
 def test_a_tick_that_finds_the_plan_still_solving_is_skipped_and_counted(
@@ -162,10 +167,11 @@ def test_policy_published_every_policy_period_of_control_time(learner_node, feed
     publish_policy = node.policy_pub.publish
     node.policy_pub.publish = lambda msg: (sent.append(msg), publish_policy(msg))[1]
     assert listener.matched(node.policy_pub)
-    feed_camera_sequence(node.port, 20)
     t0 = time.monotonic()
     due = []
-    for dt in (0.0, 0.5, 0.99, 1.0, 1.6, 2.1):            # ticks' times on the control clock
+    for k, dt in enumerate((0.0, 0.5, 0.99, 1.0, 1.6, 2.1)):   # ticks' times, control clock
+        # One tick queued (a short sequence's first frame), answered by this tick.
+        feed_camera_sequence(node.port, 3, t0=100.0 + 10 * k, name=f's{k}')
         node._control(t0 + dt, None)
         due.append(len(sent))
     assert len(commands) == 6                             # every tick commands ...
@@ -174,6 +180,7 @@ def test_policy_published_every_policy_period_of_control_time(learner_node, feed
     assert [d.label for d in policies[-1].layout.dim] == ['time', 'state', 'action']
     # policy_period 0: commands go on, no policy.
     assert node.set_parameters([Parameter('policy_period', value=0.0)])[0].successful
-    for dt in (5.0, 7.0):
+    for k, dt in enumerate((5.0, 7.0)):
+        feed_camera_sequence(node.port, 3, t0=200.0 + 10 * k, name=f'p{k}')
         node._control(t0 + dt, None)
     assert len(commands) == 8 and len(sent) == 3

@@ -260,6 +260,9 @@ class LearnerNode(LifecycleNode):
             f'{find_config(self.port.config_name)}')
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        discard = getattr(self.online, 'discard_ticks', None)
+        if discard is not None:
+            discard()       # frames queued while inactive: not answered late at activation
         self._active.set()
         return _OK
 
@@ -459,9 +462,6 @@ class LearnerNode(LifecycleNode):
 
     def _request_tick(self, now: float, input_wall: Optional[float]) -> None:
         if not self.active:
-            discard = getattr(self.online, 'discard_ticks', None)
-            if discard is not None:
-                discard()                 # not controlling: nothing answers them later
             return
         with self._tick_lock:
             if self._tick is not None:
