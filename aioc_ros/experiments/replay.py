@@ -46,7 +46,7 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 
 from ..baselines import regression as reg
-from ..data.bags import OPERATOR_TOPIC, iter_raw, read_demonstrations, read_sequences
+from ..data.bags import iter_raw, read_demonstrations, read_sequences
 from ..tasks.camera.sequences import CameraSequence
 from ..online.bag_input import feed_camera_bag
 from ..online.journal import journal_folder
@@ -59,6 +59,9 @@ from .dds import (ROOT, dds_env, parameter_overrides, start_learner, start_playe
 TRAIN_BAG = ROOT / 'bags' / 'basketball_train'
 TEST_BAG = ROOT / 'bags' / 'basketball_test'
 FRAME_RATE = 60.0
+# Two pans are the same when they differ by less than this (deg): a plan through DDS is sent in
+# radians, so the node's pans come back rounded by the conversion (about 1e-14 deg).
+PAN_EQUAL_DEG = 1e-9
 
 
 # -- ground truth from the bag: stamped frames cut at markers ----------------------------------
@@ -355,9 +358,59 @@ def run(out: Path, *, train_rate: float = 4.0, test_rate: float = 1.0, domain_id
                        'solve_time_p99_ms': float(d.get('solve_time_p99_ms', 'nan')),
                        'command_latency_p99_ms': float(d.get('command_latency_p99_ms', 'nan')),
                        'rejected_total': int(d.get('rejected_total', 0))}
+    # The same test phase without DDS, on the model this node learned (its state file and
+    # journal): the commands are a function of the stamped inputs, so the node's must be these.
+    twin = test_phase_offline_on(state, learner_config({'update_method': 'lp',
+                                                        **(learner_params or {})}), test_bag)
+    node_pan = np.concatenate(preds['Adv_SL (online node)'])
+    twin_pan = np.concatenate([executed_pan(s, twin) for s in test_seqs])
+    human = np.concatenate([s.pan_deg for s in test_seqs])
+    summary['_run']['offline_test_phase'] = {
+        'squared': float(np.mean((twin_pan - human) ** 2)), 'commands': len(twin),
+        'frames_differing': int(np.sum(np.abs(twin_pan - node_pan) > PAN_EQUAL_DEG))}
     _write(out, summary, test_seqs, preds)
     _plot(out, test_seqs, preds)
     return summary
+
+
+def test_phase_offline_on(state: Path, config, test_bag: Path) -> list:
+    """The plans of the test phase run without DDS on the model saved in ``state`` (a node's
+    state file and its journal; copied, so that they stay as the node left them), with learning
+    off: :func:`test_phase`."""
+    import tempfile
+    from ..online import OnlineAIOC
+    with tempfile.TemporaryDirectory(prefix='replay_twin_') as tmp:
+        copy = Path(tmp) / state.name
+        shutil.copy(state, copy)
+        if Path(journal_folder(str(state))).is_dir():
+            shutil.copytree(journal_folder(str(state)), journal_folder(str(copy)))
+        on = OnlineAIOC(replace(config, learn=False), state_file=str(copy))
+        try:
+            plans, _ = test_phase(on, config, test_bag)
+        finally:
+            on.close()
+    return plans
+
+
+def test_phase(on, config, test_bag: Path) -> tuple:
+    """The test bag into ``on`` (an :class:`~aioc_ros.online.OnlineAIOC`) as the node's port
+    takes it, and after each message every tick it queued answered (:meth:`OnlineAIOC.control`:
+    the frames chosen by stamp, each sequence's first and then every
+    ``frame_rate / control_rate``-th, each planned from the inputs up to its stamp), as the
+    node's planning thread answers them: ``(plans, commands)``, plans as :func:`executed_pan`
+    takes them."""
+    plans, commands = [], []
+
+    def tick(m, recv):
+        while on.pending_ticks():
+            cmd = on.control(recv)
+            if cmd is None:
+                return
+            H = cmd.plan.pan_deg.size
+            plans.append((cmd.stamp, np.arange(1, H) / config.frame_rate, cmd.plan.pan_deg[1:]))
+            commands.append(cmd)
+    feed_camera_bag(on, test_bag, tick)
+    return plans, commands
 
 
 def settings_of(status: dict) -> dict:
@@ -398,16 +451,16 @@ def sequence_losses(test: Sequence[StampedSequence], preds: dict) -> dict:
 
 # -- the same maths without DDS ----------------------------------------------------------------
 
-def run_offline(out: Path, *, learner_params: Optional[dict] = None, tick_offset: int = 0,
+def run_offline(out: Path, *, learner_params: Optional[dict] = None,
                 train_bag: Path = TRAIN_BAG, test_bag: Path = TEST_BAG, log=print) -> dict:
     """The node's mathematics (:class:`aioc_ros.online.OnlineAIOC`) fed the bags' frames in
     this process: deterministic, no DDS, no timing.
 
     The bags' messages arrive at their bag times, as the node's camera port takes them
     (:func:`~aioc_ros.online.bag_input.feed_camera_bag`); training learns w once
-    over the whole set (what the node's last update does); on the test bag a control tick
-    follows every ``frame_rate / control_rate``-th frame, from frame ``tick_offset`` of the
-    stream, and answers that frame. The evaluation is the DDS run's.
+    over the whole set (what the node's last update does); the test phase is
+    :func:`test_phase` (every tick queued by stamp answered after each message, as the node's
+    planning thread answers them). The evaluation is the DDS run's.
     """
     from ..online import OnlineAIOC
     out.mkdir(parents=True, exist_ok=True)
@@ -431,30 +484,18 @@ def run_offline(out: Path, *, learner_params: Optional[dict] = None, tick_offset
                          settings=learned.settings)
     weights = on.learner.current_weights()
     window = on.learner.in_force()['game_state_window']
-    every = max(1, int(round(config.frame_rate / config.control_rate)))
     test_seqs = stamped_sequences(test_bag)
-    plans, commands, k = [], [], 0
-
-    def tick(m, recv):
-        nonlocal k
-        if m.topic != OPERATOR_TOPIC:
-            return
-        if k >= tick_offset and (k - tick_offset) % every == 0:
-            cmd = on.control(recv)
-            if cmd is not None:
-                H = cmd.plan.pan_deg.size
-                plans.append((cmd.stamp, np.arange(1, H) / config.frame_rate,
-                              cmd.plan.pan_deg[1:]))
-                commands.append(cmd)
-        k += 1
-    feed_camera_bag(on, test_bag, tick)
+    plans, commands = test_phase(on, config, test_bag)
+    stamps = np.asarray([c.stamp for c in commands])
+    gaps = np.diff(stamps) if stamps.size > 1 else np.zeros(0)
+    gaps = gaps[(gaps > 0) & (gaps < 0.5)]          # within sequences, in frame time
     summary, preds = evaluate(train_seqs, test_seqs, plans, window,
                               learner_camera_limits(config))
     summary['_settings'] = settings_of(on.status())
     summary['_weights'] = [float(v) for v in weights]
     solve = np.asarray([c.plan.solve_time for c in commands])
     summary['_run'] = {'commands': len(commands), 'plans': len(plans),
-                       'control_rate_hz': config.frame_rate / every,
+                       'control_rate_hz': 1.0 / float(np.mean(gaps)) if gaps.size else 0.0,
                        'test_frames': int(sum(s.stamps.size for s in test_seqs)),
                        'test_sequences': len(test_seqs),
                        'total_wall_s': time.monotonic() - t0,
@@ -587,8 +628,6 @@ def main(argv=None) -> int:
                    help='extra learner parameter (repeatable)')
     p.add_argument('--offline', action='store_true',
                    help='the node\'s maths in this process, without DDS (deterministic)')
-    p.add_argument('--tick-offset', type=int, default=0,
-                   help='with --offline: the first test frame a control tick follows')
     p.add_argument('--train-bag', type=Path, default=TRAIN_BAG,
                    help='bag the node learns from (default: the bundled basketball_train)')
     p.add_argument('--test-bag', type=Path, default=TEST_BAG,
@@ -607,7 +646,7 @@ def main(argv=None) -> int:
         return 2
     bags = dict(train_bag=a.train_bag, test_bag=a.test_bag)
     if a.offline:
-        summary = run_offline(a.out, learner_params=params, tick_offset=a.tick_offset, **bags)
+        summary = run_offline(a.out, learner_params=params, **bags)
     else:
         summary = run(a.out, train_rate=a.train_rate, test_rate=a.test_rate,
                       domain_id=a.domain_id, learner_params=params, **bags)
@@ -623,6 +662,11 @@ def main(argv=None) -> int:
     print(f'  commands: {r["commands"]}, control rate {r["control_rate_hz"]:.2f} Hz (sim time), '
           f'plan solve median {r["solve_time_median_ms"]:.1f} ms / p99 '
           f'{r["solve_time_p99_ms"]:.1f} ms, rejected inputs {r["rejected_total"]}')
+    twin = r.get('offline_test_phase')
+    if twin is not None:
+        print(f'  the test phase without DDS on the model this node learned: '
+              f'{twin["squared"]:.2f} deg^2, {twin["commands"]} commands; frames where the '
+              f'node\'s pan differs from it: {twin["frames_differing"]} of {r["test_frames"]}')
     print(f'  wall time {r["total_wall_s"]:.0f} s; figures in {a.out}/commands.png, losses.png')
     print('w of the settled model (full precision):')
     print('  ' + ' '.join(repr(float(v)) for v in weights))

@@ -34,13 +34,16 @@ node before it was managed.
 
 Threads: the executor (single-threaded: rclpy's multi-threaded one costs more per message than
 the callbacks themselves) only runs light callbacks -- input conversion and validation, and a
-control tick that hands the current time to the planning thread. A tick starts on the first
-control input at or after it is due (``control_trigger`` 'input', the default: due every
-1/control_rate s of the node clock, so the plan answers that input at once; measured in
-docs/learner-node.md) or on a free-running timer ('timer': the latest input then waits up to one
-input period for it). Planning (a receding-horizon solve) runs on its own thread and publishes
-from there; a tick that finds it still busy is counted as an overrun and skipped, so input
-callbacks never wait for a solve. w updates run on
+control tick that hands the current time to the planning thread. The camera's ticks answer
+frames chosen by header stamp (each sequence's first, then one every 1/control_rate s of stamps;
+``aioc_ros/online/ticks.py``), queued by the facade as their frames are joined; with
+``control_trigger`` 'input' (the default) the input that queues one starts the tick at once,
+with 'timer' a free-running timer does (the frame then waits up to one timer period). Inputs
+without a frame stream (navigation's poses, a camera steered by game states alone) tick by the
+node clock of their arrival. Planning (a receding-horizon solve) runs on its own thread, answers
+every queued tick in stamp order and publishes from there (a tick requested while it is busy is
+counted as an overrun; a queued one is still answered, late), so input callbacks never wait for
+a solve. w updates run on
 a third thread fed by a queue, so learning never blocks the executor or the control loop.
 """
 from __future__ import annotations
@@ -113,10 +116,11 @@ COMMON_PARAMETERS = {
     'settle_after_s': (10.0, 'seconds without a new demonstration after which the node settles: '
                        'a last choice of settings and a fit on every demonstration (the '
                        'seconds decide when, never what is learned)', (0.0, 86400.0), False),
-    'control_trigger': ('input', "what starts a control tick: 'input' (the first control input "
-                        "at or after the tick is due, every 1/control_rate s of the node clock: "
-                        "the plan answers that input at once) or 'timer' (a free-running timer "
-                        "at control_rate: the latest input waits up to one input period)",
+    'control_trigger': ('input', "what starts a control tick: 'input' (the input that completes "
+                        "a frame a tick answers, chosen by stamp, or for inputs without frames "
+                        "the first one due by the node clock: the plan answers it at once) or "
+                        "'timer' (a free-running timer at control_rate: the input waits up to "
+                        "one period)",
                         None, False),
 }
 CONTROL_TRIGGERS = ('input', 'timer')
@@ -256,6 +260,9 @@ class LearnerNode(LifecycleNode):
             f'{find_config(self.port.config_name)}')
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        discard = getattr(self.online, 'discard_ticks', None)
+        if discard is not None:
+            discard()       # frames queued while inactive: not answered late at activation
         self._active.set()
         return _OK
 
@@ -428,17 +435,19 @@ class LearnerNode(LifecycleNode):
             self.online.reject(key, e.reason)
             return None
 
-    def input_arrived(self, tick: bool = True) -> None:
+    def input_arrived(self, tick: bool = True, queued: bool = False) -> None:
         """A control input arrived (the command latency is measured from here).
 
-        With ``control_trigger`` 'input', it starts the control tick when one is due
-        (``tick``: the port's say whether this input completes what a plan needs, e.g. the
-        camera's game state waits for the operator's frame of the same instant when the
-        operator streams)."""
+        With ``control_trigger`` 'input', it starts the control tick: at once when the facade
+        has queued ticks (``queued``: frames chosen by stamp, the camera's), else when one is
+        due by the node clock (``tick``: the port's say whether this input completes what a
+        plan needs, e.g. the camera's game state when no operator streams)."""
         wall = time.perf_counter()
         self._last_input_wall = wall
-        if tick and self._trigger == 'input' and \
-                self._input_ticks.due(self.now(), 1.0 / self.online.config.control_rate):
+        if self._trigger != 'input':
+            return
+        if queued or (tick and self._input_ticks.due(self.now(),
+                                                     1.0 / self.online.config.control_rate)):
             self._request_tick(time.monotonic(), wall)
 
     # -- control ---------------------------------------------------------------------------
@@ -475,17 +484,27 @@ class LearnerNode(LifecycleNode):
                 self.log('error', f'control tick failed: {e}')
 
     def _control(self, now: float, input_wall: Optional[float]) -> None:
-        cmd = self.online.control(now)
-        if cmd is None or not self.port.publish_command(cmd):
-            return
-        if input_wall is not None:
-            self.online.note_latency(time.perf_counter() - input_wall)
-        period = self._param('policy_period')
-        if cmd.fresh and period > 0 and now - self._last_policy_time >= period:
-            self._last_policy_time = now
-            policy = ma.policy_to_msg(cmd.plan.policy)
-            if self.publish(self.policy_pub, policy):
-                self.record('/learner/policy', policy)
+        # Every queued tick, oldest first (a facade without a queue answers one per tick).
+        pending = getattr(self.online, 'pending_ticks', None)
+        while True:
+            cmd = self.online.control(now)
+            if cmd is None:
+                return
+            if self.port.publish_command(cmd):
+                recv = getattr(cmd, 'recv', None)
+                if recv is not None:          # from the arrival of the frame it answers
+                    self.online.note_latency(time.monotonic() - recv)
+                elif input_wall is not None:
+                    self.online.note_latency(time.perf_counter() - input_wall)
+                period = self._param('policy_period')
+                if cmd.fresh and period > 0 and now - self._last_policy_time >= period:
+                    self._last_policy_time = now
+                    policy = ma.policy_to_msg(cmd.plan.policy)
+                    if self.publish(self.policy_pub, policy):
+                        self.record('/learner/policy', policy)
+            if pending is None or not pending() or not self.active or self._stop.is_set():
+                return
+            now = time.monotonic()
 
     def log(self, level: str, message: str) -> None:
         """Log from a worker thread, unless the context has ended (the log would go to /rosout
