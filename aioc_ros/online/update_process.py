@@ -20,6 +20,7 @@ import numpy as np
 
 from ..tasks.camera.sequences import CameraSequence
 from .demonstrations import node_demonstration
+from .memory import run_released
 
 
 # Kept in the update process between fits (the process lives as long as the node): the
@@ -392,7 +393,8 @@ class UpdateProcessClient:
     def _in_process(self, fn, *args):
         """``fn(*args)`` in the update process (started on first use)."""
         try:
-            return self._executor().submit(fn, *args).result()
+            # (each job then gives back what it freed: RSS stays what the process holds)
+            return self._executor().submit(run_released, fn, *args).result()
         except (BrokenProcessPool, RuntimeError) as e:   # (submit after shutdown: RuntimeError)
             if self._closed.is_set():
                 raise UpdateAbandoned('the learner was closed during an update; w kept') from None
