@@ -21,7 +21,8 @@ structure). A selection's cost is its own (docs/learner-node.md); what this show
 the node's work grows with age.
 
 Prints, per simulated hour: sequences so far, updates and the sequences they learned, learning
-set and journal sizes (entries, archived), journal bytes on disk against the budget, RSS of
+set and journal sizes (entries, archived), the fits the updates made (the chain's links:
+one per new demonstration), journal bytes on disk against the budget, RSS of
 the node's process and of the update process, update wall time and CPU seconds (median, p99;
 CPU: of the process that ran it, by psutil), the work per update (lp: pricing rounds and the
 certified gap; subgradient: double-oracle iterations), the time of a journal write (one
@@ -126,6 +127,7 @@ class Learning(threading.Thread):
             proc = psutil.Process(pid) if pid else me
             c0 = _cpu_s(proc) if pid else time.thread_time()
             w0 = time.perf_counter()
+            u0 = self.on.learner.updates
             try:
                 report = self.on.learn(seqs)
             except Exception as e:  # noqa: BLE001 (reported, the soak goes on)
@@ -145,7 +147,7 @@ class Learning(threading.Thread):
             if report is not None:
                 with self.lock:
                     self.records.append(dict(
-                        seqs=len(seqs), wall=wall, cpu=cpu, work=report.iterations,
+                        seqs=len(seqs), links=self.on.learner.updates - u0, wall=wall, cpu=cpu, work=report.iterations,
                         gap=report.max_gap, n=report.demonstrations_total,
                         save=self.on.model_save_seconds,
                         w=float(np.max(np.abs(self.on.learner.current_weights())))))
@@ -203,7 +205,7 @@ def main(argv=None):
           f'{a.max_demonstrations}, update {how}, a plan every {a.plan_every_s:g} s, journal '
           f'budget {a.journal_mb:g} MB; state in {out}; {os.cpu_count()} CPUs', flush=True)
     work = 'rounds' if lp else 'DO iters'
-    print(f'{"hour":>5} {"seqs":>6} {"upd":>4} {"seq/upd":>7} {"set":>4} {"journal":>7} '
+    print(f'{"hour":>5} {"seqs":>6} {"upd":>4} {"seq/upd":>7} {"fits":>5} {"set":>4} {"journal":>7} '
           f'{"arch":>5} {"jMB":>6} {"RSS node":>8} {"RSS upd":>7} {"update s med/p99":>16} '
           f'{"CPU s med/p99":>14} {work + " med/p99":>15} {"gap med":>7} {"|w|max":>6} '
           f'{"write ms med/p99":>16} {"save ms med/p99":>15} {"start s":>7} {"load":>5} '
@@ -259,6 +261,7 @@ def main(argv=None):
                 upd_pid = None
             print(f'{min(t, hour_end) / 3600:5.2f} {k:6d} {len(records):4d} '
                   f'{np.mean(col("seqs")) if records else float("nan"):7.1f} '
+                  f'{int(np.sum(col("links"))):5d} '
                   f'{st["demonstrations"]:4d} {st["journal_entries"]:7d} '
                   f'{st["journal_archived"]:5d} {_folder_mb(on.journal.folder):6.1f} '
                   f'{me.memory_info().rss / 1e6:8.1f} {_rss_mb(upd_pid):7.1f} '
