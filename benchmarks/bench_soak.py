@@ -181,6 +181,8 @@ def main(argv=None):
     p.add_argument('--plan-every-s', type=float, default=10.0, help='simulated s between plans')
     p.add_argument('--out', default='', help='folder of the state file (default: a temporary one)')
     p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--drain-s', type=float, default=300.0,
+                   help='wall s to wait for the learning to finish after the stream')
     a = p.parse_args(argv)
 
     out = Path(a.out or tempfile.mkdtemp(prefix='aioc-soak-'))
@@ -280,8 +282,12 @@ def main(argv=None):
             lag[0] = 0.0
             hour_end += 3600.0
     learning.inbox.put(None)
-    learning.join()
-    on.close()
+    learning.join(a.drain_s)
+    left = learning.inbox.qsize() - 1 if learning.is_alive() else 0
+    on.close()          # (abandons an update still running)
+    if learning.is_alive():
+        print(f'still learning {a.drain_s:g} s after the stream ended: {max(left, 0)} '
+              f'sequences queued behind the update in progress', flush=True)
     st = on.status()
     print(f'{updates_total} updates of {k} sequences; model file '
           f'{state.stat().st_size / 1e3:.1f} kB; journal {on.journal.entries} entries '
