@@ -21,8 +21,7 @@ structure). A selection's cost is its own (docs/learner-node.md); what this show
 the node's work grows with age.
 
 Prints, per simulated hour: sequences so far, updates and the sequences they learned, learning
-set and journal sizes (entries, archived), the fits the updates made (the chain's links:
-one per new demonstration), journal bytes on disk against the budget, RSS of
+set and journal sizes (entries, archived), the fits the updates made, journal bytes on disk against the budget, RSS of
 the node's process and of the update process, update wall time and CPU seconds (median, p99;
 CPU: of the process that ran it, by psutil), the work per update (lp: pricing rounds and the
 certified gap; subgradient: double-oracle iterations), the time of a journal write (one
