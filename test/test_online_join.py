@@ -1,6 +1,5 @@
 """Inputs joined by stamp: a camera frame with its game state, a navigation pose with its setting,
 whatever the interleaving of the topics (within join_wait_s); unjoined inputs refused and counted."""
-import math
 from dataclasses import replace
 
 import numpy as np
@@ -11,7 +10,7 @@ from aioc_ros.data.bags import (GAME_STATE_TOPIC, OPERATOR_TOPIC, camera_inputs,
                                 read_sequences, write_sequences)
 from aioc_ros.data.basketball import simulate_dataset
 from aioc_ros.online import LearnerConfig, OnlineAIOC, OnlineTaskAIOC, TaskLearnerConfig
-from aioc_ros.online.bag_input import demonstrations_from_bag, stamp_seconds
+from aioc_ros.online.bag_input import demonstrations_from_bag, feed_camera_message
 from aioc_ros.online.bag_input import feed_navigation_bag
 
 
@@ -31,7 +30,7 @@ def assert_same_sequences(a, b):
 def feed(online, inputs):
     """(recv, CameraInput) pairs into the facade as the node's port hands them over."""
     for recv, m in inputs:
-        feed_one(online, recv, m)
+        feed_camera_message(online, m, recv)
     return online.finished_sequences(float('inf'))
 
 
@@ -254,19 +253,9 @@ def test_stalls_of_the_node_longer_than_gap_s_cut_no_demonstration_in_two(camera
             while polled + 0.1 <= recv:           # the timer, ahead of the queued messages
                 polled += 0.1
                 got += online.finished_sequences(polled)
-            feed_one(online, recv, m)
+            feed_camera_message(online, m, recv)
         got += online.finished_sequences(float('inf'))
     finally:
         online.close()
     assert stall_s > LearnerConfig().gap_s
     assert_same_sequences(got, want)
-
-
-def feed_one(online, recv, m):
-    """One CameraInput received at ``recv``, as the node's port hands it over."""
-    if m.topic == GAME_STATE_TOPIC:
-        online.on_game_state(m.value, recv, recv, stamp_seconds(m.stamp_ns))
-    elif m.topic == OPERATOR_TOPIC:
-        online.on_operator(stamp_seconds(m.stamp_ns), math.degrees(m.value), recv)
-    else:
-        online.on_marker(m.value, recv)

@@ -381,6 +381,18 @@ def test_a_tick_solved_across_a_sequence_start_answers_its_own_frame():
     assert [(c.stamp, c.pan_deg) for c in cmds] == [(c.stamp, c.pan_deg) for c in calm]
 
 
+def _spy_on_plans(on) -> dict:
+    """The game state each plan of ``on`` is solved with, in ``seen['X']`` (the last one)."""
+    seen = {}
+    solve = on.planner.plan
+
+    def spy(stamp, state, game_state, w):
+        seen['X'] = game_state
+        return solve(stamp, state, game_state, w)
+    on.planner.plan = spy
+    return seen
+
+
 def test_first_frame_paired_with_the_previous_sequences_game_state_is_repaired():
     on = OnlineAIOC(_config(learn=False))
     a, b = _sequence(30, 1, 'a'), _sequence(30, 2, 'b')
@@ -394,13 +406,7 @@ def test_first_frame_paired_with_the_previous_sequences_game_state_is_repaired()
     # Its tick waits for the frame's own game state.
     assert on.demonstrations.game_state_is_stale and on.control(t1) is None
     assert on.pending_ticks() == 1
-    seen = {}
-    solve = on.planner.plan
-
-    def spy(stamp, state, game_state, w):
-        seen['X'] = game_state
-        return solve(stamp, state, game_state, w)
-    on.planner.plan = spy
+    seen = _spy_on_plans(on)
     on.on_game_state(b.game_state[0], t1 + 0.001)
     assert not on.demonstrations.game_state_is_stale
     assert on.control(t1 + 0.001).stamp == t1
@@ -419,13 +425,7 @@ def test_game_state_window_is_applied_to_demonstrations_and_to_plans():
     on = OnlineAIOC(_config(game_state_window=8))
     seq = _sequence(40, 4, 'w')
     t = _feed(on, seq, 0.0, marker=False)
-    seen = {}
-    solve = on.planner.plan
-
-    def spy(stamp, state, game_state, w):
-        seen['X'] = game_state
-        return solve(stamp, state, game_state, w)
-    on.planner.plan = spy
+    seen = _spy_on_plans(on)
     # The last tick (frame 36): the 8 frames up to it, nothing after it.
     cmds = [on.control(t) for _ in range(on.pending_ticks())]
     assert cmds[-1].stamp == pytest.approx(36 / FR)

@@ -2,7 +2,6 @@
 same bag with other arrival times, topic interleavings, stalls of the node and a planner that
 lags behind gives the same commands, bit for bit, as the offline replay's feed (every queued
 tick answered after each message)."""
-import math
 
 import numpy as np
 import pytest
@@ -10,7 +9,7 @@ import pytest
 from aioc_ros.data.bags import GAME_STATE_TOPIC, OPERATOR_TOPIC, camera_inputs, write_sequences
 from aioc_ros.data.basketball import simulate_dataset
 from aioc_ros.online import LearnerConfig, OnlineAIOC
-from aioc_ros.online.bag_input import feed_camera_bag, stamp_seconds
+from aioc_ros.online.bag_input import feed_camera_bag, feed_camera_message
 from aioc_ros.tasks import camera
 
 
@@ -48,15 +47,6 @@ def offline_commands(bag):
     return cmds
 
 
-def _feed_one(on, recv, m):
-    if m.topic == GAME_STATE_TOPIC:
-        on.on_game_state(m.value, recv, recv, stamp_seconds(m.stamp_ns))
-    elif m.topic == OPERATOR_TOPIC:
-        on.on_operator(stamp_seconds(m.stamp_ns), math.degrees(m.value), recv)
-    else:
-        on.on_marker(m.value, recv)
-
-
 def timed_commands(bag, seed, stall_s, solve_s, delay_s):
     """The node's timing, simulated: each topic in its own order, one of them up to
     ``delay_s`` late (the interleaving changes), the executor stalled for ``stall_s`` every 2 s
@@ -82,7 +72,7 @@ def timed_commands(bag, seed, stall_s, solve_s, delay_s):
             while polled + 0.1 <= t:
                 polled += 0.1
                 on.finished_sequences(polled)
-            _feed_one(on, t, m)
+            feed_camera_message(on, m, t)
             while on.pending_ticks() and free_at <= t:
                 cmds.append(on.control(t))
                 extra = rng.uniform(0.3, 1.0) if rng.uniform() < 0.05 else 0.0

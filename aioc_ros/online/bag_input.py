@@ -30,18 +30,24 @@ def feed_camera_bag(online, path, after: Optional[Callable] = None) -> int:
     n = 0
     for m in camera_inputs(path):
         recv = stamp_seconds(m.timestamp_ns)
-        if m.topic == GAME_STATE_TOPIC:
-            online.on_game_state(m.value, recv, recv, stamp_seconds(m.stamp_ns))
-        elif m.topic == LEGACY_GAME_STATE_TOPIC:
-            online.on_game_state(m.value, recv, recv)
-        elif m.topic == OPERATOR_TOPIC:
-            online.on_operator(stamp_seconds(m.stamp_ns), math.degrees(m.value), recv)
-        else:
-            online.on_marker(m.value, recv)
+        feed_camera_message(online, m, recv)
         n += 1
         if after is not None:
             after(m, recv)
     return n
+
+
+def feed_camera_message(online, m, recv: float) -> None:
+    """One camera message of a bag (``data.bags.camera_inputs``) into ``online``, received at
+    ``recv`` (steady clock and node clock alike), as the camera port hands it over."""
+    if m.topic == GAME_STATE_TOPIC:
+        online.on_game_state(m.value, recv, recv, stamp_seconds(m.stamp_ns))
+    elif m.topic == LEGACY_GAME_STATE_TOPIC:
+        online.on_game_state(m.value, recv, recv)
+    elif m.topic == OPERATOR_TOPIC:
+        online.on_operator(stamp_seconds(m.stamp_ns), math.degrees(m.value), recv)
+    else:
+        online.on_marker(m.value, recv)
 
 
 def stamp_seconds(ns: int) -> float:
