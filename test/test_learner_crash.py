@@ -303,8 +303,13 @@ def test_sigint_and_sigterm_while_learning_exit_cleanly(tmp_path, sig):
         assert wait_until(operator.matched, 30)
         streamer.start()
         assert wait_for_log(log, 'journal entry 2', 60), log.read_text()  # updates under way
+
+        def update_process_up() -> bool:
+            # (started by the first update, which may still be on its way on a loaded machine)
+            return any('spawn' in ' '.join(c.cmdline())
+                       for c in psutil.Process(proc.pid).children(recursive=True))
+        assert wait_until(update_process_up, 60), log.read_text()
         children = psutil.Process(proc.pid).children(recursive=True)
-        assert any('spawn' in ' '.join(c.cmdline()) for c in children)    # the update process
         proc.send_signal(sig)
         rc = proc.wait(30)
     finally:
