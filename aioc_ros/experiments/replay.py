@@ -360,7 +360,7 @@ def run(out: Path, *, train_rate: float = 4.0, test_rate: float = 1.0, domain_id
                        'rejected_total': int(d.get('rejected_total', 0))}
     # The same test phase without DDS, on the model this node learned (its state file and
     # journal): the commands are a function of the stamped inputs, so the node's must be these.
-    twin = test_phase_offline_on(state, learner_config({'update_method': 'lp',
+    twin = run_test_phase_offline_on(state, learner_config({'update_method': 'lp',
                                                         **(learner_params or {})}), test_bag)
     node_pan = np.concatenate(preds['Adv_SL (online node)'])
     twin_pan = np.concatenate([executed_pan(s, twin) for s in test_seqs])
@@ -373,10 +373,10 @@ def run(out: Path, *, train_rate: float = 4.0, test_rate: float = 1.0, domain_id
     return summary
 
 
-def test_phase_offline_on(state: Path, config, test_bag: Path) -> list:
+def run_test_phase_offline_on(state: Path, config, test_bag: Path) -> list:
     """The plans of the test phase run without DDS on the model saved in ``state`` (a node's
     state file and its journal; copied, so that they stay as the node left them), with learning
-    off: :func:`test_phase`."""
+    off: :func:`run_test_phase`."""
     import tempfile
     from ..online import OnlineAIOC
     with tempfile.TemporaryDirectory(prefix='replay_twin_') as tmp:
@@ -386,13 +386,13 @@ def test_phase_offline_on(state: Path, config, test_bag: Path) -> list:
             shutil.copytree(journal_folder(str(state)), journal_folder(str(copy)))
         on = OnlineAIOC(replace(config, learn=False), state_file=str(copy))
         try:
-            plans, _ = test_phase(on, config, test_bag)
+            plans, _ = run_test_phase(on, config, test_bag)
         finally:
             on.close()
     return plans
 
 
-def test_phase(on, config, test_bag: Path) -> tuple:
+def run_test_phase(on, config, test_bag: Path) -> tuple:
     """The test bag into ``on`` (an :class:`~aioc_ros.online.OnlineAIOC`) as the node's port
     takes it, and after each message every tick it queued answered (:meth:`OnlineAIOC.control`:
     the frames chosen by stamp, each sequence's first and then every
@@ -459,7 +459,7 @@ def run_offline(out: Path, *, learner_params: Optional[dict] = None,
     The bags' messages arrive at their bag times, as the node's camera port takes them
     (:func:`~aioc_ros.online.bag_input.feed_camera_bag`); training learns w once
     over the whole set (what the node's last update does); the test phase is
-    :func:`test_phase` (every tick queued by stamp answered after each message, as the node's
+    :func:`run_test_phase` (every tick queued by stamp answered after each message, as the node's
     planning thread answers them). The evaluation is the DDS run's.
     """
     from ..online import OnlineAIOC
@@ -485,7 +485,7 @@ def run_offline(out: Path, *, learner_params: Optional[dict] = None,
     weights = on.learner.current_weights()
     window = on.learner.in_force()['game_state_window']
     test_seqs = stamped_sequences(test_bag)
-    plans, commands = test_phase(on, config, test_bag)
+    plans, commands = run_test_phase(on, config, test_bag)
     stamps = np.asarray([c.stamp for c in commands])
     gaps = np.diff(stamps) if stamps.size > 1 else np.zeros(0)
     gaps = gaps[(gaps > 0) & (gaps < 0.5)]          # within sequences, in frame time
