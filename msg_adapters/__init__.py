@@ -9,7 +9,8 @@ Angles on topics are radians (REP 103); these functions speak degrees to the res
 package, as docs/CONVENTIONS.md asks.
 """
 from .errors import AdapterError
-from .stamps import duration_to_seconds, seconds_to_duration, seconds_to_stamp, stamp_to_seconds
+from .stamps import (duration_to_seconds, received_seconds, seconds_to_duration, seconds_to_stamp,
+                     stamp_to_seconds)
 from .joint_state import PanReading, joint_state_from_pan, pan_from_joint_state
 from .game_state import (StampedGameState, game_presence_from_msg, game_presence_to_msg,
                          presence_names)

@@ -4,6 +4,7 @@ A float64 holds epoch seconds to about 0.2 microseconds, far below a 60 Hz frame
 the package keeps time as float seconds.
 """
 import math
+from typing import Mapping, Optional
 
 from builtin_interfaces.msg import Duration, Time
 
@@ -34,3 +35,10 @@ def seconds_to_duration(seconds: float) -> Duration:
     if nanosec >= 1_000_000_000:
         sec, nanosec = sec + 1, nanosec - 1_000_000_000
     return Duration(sec=sec, nanosec=nanosec)
+
+
+def received_seconds(info: Optional[Mapping]) -> Optional[float]:
+    """When the middleware received a message (s on the system clock), from the message info
+    rclpy hands a two-argument subscription callback; None when the rmw does not say (0)."""
+    ns = 0 if info is None else int(info.get('received_timestamp') or 0)
+    return ns * 1e-9 if ns > 0 else None

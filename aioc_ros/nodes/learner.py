@@ -339,9 +339,15 @@ class LearnerNode(LifecycleNode):
 
     # -- entities for the ports ------------------------------------------------------------
 
-    def subscription(self, msg_type, topic: str, callback, qos):
-        """A subscription in the node's callback group, destroyed at cleanup."""
-        sub = self.create_subscription(msg_type, topic, callback, qos,
+    def subscription(self, msg_type, topic: str, callback, qos, with_arrival: bool = False):
+        """A subscription in the node's callback group, destroyed at cleanup. With
+        ``with_arrival``, ``callback(msg, arrival)`` also gets the time the middleware received
+        the message (:func:`msg_adapters.received_seconds`): the order inputs of different
+        topics came in, which the executor's queues do not keep."""
+        if with_arrival:
+            def take(msg, info, callback=callback):
+                callback(msg, ma.received_seconds(info))
+        sub = self.create_subscription(msg_type, topic, take if with_arrival else callback, qos,
                                        callback_group=self.callback_group)
         self._entities.append(sub)
         return sub

@@ -37,17 +37,19 @@ def feed_camera_bag(online, path, after: Optional[Callable] = None) -> int:
     return n
 
 
-def feed_camera_message(online, m, recv: float) -> None:
+def feed_camera_message(online, m, recv: float, arrival: Optional[float] = None) -> None:
     """One camera message of a bag (``data.bags.camera_inputs``) into ``online``, received at
-    ``recv`` (steady clock and node clock alike), as the camera port hands it over."""
+    ``recv`` (steady clock and node clock alike), as the camera port hands it over;
+    ``arrival``: its receipt by the middleware (default ``recv``: handed over on receipt)."""
+    arrival = recv if arrival is None else arrival
     if m.topic == GAME_STATE_TOPIC:
         online.on_game_state(m.value, recv, recv, stamp_seconds(m.stamp_ns))
     elif m.topic == LEGACY_GAME_STATE_TOPIC:
         online.on_game_state(m.value, recv, recv)
     elif m.topic == OPERATOR_TOPIC:
-        online.on_operator(stamp_seconds(m.stamp_ns), math.degrees(m.value), recv)
+        online.on_operator(stamp_seconds(m.stamp_ns), math.degrees(m.value), recv, arrival)
     else:
-        online.on_marker(m.value, recv)
+        online.on_marker(m.value, recv, arrival)
 
 
 def stamp_seconds(ns: int) -> float:
@@ -79,10 +81,10 @@ def feed_navigation_bag(online, path, after: Optional[Callable] = None) -> int:
     for m in navigation_messages(path):
         recv = m.timestamp_ns * 1e-9
         if m.topic == NAV_MARKER_TOPIC:
-            online.on_marker(m.value, recv)
+            online.on_marker(m.value, recv, recv)
         elif m.topic == POSE_TOPIC:
             stamp, xy = m.value
-            online.on_frame(stamp, np.asarray(xy, float), recv)
+            online.on_frame(stamp, np.asarray(xy, float), recv, arrival=recv)
         else:
             online.on_setting(m.input, m.value, recv, m.stamp or None)
         n += 1

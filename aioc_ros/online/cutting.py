@@ -4,10 +4,19 @@ One rule for every task (the camera's :class:`~aioc_ros.online.demonstrations.De
 and the generic :class:`~aioc_ros.online.task_demonstrations.TaskDemonstrationSet` subclass
 it; what a frame holds and what a closed sequence becomes is theirs):
 
-* ``begin [name]`` opens a named sequence. A ``begin`` that arrives within ``marker_grace_s``
+* ``begin [name]`` opens a named sequence. A ``begin`` that comes within ``marker_grace_s``
   after the first frames of an unnamed open sequence names it instead (topics are not ordered
   with each other, so a sequence's first frames may overtake its marker).
 * ``end`` closes the open sequence ``marker_grace_s`` later (frames may still be in flight).
+* **Markers are placed among the frames in the order the middleware received them**, not the
+  order the executor hands them over: a loaded node, draining frames of the previous sequence
+  from its queues, takes the next ``begin`` (a lone message on its own topic) before them, and
+  placing it then would cut that sequence short and start the next one with its tail. Each
+  input may carry its ``arrival``: the time the middleware received it (rmw's
+  ``received_timestamp``, one clock for every topic; a bag's receive time offline). A marker
+  with an arrival takes effect before the first frame that arrived after it (``end``: after
+  ``marker_grace_s`` more), or once the frames have been silent for ``marker_grace_s``; one
+  without (or before a frame without) is placed on receipt.
 * A silence of ``gap_s`` in receive time closes it, and so does a jump of ``gap_s`` in header
   stamps. After a silence the stream may start over (a new bag, a loop), so its stamps may
   restart; otherwise stamps going backwards and bursts (closer than ``min_stamp_interval``)
@@ -32,6 +41,7 @@ frame topic the subclass names.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, List, Optional
 
@@ -39,6 +49,15 @@ from typing import Any, List, Optional
 # Receive-time silence (s) after which a sequence opened by a 'begin' marker and not ended is
 # closed anyway (the operator's stream stopped without an 'end').
 MARKED_SILENCE_S = 5.0
+
+@dataclass
+class PendingMarker:
+    """A marker waiting for the frames stamped before it."""
+
+    kind: str                          # 'begin' or 'end'
+    name: str
+    arrival: float                     # its receipt by the middleware
+    recv: float
 
 
 @dataclass
@@ -49,6 +68,7 @@ class OpenSequence:
     marked: bool = False               # named by a 'begin' marker
     first_recv: Optional[float] = None
     first_stamp: Optional[float] = None
+    first_arrival: Optional[float] = None      # its first frame's receipt by the middleware
     frames: list = field(default_factory=list)
     setting: Any = None                # the task's setting at its first frame (if any)
     close_at: Optional[float] = None   # receive time after which an 'end' marker closes it
@@ -78,12 +98,19 @@ class SequenceCutter:
         self.clock_jumps_cut = 0           # sequences closed where the stamps jumped back
         self._jump_from: Optional[float] = None    # a stamp far behind the last one, rejected
         self._finished: list = []
+        self._pending: List[PendingMarker] = []    # markers no frame that came after has reached
+        self._frame_arrival: Optional[float] = None    # the middleware's receipt of the frame admitted
 
     # frames
-    def _admit(self, stamp: float, recv: float, finished: list) -> bool:
+    def _admit(self, stamp: float, recv: float, finished: list,
+               arrival: Optional[float] = None) -> bool:
         """The stamp and timing checks of one frame: a silence or a stamp gap closes the open
-        sequence into ``finished``; False (counted) for stamps backwards and bursts."""
+        sequence into ``finished``; False (counted) for stamps backwards and bursts. Markers
+        that arrived before the frame (``arrival``: its receipt by the middleware) take effect
+        first."""
         c = self.config
+        self._place_markers(arrival, finished)
+        self._frame_arrival = arrival
         if self._last_frame_recv is not None and recv - self._last_frame_recv > c.gap_s \
                 and not self._continues(stamp):
             self._close(finished)
@@ -135,6 +162,7 @@ class SequenceCutter:
         if not self._open.frames:
             status = 'start'
             self._open.first_recv = recv
+            self._open.first_arrival = self._frame_arrival
             self._open.first_stamp = stamp
             self._open.setting = setting
         self._open.frames.append(row)
@@ -160,27 +188,67 @@ class SequenceCutter:
         self._open = OpenSequence(name=f'{base}+{part}', marked=o.marked, close_at=o.close_at)
 
     # markers
-    def add_marker(self, text: str, recv: float) -> bool:
+    def add_marker(self, text: str, recv: float, arrival: Optional[float] = None) -> bool:
+        """A ``begin [name]`` or ``end`` marker handed over at ``recv``; ``arrival``: its
+        receipt by the middleware (placed among the frames by it), None to place it now."""
         parts = str(text).strip().split(maxsplit=1)
         if not parts or parts[0] not in ('begin', 'end'):
             self.rejections.add('marker', 'unknown_marker')
             return False
-        name = parts[1] if len(parts) > 1 else ''
-        if parts[0] == 'begin':
+        kind, name = parts[0], parts[1] if len(parts) > 1 else ''
+        if arrival is not None and math.isfinite(arrival):
+            self._pending.append(PendingMarker(kind, name, float(arrival), recv))
+            return True
+        self._flush_markers(self._finished)      # after those received before it
+        if kind == 'begin':
             o = self._open
             if o is not None and not o.marked and o.first_recv is not None \
                     and recv - o.first_recv <= self.config.marker_grace_s:
                 # The marker came after the sequence's first frames: they belong to it.
                 o.name, o.marked = name or o.name, True
-                return True
-            self._close(self._finished)
-            self._counter += 1
-            self._open = OpenSequence(name=name or f'seq_{self._counter:04d}', marked=True)
-            self._last_stamp = None       # a new sequence may restart its stamps
+            else:
+                self._begin(name, self._finished)
         elif self._open is not None:
             # Frames of this sequence may still be in flight on the other topics.
             self._open.close_at = recv + self.config.marker_grace_s
         return True
+
+    def _begin(self, name: str, finished: list) -> None:
+        self._close(finished)
+        self._counter += 1
+        self._open = OpenSequence(name=name or f'seq_{self._counter:04d}', marked=True)
+        self._last_stamp = None       # a new sequence may restart its stamps
+
+    def _place_markers(self, arrival: Optional[float], finished: list) -> None:
+        """Markers due before a frame that arrived at ``arrival`` (None: all of them): a
+        ``begin`` that arrived before it (or with it: a bag's marker is written before the
+        first frame it stamps alike), an ``end`` more than ``marker_grace_s`` before it, and
+        every marker received before a due one."""
+        grace = self.config.marker_grace_s
+        due = len(self._pending) if arrival is None else max(
+            (k + 1 for k, m in enumerate(self._pending)
+             if (m.arrival <= arrival if m.kind == 'begin' else m.arrival + grace < arrival)),
+            default=0)
+        for m in self._pending[:due]:
+            self._apply_marker(m, finished)
+        del self._pending[:due]
+
+    def _flush_markers(self, finished: list) -> None:
+        self._place_markers(None, finished)
+
+    def _apply_marker(self, m: PendingMarker, finished: list) -> None:
+        """A marker placed by arrival takes effect: every frame that came before it is in."""
+        if m.kind == 'end':
+            if self._open is not None and self._open.frames:
+                self._close(finished)
+            return
+        o = self._open
+        if o is not None and not o.marked and o.first_arrival is not None \
+                and m.arrival - o.first_arrival <= self.config.marker_grace_s:
+            # The marker came after the sequence's first frames: they belong to it.
+            o.name, o.marked = m.name or o.name, True
+            return
+        self._begin(m.name, finished)
 
     # closing
     def poll(self, now: float) -> list:
@@ -188,7 +256,11 @@ class SequenceCutter:
         sequence opened by a ``begin`` and not yet ended waits ``MARKED_SILENCE_S`` of silence
         (not ``gap_s``): its end is its marker or a stamp gap, and a silence in receive time
         is more likely a stall of this process (the queued frames not yet delivered) than its
-        end; closing there would cut one demonstration in two."""
+        end; closing there would cut one demonstration in two. Markers no frame has reached
+        take effect once the frames have been silent for ``marker_grace_s``."""
+        if self._pending and now - max(self._pending[-1].recv, self._last_frame_recv or -math.inf) \
+                >= self.config.marker_grace_s:
+            self._flush_markers(self._finished)
         o = self._open
         silence = max(self.config.gap_s, MARKED_SILENCE_S) \
             if o is not None and o.marked and o.close_at is None else self.config.gap_s

@@ -56,7 +56,7 @@ class DemonstrationSet(SequenceCutter):
         self._stale_frames = 0     # newest frames paired with the previous sequence's game state
         self.stamped = False       # stamped game states arrived: frames are joined by stamp
         self._states: deque = deque()     # (stamp, x, recv): stamped game states not yet joined
-        self._waiting: deque = deque()    # (stamp, pan, recv): frames waiting for a game state
+        self._waiting: deque = deque()    # (stamp, pan, recv, arrival): frames waiting for a game state
         self._newest_state: Optional[float] = None     # stamp of the newest stamped game state
         self._newest_frame: Optional[float] = None     # stamp of the newest operator frame
         self.joined = 0
@@ -122,8 +122,10 @@ class DemonstrationSet(SequenceCutter):
         """The held game state is the previous sequence's (the new one's has not come yet)."""
         return self._stale_frames > 0
 
-    def add_operator(self, stamp: float, pan_deg: float, recv: float) -> Optional[str]:
-        """One operator frame. Returns ``'start'`` when it starts a sequence, ``'frame'`` when
+    def add_operator(self, stamp: float, pan_deg: float, recv: float,
+                     arrival: Optional[float] = None) -> Optional[str]:
+        """One operator frame (``arrival``: its receipt by the middleware, which places the
+        markers among the frames, :mod:`aioc_ros.online.cutting`). Returns ``'start'`` when it starts a sequence, ``'frame'`` when
         accepted, ``'waiting'`` when it waits for its game state (stamped game states), None
         when rejected (counted)."""
         c = self.config
@@ -139,14 +141,14 @@ class DemonstrationSet(SequenceCutter):
             if self._newest_frame is not None and stamp < self._newest_frame - c.gap_s:
                 self._restart(stamp)
             self._newest_frame = stamp
-            self._waiting.append((float(stamp), float(pan_deg), recv))
+            self._waiting.append((float(stamp), float(pan_deg), recv, arrival))
             before = self.frames_accepted, len(self.starts)
             self._resolve()
             if (self.frames_accepted, len(self.starts)) == before:
                 return 'waiting' if self._waiting and self._waiting[-1][0] == stamp else None
             return 'start' if len(self.starts) > before[1] else 'frame'
         finished: list = []
-        if not self._admit(stamp, recv, finished):
+        if not self._admit(stamp, recv, finished, arrival):
             return None
         starting = self._starting
         if self.latest_game_state is None or self.latest_game_recv is None or (
@@ -185,7 +187,7 @@ class DemonstrationSet(SequenceCutter):
         state can no longer come; stop at the first that must still wait."""
         tol = self.config.join_tolerance_s
         while self._waiting:
-            stamp, pan, recv = self._waiting[0]
+            stamp, pan, recv, arrival = self._waiting[0]
             # Game states the frames have passed: no later frame can take them.
             while self._states and self._states[0][0] < stamp - tol:
                 self._states.popleft()
@@ -210,7 +212,7 @@ class DemonstrationSet(SequenceCutter):
             finished: list = []
             # The frame is complete when its second part arrived: that is its receive time.
             at = max(recv, state_recv)
-            if self._admit(stamp, at, finished):
+            if self._admit(stamp, at, finished, arrival):
                 self._frame(stamp, x, pan, at, finished)
                 self.joined += 1
             else:
@@ -251,11 +253,11 @@ class DemonstrationSet(SequenceCutter):
         """A stream started over at ``stamp``: what waits from before it will find no partner."""
         horizon = stamp + self.config.gap_s
         for k in range(len(self._waiting)):
-            s, p, r = self._waiting.popleft()
-            if s > horizon:
+            w = self._waiting.popleft()
+            if w[0] > horizon:
                 self.rejections.add('operator', 'no_game_state')
             else:
-                self._waiting.append((s, p, r))
+                self._waiting.append(w)
         self._states = deque(s for s in self._states if s[0] <= horizon)
         self._newest_state = max((s[0] for s in self._states), default=None)
         self._newest_frame = max((w[0] for w in self._waiting), default=None)
@@ -270,10 +272,10 @@ class DemonstrationSet(SequenceCutter):
                 return out
         return super().poll(now)
 
-    def add_marker(self, text: str, recv: float) -> bool:
+    def add_marker(self, text: str, recv: float, arrival: Optional[float] = None) -> bool:
         if self.stamped or self._waiting:
             self._expire(recv)        # frames still waiting from before it are settled first
-        return super().add_marker(text, recv)
+        return super().add_marker(text, recv, arrival)
 
     def take_starts(self) -> list:
         """(stamp, pan) of the sequences started since the last call."""

@@ -104,10 +104,12 @@ class OnlineAIOC(JournaledLearning):
             self._sequence_starts()
             return ok
 
-    def on_operator(self, stamp: float, pan_deg: float, recv: float) -> bool:
-        """One operator frame; True when accepted or waiting for its game state."""
+    def on_operator(self, stamp: float, pan_deg: float, recv: float,
+                    arrival: Optional[float] = None) -> bool:
+        """One operator frame; True when accepted or waiting for its game state. ``arrival``:
+        its receipt by the middleware (the order markers are placed in)."""
         with self._lock:
-            status = self.demonstrations.add_operator(stamp, pan_deg, recv)
+            status = self.demonstrations.add_operator(stamp, pan_deg, recv, arrival)
             self._sequence_starts()
             return status is not None
 
@@ -129,9 +131,11 @@ class OnlineAIOC(JournaledLearning):
             frame = self.demonstrations.latest_frame
         return frame is not None and now - frame[1] <= max(within_s, self.config.stale_s)
 
-    def on_marker(self, text: str, recv: float) -> bool:
+    def on_marker(self, text: str, recv: float, arrival: Optional[float] = None) -> bool:
+        """A begin/end marker handed over at ``recv``; ``arrival``: its receipt by the
+        middleware, which places it among the frames that carry theirs (None: placed now)."""
         with self._lock:
-            return self.demonstrations.add_marker(text, recv)
+            return self.demonstrations.add_marker(text, recv, arrival)
 
     def on_camera(self, pan_deg: float, velocity_deg_s: Optional[float], recv: float) -> bool:
         c = self.config

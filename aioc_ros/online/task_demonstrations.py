@@ -153,8 +153,10 @@ class TaskDemonstrationSet(SequenceCutter):
         return x.keys() == y.keys() and all(np.array_equal(x[k], y[k]) for k in x)
 
     def add_frame(self, stamp: float, observation: np.ndarray, recv: float,
-                  context: Optional[np.ndarray] = None) -> Optional[str]:
-        """One demonstrator frame: ``'waiting'`` (it is cut ``join_wait_s`` later, or at
+                  context: Optional[np.ndarray] = None,
+                  arrival: Optional[float] = None) -> Optional[str]:
+        """One demonstrator frame (``arrival``: its receipt by the middleware, which places
+        the markers among the frames, :mod:`aioc_ros.online.cutting`): ``'waiting'`` (it is cut ``join_wait_s`` later, or at
         :meth:`poll`), None when refused at once (counted): before any setting input
         (``no_setting``), or invalid in the newest setting."""
         self._release(recv)
@@ -178,7 +180,7 @@ class TaskDemonstrationSet(SequenceCutter):
         self.latest_frame = (f.stamp, recv, f.observation)   # for planning without a learner pose
         self._newest_frame = stamp if self._newest_frame is None else max(self._newest_frame,
                                                                           stamp)
-        self._line.append((recv, 'frame', (stamp, obs, context)))
+        self._line.append((recv, 'frame', (stamp, obs, context, arrival)))
         self._release(recv)
         return 'waiting'
 
@@ -196,8 +198,9 @@ class TaskDemonstrationSet(SequenceCutter):
         self._arrived = (stamp, recv)
         return True
 
-    def add_marker(self, text: str, recv: float) -> bool:
-        """A begin/end marker, cut in its place among the frames (``join_wait_s`` later)."""
+    def add_marker(self, text: str, recv: float, arrival: Optional[float] = None) -> bool:
+        """A begin/end marker, cut ``join_wait_s`` later, in its place among the frames
+        (by its ``arrival`` at the middleware when given, :mod:`aioc_ros.online.cutting`)."""
         self._release(recv)
         parts = str(text).strip().split(maxsplit=1)
         if not parts or parts[0] not in ('begin', 'end'):
@@ -205,7 +208,7 @@ class TaskDemonstrationSet(SequenceCutter):
             return False
         if parts[0] == 'begin':
             self._arrived = None          # a new sequence may restart its stamps
-        self._line.append((recv, 'marker', text))
+        self._line.append((recv, 'marker', (text, arrival)))
         return True
 
     def _release(self, now: float) -> None:
@@ -218,7 +221,7 @@ class TaskDemonstrationSet(SequenceCutter):
         while self._line and now - self._line[0][0] >= wait:
             recv, kind, payload = self._line.popleft()
             if kind == 'marker':
-                SequenceCutter.add_marker(self, payload, recv)
+                SequenceCutter.add_marker(self, payload[0], recv, payload[1])
             else:
                 self._cut_frame(*payload, recv)
         self._forget()
@@ -238,7 +241,8 @@ class TaskDemonstrationSet(SequenceCutter):
                     seen.add(r[2])
         self._inputs = keep[::-1]
 
-    def _cut_frame(self, stamp: float, observation, context, recv: float) -> None:
+    def _cut_frame(self, stamp: float, observation, context, arrival: Optional[float],
+                   recv: float) -> None:
         setting = self.setting_at(stamp)
         if self.task.setting_inputs and setting is None:
             self.rejections.add('demonstrator', 'no_setting')
@@ -256,7 +260,7 @@ class TaskDemonstrationSet(SequenceCutter):
                 and not self._same(setting, self._open.setting):
             self._close(finished)          # a sequence is recorded in one setting
             self._last_stamp = None
-        if not self._admit(frame.stamp, recv, finished):
+        if not self._admit(frame.stamp, recv, finished, arrival):
             self._finished.extend(finished)
             return
         self._append(frame.stamp, recv, frame, finished, setting)

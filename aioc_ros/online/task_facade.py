@@ -110,16 +110,19 @@ class OnlineTaskAIOC(JournaledLearning):
             return self.demonstrations.add_setting(name, value, recv, stamp)
 
     def on_frame(self, stamp: float, observation: np.ndarray, recv: float,
-                 context: Optional[np.ndarray] = None) -> bool:
+                 context: Optional[np.ndarray] = None, arrival: Optional[float] = None) -> bool:
         """One demonstrator frame; ``context``: what the task pairs it with (navigation: none;
-        a task whose frames need context gets it here)."""
+        a task whose frames need context gets it here); ``arrival``: its receipt by the
+        middleware (the order markers are placed in)."""
         with self._lock:
-            return self.demonstrations.add_frame(stamp, observation, recv,
-                                                 context) is not None
+            return self.demonstrations.add_frame(stamp, observation, recv, context,
+                                                 arrival) is not None
 
-    def on_marker(self, text: str, recv: float) -> bool:
+    def on_marker(self, text: str, recv: float, arrival: Optional[float] = None) -> bool:
+        """A begin/end marker handed over at ``recv``; ``arrival``: its receipt by the
+        middleware, which places it among the frames that carry theirs (None: placed now)."""
         with self._lock:
-            return self.demonstrations.add_marker(text, recv)
+            return self.demonstrations.add_marker(text, recv, arrival)
 
     def on_learner_pose(self, observation: np.ndarray, recv: float) -> bool:
         """The learner's own pose (task units). Checked against the current setting when

@@ -161,8 +161,10 @@ class CameraPort:
         n = self.node
         n.subscription(JointState, '/game/presence', self.on_game_presence, QOS_INPUT)
         n.subscription(Float64MultiArray, '/game/state', self.on_game_state, QOS_INPUT)
-        n.subscription(JointState, '/operator/joint_states', self.on_operator, QOS_INPUT)
-        n.subscription(String, '/demonstration/marker', self.on_marker, QOS_MARKER)
+        n.subscription(JointState, '/operator/joint_states', self.on_operator, QOS_INPUT,
+                       with_arrival=True)
+        n.subscription(String, '/demonstration/marker', self.on_marker, QOS_MARKER,
+                       with_arrival=True)
         n.subscription(JointState, '/camera/joint_states', self.on_camera,
                        qos_profile_sensor_data)
         self.command_pub = n.publisher(JointState, '/camera/pan_command', QOS_OUTPUT)
@@ -189,16 +191,16 @@ class CameraPort:
             self.node.input_arrived(tick=not online.operator_streaming(recv),
                                     queued=online.pending_ticks() > 0)
 
-    def on_operator(self, msg: JointState) -> None:
+    def on_operator(self, msg: JointState, arrival: Optional[float] = None) -> None:
         r = self.node.received_as('operator', '/operator/joint_states', msg, self._pan_reading)
         online = self.node.online
-        if r is not None and online.on_operator(r.stamp, r.pan_deg, time.monotonic()):
+        if r is not None and online.on_operator(r.stamp, r.pan_deg, time.monotonic(), arrival):
             self.node.input_arrived(tick=False, queued=online.pending_ticks() > 0)
 
-    def on_marker(self, msg: String) -> None:
+    def on_marker(self, msg: String, arrival: Optional[float] = None) -> None:
         self.node.count('marker')
         self.node.record('/demonstration/marker', msg)
-        self.node.online.on_marker(msg.data, time.monotonic())
+        self.node.online.on_marker(msg.data, time.monotonic(), arrival)
 
     def on_camera(self, msg: JointState) -> None:
         r = self.node.received_as('camera', '/camera/joint_states', msg, self._pan_reading)

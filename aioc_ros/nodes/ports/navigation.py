@@ -55,6 +55,7 @@ the stream may start over, as a new bag does).
 from __future__ import annotations
 
 import time
+from typing import Optional
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
@@ -92,8 +93,10 @@ class NavigationPort(TaskPort):
     # entities
     def create_entities(self) -> None:
         n = self.node
-        n.subscription(PoseStamped, '/demonstrator/pose', self.on_demonstrator, QOS_INPUT)
-        n.subscription(String, '/demonstration/marker', self.on_marker, QOS_MARKER)
+        n.subscription(PoseStamped, '/demonstrator/pose', self.on_demonstrator, QOS_INPUT,
+                       with_arrival=True)
+        n.subscription(String, '/demonstration/marker', self.on_marker, QOS_MARKER,
+                       with_arrival=True)
         n.subscription(Float64MultiArray, '/navigation/terrain', self.on_terrain,
                        QOS_LATCHED_SETTING)
         n.subscription(OccupancyGrid, '/learner/map', self.on_map, QOS_LATCHED_SETTING)
@@ -140,16 +143,16 @@ class NavigationPort(TaskPort):
         if stamp > 0:
             self._last_stamp[key] = stamp
 
-    def on_demonstrator(self, msg: PoseStamped) -> None:
+    def on_demonstrator(self, msg: PoseStamped, arrival: Optional[float] = None) -> None:
         recv = self._arrived()
         p = self.node.received_as('demonstrator', '/demonstrator/pose', msg, self._pose)
         if p is not None:
-            self.node.online.on_frame(p.stamp, np.array([p.x, p.y]), recv)
+            self.node.online.on_frame(p.stamp, np.array([p.x, p.y]), recv, arrival=arrival)
 
-    def on_marker(self, msg: String) -> None:
+    def on_marker(self, msg: String, arrival: Optional[float] = None) -> None:
         self.node.count('marker')
         self.node.record('/demonstration/marker', msg)
-        self.node.online.on_marker(msg.data, self._arrived())
+        self.node.online.on_marker(msg.data, self._arrived(), arrival)
 
     def _setting(self, key: str, stamp: float, value, recv: float) -> None:
         if self._in_order(key, stamp) and self.node.online.on_setting(key, value, recv,
