@@ -172,3 +172,32 @@ def test_navigation_markers_are_placed_by_arrival_too(nav_bag):
     assert rejected == {}
     wrong, _ = navigation_sequences(nav_bag, by_arrival=False)
     assert [len(s.observations) for s in wrong] != [len(s.observations) for s in want]
+
+
+def test_an_end_closes_its_own_sequence_not_the_next_one_begun_within_its_grace():
+    """At 4x a bag's next sequence starts one grace after the previous one's end (1 s of bag
+    time): its first frame, handed over with the begin's stamp but arriving a hair before the
+    begin, must stay in it when the end (still within its grace) takes effect."""
+    c = LearnerConfig(learn=False, min_frames=2)
+    on = OnlineAIOC(c)
+    x = np.full(14, 0.1)
+
+    def frame(stamp, arrival):
+        on.on_game_state(x, arrival, arrival, stamp)
+        assert on.on_operator(stamp, 1.0, arrival, arrival)
+    try:
+        on.on_marker('begin a', 0.0, 0.0)
+        for k in range(10):
+            frame(k / 60, k / 240)
+        end = 10 / 240
+        on.on_marker('end a', end, end)
+        first = end + 0.6 * c.marker_grace_s      # within the end's grace, after a stamp gap
+        frame(2.0, first)                         # b's first frame, a hair before its begin
+        on.on_marker('begin b', first + 1e-5, first + 1e-5)
+        for k in range(1, 10):
+            frame(2.0 + k / 60, first + k / 240)
+        done = on.finished_sequences(float('inf'))
+        assert [(s.name, len(s)) for s in done] == [('a', 10), ('b', 10)]
+        assert on.rejections.total == 0
+    finally:
+        on.close()

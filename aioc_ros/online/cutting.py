@@ -58,6 +58,7 @@ class PendingMarker:
     name: str
     arrival: float                     # its receipt by the middleware
     recv: float
+    ends: Any = None                   # an 'end': the sequence open when a later frame came
 
 
 @dataclass
@@ -229,6 +230,11 @@ class SequenceCutter:
             (k + 1 for k, m in enumerate(self._pending)
              if (m.arrival <= arrival if m.kind == 'begin' else m.arrival + grace < arrival)),
             default=0)
+        for m in self._pending[due:]:
+            if m.kind == 'end' and m.ends is None and arrival is not None and m.arrival < arrival:
+                # The frames it ends are in: what it closes is this sequence, not one a frame
+                # after it (within the grace, past a stamp gap) may start.
+                m.ends = self._open
         for m in self._pending[:due]:
             self._apply_marker(m, finished)
         del self._pending[:due]
@@ -239,7 +245,7 @@ class SequenceCutter:
     def _apply_marker(self, m: PendingMarker, finished: list) -> None:
         """A marker placed by arrival takes effect: every frame that came before it is in."""
         if m.kind == 'end':
-            if self._open is not None and self._open.frames:
+            if self._open is not None and self._open.frames and m.ends in (None, self._open):
                 self._close(finished)
             return
         o = self._open
