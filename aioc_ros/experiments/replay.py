@@ -296,6 +296,12 @@ def run(out: Path, *, train_rate: float = 4.0, test_rate: float = 1.0, domain_id
         log(f'[replay] training: {d.get("demonstrations")} demonstrations, {d.get("updates")} '
             f'updates, {d.get("frames_accepted")} frames, rejected {d.get("rejected_total")}, '
             f'settled {d.get("learning/settled")} ({time.monotonic() - t0:.0f} s)')
+        frames = sum(len(s) for s in train_seqs)
+        received = int(d.get('received/operator', frames))
+        if received < frames:
+            log(f'[replay] the node received {received} of the bag\'s {frames} operator frames: '
+                f'{frames - received} lost in transport (it fell behind by more than its input '
+                f'queues), so its demonstrations and w are not the offline ones')
         settings = settings_of(d)
         rc_train = stop(learner)
         if not done:

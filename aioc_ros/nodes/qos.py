@@ -13,7 +13,10 @@ def _reliable(depth: int, durability: DurabilityPolicy = DurabilityPolicy.VOLATI
                       reliability=ReliabilityPolicy.RELIABLE, durability=durability)
 
 
-QOS_INPUT = _reliable(1000)          # demonstrator frames, game state
+# Demonstrator frames and game states: a reliable reader that falls behind loses the oldest
+# samples its history holds, and one lost frame changes w. 10000 holds 40 s of a 60 Hz topic
+# played at 4x (1000 held 4 s, and a loaded node lost 11 frames of a bag that way).
+QOS_INPUT = _reliable(10000)
 QOS_MARKER = _reliable(100)          # begin/end markers
 QOS_SETTING = _reliable(10)          # a setting input that is not latched (a goal)
 QOS_OUTPUT = _reliable(10)           # commands, plans, diagnostics

@@ -6,9 +6,9 @@ only, around :class:`aioc_ros.online.OnlineAIOC`. Parameters: config/learner.yam
 =============================== ================================ =====================================
 subscribed                      type                             QoS
 =============================== ================================ =====================================
-/game/presence                  sensor_msgs/JointState           reliable, keep last 1000, volatile
-/game/state (older publishers)  std_msgs/Float64MultiArray       reliable, keep last 1000, volatile
-/operator/joint_states          sensor_msgs/JointState           reliable, keep last 1000, volatile
+/game/presence                  sensor_msgs/JointState           reliable, keep last 10000, volatile
+/game/state (older publishers)  std_msgs/Float64MultiArray       reliable, keep last 10000, volatile
+/operator/joint_states          sensor_msgs/JointState           reliable, keep last 10000, volatile
 /demonstration/marker           std_msgs/String                  reliable, keep last 100, volatile
 /camera/joint_states (optional) sensor_msgs/JointState           best effort, keep last 5 (sensor)
 =============================== ================================ =====================================

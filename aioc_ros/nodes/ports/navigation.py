@@ -9,7 +9,7 @@ is refused (``wrong_frame``: no tf here).
 =============================== ================================ =====================================
 subscribed                      type                             QoS
 =============================== ================================ =====================================
-/demonstrator/pose              geometry_msgs/PoseStamped        reliable, keep last 1000, volatile
+/demonstrator/pose              geometry_msgs/PoseStamped        reliable, keep last 10000, volatile
 /demonstration/marker           std_msgs/String                  reliable, keep last 100, volatile
 /navigation/terrain             std_msgs/Float64MultiArray       reliable, keep last 1, transient local
 /learner/map                    nav_msgs/OccupancyGrid           reliable, keep last 1, transient local
