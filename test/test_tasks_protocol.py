@@ -170,3 +170,63 @@ def test_a_sequence_persists_through_npz_without_knowing_the_task(tmp_path, name
     a, b = task.demonstration(seq), task.demonstration(back)
     np.testing.assert_array_equal(a.feature_counts, b.feature_counts)
     np.testing.assert_array_equal(a.learner.mask, b.learner.mask)
+
+
+# -- what a task declares beyond its game: validated settings, horizon context, body ----------
+
+def test_validated_settings_are_the_ones_the_node_chooses():
+    from aioc_ros.online import LearnerConfig, TaskLearnerConfig
+    from aioc_ros.online.config import SELECTABLE, UNSELECTED
+    cam = {v.name: v for v in CameraTask().validated_settings}
+    assert list(cam) == list(SELECTABLE) and {v.key for v in cam.values()} == set(UNSELECTED)
+    c = LearnerConfig()
+    assert c.candidates('game_state_window') == cam['game_state_window'].candidates
+    assert c.candidates('lp_bound') == cam['lp_bound'].candidates
+    assert c.candidates('game_forecast') == cam['game_forecast'].candidates
+    assert c.resolve({}) == {v.key: v.initial() for v in cam.values()}
+    # Only the box is ordered (ties go to the smaller box); windows and forecasts go by loss.
+    assert [v.name for v in cam.values() if v.ordered] == ['lp_bound']
+    (bound,) = NavigationTask().validated_settings
+    assert bound.name == 'lp_bound' and bound.ordered
+    assert TaskLearnerConfig().bound_candidates() == bound.candidates
+    # Navigation's unselected bound is its grid's middle, whatever grid the node is given.
+    assert bound.initial() == 10.0 and bound.initial((0.3, 1.0, 3.0)) == 1.0
+
+
+def test_camera_horizon_context_is_the_forecast_through_the_window():
+    from aioc_ros.tasks.camera.forecast import fit_forecast, hold_forecast
+    from aioc_ros.tasks.camera.task import game_state_ahead
+    rng = np.random.default_rng(5)
+    games = [rng.dirichlet(np.ones(14), 90) for _ in range(3)]
+    task = CameraTask()
+    for forecast in (hold_forecast(12), fit_forecast(games, 12, 1e-2)):
+        for K in (1, 8, 60):
+            model = {'game_state_window': K, 'forecast': forecast}
+            need = task.context_frames(model)
+            assert need == max(K, forecast.history_frames)
+            hist = games[0][:70][-need:]
+            x = task.horizon_context(None, hist, 12, model)
+            assert x.shape == (12, 14)
+            np.testing.assert_array_equal(x, game_state_ahead(hist, K, forecast))
+    # Held X through X_t's window is the latest X, as the paper plans.
+    x = task.horizon_context(None, games[1][:5], 12,
+                             {'game_state_window': 1, 'forecast': hold_forecast(12)})
+    np.testing.assert_array_equal(x, np.repeat(games[1][4][None], 12, 0))
+    nav = NavigationTask()
+    assert nav.context_frames({}) == 0 and nav.horizon_context(None, None, 5, {}) is None
+
+
+def test_camera_body_is_its_tracker_and_keeps_its_state_across_new_parameters():
+    from aioc_ros.tasks import camera
+    from aioc_ros.tasks.camera.tracker import CameraTracker
+    task = CameraTask({'pan_min': -10, 'pan_max': 10, 'frame_rate': 30.0,
+                       'model_min_transitions': 4})
+    body = task.body()
+    assert isinstance(body, CameraTracker)
+    assert body.pan_limits == (-10, 10) and body.frame_rate == 30.0
+    body.reset(1.0, 25.0)                     # beyond the learner's limits: clipped to them
+    assert body.current(1.0) == camera.state_index(10, 0)
+    again = CameraTask({'pan_min': -20, 'pan_max': 20}).body(body)
+    assert again is body and again.pan_limits == (-20, 20) and again.frame_rate == 60.0
+    assert again.current(1.0) == camera.state_index(10, 0)      # its reset is kept
+    assert NavigationTask().body() is None

@@ -3,7 +3,7 @@
 One module each: ``config`` (LearnerConfig), ``rejections``, ``demonstrations``, ``learner``,
 ``update_process``, ``selection`` (settings by validation),
 ``ticks`` (when an input starts a control tick),
-``planner``, ``tracker``, ``journal``, ``store``, and ``facade`` (OnlineAIOC).
+``planner``, ``journal``, ``store``, and ``facade`` (OnlineAIOC).
 
 What the node does, in the paper's terms (section 5.2 and Algorithm 2):
 
@@ -21,12 +21,13 @@ What the node does, in the paper's terms (section 5.2 and Algorithm 2):
   regression on a short history of X; the receding horizon re-plans with fresh X at every
   control tick). With ``game_state_window`` K > 1 the features use the causal mean of X over
   the last K frames, in the demonstrations and in the plans alike; over the horizon those
-  windows mix the known past with the forecast (:func:`.planner.game_state_ahead`). K, the
+  windows mix the known past with the forecast (the camera task's ``horizon_context``). K, the
   LP box and the forecast are chosen by validation on the demonstrations by default
   (:mod:`.selection`). The executed path is the policy's mode
   rollout: at every step the most likely action of pi[t, s] and its most likely successor, a
   feasible path of the learner's own dynamics.
-* :class:`CameraTracker` -- the learner camera's current state: the last
+* :class:`CameraTracker` (the camera task's body, ``tasks/camera/tracker.py``) -- the learner
+  camera's current state: the last
   ``/camera/joint_states`` reading when one is fresh, else where the last plan has taken it
   (the node then is the camera's model). It also counts observed transitions against the plan,
   from which the slip probability of the learner's dynamics can be estimated.
@@ -54,7 +55,7 @@ from .planner import Plan, RecedingHorizonPlanner
 from .rejections import Rejections
 from .journal import JOURNAL_FORMAT, Journal, journal_folder
 from .store import MODEL_FORMAT, STATE_FORMAT, Model, ModelStore, StateStore
-from .tracker import CameraTracker
+from ..tasks.camera.tracker import CameraTracker
 from .update_process import fit_lp_job
 # The task-generic path (any task behind aioc_ros/tasks/base.py: navigation, third parties).
 from .task_config import TaskLearnerConfig

@@ -6,15 +6,16 @@ from typing import Optional, Union
 
 from ..tasks.camera.sequences import PAN_MAX_DEG, PAN_MIN_DEG
 from ..tasks import camera
+from ..tasks.camera.task import CAMERA_SETTINGS, CameraTask
 
 AUTO = 'auto'
-FORECASTS = ('hold', 'ridge')
+# What the camera task offers for validation (tasks/camera/task.py), by parameter name.
+_OFFERED = {v.name: v for v in CAMERA_SETTINGS}
+FORECASTS = _OFFERED['game_forecast'].candidates
 # The settings the node can choose itself (parameter name -> key in OnlineLearner.settings).
-SELECTABLE = {'game_state_window': 'game_state_window', 'lp_bound': 'lp_bound',
-              'game_forecast': 'forecast'}
-# In force until the first selection (fewer than selection_from demonstrations): the paper's
-# features X_t and its predictor (X held), and the box the one-LP fit always had.
-UNSELECTED = {'game_state_window': 1, 'lp_bound': 10.0, 'forecast': 'hold'}
+SELECTABLE = {v.name: v.key for v in CAMERA_SETTINGS}
+# In force until the first selection (fewer than selection_from demonstrations).
+UNSELECTED = {v.key: v.unselected for v in CAMERA_SETTINGS}
 
 
 def _number(value, kind):
@@ -108,8 +109,8 @@ class LearnerConfig:
     lp_bound: Union[float, str] = AUTO  # box |w_k| <= C of the one-LP fit, or 'auto'
     lp_max_iter: int = 60               # its pricing rounds
     # settings by validation (online/selection.py): the candidates of each 'auto' setting
-    selection_windows: tuple = (1, 10, 30, 60, 120)   # frames: X_t, 1/6, 1/2, 1 and 2 s
-    selection_bounds: tuple = (1.0, 3.0, 10.0, 30.0)  # half-decades
+    selection_windows: tuple = _OFFERED['game_state_window'].candidates  # frames
+    selection_bounds: tuple = _OFFERED['lp_bound'].candidates
     selection_from: int = 3           # first selection at this many demonstrations, then 2x, 4x...
     # ridge forecast structures (the best by forecast error of X first) re-scored by the executed
     # pan error on the folds, each at its penalty and one grid step (x10) either side; 0 (the
@@ -180,6 +181,20 @@ class LearnerConfig:
         return dict(max_speed=int(self.max_speed),
                     max_accel=None if self.max_accel <= 0 else int(self.max_accel),
                     slip=float(self.slip), pan_limits=(int(self.pan_min), int(self.pan_max)))
+
+    def task_parameters(self) -> dict:
+        """The camera task's parameters these set (the window: the fixed one, else X_t)."""
+        K = self.fixed('game_state_window')
+        return dict(max_speed=self.max_speed, max_accel=self.max_accel, slip=self.slip,
+                    pan_min=self.pan_min, pan_max=self.pan_max,
+                    game_state_window=1 if K is None else K,
+                    start_at_operator=self.start_at_operator, frame_rate=self.frame_rate,
+                    pan_tolerance_deg=self.pan_tolerance_deg,
+                    model_min_transitions=self.model_min_transitions)
+
+    def make_task(self) -> CameraTask:
+        """The camera task of these parameters (validate() first: it raises on bad ones)."""
+        return CameraTask(self.task_parameters())
 
     def model_key(self) -> tuple:
         """What the learner's process depends on: a change rebuilds the model."""

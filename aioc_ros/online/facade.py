@@ -14,11 +14,10 @@ from ..tasks.camera.sequences import PAN_MAX_DEG, PAN_MIN_DEG
 from .config import SELECTABLE, LearnerConfig
 from .demonstrations import DemonstrationSet
 from .learner import OnlineLearner
-from .planner import Plan, RecedingHorizonPlanner, game_state_ahead
+from .planner import Plan, RecedingHorizonPlanner
 from .rejections import Rejections
 from .persistence import JournaledLearning, selection_status
 from .store import Model, StateStore
-from .tracker import CameraTracker
 from .update_process import checkpoint_file
 
 
@@ -46,7 +45,10 @@ class OnlineAIOC(JournaledLearning):
         self._lock = threading.RLock()
         self.demonstrations = DemonstrationSet(config, self.rejections)
         self.learner = OnlineLearner(config, seed)
-        self.tracker = CameraTracker(config)
+        # The camera task holds what only the camera has: its context over the horizon (the
+        # forecast of X through the window) and its body state (the tracker).
+        self.task = config.make_task()
+        self.tracker = self.task.body()
         self.planner = RecedingHorizonPlanner(config)
         self._init_persistence(state_file)
         self.learner.fit_checkpoint = checkpoint_file(state_file) if state_file else None
@@ -85,7 +87,8 @@ class OnlineAIOC(JournaledLearning):
         with self._lock:
             self.config = config
             self.demonstrations.config = config
-            self.tracker.config = config
+            self.task = config.make_task()
+            self.tracker = self.task.body(self.tracker)
             self.learner.reconfigure(config)
             self.planner = RecedingHorizonPlanner(config, self._observed_slip(config))
 
@@ -181,7 +184,9 @@ class OnlineAIOC(JournaledLearning):
         # w, the window its features were fitted with and the forecast, as one triple: a
         # selection changes them together.
         w, window, forecast = self.learner.current_model()
-        frames = max(window, forecast.history_frames)
+        model = {'game_state_window': window, 'forecast': forecast}
+        task = self.task
+        frames = task.context_frames(model)
         with self._lock:
             d = self.demonstrations
             if d.ticks:
@@ -200,7 +205,7 @@ class OnlineAIOC(JournaledLearning):
                 stamp = d.latest_game_stamp
             # The predictor: the learned forecast of X over the horizon (or X held), seen
             # through the window.
-            x = game_state_ahead(history, window, forecast)
+            x = task.horizon_context(None, history, c.horizon, model)
             state = self.tracker.current(stamp)
             planner = self.planner
         try:
@@ -218,7 +223,7 @@ class OnlineAIOC(JournaledLearning):
                     # Its sequence ended while it waited or solved: it answers its own frame,
                     # and the next sequence's ticks plan from that sequence's reset.
                     self.superseded_plans += 1
-                self.tracker.plan = plan
+                self.tracker.follow(plan)
                 self.last_plan = plan
                 self.plans += 1
                 self._solve_times.append(plan.solve_time)

@@ -9,18 +9,8 @@ import numpy as np
 from ..core import GameResult, solve_game
 from ..tasks.camera.sequences import N_GAME_FEATURES
 from ..tasks import camera
+from ..tasks.camera.task import game_state_ahead  # noqa: F401  (the camera's horizon context)
 from .config import LearnerConfig
-from ..tasks.camera.forecast import GameForecast
-
-
-def game_state_ahead(history: np.ndarray, window: int, forecast: GameForecast) -> np.ndarray:
-    """What the plan's features see over the horizon (H, 14): the forecast raw X (row 0 the
-    latest) through the causal window of ``window`` frames over the known past and the
-    forecast. ``history``: the sequence's X up to now, oldest first (at least the last
-    ``max(window, forecast.history_frames)`` frames when it has them)."""
-    hist = np.asarray(history, dtype=float)
-    return camera.forecast_window_mean(hist[-int(window):], int(window), forecast.horizon,
-                                       forecast.predict(hist))
 
 
 @dataclass(frozen=True)

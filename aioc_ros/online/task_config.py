@@ -10,6 +10,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any, Dict, Optional, Union
 
 from ..tasks import Task, make_task
+from ..tasks import LP_BOUND
 from .config import AUTO, _number, bound_reason, bounds_reason
 
 
@@ -42,7 +43,7 @@ class TaskLearnerConfig:
     lp_bound: Union[float, str] = AUTO  # box |w_k| <= C, or 'auto' (chosen by validation)
     lp_max_iter: int = 60               # pricing rounds of each fit
     solve_tol: float = 1e-3             # equilibria that score validation candidates
-    selection_bounds: tuple = (1.0, 3.0, 10.0, 30.0)   # half-decades, as the camera's
+    selection_bounds: tuple = LP_BOUND.candidates      # half-decades, as the camera's
     selection_from: int = 3           # first selection at this many demonstrations, then 2x...
     selection_growth: int = 2         # times the bounds grow beyond an end the choice sits on
     selection_tie_se: float = 1.0     # bounds within this many standard errors tie: the smallest wins

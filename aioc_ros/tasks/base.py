@@ -20,6 +20,18 @@ Vocabulary (the paper's):
 * the *setting* -- latched inputs that define one task instance; changing it rebuilds the
   learner's model (:meth:`Task.update_setting`).
 
+What a task adds to the node beyond its game, each declared here so that the online layer
+needs no knowledge of a body:
+
+* :attr:`Task.validated_settings` -- the settings it offers for validation
+  (:class:`ValidatedSetting`: camera, the game-state window K, the forecast of X and the box
+  bound C of the one-LP fit; navigation, the box bound);
+* :meth:`Task.horizon_context` -- its context over the planning horizon from the recent
+  per-frame context (camera: the forecast of X seen through the window; navigation: none);
+* :meth:`Task.body` -- its body state (camera: :class:`~aioc_ros.tasks.camera.tracker.CameraTracker`,
+  the learner camera's state as of a stamp; navigation: none, its latest reported pose is its
+  state).
+
 Tasks are found by name (:func:`get_task`): the built-ins ``camera`` and ``navigation`` and any
 third-party task registered in the ``aioc_ros.tasks`` entry-point group::
 
@@ -109,6 +121,38 @@ class DemonstrationSequence:
         return cls(name, stamps, obs, ctx, setting, float(rate_hz))
 
 
+@dataclass(frozen=True)
+class ValidatedSetting:
+    """A setting a task offers for validation: the node fixes it through the parameter
+    ``name`` or, with ``'auto'``, chooses it among ``candidates`` on its own demonstrations.
+
+    name       : the node parameter that fixes it
+    key        : its key in the learner's chosen settings (what the model file keeps)
+    candidates : the default grid the parameter ``selection_<grid>`` can replace
+    unselected : in force until the first selection (None: the grid's middle candidate)
+    ordered    : candidates within validation noise of the best are tied, and the tie goes
+                 to the smallest (the more regularised: a smaller box); unordered settings
+                 go by the lowest loss
+    """
+
+    name: str
+    key: str
+    candidates: tuple
+    unselected: Any = None
+    ordered: bool = False
+
+    def initial(self, candidates: Optional[Sequence[Any]] = None) -> Any:
+        """What is in force before a choice, given the grid in use (default: the declared)."""
+        if self.unselected is not None:
+            return self.unselected
+        grid = tuple(self.candidates if candidates is None else candidates)
+        return grid[len(grid) // 2]
+
+
+# The box |w_k| <= C of the one-LP fit: every task's w is fitted in one, so every task offers it.
+LP_BOUND = ValidatedSetting('lp_bound', 'lp_bound', (1.0, 3.0, 10.0, 30.0), ordered=True)
+
+
 class Game(NamedTuple):
     """The four inputs of :func:`aioc_ros.core.solve_game` besides w, in its argument order."""
 
@@ -157,6 +201,7 @@ class Task(Protocol):
     feature_names: Tuple[str, ...]           # what w weighs; persisted with w
     parameters: Mapping[str, Any]            # the effective parameters, defaults filled in
     setting_inputs: Tuple[str, ...]          # names :meth:`update_setting` accepts
+    validated_settings: Tuple[ValidatedSetting, ...]   # what validation may choose
 
     def demonstrator_process(self, setting: Any, initial: Any, horizon: int) -> DecisionProcess:
         """The adversary's process: the demonstrator's dynamics from ``initial`` (a state
@@ -200,11 +245,42 @@ class Task(Protocol):
                     setting: Any) -> PlanOutput:
         """The plan's output arrays from the learner's equilibrium policy and marginals."""
 
+    def context_frames(self, model: Mapping[str, Any]) -> int:
+        """How many recent frames of context :meth:`horizon_context` needs under ``model``
+        (0: none)."""
+
+    def horizon_context(self, setting: Any, history: Optional[np.ndarray], horizon: int,
+                        model: Mapping[str, Any]) -> Optional[np.ndarray]:
+        """The context a plan's features see over ``horizon`` steps, from ``history``, the
+        recent per-frame context oldest first; ``model`` holds the validated settings in
+        force and what was fitted with them (camera: ``game_state_window`` and ``forecast``).
+        None: the task's :meth:`game` takes no context."""
+
+    def body(self, previous: Any = None) -> Any:
+        """The learner's body state for this task (None: its latest reported pose is its
+        state). ``previous``: the body of the task object this one replaces (new
+        parameters), whose observations carry over."""
+
 
 TaskFactory = Callable[[Mapping[str, Any]], Task]
 
 
 # -- shared helpers --------------------------------------------------------------------------
+
+class NoHorizonContext:
+    """The context and body of a task whose game needs no context over the horizon and whose
+    state is its latest reported pose (navigation, the gridworld): mixed into such a task."""
+
+    def context_frames(self, model: Mapping[str, Any]) -> int:
+        return 0
+
+    def horizon_context(self, setting: Any, history: Optional[np.ndarray], horizon: int,
+                        model: Mapping[str, Any]) -> Optional[np.ndarray]:
+        return None
+
+    def body(self, previous: Any = None) -> Any:
+        return None
+
 
 def resolve_parameters(task: str, defaults: Mapping[str, Any],
                        parameters: Optional[Mapping[str, Any]]) -> Dict[str, Any]:

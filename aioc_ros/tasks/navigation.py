@@ -38,8 +38,8 @@ import numpy as np
 
 from ..core import DecisionProcess, Demonstration, Features, StateLoss
 from . import gridworld as gw
-from .base import (DemonstrationFrame, DemonstrationSequence, Game, PlanOutput, TaskInputError,
-                   mode_rollout, resolve_parameters)
+from .base import (LP_BOUND, DemonstrationFrame, DemonstrationSequence, Game, NoHorizonContext,
+                   PlanOutput, TaskInputError, mode_rollout, resolve_parameters)
 
 NAVIGATION_DEFAULTS = dict(
     size=9,                      # N: the map is N x N cells
@@ -200,12 +200,16 @@ class NavigationSetting:
             raise TaskInputError('no_goal', 'no goal received yet')
 
 
-class NavigationTask:
-    """Grid navigation with learner-only obstacles and slip; ``NavigationTask(parameters)``."""
+class NavigationTask(NoHorizonContext):
+    """Grid navigation with learner-only obstacles and slip; ``NavigationTask(parameters)``.
+
+    Validation chooses the box bound only; its game takes no context over the horizon, and
+    its state is the latest reported pose (:class:`~aioc_ros.tasks.base.NoHorizonContext`)."""
 
     name = 'navigation'
     feature_names = tuple(gw.FEATURE_NAMES)
     setting_inputs = ('terrain', 'map', 'goal')
+    validated_settings = (LP_BOUND,)
 
     def __init__(self, parameters: Optional[Mapping[str, Any]] = None):
         p = resolve_parameters(self.name, NAVIGATION_DEFAULTS, parameters)

@@ -8,6 +8,11 @@ camera's state with X held over the horizon (test/test_tasks_protocol.py checks 
 
 Frames: observation ``[pan_deg]`` of ``/operator/joint_states``, context X_t (14,) of the latest
 ``/game/state``. No setting (``setting_inputs == ()``).
+
+What only the camera has, behind the protocol: validation chooses its game-state window K, its
+forecast of X and the box bound (:data:`CAMERA_SETTINGS`); its context over the horizon is the
+forecast of X through the window (:meth:`CameraTask.horizon_context`); its body state is the
+:class:`~aioc_ros.tasks.camera.tracker.CameraTracker` (:meth:`CameraTask.body`).
 """
 from __future__ import annotations
 
@@ -16,18 +21,42 @@ from typing import Any, Mapping, Optional
 
 import numpy as np
 
+from dataclasses import replace
+
 from ...core import DecisionProcess, Demonstration, Features, StateLoss
+from .forecast import GameForecast
 from .sequences import N_GAME_FEATURES, PAN_MAX_DEG, PAN_MIN_DEG, CameraSequence
 from . import model as camera
-from ..base import (DemonstrationFrame, DemonstrationSequence, Game, PlanOutput, TaskInputError,
-                   mode_rollout, resolve_parameters)
+from .tracker import CameraTracker
+from ..base import (LP_BOUND, DemonstrationFrame, DemonstrationSequence, Game, PlanOutput,
+                    TaskInputError, ValidatedSetting, mode_rollout, resolve_parameters)
 
 # The learner camera's parameters, named as the node's (config/learner.yaml). The window
 # defaults to X_t (the paper's features): the node chooses it by validation and passes it in;
 # 60 was the old node default, chosen on the bundled simulator.
 CAMERA_DEFAULTS = dict(max_speed=2, max_accel=0, slip=0.0, pan_min=-30, pan_max=30,
                        game_state_window=1, start_at_operator=True, frame_rate=60.0,
-                       pan_tolerance_deg=0.5)
+                       pan_tolerance_deg=0.5, model_min_transitions=120)
+
+# What validation chooses for the camera, in the order the node lists them. Windows: X_t, 1/6,
+# 1/2, 1 and 2 s at 60 Hz; forecasts: X held (the paper's predictor) or the ridge regression of
+# forecast.py; bounds: half-decades. Until the first choice: the paper's features X_t, its
+# predictor and the box the one-LP fit always had.
+CAMERA_SETTINGS = (
+    ValidatedSetting('game_state_window', 'game_state_window', (1, 10, 30, 60, 120), 1),
+    replace(LP_BOUND, unselected=10.0),
+    ValidatedSetting('game_forecast', 'forecast', ('hold', 'ridge'), 'hold'),
+)
+
+
+def game_state_ahead(history: np.ndarray, window: int, forecast: GameForecast) -> np.ndarray:
+    """What the plan's features see over the horizon (H, 14): the forecast raw X (row 0 the
+    latest) through the causal window of ``window`` frames over the known past and the
+    forecast. ``history``: the sequence's X up to now, oldest first (at least the last
+    ``max(window, forecast.history_frames)`` frames when it has them)."""
+    hist = np.asarray(history, dtype=float)
+    return camera.forecast_window_mean(hist[-int(window):], int(window), forecast.horizon,
+                                       forecast.predict(hist))
 
 
 class CameraTask:
@@ -36,6 +65,7 @@ class CameraTask:
     name = 'camera'
     feature_names = tuple(camera.FEATURE_NAMES)
     setting_inputs = ()
+    validated_settings = CAMERA_SETTINGS
 
     def __init__(self, parameters: Optional[Mapping[str, Any]] = None):
         p = resolve_parameters(self.name, CAMERA_DEFAULTS, parameters)
@@ -152,3 +182,27 @@ class CameraTask:
         return PlanOutput(states, camera.state_pan_deg(states)[:, None],
                           camera.expected_pan(marginals)[:, None], np.asarray(marginals),
                           np.asarray(policy), {'velocity_deg_s': velocity})
+
+    # context over the horizon, body
+    def context_frames(self, model: Mapping[str, Any]) -> int:
+        """The window's frames or the forecast's history, the longer."""
+        return max(int(model['game_state_window']), model['forecast'].history_frames)
+
+    def horizon_context(self, setting: Any, history: Optional[np.ndarray], horizon: int,
+                        model: Mapping[str, Any]) -> Optional[np.ndarray]:
+        """(horizon, 14): the forecast of X (``model['forecast']``) seen through the window
+        ``model['game_state_window']`` over the known past (:func:`game_state_ahead`)."""
+        # (the forecast's own horizon: a plan of another one is refused by its planner)
+        forecast: GameForecast = model['forecast']
+        return game_state_ahead(np.atleast_2d(np.asarray(history, float)),
+                                int(model['game_state_window']), forecast)
+
+    def body(self, previous: Any = None) -> CameraTracker:
+        """The tracker of the learner camera with this task's pan limits and frame rate; a
+        ``previous`` tracker keeps its resets, readings and counts under them."""
+        p = self.parameters
+        tracker = previous if isinstance(previous, CameraTracker) else CameraTracker()
+        tracker.pan_limits = self.learner_options['pan_limits']
+        tracker.frame_rate = float(p['frame_rate'])
+        tracker.min_transitions = int(p['model_min_transitions'])
+        return tracker
