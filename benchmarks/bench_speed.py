@@ -321,7 +321,9 @@ def bench_planner(args) -> None:
     n_seq = 2 if args.quick else 6
     test = seqs[6: 6 + n_seq]
     variants = {'cold': False, 'warm': True}
-    if 'warm_start' not in inspect.signature(RecedingHorizonPlanner).parameters:
+    from aioc_ros.online import planner as planner_module
+    if not hasattr(planner_module, 'camera_planner') and \
+            'warm_start' not in inspect.signature(RecedingHorizonPlanner).parameters:
         variants = {'cold': None}                     # older code: cold only
     import aioc_ros
     print(f'\ncode: {Path(aioc_ros.__file__).parent.parent}')
@@ -331,12 +333,20 @@ def bench_planner(args) -> None:
 
 
 def _replay_plans(config, w, window, forecast, test, variants, label) -> None:
-    from aioc_ros.online.planner import RecedingHorizonPlanner
+    from aioc_ros.online import planner as planner_module
     from aioc_ros.online.selection import executed_pan
     rows = {}
+    one_planner = hasattr(planner_module, 'camera_planner')   # (older code: the camera's own)
+    if one_planner:
+        run = lambda s, p: executed_pan(s, p, w, window, forecast, config.control_rate)  # noqa: E731
+    else:
+        run = lambda s, p: executed_pan(s, p, w, window, forecast)  # noqa: E731
     for name, warm in variants.items():
-        planner = (RecedingHorizonPlanner(config) if warm is None
-                   else RecedingHorizonPlanner(config, warm_start=warm))
+        if one_planner:
+            planner = planner_module.camera_planner(config, warm_start=bool(warm))
+        else:
+            make = planner_module.RecedingHorizonPlanner
+            planner = make(config) if warm is None else make(config, warm_start=warm)
         times, its = [], []
         original = planner.plan
 
@@ -348,9 +358,9 @@ def _replay_plans(config, w, window, forecast, test, variants, label) -> None:
             return plan
 
         planner.plan = timed
-        executed_pan(test[0], planner, w, window, forecast)  # warm-up
+        run(test[0], planner)  # warm-up
         times.clear(), its.clear()
-        pans = [executed_pan(s, planner, w, window, forecast) for s in test]
+        pans = [run(s, planner) for s in test]
         rows[name] = (times, its, np.concatenate(pans))
     print(f'\n## planner.plan replayed on {len(test)} bags (H={config.horizon}, '
           f'tol {config.plan_tol}, a plan every {config.frame_rate / config.control_rate:g} '

@@ -38,7 +38,7 @@ from aioc_ros.core import fit_lp, predict  # noqa: E402
 from aioc_ros.experiments import camera as exp  # noqa: E402
 from aioc_ros.experiments.replay import learner_config  # noqa: E402
 from aioc_ros.tasks.camera.forecast import fit_forecast  # noqa: E402
-from aioc_ros.online.planner import RecedingHorizonPlanner  # noqa: E402
+from aioc_ros.online.planner import camera_planner  # noqa: E402
 from aioc_ros.online.selection import _forecast_structure, executed_pan, folds  # noqa: E402
 from aioc_ros.tasks import camera  # noqa: E402
 from selection_diagnostics import operator_data  # noqa: E402
@@ -113,12 +113,13 @@ def main(argv=None) -> int:
         mean_pans.append(camera.expected_pan(g.learner_marginals))
         start = int(camera.sequence_states(s.pan_deg)[0])
         mode_pans.append(camera.state_pan_deg(mode_rollout(g.learner_policy, d.learner, start)))
-    planner = RecedingHorizonPlanner(config)
-    true_pans = [true_future_pan(s, planner, w, window) for s in test]
+    planner = camera_planner(config)
+    true_pans = [true_future_pan(s, planner, w, window, config) for s in test]
     games = [s.game_state for s in train]
     lags, advect, ridge = _forecast_structure(games, folds(len(games)), config.horizon)
     forecast = fit_forecast(games, config.horizon, ridge, lags, advect)
-    node_pans = [executed_pan(s, planner, w, window, forecast) for s in test]
+    node_pans = [executed_pan(s, planner, w, window, forecast, config.control_rate)
+                 for s in test]
     H, every = config.horizon, int(round(config.frame_rate / config.control_rate))
     print(f'[{a.operator}] one w (window {window}, box {bound:g}, {res.iterations} rounds, '
           f'{res.message}) on {sum(len(s) for s in test)} test frames, deg^2 per frame:')

@@ -34,7 +34,7 @@ from aioc_ros.data.bags import read_sequences  # noqa: E402
 from aioc_ros.data.operators import get_operator  # noqa: E402
 from aioc_ros.experiments.replay import learner_config  # noqa: E402
 from aioc_ros.tasks.camera.forecast import fit_forecast, hold_forecast  # noqa: E402
-from aioc_ros.online.planner import RecedingHorizonPlanner  # noqa: E402
+from aioc_ros.online.planner import camera_planner  # noqa: E402
 from aioc_ros.online.selection import _forecast_structure, executed_pan, folds  # noqa: E402
 from aioc_ros.online.update_process import fit_lp_job  # noqa: E402
 from aioc_ros.online.validation import aggregate  # noqa: E402
@@ -48,11 +48,11 @@ def operator_data(name: str):
     return seqs[:23], seqs[23:]
 
 
-def per_sequence(seqs, planner, w, K, forecast):
+def per_sequence(seqs, planner, w, K, forecast, control_rate):
     """(sum of squared pan error, frames) per sequence."""
     out = []
     for s in seqs:
-        e = executed_pan(s, planner, w, K, forecast) - s.pan_deg
+        e = executed_pan(s, planner, w, K, forecast, control_rate) - s.pan_deg
         out.append((float(np.sum(e ** 2)), int(e.size)))
     return out
 
@@ -61,7 +61,7 @@ def diagnose(name: str, windows, bound: float, val_rounds, log=print, params=Non
     config = learner_config(params or {})
     train, test = operator_data(name)
     H = config.horizon
-    planner = RecedingHorizonPlanner(config)
+    planner = camera_planner(config)
     splits = folds(len(train))
     games = [s.game_state for s in train]
     lags, advect, ridge = _forecast_structure(games, splits, H)
@@ -87,10 +87,10 @@ def diagnose(name: str, windows, bound: float, val_rounds, log=print, params=Non
                 per = [None] * len(train)
                 for i, (_, b) in enumerate(splits):
                     for j, v in zip(b, per_sequence([train[j] for j in b], planner, fl[i][0], K,
-                                                    fold_fc[i][f])):
+                                                    fold_fc[i][f], config.control_rate)):
                         per[j] = v
                 c['validation'][rounds] = per
-            c['test'] = per_sequence(test, planner, final[0], K, final_fc[f])
+            c['test'] = per_sequence(test, planner, final[0], K, final_fc[f], config.control_rate)
             res['candidates'][f'K={K} {f}'] = c
             v = {r: sum(x[0] for x in p) / sum(x[1] for x in p) for r, p in c['validation'].items()}
             t = sum(x[0] for x in c['test']) / sum(x[1] for x in c['test'])

@@ -31,7 +31,7 @@ sys.path.insert(0, str(ROOT))
 
 from aioc_ros.experiments.replay import learner_config  # noqa: E402
 from aioc_ros.tasks.camera.forecast import LAG_SETS, fit_forecast, forecast_error, hold_forecast  # noqa: E402,E501
-from aioc_ros.online.planner import RecedingHorizonPlanner  # noqa: E402
+from aioc_ros.online.planner import camera_planner  # noqa: E402
 from aioc_ros.online.selection import _forecast_structure, executed_pan, folds  # noqa: E402
 from aioc_ros.online.update_process import fit_lp_job  # noqa: E402
 from aioc_ros.tasks import camera  # noqa: E402
@@ -40,9 +40,9 @@ sys.path.insert(0, str(ROOT / 'benchmarks'))
 from selection_diagnostics import operator_data  # noqa: E402
 
 
-def true_future_pan(seq, planner, w, window: int) -> np.ndarray:
-    """executed_pan with the sequence's true X over every horizon (clamped at its end)."""
-    c = planner.config
+def true_future_pan(seq, planner, w, window: int, c) -> np.ndarray:
+    """executed_pan with the sequence's true X over every horizon (clamped at its end); ``c``:
+    the LearnerConfig the planner was made from."""
     H = c.horizon
     every = max(1, int(round(c.frame_rate / c.control_rate)))
     T = len(seq)
@@ -55,9 +55,10 @@ def true_future_pan(seq, planner, w, window: int) -> np.ndarray:
             state = int(plan.states[min(j - made, H - 1)])
         future = X[np.minimum(np.arange(j, j + H), T - 1)]
         ahead = camera.forecast_window_mean(X[max(0, j + 1 - window):j + 1], window, H, future)
-        plan = planner.plan(j / c.frame_rate, state, ahead, w)
+        plan = planner.plan(None, state, w, ahead, j / c.frame_rate)
         made = j
-        out[j + 1:] = plan.pan_deg[np.minimum(np.arange(j + 1, T) - made, H - 1)]
+        pan = plan.output.positions[:, 0]
+        out[j + 1:] = pan[np.minimum(np.arange(j + 1, T) - made, H - 1)]
     return out
 
 
@@ -72,14 +73,14 @@ def main(argv=None) -> int:
     H = config.horizon
     train, test = operator_data(a.operator)
     games, test_games = [s.game_state for s in train], [s.game_state for s in test]
-    planner = RecedingHorizonPlanner(config)
+    planner = camera_planner(config)
     t0 = time.perf_counter()
     w = fit_lp_job(train, config.learner_options(), a.window, a.bound, config.lp_max_iter)[0]
     print(f'[{a.operator}] K={a.window} C={a.bound:g}: w fitted in '
           f'{time.perf_counter() - t0:.0f} s', flush=True)
     for spec in a.forecasts:
         if spec == 'true':
-            pans = [true_future_pan(s, planner, w, a.window) for s in test]
+            pans = [true_future_pan(s, planner, w, a.window, config) for s in test]
             mse = 0.0
         else:
             if spec == 'hold':
@@ -91,7 +92,8 @@ def main(argv=None) -> int:
                 longest, adv, r = spec.split(':')
                 lags = next(ls for ls in LAG_SETS if max(ls) == int(longest))
                 model = fit_forecast(games, H, float(r), lags, int(adv))
-            pans = [executed_pan(s, planner, w, a.window, model) for s in test]
+            pans = [executed_pan(s, planner, w, a.window, model, config.control_rate)
+                    for s in test]
             mse = forecast_error(model, test_games)
         loss = float(np.mean(np.concatenate([q - s.pan_deg for q, s in zip(pans, test)]) ** 2))
         desc = spec if spec in ('hold', 'true') or spec != 'chosen' else (

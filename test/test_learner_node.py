@@ -89,11 +89,11 @@ def test_parameters_bad_values_refused_with_reason_good_ones_rebuild_the_model(l
     assert not r.successful and 'learner_model' in r.reason
     r = node.set_parameters([Parameter('state_file', value='/tmp/x.npz')])[0]  # read-only
     assert not r.successful
-    assert node.online.planner.learner_options['max_speed'] == 2
+    assert node.online.planner.task.learner_options['max_speed'] == 2
     r = node.set_parameters([Parameter('max_speed', value=1), Parameter('slip', value=0.1),
                              Parameter('pan_min', value=-20)])
     assert all(x.successful for x in r)
-    opts = node.online.planner.learner_options
+    opts = node.online.planner.task.learner_options
     assert opts['max_speed'] == 1 and opts['slip'] == 0.1 and opts['pan_limits'] == (-20, 30)
     r = node.set_parameters([Parameter('control_rate', value=20.0)])[0]
     assert r.successful and node.control_timer.timer_period_ns == int(1e9 / 20.0)

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from aioc_ros.tasks.camera.sequences import CameraSequence
-from aioc_ros.online import (LearnerConfig, OnlineAIOC, Plan, RecedingHorizonPlanner,
+from aioc_ros.online import (LearnerConfig, OnlineAIOC, Plan, camera_planner,
                              StateStore)
-from aioc_ros.tasks import camera
+from aioc_ros.tasks import PlanOutput, camera
 
 FR = 60.0
 
@@ -139,12 +139,13 @@ def test_online_updates_move_w_and_reduce_the_feature_gap():
 
 def test_plan_is_feasible_for_the_learner_dynamics_and_starts_at_its_state():
     cfg = _config(max_speed=1, pan_min=-10, pan_max=10, horizon=20)
-    planner = RecedingHorizonPlanner(cfg)
+    planner = camera_planner(cfg)
     start = int(camera.state_index(8, 0))
     w = np.random.default_rng(0).normal(0, 1, len(camera.FEATURE_NAMES))
-    plan = planner.plan(3.0, start, np.full(14, 0.3), w)
-    assert plan.states[0] == start and plan.states.size == 20
-    assert np.all(np.abs(np.diff(plan.pan_deg)) <= 1) and np.all(np.abs(plan.pan_deg) <= 10)
+    plan = planner.plan(None, start, w, np.full(14, 0.3), 3.0)
+    assert plan.states[0] == start and plan.states.size == 20 and plan.stamp == 3.0
+    pan = plan.output.positions[:, 0]
+    assert np.all(np.abs(np.diff(pan)) <= 1) and np.all(np.abs(pan) <= 10)
     assert plan.policy.shape == (20, 305, 5) and plan.gap >= 0
     np.testing.assert_allclose(plan.policy.sum(axis=2), 1.0)
 
@@ -157,16 +158,17 @@ def test_warm_started_planner_seeds_with_the_last_support_shifted_and_stays_cert
     np.testing.assert_array_equal(s[:, 3], p[:, 3])
     cfg = _config(horizon=20)
     w = np.random.default_rng(1).normal(0, 0.05, len(camera.FEATURE_NAMES))
-    cold, warm = RecedingHorizonPlanner(cfg), RecedingHorizonPlanner(cfg, warm_start=True)
+    cold, warm = camera_planner(cfg), camera_planner(cfg, warm_start=True)
     start = int(camera.state_index(8, 0))
     for k in range(4):
         stamp = 3.0 + k * 6 / FR
-        a = cold.plan(stamp, start, np.full(14, 0.3 + 0.01 * k), w)
-        b = warm.plan(stamp, start, np.full(14, 0.3 + 0.01 * k), w)
+        a = cold.plan(None, start, w, np.full(14, 0.3 + 0.01 * k), stamp)
+        b = warm.plan(None, start, w, np.full(14, 0.3 + 0.01 * k), stamp)
         assert b.gap <= cfg.plan_tol * max(1.0, abs(b.value))
         assert b.value == pytest.approx(a.value, rel=2 * cfg.plan_tol)
-        assert warm._seeds(stamp + 6 / FR, FR, 20) is not None
-        assert cold._seeds(stamp, FR, 20) is None
+        assert warm._seeds(stamp + 6 / FR) is not None
+        assert warm._seeds(stamp + 20 / FR) is None          # beyond its horizon
+        assert cold._seeds(stamp) is None
 
 
 def test_control_follows_the_plan_and_keeps_the_last_good_policy_on_failure():
@@ -198,8 +200,8 @@ def test_control_follows_the_plan_and_keeps_the_last_good_policy_on_failure():
 def test_reconfigure_rebuilds_the_learner_model_and_refuses_bad_values():
     on = OnlineAIOC(_config())
     on.reconfigure(_config(max_speed=1, slip=0.2))
-    assert on.planner.learner_options['max_speed'] == 1
-    assert on.planner.learner_options['slip'] == 0.2
+    assert on.planner.task.learner_options['max_speed'] == 1
+    assert on.planner.task.learner_options['slip'] == 0.2
     with pytest.raises(ValueError, match='pan_min'):
         on.reconfigure(_config(pan_min=10, pan_max=5))
     assert _config(control_rate=100.0).validate() is not None
@@ -244,14 +246,21 @@ def test_state_with_wrong_shapes_is_refused(tmp_path):
         StateStore(str(path)).load(camera.FEATURE_NAMES)
 
 
+def _plan(stamp, states):
+    """A plan the tracker follows: only its stamp and states matter to it."""
+    H = len(states)
+    out = PlanOutput(np.asarray(states), np.zeros((H, 1)), np.zeros((H, 1)), np.zeros((H, 305)),
+                     np.zeros((H, 305, 5)), {'velocity_deg_s': np.zeros(H)})
+    return Plan(stamp, out, 0.0, 1, 0.0, 0.0)
+
+
 def test_slip_estimated_from_observed_camera_transitions():
     cfg = _config(learner_model='observed', model_min_transitions=20)
     on = OnlineAIOC(cfg)
     H = cfg.horizon
     # A plan that keeps moving right at +1 deg/frame from pan 0.
     states = camera.state_index(np.arange(H), np.r_[0, np.ones(H - 1)])
-    on.tracker.plan = Plan(0.0, states, np.arange(H, dtype=float), np.full(H, 60.0),
-                           np.arange(H, dtype=float), np.zeros((H, 305, 5)), 0.0, 1, 0.0, 0.0)
+    on.tracker.plan = _plan(0.0, states)
     pan, t = 0.0, 0.0
     rng = np.random.default_rng(0)
     for k in range(60):
@@ -260,16 +269,15 @@ def test_slip_estimated_from_observed_camera_transitions():
         t += 1 / FR
         pan = pan + 1 if moved else pan
         v = 60.0 if moved else 0.0
-        on.tracker.plan = Plan(t - 1 / FR, np.asarray([camera.state_index(min(pan - (1 if moved else 0), 30), 0),
-                                                        camera.state_index(min(pan + 0, 30), 1)] * (H // 2)),
-                               np.zeros(H), np.zeros(H), np.zeros(H), np.zeros((H, 305, 5)),
-                               0.0, 1, 0.0, 0.0)
+        on.tracker.plan = _plan(t - 1 / FR, np.asarray(
+            [camera.state_index(min(pan - (1 if moved else 0), 30), 0),
+             camera.state_index(min(pan + 0, 30), 1)] * (H // 2)))
         on.on_camera(min(pan, 30), v, t)
     est = on.tracker.slip_estimate()
     assert est is not None and 0.1 < est < 0.6
-    assert on.planner.learner_options['slip'] > 0          # the model was rebuilt with it
+    assert on.planner.task.learner_options['slip'] > 0     # the model was rebuilt with it
     on.reconfigure(cfg)
-    assert on.planner.learner_options['slip'] == pytest.approx(est)
+    assert on.planner.task.learner_options['slip'] == pytest.approx(est)
 
 
 def test_lp_update_method_re_solves_w_over_the_set():
@@ -386,9 +394,9 @@ def _spy_on_plans(on) -> dict:
     seen = {}
     solve = on.planner.plan
 
-    def spy(stamp, state, game_state, w):
+    def spy(setting, state, w, game_state, stamp):
         seen['X'] = game_state
-        return solve(stamp, state, game_state, w)
+        return solve(setting, state, w, game_state, stamp)
     on.planner.plan = spy
     return seen
 

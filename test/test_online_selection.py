@@ -6,7 +6,7 @@ import pytest
 from aioc_ros.tasks.camera.sequences import CameraSequence
 from aioc_ros.online import LearnerConfig, OnlineAIOC
 from aioc_ros.online.config import UNSELECTED
-from aioc_ros.online.planner import RecedingHorizonPlanner
+from aioc_ros.online.planner import camera_planner
 from aioc_ros.online.selection import executed_pan, select_settings
 from aioc_ros.tasks import camera
 
@@ -94,9 +94,10 @@ def test_validation_simulates_the_node_control_as_replay_offline_does():
         on.on_operator(t, float(test.pan_deg[k]), t)
         if k % 6 == 0:
             cmd = on.control(t)
-            plans.append((cmd.stamp, np.arange(1, 12) / FR, cmd.plan.pan_deg[1:]))
+            plans.append((cmd.stamp, np.arange(1, 12) / FR, cmd.plan.output.positions[1:, 0]))
     node = replay_pan(StampedSequence('t', stamps, test.pan_deg, test.game_state), plans)
-    sim = executed_pan(test, RecedingHorizonPlanner(config), w, 10, on.learner.forecast)
+    sim = executed_pan(test, camera_planner(config), w, 10, on.learner.forecast,
+                       config.control_rate)
     np.testing.assert_allclose(sim, node)
     assert len(plans) == 16 and np.ptp(node) > 0
 

@@ -100,27 +100,43 @@ def test_camera_demonstration_is_the_nodes(params):
 
 
 @pytest.mark.parametrize('params', [dict(game_state_window=1), dict(slip=0.3, max_speed=1)])
-def test_camera_plan_is_the_nodes_receding_horizon_plan(params):
-    from aioc_ros.online import LearnerConfig, RecedingHorizonPlanner
+def test_camera_plan_is_the_receding_horizon_game_of_its_model(params):
+    """The planner's camera plan is the equilibrium of the camera model's game from the
+    learner's state (the human's process against the learner's, the pan loss, the features of
+    the horizon's X), its path the most likely action's most likely successor at every step."""
+    from aioc_ros.online import LearnerConfig, camera_planner
+    from aioc_ros.tasks import camera
     H = 12
     cfg = LearnerConfig.from_dict({**params, 'horizon': H})
-    task = CameraTask(params)
+    task = cfg.make_task()
     rng = np.random.default_rng(3)
     history = rng.dirichlet(np.ones(14), 8)
     w = rng.normal(0, 0.5, len(task.feature_names))
     state = task.state(None, [7.2, 60.0])           # 7 deg, 1 deg per frame
     assert state == 37 * 5 + 3
-    game = task.game(None, state, history, H)
-    res = solve_game(*game, w, tol=cfg.plan_tol)
-    out = task.plan_output(res.learner_policy, res.learner_marginals, state)
-    from aioc_ros.tasks import camera
     x = camera.forecast_window_mean(history, int(task.parameters['game_state_window']), H)
-    ref = RecedingHorizonPlanner(cfg).plan(0.0, state, x, w)
-    np.testing.assert_array_equal(out.states, ref.states)
-    np.testing.assert_allclose(out.positions[:, 0], ref.pan_deg)
-    np.testing.assert_allclose(out.extras['velocity_deg_s'], ref.velocity_deg_s)
-    np.testing.assert_allclose(out.expected_positions[:, 0], ref.expected_pan_deg, atol=1e-9)
+    plan = camera_planner(cfg).plan(None, state, w, x, 2.0)
+    learner = camera.camera_process(H, state, **task.learner_options)
+    ref = solve_game(camera.camera_process(H, state, **camera.HUMAN_OPTIONS), learner,
+                     camera.camera_loss(), camera.camera_features(x), w, tol=cfg.plan_tol)
+    likely = np.argmax(learner.probabilities, axis=-1)
+    states = [state]
+    for t in range(H - 1):
+        a = int(np.argmax(ref.learner_policy[t, states[-1]]))
+        states.append(int(learner.successors[a, states[-1], likely[a, states[-1]]]))
+    out = plan.output
+    np.testing.assert_array_equal(out.states, states)
+    np.testing.assert_array_equal(out.positions[:, 0], camera.state_pan_deg(np.array(states)))
+    np.testing.assert_array_equal(out.extras['velocity_deg_s'],
+                                  camera.state_velocity(np.array(states)) * cfg.frame_rate)
+    np.testing.assert_array_equal(out.expected_positions[:, 0],
+                                  camera.expected_pan(ref.learner_marginals))
+    assert plan.value == ref.value and plan.stamp == 2.0 and plan.state == state
     assert out.next_waypoint.shape == (1,)
+    # X held: one X (14,) stands for the horizon's.
+    held = camera_planner(cfg).plan(None, state, w, history[-1], 2.0)
+    same = camera_planner(cfg).plan(None, state, w, np.repeat(history[-1:], H, 0), 2.0)
+    np.testing.assert_array_equal(held.states, same.states)
 
 
 def test_mode_rollout_follows_the_most_likely_action_and_successor():

@@ -406,8 +406,8 @@ def run_test_phase(on, config, test_bag: Path) -> tuple:
             cmd = on.control(recv)
             if cmd is None:
                 return
-            H = cmd.plan.pan_deg.size
-            plans.append((cmd.stamp, np.arange(1, H) / config.frame_rate, cmd.plan.pan_deg[1:]))
+            pan = cmd.plan.output.positions[:, 0]
+            plans.append((cmd.stamp, np.arange(1, pan.size) / config.frame_rate, pan[1:]))
             commands.append(cmd)
     feed_camera_bag(on, test_bag, tick)
     return plans, commands

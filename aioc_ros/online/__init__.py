@@ -15,8 +15,9 @@ What the node does, in the paper's terms (section 5.2 and Algorithm 2):
   earlier ones), each solved by the warm-started double oracle of the core
   (:func:`aioc_ros.core.evaluate`), with the diagonal AdaGrad step of :func:`aioc_ros.core.fit`
   whose accumulator persists across updates.
-* :class:`RecedingHorizonPlanner` -- the learner camera's equilibrium policy over the next H
-  frames from its current state with the current w (:func:`aioc_ros.core.solve_game`). The
+* :class:`RecedingHorizonPlanner` -- every task's planner (:func:`camera_planner` builds the
+  camera's): the learner's equilibrium policy over the next H steps from its current state
+  with the current w (:func:`aioc_ros.core.solve_game` of the task's game). The camera's
   future game state is the learned forecast (:mod:`aioc_ros.tasks.camera.forecast`: the latest X held, or a ridge
   regression on a short history of X; the receding horizon re-plans with fresh X at every
   control tick). With ``game_state_window`` K > 1 the features use the causal mean of X over
@@ -41,7 +42,7 @@ What the node does, in the paper's terms (section 5.2 and Algorithm 2):
 The task-generic path, for any task behind the protocol of ``aioc_ros/tasks/base.py``
 (navigation, third parties): ``task_config`` (TaskLearnerConfig), ``task_demonstrations``,
 ``task_learner`` (the one-LP fit, warm-started), ``task_selection`` (its box bound by
-validation), ``task_planner``, ``persistence`` (journal and model file, shared with the
+validation), ``persistence`` (journal and model file, shared with the
 camera's facade) and ``task_facade`` (OnlineTaskAIOC, the same node-facing shape).
 
 :class:`OnlineAIOC` puts them together behind the few calls the node makes; it is thread-safe
@@ -51,7 +52,7 @@ from .config import LearnerConfig
 from .demonstrations import DemonstrationSet, node_demonstration
 from .facade import Command, OnlineAIOC
 from .learner import OnlineLearner, UpdateAbandoned, UpdateReport
-from .planner import Plan, RecedingHorizonPlanner
+from .planner import Plan, RecedingHorizonPlanner, camera_planner
 from .rejections import Rejections
 from .journal import JOURNAL_FORMAT, Journal, journal_folder
 from .store import MODEL_FORMAT, STATE_FORMAT, Model, ModelStore, StateStore
@@ -62,11 +63,10 @@ from .task_config import TaskLearnerConfig
 from .task_demonstrations import TaskDemonstrationSet
 from .task_facade import OnlineTaskAIOC, TaskCommand
 from .task_learner import TaskLearner
-from .task_planner import TaskPlan, TaskPlanner
 
 __all__ = ['CameraTracker', 'Command', 'DemonstrationSet', 'JOURNAL_FORMAT', 'Journal',
            'LearnerConfig', 'MODEL_FORMAT', 'Model', 'ModelStore', 'OnlineAIOC', 'OnlineLearner',
            'Plan', 'RecedingHorizonPlanner', 'Rejections', 'STATE_FORMAT', 'StateStore',
            'UpdateAbandoned', 'UpdateReport', 'fit_lp_job', 'journal_folder',
            'node_demonstration', 'OnlineTaskAIOC', 'TaskCommand', 'TaskDemonstrationSet',
-           'TaskLearner', 'TaskLearnerConfig', 'TaskPlan', 'TaskPlanner']
+           'TaskLearner', 'TaskLearnerConfig', 'camera_planner']

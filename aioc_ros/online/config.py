@@ -192,9 +192,10 @@ class LearnerConfig:
                     pan_tolerance_deg=self.pan_tolerance_deg,
                     model_min_transitions=self.model_min_transitions)
 
-    def make_task(self) -> CameraTask:
-        """The camera task of these parameters (validate() first: it raises on bad ones)."""
-        return CameraTask(self.task_parameters())
+    def make_task(self, **overrides) -> CameraTask:
+        """The camera task of these parameters, ``overrides`` replacing some (the slip
+        estimated from observed transitions); validate() first: it raises on bad ones."""
+        return CameraTask({**self.task_parameters(), **overrides})
 
     def model_key(self) -> tuple:
         """What the learner's process depends on: a change rebuilds the model."""

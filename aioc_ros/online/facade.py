@@ -14,7 +14,7 @@ from ..tasks.camera.sequences import PAN_MAX_DEG, PAN_MIN_DEG
 from .config import SELECTABLE, LearnerConfig
 from .demonstrations import DemonstrationSet
 from .learner import OnlineLearner
-from .planner import Plan, RecedingHorizonPlanner
+from .planner import Plan, camera_planner
 from .rejections import Rejections
 from .persistence import JournaledLearning, selection_status
 from .store import Model, StateStore
@@ -49,7 +49,7 @@ class OnlineAIOC(JournaledLearning):
         # forecast of X through the window) and its body state (the tracker).
         self.task = config.make_task()
         self.tracker = self.task.body()
-        self.planner = RecedingHorizonPlanner(config)
+        self.planner = camera_planner(config)
         self._init_persistence(state_file)
         self.learner.fit_checkpoint = checkpoint_file(state_file) if state_file else None
         self.last_plan: Optional[Plan] = None
@@ -90,7 +90,7 @@ class OnlineAIOC(JournaledLearning):
             self.task = config.make_task()
             self.tracker = self.task.body(self.tracker)
             self.learner.reconfigure(config)
-            self.planner = RecedingHorizonPlanner(config, self._observed_slip(config))
+            self.planner = camera_planner(config, self._observed_slip(config))
 
     def _observed_slip(self, config: LearnerConfig) -> Optional[float]:
         return self.tracker.slip_estimate() if config.learner_model == 'observed' else None
@@ -148,7 +148,7 @@ class OnlineAIOC(JournaledLearning):
             after = self.tracker.slip_estimate()
             if c.learner_model == 'observed' and after is not None and (
                     before is None or abs(after - before) > 0.02):
-                self.planner = RecedingHorizonPlanner(c, after)
+                self.planner = camera_planner(c, after)
         return True
 
     # control (ticks)
@@ -209,7 +209,7 @@ class OnlineAIOC(JournaledLearning):
             state = self.tracker.current(stamp)
             planner = self.planner
         try:
-            plan = planner.plan(stamp, state, x, w)
+            plan = planner.plan(None, state, w, x, stamp)
             fresh = True
         except Exception:          # keep the last good policy; the failure is counted
             self.solver_failures += 1
@@ -229,8 +229,9 @@ class OnlineAIOC(JournaledLearning):
                 self._solve_times.append(plan.solve_time)
         k = 1 if fresh else int(np.clip(round((stamp - plan.stamp) * c.frame_rate) + 1, 1,
                                         plan.states.size - 1))
-        return Command(stamp, float(plan.pan_deg[k]), float(plan.velocity_deg_s[k]), plan, fresh,
-                       recv)
+        out = plan.output
+        return Command(stamp, float(out.positions[k, 0]), float(out.extras['velocity_deg_s'][k]),
+                       plan, fresh, recv)
 
     def _settings_status(self) -> dict:
         """The settings in force (and whether fixed or chosen), and the last selection's
@@ -265,7 +266,7 @@ class OnlineAIOC(JournaledLearning):
                 'ticks_dropped': self.demonstrations.ticks_dropped,
                 **self._learning_status(),
                 **self._settings_status(),
-                'learner_slip': self.planner.learner_options['slip'],
+                'learner_slip': self.planner.task.learner_options['slip'],
                 'observed_transitions': self.tracker.executed + self.tracker.slipped,
                 **self._input_status(),
             }

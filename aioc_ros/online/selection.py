@@ -62,7 +62,7 @@ from ..tasks import camera
 from .config import LearnerConfig
 from ..tasks.camera.forecast import (LAGS, RIDGE_GRID, STRUCTURES, GameForecast, fit_forecast,
                                     hold_forecast, validated_errors)
-from .planner import RecedingHorizonPlanner, game_state_ahead
+from .planner import RecedingHorizonPlanner, camera_planner, game_state_ahead
 from .update_process import fit_lp_job
 from .validation import Selection, aggregate, block_folds, choose_coordinatewise
 
@@ -148,17 +148,19 @@ def folds(n: int, k: int = 3):
 
 
 def executed_pan(seq: CameraSequence, planner: RecedingHorizonPlanner, weights: np.ndarray,
-                 window: int, forecast: GameForecast) -> np.ndarray:
+                 window: int, forecast: GameForecast, control_rate: float) -> np.ndarray:
     """The pan per frame (T,) of the camera the node steers through ``seq``, as replay
-    --offline runs it: ticks at frames 0, e, 2e, ... (e = frame_rate / control_rate), each
-    tick planning from the camera's state at that frame with the history of X up to it;
-    frames up to the first plan are the operator's first pan."""
-    c = planner.config
-    H = c.horizon
-    every = max(1, int(round(c.frame_rate / c.control_rate)))
+    --offline runs it: ticks at frames 0, e, 2e, ... (e = frame_rate / control_rate, the
+    frame rate the planner's camera task's), each tick planning from the camera's state at
+    that frame with the history of X up to it; frames up to the first plan are the operator's
+    first pan."""
+    p = planner.task.parameters
+    H = planner.horizon
+    frame_rate = float(p['frame_rate'])
+    every = max(1, int(round(frame_rate / control_rate)))
     T = len(seq)
     out = np.full(T, float(np.clip(np.rint(seq.pan_deg[0]), -30, 30)))
-    state = int(camera.state_index(np.clip(seq.pan_deg[0], c.pan_min, c.pan_max), 0))
+    state = int(camera.state_index(np.clip(seq.pan_deg[0], p['pan_min'], p['pan_max']), 0))
     need = max(int(window), forecast.history_frames)
     plan, made = None, 0
     for j in range(0, T, every):
@@ -166,21 +168,23 @@ def executed_pan(seq: CameraSequence, planner: RecedingHorizonPlanner, weights: 
             state = int(plan.states[min(j - made, H - 1)])
         hist = seq.game_state[max(0, j + 1 - need):j + 1]
         try:
-            plan = planner.plan(j / c.frame_rate, state, game_state_ahead(hist, window, forecast),
-                                weights)
+            plan = planner.plan(None, state, weights, game_state_ahead(hist, window, forecast),
+                                j / frame_rate)
             made = j
         except Exception:          # the node keeps following its last good plan
             if plan is None:
                 continue
-        out[j + 1:] = plan.pan_deg[np.minimum(np.arange(j + 1, T) - made, H - 1)]
+        pan = plan.output.positions[:, 0]
+        out[j + 1:] = pan[np.minimum(np.arange(j + 1, T) - made, H - 1)]
     return out
 
 
 def control_errors(validation: Sequence[CameraSequence], config: LearnerConfig, window: int,
                    weights: np.ndarray, forecast: GameForecast) -> np.ndarray:
     """Squared pan error per frame (deg^2) of the node's control on ``validation``."""
-    planner = RecedingHorizonPlanner(config)
-    return np.concatenate([executed_pan(s, planner, weights, window, forecast) - s.pan_deg
+    planner = camera_planner(config)
+    return np.concatenate([executed_pan(s, planner, weights, window, forecast,
+                                        config.control_rate) - s.pan_deg
                            for s in validation]) ** 2
 
 
@@ -298,10 +302,10 @@ def select_settings(sequences: Sequence[CameraSequence], config: LearnerConfig,
         if (K, C, key, struct) not in scored:
             if (K, C, key) not in weights:
                 weights[K, C, key] = fit_lp_job(fit, config.learner_options(), K, C, rounds)[0]
-            planner = RecedingHorizonPlanner(config)
+            planner = camera_planner(config)
             fc = forecast_of(key, struct)
-            errs = [(executed_pan(s, planner, weights[K, C, key], K, fc) - s.pan_deg) ** 2
-                    for s in val]
+            errs = [(executed_pan(s, planner, weights[K, C, key], K, fc,
+                                  config.control_rate) - s.pan_deg) ** 2 for s in val]
             scored[K, C, key, struct] = ([float(e.sum()) for e in errs], [e.size for e in errs])
         return scored[K, C, key, struct]
 

@@ -24,7 +24,7 @@ from .rejections import Rejections
 from .task_config import TaskLearnerConfig
 from .task_demonstrations import TaskDemonstrationSet
 from .task_learner import TaskLearner
-from .task_planner import TaskPlan, TaskPlanner
+from .planner import Plan, RecedingHorizonPlanner
 
 
 @dataclass(frozen=True)
@@ -56,10 +56,10 @@ class OnlineTaskAIOC(JournaledLearning):
         self._lock = threading.RLock()
         self.demonstrations = TaskDemonstrationSet(self.task, config, self.rejections)
         self.learner = TaskLearner(self.task, config, seed)
-        self.planner = TaskPlanner(self.task, config.horizon, config.plan_tol)
+        self.planner = RecedingHorizonPlanner(self.task, config.horizon, config.plan_tol)
         self._pose: Optional[tuple] = None      # (observation, recv) of the learner's pose
         self._init_persistence(state_file, self.task)
-        self.last_plan: Optional[TaskPlan] = None
+        self.last_plan: Optional[Plan] = None
         self._last_key: Optional[tuple] = None
         self.solver_failures = 0
         self.plans = 0
@@ -98,7 +98,7 @@ class OnlineTaskAIOC(JournaledLearning):
             self.config = config
             self.demonstrations.config = config
             self.learner.reconfigure(config, task)
-            self.planner = TaskPlanner(task, config.horizon, config.plan_tol)
+            self.planner = RecedingHorizonPlanner(task, config.horizon, config.plan_tol)
             self._last_key = None
 
     # inputs (each returns False when the input was dropped; reasons are counted)
@@ -171,7 +171,7 @@ class OnlineTaskAIOC(JournaledLearning):
                 return TaskCommand(stamp, last.output, setting, True, last.solve_time,
                                    last.gap, last.iterations)
         try:
-            plan = planner.plan(setting, state, w)
+            plan = planner.plan(setting, state, w, None, stamp)
         except TaskInputError:       # the setting is incomplete (no goal yet): nothing to plan
             return None
         except Exception:            # keep the last good plan of this setting; counted

@@ -238,8 +238,9 @@ class Task(Protocol):
 
     def game(self, setting: Any, state: int, context: Optional[np.ndarray],
              horizon: int) -> Game:
-        """The receding-horizon game from the learner's current ``state``; ``context`` is the
-        recent per-frame context, oldest first (the camera forecasts X from it)."""
+        """The receding-horizon game from the learner's current ``state``; ``context`` is
+        the context over the horizon :meth:`horizon_context` made (None for a task without;
+        the camera: its forecast of X through the window)."""
 
     def plan_output(self, policy: np.ndarray, marginals: np.ndarray, state: int,
                     setting: Any) -> PlanOutput:

@@ -215,10 +215,11 @@ class CameraPort:
         fr = n.online.config.frame_rate
         command = ma.joint_state_from_pan(cmd.pan_deg, cmd.velocity_deg_s, cmd.stamp, self._joint)
         plan = cmd.plan
+        out = plan.output
         # Points from the next frame on: states[0] is where the camera is now.
-        trajectory = ma.trajectory_from_plan(cmd.stamp, plan.pan_deg[1:],
-                                             plan.velocity_deg_s[1:], 1.0 / fr, self._joint,
-                                             first_offset=1.0 / fr)
+        trajectory = ma.trajectory_from_plan(cmd.stamp, out.positions[1:, 0],
+                                             out.extras['velocity_deg_s'][1:], 1.0 / fr,
+                                             self._joint, first_offset=1.0 / fr)
         trajectory.header.stamp = ma.seconds_to_stamp(plan.stamp)
         if not (n.publish(self.command_pub, command) and n.publish(self.plan_pub, trajectory)):
             return False

@@ -164,12 +164,13 @@ class CameraTask:
     # planning
     def game(self, setting: Any, state: int, context: Optional[np.ndarray],
              horizon: int) -> Game:
-        """X is forecast by holding the latest one over the horizon, seen through the window
-        (:func:`camera.forecast_window_mean`); ``context`` is the recent X, oldest first."""
+        """From the learner camera's ``state`` over ``horizon`` frames; ``context``: X over the
+        horizon (horizon, 14), :meth:`horizon_context`'s, or one X (14,) held over it."""
         if context is None or np.asarray(context).size == 0:
-            raise TaskInputError('no_game_state', 'planning needs the recent game state')
-        X = camera.forecast_window_mean(np.atleast_2d(np.asarray(context, float)),
-                                        int(self.parameters['game_state_window']), horizon)
+            raise TaskInputError('no_game_state', 'planning needs the game state')
+        X = np.asarray(context, float)
+        if X.ndim == 1:
+            X = np.repeat(X[None], horizon, 0)
         return Game(self.demonstrator_process(None, state, horizon),
                     self.learner_process(None, state, horizon), self.loss(),
                     self.features(None, X, horizon))
