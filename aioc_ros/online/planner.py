@@ -2,7 +2,6 @@
 from its current state with the current w."""
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 from typing import Any, Optional
 
@@ -22,7 +21,7 @@ class Plan:
     output: PlanOutput
     gap: float                   # certified duality gap of the equilibrium
     iterations: int
-    solve_time: float
+    solve_time: float            # the solver's (s)
     value: float
 
     @property
@@ -75,7 +74,6 @@ class RecedingHorizonPlanner:
              context: Optional[np.ndarray] = None, stamp: float = 0.0) -> Plan:
         """Raises TaskInputError when the setting or the context cannot make a game (no goal
         yet, a context of the wrong shape)."""
-        start = time.perf_counter()
         game = self.task.game(setting, int(state), context, self.horizon)
         res: GameResult = solve_game(*game, np.asarray(weights, float), tol=self.plan_tol,
                                      initial_strategies=self._seeds(stamp))
@@ -84,8 +82,9 @@ class RecedingHorizonPlanner:
                               res.adversary_policies[res.adversary_mixture > 0])
         out = self.task.plan_output(res.learner_policy, res.learner_marginals, int(state),
                                     setting)
+        # (the solver's own time, what /diagnostics reports as the plan's solve)
         return Plan(float(stamp), out, float(res.gap), int(res.iterations),
-                    time.perf_counter() - start, float(res.value))
+                    float(res.solve_time), float(res.value))
 
     def _seeds(self, stamp: float) -> Optional[tuple]:
         """The previous plan's support advanced by the steps since it (None: no usable plan)."""
