@@ -52,3 +52,69 @@ def test_the_documented_task_learns_selects_journals_and_plans(example, capsys):
                       + 1e-9)
     finally:
         again.close()
+
+
+def test_a_task_with_a_horizon_context_and_a_body_gets_them_on_the_online_path(example):
+    """A task whose frames carry context (here a scalar 'wind') plans with the horizon context
+    it makes from the newest frames' context, and a task with a body has its state from the
+    body, which sees the learner's poses and follows each plan."""
+    import corner_task
+    from aioc_ros.tasks import Body, DemonstrationFrame, TaskInputError
+
+    class Recorder:
+        def __init__(self):
+            self.poses, self.plans = [], []
+
+        def observe(self, recv, observation):
+            self.poses.append(np.asarray(observation))
+
+        def reset(self, stamp, observation):
+            pass
+
+        def current(self, stamp):
+            return 5                      # the cell (1, 1), wherever the poses say
+
+        def follow(self, plan):
+            self.plans.append(plan)
+
+    class WindyCorner(corner_task.CornerTask):
+        def frame(self, stamp, observation, context, setting=None):
+            f = super().frame(stamp, observation, None, setting)
+            return DemonstrationFrame(f.stamp, f.observation, np.atleast_1d(context))
+
+        def context_frames(self, model):
+            return 3
+
+        def horizon_context(self, setting, history, horizon, model):
+            if history is None:
+                raise TaskInputError('no_context', 'no wind yet')
+            return np.full(horizon or self.horizon, history.mean())
+
+        def body(self, previous=None):
+            return previous or Recorder()
+
+    task = WindyCorner()
+    assert isinstance(task, Task) and isinstance(task.body(), Body)
+    seen = []
+    game = task.game
+    task.game = lambda setting, state, context, horizon: (seen.append(context),
+                                                          game(setting, state, context,
+                                                               horizon))[1]
+    on = OnlineTaskAIOC(task, TaskLearnerConfig(task='corner', learn=False))
+    assert on.control(0.0) is None                        # nothing received yet
+    on.on_marker('begin windy', 0.0)
+    for k, wind in enumerate((0.1, 0.2, 0.3, 0.4)):
+        assert on.on_frame(0.1 * (k + 1), np.array([0.0, 0.0]), 0.1 * (k + 1), [wind])
+    cmd = on.control(0.45)
+    assert cmd is not None and cmd.fresh
+    np.testing.assert_allclose(seen[-1], np.full(task.horizon, 0.3))   # mean of the last 3
+    assert int(cmd.plan.states[0]) == 5                   # the body's state, not the frame's
+    assert on.body.plans == [on.last_plan]
+    assert on.on_learner_pose(np.array([2.0, 1.0]), 0.5)
+    np.testing.assert_array_equal(on.body.poses[-1], [2.0, 1.0])
+    assert on.control(0.5).plan is cmd.plan               # same state, w and context: reused
+    assert on.on_frame(0.6, np.array([0.0, 1.0]), 0.6, [1.0])
+    again = on.control(0.6)
+    assert again.plan is not cmd.plan and len(seen) == 2  # the context moved: planned anew
+    np.testing.assert_allclose(seen[-1], np.full(task.horizon, (0.3 + 0.4 + 1.0) / 3))
+    on.close()

@@ -8,6 +8,12 @@ Inputs, each returning False when dropped (the reason is counted in ``rejections
 before any, the latest demonstration frame's pose stands in). Learning and persistence are
 :class:`~aioc_ros.online.persistence.JournaledLearning`'s (the camera's guarantees);
 :meth:`control` plans from the learner's state with the current w.
+
+What the task declares beyond its game is used as declared: the plan's context over the
+horizon is ``task.horizon_context`` of the recent frames' context (the newest
+``task.context_frames`` of them, whatever sequence they came in), and a task with a body
+(``task.body()`` not None) has its state from the body, which sees the learner's poses and
+follows each plan.
 """
 from __future__ import annotations
 
@@ -58,6 +64,9 @@ class OnlineTaskAIOC(JournaledLearning):
         self.learner = TaskLearner(self.task, config, seed)
         self.planner = RecedingHorizonPlanner(self.task, config.horizon, config.plan_tol)
         self._pose: Optional[tuple] = None      # (observation, recv) of the learner's pose
+        self.body = self.task.body()
+        # The accepted frames' context, newest last (what horizon_context sees).
+        self._contexts: deque = deque(maxlen=max(1, int(config.max_frames)))
         self._init_persistence(state_file, self.task)
         self.last_plan: Optional[Plan] = None
         self._last_key: Optional[tuple] = None
@@ -93,6 +102,7 @@ class OnlineTaskAIOC(JournaledLearning):
                     for s in self.learner.sequences]
                 self.demonstrations.task = task
                 self.task = task
+                self.body = task.body(self.body)
                 if self.journal is not None:
                     self.journal.task = task
             self.config = config
@@ -114,8 +124,10 @@ class OnlineTaskAIOC(JournaledLearning):
         """One demonstrator frame; ``context``: what the task pairs it with (navigation: none;
         a task whose frames need context gets it here)."""
         with self._lock:
-            return self.demonstrations.add_frame(stamp, observation, recv,
-                                                 context) is not None
+            ok = self.demonstrations.add_frame(stamp, observation, recv, context) is not None
+            if ok and context is not None:
+                self._contexts.append(np.asarray(context, dtype=float))
+            return ok
 
     def on_marker(self, text: str, recv: float) -> bool:
         with self._lock:
@@ -141,6 +153,8 @@ class OnlineTaskAIOC(JournaledLearning):
                     self.rejections.add('learner_pose', e.reason)
                     return False
             self._pose = (obs.copy(), float(recv))
+            if self.body is not None:
+                self.body.observe(float(recv), obs.copy())
         return True
 
     # control (timer)
@@ -149,7 +163,9 @@ class OnlineTaskAIOC(JournaledLearning):
         setting. ``now`` is on the clock of the inputs' ``recv``. Solved outside the lock."""
         c = self.config
         w = self.learner.current_weights()
+        model = self.learner.in_force()
         with self._lock:
+            task = self.task
             setting = self.demonstrations.setting
             if self._pose is not None:
                 obs, recv = self._pose
@@ -161,17 +177,26 @@ class OnlineTaskAIOC(JournaledLearning):
             if now - recv > c.stale_s:
                 return None
             try:
-                state = self.task.state(setting, obs)
+                state = (self.task.state(setting, obs) if self.body is None
+                         else self.body.current(stamp))
             except (TaskInputError, AttributeError, TypeError):   # no setting to place it in
                 return None
-            key = (self.demonstrations.setting_changes, id(self.task), int(state), w.tobytes())
+            need = task.context_frames(model)
+            history = np.stack(list(self._contexts)[-need:]) if need and self._contexts \
+                else None
+            try:
+                context = task.horizon_context(setting, history, c.horizon, model)
+            except TaskInputError:
+                return None
+            key = (self.demonstrations.setting_changes, id(task), int(state), w.tobytes(),
+                   None if context is None else np.asarray(context).tobytes())
             planner, last = self.planner, self.last_plan
             if key == self._last_key and last is not None:
                 self.plans_reused += 1
                 return TaskCommand(stamp, last.output, setting, True, last.solve_time,
                                    last.gap, last.iterations)
         try:
-            plan = planner.plan(setting, state, w, None, stamp)
+            plan = planner.plan(setting, state, w, context, stamp)
         except TaskInputError:       # the setting is incomplete (no goal yet): nothing to plan
             return None
         except Exception:            # keep the last good plan of this setting; counted
@@ -182,6 +207,8 @@ class OnlineTaskAIOC(JournaledLearning):
                                last.iterations)
         with self._lock:
             self.last_plan, self._last_key = plan, key
+            if self.body is not None:
+                self.body.follow(plan)
             self.plans += 1
             self._solve_times.append(plan.solve_time)
         return TaskCommand(stamp, plan.output, setting, True, plan.solve_time, plan.gap,

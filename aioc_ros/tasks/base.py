@@ -192,6 +192,26 @@ class PlanOutput:
 # -- the protocol ----------------------------------------------------------------------------
 
 @runtime_checkable
+class Body(Protocol):
+    """A learner's body state, for a task whose state is more than its latest reported pose
+    (the camera: :class:`~aioc_ros.tasks.camera.tracker.CameraTracker`, which follows the plan
+    between readings). What :meth:`Task.body` returns when not None."""
+
+    def observe(self, recv: float, observation: np.ndarray) -> None:
+        """A reading of the learner's own pose (task units), received at ``recv``."""
+
+    def reset(self, stamp: float, observation: np.ndarray) -> None:
+        """A demonstration starts: the learner is placed at the demonstrator's ``observation``
+        (Adv_SL)."""
+
+    def current(self, stamp: float) -> int:
+        """The learner's state as of ``stamp``."""
+
+    def follow(self, plan: Any) -> None:
+        """``plan`` (with ``stamp`` and ``state_at(t, step_rate)``) is now executed."""
+
+
+@runtime_checkable
 class Task(Protocol):
     """What the node needs from a task. A task object is immutable: new parameters (a slip, a
     speed limit) make a new one through the factory, which is how the learner model is rebuilt.
@@ -257,7 +277,7 @@ class Task(Protocol):
         force and what was fitted with them (camera: ``game_state_window`` and ``forecast``).
         None: the task's :meth:`game` takes no context."""
 
-    def body(self, previous: Any = None) -> Any:
+    def body(self, previous: Any = None) -> Optional[Body]:
         """The learner's body state for this task (None: its latest reported pose is its
         state). ``previous``: the body of the task object this one replaces (new
         parameters), whose observations carry over."""

@@ -45,16 +45,23 @@ class CameraTracker:
         self.slipped = 0
         self._prev_obs: Optional[Tuple[float, int]] = None
 
-    def reset(self, stamp: float, pan_deg: float) -> None:
-        """A sequence starts: the camera is placed at ``pan_deg`` at rest (Adv_SL)."""
+    def reset(self, stamp: float, pan_deg) -> None:
+        """A sequence starts: the camera is placed at ``pan_deg`` (or the observation
+        ``[pan_deg]``) at rest (Adv_SL)."""
+        pan_deg = float(np.atleast_1d(np.asarray(pan_deg, float))[0])
         lo, hi = self.pan_limits
         if self._anchors and stamp < self._anchors[-1][0]:
             self._anchors.clear()          # the clock started over (a bag played again)
         self.anchor = (stamp, int(camera.state_index(np.clip(pan_deg, lo, hi), 0)))
         self._anchors.append(self.anchor)
 
-    def observe(self, recv: float, pan_deg: float, velocity_deg_s: Optional[float]) -> None:
-        """A reading of the real learner camera."""
+    def observe(self, recv: float, pan_deg, velocity_deg_s: Optional[float] = None) -> None:
+        """A reading of the real learner camera: ``pan_deg`` and ``velocity_deg_s``, or the
+        observation ``[pan_deg(, velocity_deg_s)]``."""
+        if np.ndim(pan_deg) > 0:
+            obs = np.asarray(pan_deg, float).ravel()
+            pan_deg = float(obs[0])
+            velocity_deg_s = float(obs[1]) if obs.size > 1 else velocity_deg_s
         v = 0.0 if velocity_deg_s is None else velocity_deg_s / self.frame_rate
         v = float(np.clip(np.rint(v), -camera.MAX_VELOCITY, camera.MAX_VELOCITY))
         s = int(camera.state_index(pan_deg, v))
