@@ -118,3 +118,64 @@ def test_a_task_with_a_horizon_context_and_a_body_gets_them_on_the_online_path(e
     assert again.plan is not cmd.plan and len(seen) == 2  # the context moved: planned anew
     np.testing.assert_allclose(seen[-1], np.full(task.horizon, (0.3 + 0.4 + 1.0) / 3))
     on.close()
+
+
+CHOOSY = '''
+from aioc_ros.tasks import LP_BOUND, ValidatedSetting
+from corner_task import CornerTask
+
+
+class ChoosyCorner(CornerTask):
+    """The corner task offering its moves' reliability for validation besides the box."""
+    validated_settings = (ValidatedSetting('p_match', 'p_match', (0.6, 0.95), 0.95), LP_BOUND)
+'''
+
+
+def _learn(on, task, n):
+    import corner_task
+    t = 0.0
+    for k, cells in enumerate(corner_task.demonstrations(task, n, theta=[1, 0, 0, 0, 0, 0, 2])):
+        on.on_marker(f'begin demo{k}', t)
+        for xy in cells:
+            t += 0.1
+            on.on_frame(t, xy, t)
+        on.on_marker(f'end demo{k}', t)
+        t += 1.0
+        on.learn(on.finished_sequences(t))
+    return t
+
+
+def test_a_setting_the_task_offers_is_chosen_by_validation_and_planned_with(example):
+    _, folder = example
+    (folder / 'choosy_task.py').write_text(CHOOSY)
+    import choosy_task
+    task = choosy_task.ChoosyCorner()
+    on = OnlineTaskAIOC(task, TaskLearnerConfig(task='corner'))
+    try:
+        before = on.status()
+        assert before['settings/p_match'] == 0.95                  # declared until a choice
+        assert before['settings/p_match/source'] == 'not yet chosen'
+        t = _learn(on, task, 6)
+        st = on.status()
+        assert st['settings/p_match/source'] == 'chosen' and st['selection/demonstrations'] == 6
+        scored = {p: st[f'selection/loss/p_match={p:g} C=10'] for p in (0.6, 0.95)}
+        assert st['settings/p_match'] == min(scored, key=scored.get)     # unordered: lowest
+        assert st['settings/lp_bound/source'] == 'chosen'
+        assert any(k.startswith('selection/loss/C=') for k in st)
+        fitted = on.learner.task_in_force()
+        assert fitted.parameters['p_match'] == st['settings/p_match'] and fitted is not task
+        on.on_learner_pose(np.array([0.0, 0.0]), t)
+        assert on.control(t) is not None and on.planner.task is fitted   # plans with it
+    finally:
+        on.close()
+    # Fixed by the task's parameters: not chosen.
+    fixed = OnlineTaskAIOC(choosy_task.ChoosyCorner({'p_match': 0.8}),
+                           TaskLearnerConfig(task='corner', task_parameters={'p_match': 0.8}))
+    try:
+        _learn(fixed, task, 3)
+        st = fixed.status()
+        assert st['settings/p_match'] == 0.8 and st['settings/p_match/source'] == 'fixed'
+        assert not any(k.startswith('selection/loss/p_match') for k in st)
+        assert fixed.learner.task_in_force().parameters['p_match'] == 0.8
+    finally:
+        fixed.close()

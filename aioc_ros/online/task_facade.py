@@ -165,7 +165,8 @@ class OnlineTaskAIOC(JournaledLearning):
         w = self.learner.current_weights()
         model = self.learner.in_force()
         with self._lock:
-            task = self.task
+            # (with the settings validation chose for it: the task that was fitted)
+            task = self.learner.task_in_force()
             setting = self.demonstrations.setting
             if self._pose is not None:
                 obs, recv = self._pose
@@ -190,6 +191,8 @@ class OnlineTaskAIOC(JournaledLearning):
                 return None
             key = (self.demonstrations.setting_changes, id(task), int(state), w.tobytes(),
                    None if context is None else np.asarray(context).tobytes())
+            if self.planner.task is not task:
+                self.planner = RecedingHorizonPlanner(task, c.horizon, c.plan_tol)
             planner, last = self.planner, self.last_plan
             if key == self._last_key and last is not None:
                 self.plans_reused += 1
@@ -230,6 +233,7 @@ class OnlineTaskAIOC(JournaledLearning):
                 'settings/lp_bound': self.learner.in_force()['lp_bound'],
                 'settings/lp_bound/source': 'fixed' if c.fixed_bound() is not None
                 else ('chosen' if 'lp_bound' in sel else 'not yet chosen'),
+                **self._offered_status(),
                 'selection/demonstrations': int(sel.get('selected_at', 0)),
                 **self._input_status(),
             }
@@ -237,6 +241,23 @@ class OnlineTaskAIOC(JournaledLearning):
                 out.update(selection_status(v, f'forward: fit on {v["n_train"]}, '
                                                f'{v["n_validation"]} scored'))
             return out
+
+
+    def _offered_status(self) -> dict:
+        """The task's validated settings besides the box: in force, and fixed or chosen."""
+        out = {}
+        force = self.learner.in_force()
+        for v in getattr(self.task, 'validated_settings', ()):
+            if v.name == 'lp_bound':
+                continue
+            if v.name in self.config.task_parameters:
+                out[f'settings/{v.key}'] = self.config.task_parameters[v.name]
+                out[f'settings/{v.key}/source'] = 'fixed'
+            else:
+                out[f'settings/{v.key}'] = force[v.key]
+                out[f'settings/{v.key}/source'] = ('chosen' if v.key in self.learner.settings
+                                                   else 'not yet chosen')
+        return out
 
 
 def _carry(old: Task, new: Task, setting: Any) -> Any:

@@ -26,7 +26,7 @@ from ..tasks import DemonstrationSequence, Task
 from .learner import UpdateReport
 from .schedule import ScheduledLearning
 from .task_config import TaskLearnerConfig
-from .task_selection import task_select_job
+from .task_selection import offered_settings, task_select_job, task_with
 from .update_process import NODE_PRICE_LIMIT, UpdateProcessClient, task_fit_job
 
 
@@ -51,6 +51,7 @@ class TaskLearner(ScheduledLearning, UpdateProcessClient):
         self._keys: List[int] = []
         self._next_key = 0
         self._lock = threading.Lock()
+        self._in_force: Optional[tuple] = None     # (key, task) of task_in_force
         self._init_update_process()
 
     @property
@@ -62,7 +63,8 @@ class TaskLearner(ScheduledLearning, UpdateProcessClient):
             return self.weights.copy()
 
     def in_force(self) -> dict:
-        """The bound in use: fixed, else chosen, else the grid's middle candidate."""
+        """The bound in use: fixed, else chosen, else the grid's middle candidate; and the
+        task's other offered settings: chosen, else their value before a choice."""
         c = self.config
         C = c.fixed_bound()
         if C is None:
@@ -70,7 +72,24 @@ class TaskLearner(ScheduledLearning, UpdateProcessClient):
         if C is None:
             grid = c.bound_candidates()
             C = grid[len(grid) // 2]
-        return {'lp_bound': float(C)}
+        return {'lp_bound': float(C), **{v.key: self.settings.get(v.key, v.initial())
+                                         for v in self.offered()}}
+
+    def offered(self) -> list:
+        """The task's validated settings besides the box that its parameters leave open."""
+        return offered_settings(self.task, self.config.task_parameters)
+
+    def task_in_force(self, settings: Optional[dict] = None) -> Task:
+        """The task with the offered settings in force (``settings``: of these, else the
+        learner's), the one that fits and plans; the task itself when it offers none."""
+        st = self.settings if settings is None else settings
+        values = {v.name: st.get(v.key, v.initial()) for v in self.offered()}
+        if not values:
+            return self.task
+        key = (id(self.task), tuple(sorted((k, repr(x)) for k, x in values.items())))
+        if self._in_force is None or self._in_force[0] != key:
+            self._in_force = (key, task_with(self.task, values))
+        return self._in_force[1]
 
     def set_state(self, weights: np.ndarray, accumulator: np.ndarray, updates: int,
                   sequences: Sequence[DemonstrationSequence], *,
@@ -111,19 +130,25 @@ class TaskLearner(ScheduledLearning, UpdateProcessClient):
 
     # the schedule's hooks (schedule.py)
     def _selects(self) -> bool:
-        return self.config.fixed_bound() is None
+        return self.config.fixed_bound() is None or bool(self.offered())
 
     def _selection_from(self) -> int:
         return self.config.selection_from
 
     def _context(self) -> dict:
-        return self.config.selection_context()
+        context = self.config.selection_context()
+        offered = self.offered()
+        if offered:
+            context['settings'] = {v.name: [repr(x) for x in v.candidates] for v in offered}
+        return context
 
     def _choose(self, sequences: list) -> dict:
         c = self.config
+        offered = self.offered()
+        extra = (tuple(offered),) if offered else ()
         return self._in_process(task_select_job, self.task, sequences, c.bound_candidates(),
                                 c.lp_max_iter, c.solve_tol, c.selection_growth,
-                                c.selection_tie_se)
+                                c.selection_tie_se, *extra)
 
     def _fit(self, settings: dict, start: float, selection: Optional[dict]) -> UpdateReport:
         """The fit on every demonstration with ``settings``' bound (fixed, else chosen, else
@@ -138,8 +163,12 @@ class TaskLearner(ScheduledLearning, UpdateProcessClient):
             C = grid[len(grid) // 2]
         job = functools.partial(task_fit_job, resume=False, price_limit=NODE_PRICE_LIMIT,
                                 details=True)
+        task = self.task_in_force(settings)
+        # (the live fit's demonstrations are the task's: another value of an offered setting
+        # builds other ones)
+        token = self._token if task is self.task else f'{self._token}:{self._in_force[0][1]}'
         w, rounds, objective, gnorm, info = self._in_process(
-            job, self.task, list(self.sequences), float(C), c.lp_max_iter, self._token,
+            job, task, list(self.sequences), float(C), c.lp_max_iter, token,
             list(self._keys))
         with self._lock:
             self.weights = np.asarray(w, float).copy()

@@ -16,17 +16,24 @@ held-out demonstration and candidate; it runs in the update process (update_proc
 As the camera's: a bound chosen at an end of the grid is tried one grid step further out (at
 most ``growth`` times), and bounds within ``tie_se`` standard errors of the best (paired over
 the held-out demonstrations) are tied, the tie going to the smaller box.
+
+A task that offers settings besides the box (:attr:`~aioc_ros.tasks.Task.validated_settings`;
+each a parameter of the task) has them chosen first, one after the other in the order it
+declares them, each candidate scored by the same forward split with one fit at the grid's
+middle bound (the camera's search is by coordinates too); then the bound, at the values chosen
+(:func:`select_task_settings`). An ordered setting's ties within ``tie_se`` go to its smallest
+candidate, an unordered one's to the lowest loss.
 """
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Dict, Sequence
+from typing import Any, Dict, Mapping, Sequence
 
 import numpy as np
 
 from ..core import Demonstration, fit_lp, solve_game
-from ..tasks import DemonstrationSequence, Task
+from ..tasks import DemonstrationSequence, Task, ValidatedSetting
 from .validation import forward_splits
 
 
@@ -159,9 +166,77 @@ def _paired(a: np.ndarray, b: np.ndarray) -> float:
     return float('inf') if se == 0 and d.mean() > 0 else (0.0 if se == 0 else d.mean() / se)
 
 
+def task_with(task: Task, values: Mapping[str, Any]) -> Task:
+    """``task`` with some of its parameters replaced: a new object of its class (a task that
+    offers a validated setting other than the box takes it as a parameter)."""
+    if not values:
+        return task
+    return type(task)({**dict(task.parameters), **dict(values)})
+
+
+def offered_settings(task: Task, fixed: Mapping[str, Any]) -> list:
+    """The task's validated settings besides the box that ``fixed`` (the node's task
+    parameters) leaves to validation."""
+    return [v for v in getattr(task, 'validated_settings', ())
+            if v.name != 'lp_bound' and v.name not in fixed]
+
+
+def _value_label(v) -> str:
+    return f'{float(v):g}' if isinstance(v, (int, float)) and not isinstance(v, bool) else str(v)
+
+
+def select_task_settings(task: Task, sequences: Sequence[DemonstrationSequence],
+                         bounds: Sequence[float], max_iter: int, solve_tol: float,
+                         growth: int = 0, tie_se: float = 0.0,
+                         settings: Sequence[ValidatedSetting] = ()) -> dict:
+    """The task's ``settings`` (each among its candidates, in order), then the bound at them
+    (:func:`select_bound`): the learner's ``settings`` JSON, the other settings under their
+    keys and their candidates' losses (at the middle bound) among the bound's."""
+    start = time.perf_counter()
+    seqs = list(sequences)
+    if len(seqs) < 2:
+        raise ValueError('selection needs at least 2 demonstrations')
+    ((fit_idx, val_idx),) = forward_splits(len(seqs))
+    grid = sorted(float(b) for b in bounds)
+    middle = grid[len(grid) // 2]
+    chosen: Dict[str, Any] = {}
+    losses: Dict[str, float] = {}
+    for s in settings:
+        if not s.candidates:
+            raise ValueError(f'selection: {s.name} has no candidates')
+        per = []
+        for v in s.candidates:
+            t = task_with(task, {**chosen, s.name: v})
+            demos = [t.demonstration(q) for q in seqs]
+            res = fit_lp([demos[i] for i in fit_idx], bound=middle, max_iter=max_iter,
+                         stabilisation=None, smoothing=0.0, workers=1)
+            per.append(np.asarray([validation_loss(t, demos[i], seqs[i], res.weights,
+                                                   solve_tol) for i in val_idx]))
+            losses[f'{s.name}={_value_label(v)} {label(middle)}'] = float(per[-1].mean())
+        best = min(range(len(per)), key=lambda i: (per[i].mean(), i))
+        if s.ordered and tie_se > 0 and len(val_idx) > 1:
+            tied = [i for i in range(len(per))
+                    if i == best or _paired(per[i], per[best]) <= tie_se]
+            best = min(tied, key=lambda i: (s.candidates[i], i))
+        chosen[s.name] = s.candidates[best]
+    out = select_bound(task_with(task, chosen), seqs, bounds, max_iter, solve_tol, growth,
+                       tie_se).settings(len(seqs))
+    for s in settings:
+        out[s.key] = chosen[s.name]
+    v = out['validation']
+    v['losses'] = {**losses, **v['losses']}
+    v['fits'] = int(v['fits']) + len(losses)
+    v['seconds'] = time.perf_counter() - start
+    return out
+
+
 def task_select_job(task, sequences: Sequence, bounds: Sequence[float], max_iter: int,
-                    solve_tol: float, growth: int = 0, tie_se: float = 0.0) -> dict:
-    """The box bound of a task's learner chosen by validation (run in the update process):
-    the learner's ``settings``."""
+                    solve_tol: float, growth: int = 0, tie_se: float = 0.0,
+                    settings: Sequence[ValidatedSetting] = ()) -> dict:
+    """The task learner's settings chosen by validation (run in the update process): the box
+    bound, and first the task's other offered ``settings`` when there are any."""
+    if settings:
+        return select_task_settings(task, sequences, bounds, max_iter, solve_tol, growth,
+                                    tie_se, settings)
     return select_bound(task, sequences, bounds, max_iter, solve_tol, growth,
                         tie_se).settings(len(sequences))
