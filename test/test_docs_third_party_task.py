@@ -179,3 +179,62 @@ def test_a_setting_the_task_offers_is_chosen_by_validation_and_planned_with(exam
         assert fixed.learner.task_in_force().parameters['p_match'] == 0.8
     finally:
         fixed.close()
+
+
+WINDY = '''
+import numpy as np
+
+from aioc_ros.tasks import DemonstrationFrame, TaskInputError
+from corner_task import CornerTask
+
+
+class WindyCorner(CornerTask):
+    """Frames carry the wind; the plan sees the wind its demonstrations saw on average."""
+
+    def frame(self, stamp, observation, context, setting=None):
+        f = super().frame(stamp, observation, None, setting)
+        return DemonstrationFrame(f.stamp, f.observation, np.atleast_1d(context))
+
+    def context_model(self, sequences, settings, horizon):
+        return {'wind': float(np.mean(np.concatenate([s.context[:, 0] for s in sequences])))}
+
+    def context_frames(self, model):
+        return 1
+
+    def horizon_context(self, setting, history, horizon, model):
+        if 'wind' not in model:
+            raise TaskInputError('no_context', 'nothing learned yet')
+        return np.full(horizon or self.horizon, model['wind'])
+'''
+
+
+def test_a_context_model_fitted_on_the_demonstrations_reaches_the_plans(example):
+    _, folder = example
+    (folder / 'windy_task.py').write_text(WINDY)
+    import corner_task
+    import windy_task
+    task = windy_task.WindyCorner()
+    on = OnlineTaskAIOC(task, TaskLearnerConfig(task='corner', lp_bound=1.0))
+    try:
+        winds, t = [], 0.0
+        for k, cells in enumerate(corner_task.demonstrations(task, 3, theta=[1, 0, 0, 0, 0, 0, 2])):
+            on.on_marker(f'begin demo{k}', t)
+            for j, xy in enumerate(cells):
+                t += 0.1
+                winds.append(0.1 * k + 0.01 * j)
+                assert on.on_frame(t, xy, t, [winds[-1]])
+            on.on_marker(f'end demo{k}', t)
+            t += 1.0
+            if k == 0:
+                on.on_learner_pose(np.array([0.0, 0.0]), t - 1.0)
+                assert on.control(t - 1.0) is None        # no fit yet: no context to plan with
+            on.learn(on.finished_sequences(t))
+        assert on.learner.context == {'wind': pytest.approx(np.mean(winds), rel=1e-12)}
+        seen = []
+        game = task.game
+        task.game = lambda *a: (seen.append(a[2]), game(*a))[1]
+        on.on_learner_pose(np.array([0.0, 0.0]), t)
+        assert on.control(t) is not None
+        np.testing.assert_allclose(seen[-1], np.full(task.horizon, np.mean(winds)), rtol=1e-12)
+    finally:
+        on.close()

@@ -246,3 +246,31 @@ def test_camera_body_is_its_tracker_and_keeps_its_state_across_new_parameters():
     assert again is body and again.pan_limits == (-20, 20) and again.frame_rate == 60.0
     assert again.current(1.0) == camera.state_index(10, 0)      # its reset is kept
     assert NavigationTask().body() is None
+
+
+def test_camera_context_model_is_the_learners_forecast():
+    """The camera task's context model on the learning set is the forecast the node's learner
+    fitted with the same settings (it sums Gram matrices across updates: equal to rounding)."""
+    from aioc_ros.online import LearnerConfig, OnlineAIOC
+    from aioc_ros.tasks.base import DemonstrationSequence
+    rng = np.random.default_rng(2)
+    seqs = [CameraSequence(rng.dirichlet(np.ones(14), 80), np.clip(np.cumsum(
+        rng.normal(0, 1, 80)), -30, 30), name=f's{k}') for k in range(4)]
+    on = OnlineAIOC(LearnerConfig(learn=False, horizon=12))
+    w = np.zeros(len(CameraTask.feature_names))
+    for settings in ({'game_state_window': 10, 'lp_bound': 3.0, 'forecast': 'ridge',
+                      'forecast_ridge': 1e-2, 'forecast_lags': [1, 2, 4], 'forecast_advect': 8,
+                      'selected_at': 3},
+                     {'game_state_window': 30, 'lp_bound': 3.0, 'forecast': 'hold',
+                      'selected_at': 3}):
+        on.learner.set_state(w, w, 1, seqs, settings=settings)
+        protocol = [DemonstrationSequence(s.name, np.arange(len(s)) / 60.0, s.pan_deg[:, None],
+                                          s.game_state) for s in seqs]
+        model = CameraTask().context_model(protocol, settings, 12)
+        w_, K, forecast = on.learner.current_model()
+        assert model['game_state_window'] == K == settings['game_state_window']
+        assert model['forecast'].kind == forecast.kind == settings['forecast']
+        hist = seqs[0].game_state[:70]
+        np.testing.assert_allclose(model['forecast'].predict(hist), forecast.predict(hist),
+                                   rtol=1e-9, atol=1e-12)
+        assert CameraTask().context_frames(model) == max(K, forecast.history_frames)

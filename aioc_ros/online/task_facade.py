@@ -166,8 +166,7 @@ class OnlineTaskAIOC(JournaledLearning):
         """The plan from where the learner is, or None without a fresh state or a complete
         setting. ``now`` is on the clock of the inputs' ``recv``. Solved outside the lock."""
         c = self.config
-        w = self.learner.current_weights()
-        model = self.learner.in_force()
+        w, model = self.learner.current_model()
         with self._lock:
             # (with the settings validation chose for it: the task that was fitted)
             task = self.learner.task_in_force()

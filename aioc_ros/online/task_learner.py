@@ -52,6 +52,7 @@ class TaskLearner(ScheduledLearning, UpdateProcessClient):
         self._next_key = 0
         self._lock = threading.Lock()
         self._in_force: Optional[tuple] = None     # (key, task) of task_in_force
+        self.context: dict = {}                    # task.context_model of the fit in force
         self._init_update_process()
 
     @property
@@ -62,17 +63,25 @@ class TaskLearner(ScheduledLearning, UpdateProcessClient):
         with self._lock:
             return self.weights.copy()
 
-    def in_force(self) -> dict:
+    def current_model(self) -> tuple:
+        """``(w, model)`` as one consistent pair for the planner: ``model`` the settings in
+        force and what the task's context model fitted with them."""
+        with self._lock:
+            return self.weights.copy(), {**self.in_force(), **self.context}
+
+    def in_force(self, settings: Optional[dict] = None) -> dict:
         """The bound in use: fixed, else chosen, else the grid's middle candidate; and the
-        task's other offered settings: chosen, else their value before a choice."""
+        task's other offered settings: chosen, else their value before a choice (``settings``:
+        of these, else the learner's)."""
         c = self.config
+        st = self.settings if settings is None else settings
         C = c.fixed_bound()
         if C is None:
-            C = self.settings.get('lp_bound')
+            C = st.get('lp_bound')
         if C is None:
             grid = c.bound_candidates()
             C = grid[len(grid) // 2]
-        return {'lp_bound': float(C), **{v.key: self.settings.get(v.key, v.initial())
+        return {'lp_bound': float(C), **{v.key: st.get(v.key, v.initial())
                                          for v in self.offered()}}
 
     def offered(self) -> list:
@@ -98,11 +107,19 @@ class TaskLearner(ScheduledLearning, UpdateProcessClient):
         self.sequences = list(sequences)
         self.entry_ids = list(entry_ids) if entry_ids is not None else [None] * len(sequences)
         self._keys = self._new_keys(len(self.sequences))
+        context = self._context_model(dict(settings or {}))
         with self._lock:
             self.weights = np.asarray(weights, float).copy()
             self.accumulator = np.asarray(accumulator, float).copy()
             self.updates = int(updates)
             self.settings = dict(settings or {})
+            self.context = context
+
+    def _context_model(self, settings: dict) -> dict:
+        """The task's context model on the learning set under ``settings``."""
+        return dict(self.task_in_force(settings).context_model(
+            list(self.sequences), {**settings, **self.in_force(settings)},
+            int(self.config.horizon)))
 
     def reconfigure(self, config: TaskLearnerConfig, task: Optional[Task] = None) -> None:
         """New parameters (and a new task object when its parameters changed: the next
@@ -170,9 +187,12 @@ class TaskLearner(ScheduledLearning, UpdateProcessClient):
         w, rounds, objective, gnorm, info = self._in_process(
             job, task, list(self.sequences), float(C), c.lp_max_iter, token,
             list(self._keys))
+        settings = {**settings, 'fitted_on': self.received}
+        context = self._context_model(settings)
         with self._lock:
             self.weights = np.asarray(w, float).copy()
-            self.settings = {**settings, 'fitted_on': self.received}
+            self.settings = settings
+            self.context = context
             self.updates += 1
         return UpdateReport(rounds, n, n, objective, gnorm, info['gap'], rounds,
                             time.perf_counter() - start, selection)

@@ -27,7 +27,8 @@ needs no knowledge of a body:
   (:class:`ValidatedSetting`: camera, the game-state window K, the forecast of X and the box
   bound C of the one-LP fit; navigation, the box bound);
 * :meth:`Task.horizon_context` -- its context over the planning horizon from the recent
-  per-frame context (camera: the forecast of X seen through the window; navigation: none);
+  per-frame context (camera: the forecast of X seen through the window; navigation: none),
+  with what :meth:`Task.context_model` fitted on the demonstrations (camera: that forecast);
 * :meth:`Task.body` -- its body state (camera: :class:`~aioc_ros.tasks.camera.tracker.CameraTracker`,
   the learner camera's state as of a stamp; navigation: none, its latest reported pose is its
   state).
@@ -266,6 +267,12 @@ class Task(Protocol):
                     setting: Any) -> PlanOutput:
         """The plan's output arrays from the learner's equilibrium policy and marginals."""
 
+    def context_model(self, sequences: Sequence[DemonstrationSequence],
+                      settings: Mapping[str, Any], horizon: int) -> Dict[str, Any]:
+        """What :meth:`horizon_context` needs fitted on the learning set under the settings
+        in force (the camera: its forecast of X over ``horizon`` steps; ``{}``: nothing).
+        The online learner refits it with every fit of w and puts both in force together."""
+
     def context_frames(self, model: Mapping[str, Any]) -> int:
         """How many recent frames of context :meth:`horizon_context` needs under ``model``
         (0: none)."""
@@ -291,6 +298,10 @@ TaskFactory = Callable[[Mapping[str, Any]], Task]
 class NoHorizonContext:
     """The context and body of a task whose game needs no context over the horizon and whose
     state is its latest reported pose (navigation, the gridworld): mixed into such a task."""
+
+    def context_model(self, sequences: Sequence[DemonstrationSequence],
+                      settings: Mapping[str, Any], horizon: int) -> Dict[str, Any]:
+        return {}
 
     def context_frames(self, model: Mapping[str, Any]) -> int:
         return 0

@@ -24,7 +24,7 @@ import numpy as np
 from dataclasses import replace
 
 from ...core import DecisionProcess, Demonstration, Features, StateLoss
-from .forecast import GameForecast
+from .forecast import LAGS, GameForecast, fit_forecast, hold_forecast
 from .sequences import N_GAME_FEATURES, PAN_MAX_DEG, PAN_MIN_DEG, CameraSequence
 from . import model as camera
 from .tracker import CameraTracker
@@ -185,6 +185,23 @@ class CameraTask:
                           np.asarray(policy), {'velocity_deg_s': velocity})
 
     # context over the horizon, body
+    def context_model(self, sequences, settings: Mapping[str, Any],
+                      horizon: int) -> dict:
+        """The window in force and the forecast of X the settings call for, fitted on the
+        sequences' X (those longer than the horizon): the ridge forecast with the chosen
+        structure and penalty, else X held. (The node's learner sums the ridge's Gram matrices
+        across updates instead: the same model to rounding. With 'ridge' fixed and no choice
+        yet it validates a penalty itself; here X is held until one is chosen.)"""
+        K = int(settings.get('game_state_window', self.parameters['game_state_window']))
+        games = [np.asarray(s.context, float) for s in sequences if len(s) >= horizon]
+        if settings.get('forecast') != 'ridge' or 'forecast_ridge' not in settings or \
+                not games:
+            return {'game_state_window': K, 'forecast': hold_forecast(horizon)}
+        forecast = fit_forecast(games, horizon, float(settings['forecast_ridge']),
+                                tuple(int(l) for l in settings.get('forecast_lags', LAGS)),
+                                int(settings.get('forecast_advect', 0)))
+        return {'game_state_window': K, 'forecast': forecast}
+
     def context_frames(self, model: Mapping[str, Any]) -> int:
         """The window's frames or the forecast's history, the longer."""
         return max(int(model['game_state_window']), model['forecast'].history_frames)
