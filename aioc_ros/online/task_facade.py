@@ -245,7 +245,6 @@ class OnlineTaskAIOC(JournaledLearning):
                                                f'{v["n_validation"]} scored'))
             return out
 
-
     def _offered_status(self) -> dict:
         """The task's validated settings besides the box: in force, and fixed or chosen."""
         out = {}

@@ -91,14 +91,19 @@ class TaskLearner(ScheduledLearning, UpdateProcessClient):
     def task_in_force(self, settings: Optional[dict] = None) -> Task:
         """The task with the offered settings in force (``settings``: of these, else the
         learner's), the one that fits and plans; the task itself when it offers none."""
-        st = self.settings if settings is None else settings
-        values = {v.name: st.get(v.key, v.initial()) for v in self.offered()}
+        values, key = self._offered_values(settings)
         if not values:
             return self.task
-        key = (id(self.task), tuple(sorted((k, repr(x)) for k, x in values.items())))
-        if self._in_force is None or self._in_force[0] != key:
-            self._in_force = (key, task_with(self.task, values))
-        return self._in_force[1]
+        cached = self._in_force          # (read once: the control thread asks too)
+        if cached is None or cached[0] != (id(self.task), key):
+            cached = self._in_force = ((id(self.task), key), task_with(self.task, values))
+        return cached[1]
+
+    def _offered_values(self, settings: Optional[dict] = None) -> tuple:
+        """The offered settings' values in force, by parameter name, and a key naming them."""
+        st = self.settings if settings is None else settings
+        values = {v.name: st.get(v.key, v.initial()) for v in self.offered()}
+        return values, repr(sorted((k, repr(x)) for k, x in values.items()))
 
     def set_state(self, weights: np.ndarray, accumulator: np.ndarray, updates: int,
                   sequences: Sequence[DemonstrationSequence], *,
@@ -183,7 +188,8 @@ class TaskLearner(ScheduledLearning, UpdateProcessClient):
         task = self.task_in_force(settings)
         # (the live fit's demonstrations are the task's: another value of an offered setting
         # builds other ones)
-        token = self._token if task is self.task else f'{self._token}:{self._in_force[0][1]}'
+        values, key = self._offered_values(settings)
+        token = f'{self._token}:{key}' if values else self._token
         w, rounds, objective, gnorm, info = self._in_process(
             job, task, list(self.sequences), float(C), c.lp_max_iter, token,
             list(self._keys))
