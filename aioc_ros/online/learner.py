@@ -5,7 +5,7 @@ import functools
 import threading
 import time
 from dataclasses import dataclass
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, List, Optional
 
 import numpy as np
 
@@ -118,18 +118,15 @@ class OnlineLearner(ScheduledLearning, UpdateProcessClient):
         with self._lock:
             return self.weights.copy()
 
-    def set_state(self, weights: np.ndarray, accumulator: np.ndarray, updates: int,
-                  sequences: Sequence[CameraSequence], *,
-                  entry_ids: Optional[Sequence[Optional[int]]] = None,
-                  settings: Optional[dict] = None) -> None:
-        self.sequences = list(sequences)
-        self.entry_ids = list(entry_ids) if entry_ids is not None else [None] * len(sequences)
+    def _restore(self, weights: np.ndarray, accumulator: np.ndarray, updates: int,
+                 settings: dict) -> None:
+        # (set_state's part for the camera: the demonstrations are built again when used)
         self._demos = [None] * len(self.sequences)
         self._sets = [None] * len(self.sequences)
         with self._lock:
             self.accumulator = np.asarray(accumulator, float).copy()
-            self.updates = int(updates)
-        self._install(dict(settings or {}), np.asarray(weights, float))
+            self.updates = updates
+        self._install(settings, np.asarray(weights, float))
 
     def reconfigure(self, config: LearnerConfig) -> None:
         """New parameters; a new learner embodiment or window invalidates the built

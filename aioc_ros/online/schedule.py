@@ -28,7 +28,7 @@ node call the same two methods (:meth:`ScheduledLearning.update` after new demon
 from __future__ import annotations
 
 import time
-from typing import Optional, Tuple
+from typing import Optional, Sequence, Tuple
 
 # Keys of a learner's ``settings`` that are bookkeeping of the schedule, not chosen settings.
 _BOOKKEEPING = ('scheduled', 'fitted_on')
@@ -67,11 +67,22 @@ class ScheduledLearning:
     JSON ``settings`` (saved with the model).
 
     The learner provides ``sequences``, ``settings``, ``dropped`` and:
+    ``_restore(weights, accumulator, updates, settings)`` (the rest of :meth:`set_state`),
     ``_selects()`` (whether some setting is chosen), ``_selection_from()`` (the ladder's
     first point), ``_context()`` (what a choice was made for besides the data: JSON),
     ``_choose(sequences)`` (a choice on those: settings with ``selected_at``) and
     ``_fit(settings, start, selection)`` (the fit on every sequence with those settings,
     which installs ``settings`` and w together and returns the :class:`UpdateReport`)."""
+
+    def set_state(self, weights, accumulator, updates: int, sequences: Sequence, *,
+                  entry_ids: Optional[Sequence[Optional[int]]] = None,
+                  settings: Optional[dict] = None) -> None:
+        """The learner as a restart restores it: w, the accumulator, the update count, the
+        learning set with each one's journal entry, and the settings saved with the model."""
+        self.sequences = list(sequences)
+        self.entry_ids = (list(entry_ids) if entry_ids is not None
+                          else [None] * len(self.sequences))
+        self._restore(weights, accumulator, int(updates), dict(settings or {}))
 
     # -- what the schedule says ----------------------------------------------------------
     @property

@@ -18,7 +18,7 @@ import functools
 import threading
 import time
 import uuid
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, List, Optional
 
 import numpy as np
 
@@ -105,19 +105,16 @@ class TaskLearner(ScheduledLearning, UpdateProcessClient):
         values = {v.name: st.get(v.key, v.initial()) for v in self.offered()}
         return values, repr(sorted((k, repr(x)) for k, x in values.items()))
 
-    def set_state(self, weights: np.ndarray, accumulator: np.ndarray, updates: int,
-                  sequences: Sequence[DemonstrationSequence], *,
-                  entry_ids: Optional[Sequence[Optional[int]]] = None,
-                  settings: Optional[dict] = None) -> None:
-        self.sequences = list(sequences)
-        self.entry_ids = list(entry_ids) if entry_ids is not None else [None] * len(sequences)
+    def _restore(self, weights: np.ndarray, accumulator: np.ndarray, updates: int,
+                 settings: dict) -> None:
+        # (set_state's part for a task: new keys for the live fit, the context model refitted)
         self._keys = self._new_keys(len(self.sequences))
-        context = self._context_model(dict(settings or {}))
+        context = self._context_model(settings)
         with self._lock:
             self.weights = np.asarray(weights, float).copy()
             self.accumulator = np.asarray(accumulator, float).copy()
-            self.updates = int(updates)
-            self.settings = dict(settings or {})
+            self.updates = updates
+            self.settings = settings
             self.context = context
 
     def _context_model(self, settings: dict) -> dict:
@@ -177,12 +174,7 @@ class TaskLearner(ScheduledLearning, UpdateProcessClient):
         the grid's middle)."""
         c = self.config
         n = len(self.sequences)
-        C = c.fixed_bound()
-        if C is None:
-            C = settings.get('lp_bound')
-        if C is None:
-            grid = c.bound_candidates()
-            C = grid[len(grid) // 2]
+        C = self.in_force(settings)['lp_bound']
         job = functools.partial(task_fit_job, resume=False, price_limit=NODE_PRICE_LIMIT,
                                 details=True)
         task = self.task_in_force(settings)
