@@ -184,13 +184,14 @@ class LearnerConfig:
 
     def task_parameters(self) -> dict:
         """The camera task's parameters these set (the window: the fixed one, else X_t)."""
-        K = self.fixed('game_state_window')
+        K, f = self.fixed('game_state_window'), self.fixed('game_forecast')
         return dict(max_speed=self.max_speed, max_accel=self.max_accel, slip=self.slip,
                     pan_min=self.pan_min, pan_max=self.pan_max,
                     game_state_window=1 if K is None else K,
                     start_at_operator=self.start_at_operator, frame_rate=self.frame_rate,
                     pan_tolerance_deg=self.pan_tolerance_deg,
-                    model_min_transitions=self.model_min_transitions)
+                    model_min_transitions=self.model_min_transitions, horizon=self.horizon,
+                    game_forecast='hold' if f is None else f)
 
     def make_task(self, **overrides) -> CameraTask:
         """The camera task of these parameters, ``overrides`` replacing some (the slip

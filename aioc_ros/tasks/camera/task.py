@@ -36,7 +36,8 @@ from ..base import (LP_BOUND, DemonstrationFrame, DemonstrationSequence, Game, P
 # 60 was the old node default, chosen on the bundled simulator.
 CAMERA_DEFAULTS = dict(max_speed=2, max_accel=0, slip=0.0, pan_min=-30, pan_max=30,
                        game_state_window=1, start_at_operator=True, frame_rate=60.0,
-                       pan_tolerance_deg=0.5, model_min_transitions=120)
+                       pan_tolerance_deg=0.5, model_min_transitions=120, horizon=30,
+                       game_forecast='hold')
 
 # What validation chooses for the camera, in the order the node lists them. Windows: X_t, 1/6,
 # 1/2, 1 and 2 s at 60 Hz; forecasts: X held (the paper's predictor) or the ridge regression of
@@ -78,6 +79,9 @@ class CameraTask:
         camera.camera_dynamics(**self.learner_options)
         if int(p['game_state_window']) < 1 or not float(p['frame_rate']) > 0:
             raise ValueError('camera task: game_state_window >= 1 and frame_rate > 0')
+        if int(p['horizon']) < 2 or p['game_forecast'] not in ('hold', 'ridge'):
+            raise ValueError("camera task: horizon >= 2 frames, game_forecast 'hold' or "
+                             "'ridge'")
         self._processes: dict = {}
 
     # processes, features, loss
@@ -168,6 +172,7 @@ class CameraTask:
         horizon (horizon, 14), :meth:`horizon_context`'s, or one X (14,) held over it."""
         if context is None or np.asarray(context).size == 0:
             raise TaskInputError('no_game_state', 'planning needs the game state')
+        horizon = int(horizon) or int(self.parameters['horizon'])
         X = np.asarray(context, float)
         if X.ndim == 1:
             X = np.repeat(X[None], horizon, 0)
@@ -193,27 +198,39 @@ class CameraTask:
         across updates instead: the same model to rounding. With 'ridge' fixed and no choice
         yet it validates a penalty itself; here X is held until one is chosen.)"""
         K = int(settings.get('game_state_window', self.parameters['game_state_window']))
+        horizon = int(horizon) or int(self.parameters['horizon'])
         games = [np.asarray(s.context, float) for s in sequences if len(s) >= horizon]
-        if settings.get('forecast') != 'ridge' or 'forecast_ridge' not in settings or \
-                not games:
+        kind = settings.get('forecast', self.parameters['game_forecast'])
+        if kind != 'ridge' or 'forecast_ridge' not in settings or not games:
             return {'game_state_window': K, 'forecast': hold_forecast(horizon)}
         forecast = fit_forecast(games, horizon, float(settings['forecast_ridge']),
                                 tuple(int(l) for l in settings.get('forecast_lags', LAGS)),
                                 int(settings.get('forecast_advect', 0)))
         return {'game_state_window': K, 'forecast': forecast}
 
+    def _model(self, model: Mapping[str, Any], horizon: int) -> tuple:
+        """The window and the fitted forecast of ``model``; before any fit, this task's
+        window and X held."""
+        K = int(model.get('game_state_window', self.parameters['game_state_window']))
+        forecast = model.get('forecast')
+        if not isinstance(forecast, GameForecast):
+            forecast = hold_forecast(int(horizon) or int(self.parameters['horizon']))
+        return K, forecast
+
     def context_frames(self, model: Mapping[str, Any]) -> int:
         """The window's frames or the forecast's history, the longer."""
-        return max(int(model['game_state_window']), model['forecast'].history_frames)
+        K, forecast = self._model(model, 0)
+        return max(K, forecast.history_frames)
 
     def horizon_context(self, setting: Any, history: Optional[np.ndarray], horizon: int,
                         model: Mapping[str, Any]) -> Optional[np.ndarray]:
         """(horizon, 14): the forecast of X (``model['forecast']``) seen through the window
         ``model['game_state_window']`` over the known past (:func:`game_state_ahead`)."""
+        if history is None or np.asarray(history).size == 0:
+            raise TaskInputError('no_game_state', 'planning needs the recent game state')
         # (the forecast's own horizon: a plan of another one is refused by its planner)
-        forecast: GameForecast = model['forecast']
-        return game_state_ahead(np.atleast_2d(np.asarray(history, float)),
-                                int(model['game_state_window']), forecast)
+        K, forecast = self._model(model, horizon)
+        return game_state_ahead(np.atleast_2d(np.asarray(history, float)), K, forecast)
 
     def body(self, previous: Any = None) -> CameraTracker:
         """The tracker of the learner camera with this task's pan limits and frame rate; a
