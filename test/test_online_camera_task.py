@@ -9,24 +9,9 @@ from aioc_ros.tasks import camera
 from aioc_ros.tasks.camera.task import CameraTask, game_state_ahead
 from aioc_ros.tasks.camera.forecast import hold_forecast
 from aioc_ros.tasks.camera.tracker import CameraTracker
+from test_online_schedule import _operator
 
 FR, H, K = 60.0, 12, 10
-
-
-def _operator(n, T=120, seed=0):
-    """(X (T, 14), pan (T,)) per sequence: the operator pans after where play is."""
-    rng = np.random.default_rng(seed)
-    out = []
-    for _ in range(n):
-        t = np.arange(T) / FR
-        b = np.clip(sum(rng.uniform(0.2, 0.5) * np.sin(2 * np.pi * rng.uniform(0.15, 0.5) * t
-                                                       + rng.uniform(0, 2 * np.pi))
-                        for _ in range(3)), -0.95, 0.95)
-        zones = np.linspace(-1, 1, 14)
-        X = np.exp(-((zones[None] - b[:, None]) / 0.2) ** 2)
-        X /= X.sum(axis=1, keepdims=True)
-        out.append((X, np.clip(25.0 * camera.window_mean(b[:, None], 10)[:, 0], -30, 30)))
-    return out
 
 
 def test_the_generic_facade_learns_and_plans_the_camera_through_the_protocol():
@@ -39,11 +24,11 @@ def test_the_generic_facade_learns_and_plans_the_camera_through_the_protocol():
     try:
         assert isinstance(on.body, CameraTracker)
         t = 100.0
-        for k, (X, pan) in enumerate(_operator(3)):
+        for k, seq in enumerate(_operator(3, window=10)):
             on.on_marker(f'begin s{k}', t)
-            for j in range(len(pan)):
+            for j in range(len(seq)):
                 t += 1 / FR
-                assert on.on_frame(t, [pan[j]], t, X[j])
+                assert on.on_frame(t, [seq.pan_deg[j]], t, seq.game_state[j])
             on.on_marker(f'end s{k}', t)
             t += 1.0
             on.learn(on.finished_sequences(t))
@@ -63,7 +48,7 @@ def test_the_generic_facade_learns_and_plans_the_camera_through_the_protocol():
         cmd = on.control(t)
         assert cmd is not None and cmd.fresh
         assert int(cmd.plan.states[0]) == camera.state_index(8, 0)
-        X = _operator(3)[-1][0]
+        X = _operator(3, window=10)[-1].game_state
         np.testing.assert_allclose(seen[-1], game_state_ahead(X[-K:], K, hold_forecast(H)))
         assert on.body.plan is on.last_plan
         pan = cmd.plan.positions[:, 0]
