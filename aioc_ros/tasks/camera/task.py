@@ -83,6 +83,7 @@ class CameraTask:
             raise ValueError("camera task: horizon >= 2 frames, game_forecast 'hold' or "
                              "'ridge'")
         self._processes: dict = {}
+        self._loss = camera.camera_loss()
 
     # processes, features, loss
     def _cached(self, horizon: int, options: Mapping[str, Any]) -> DecisionProcess:
@@ -105,7 +106,9 @@ class CameraTask:
         return camera.camera_features(X)
 
     def loss(self) -> StateLoss:
-        return camera.camera_loss()
+        # One object per task: the solver keeps what it derives from a loss with the object
+        # (a fresh one per plan made each plan 0.4 ms slower, benchmarks/bench_speed.py).
+        return self._loss
 
     # inputs
     def update_setting(self, setting: Any, name: str, value: Any) -> Any:
