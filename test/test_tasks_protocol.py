@@ -100,27 +100,43 @@ def test_camera_demonstration_is_the_nodes(params):
 
 
 @pytest.mark.parametrize('params', [dict(game_state_window=1), dict(slip=0.3, max_speed=1)])
-def test_camera_plan_is_the_nodes_receding_horizon_plan(params):
-    from aioc_ros.online import LearnerConfig, RecedingHorizonPlanner
+def test_camera_plan_is_the_receding_horizon_game_of_its_model(params):
+    """The planner's camera plan is the equilibrium of the camera model's game from the
+    learner's state (the human's process against the learner's, the pan loss, the features of
+    the horizon's X), its path the most likely action's most likely successor at every step."""
+    from aioc_ros.online import LearnerConfig, camera_planner
+    from aioc_ros.tasks import camera
     H = 12
     cfg = LearnerConfig.from_dict({**params, 'horizon': H})
-    task = CameraTask(params)
+    task = cfg.make_task()
     rng = np.random.default_rng(3)
     history = rng.dirichlet(np.ones(14), 8)
     w = rng.normal(0, 0.5, len(task.feature_names))
     state = task.state(None, [7.2, 60.0])           # 7 deg, 1 deg per frame
     assert state == 37 * 5 + 3
-    game = task.game(None, state, history, H)
-    res = solve_game(*game, w, tol=cfg.plan_tol)
-    out = task.plan_output(res.learner_policy, res.learner_marginals, state)
-    from aioc_ros.tasks import camera
     x = camera.forecast_window_mean(history, int(task.parameters['game_state_window']), H)
-    ref = RecedingHorizonPlanner(cfg).plan(0.0, state, x, w)
-    np.testing.assert_array_equal(out.states, ref.states)
-    np.testing.assert_allclose(out.positions[:, 0], ref.pan_deg)
-    np.testing.assert_allclose(out.extras['velocity_deg_s'], ref.velocity_deg_s)
-    np.testing.assert_allclose(out.expected_positions[:, 0], ref.expected_pan_deg, atol=1e-9)
+    plan = camera_planner(cfg).plan(None, state, w, x, 2.0)
+    learner = camera.camera_process(H, state, **task.learner_options)
+    ref = solve_game(camera.camera_process(H, state, **camera.HUMAN_OPTIONS), learner,
+                     camera.camera_loss(), camera.camera_features(x), w, tol=cfg.plan_tol)
+    likely = np.argmax(learner.probabilities, axis=-1)
+    states = [state]
+    for t in range(H - 1):
+        a = int(np.argmax(ref.learner_policy[t, states[-1]]))
+        states.append(int(learner.successors[a, states[-1], likely[a, states[-1]]]))
+    out = plan.output
+    np.testing.assert_array_equal(out.states, states)
+    np.testing.assert_array_equal(out.positions[:, 0], camera.state_pan_deg(np.array(states)))
+    np.testing.assert_array_equal(out.extras['velocity_deg_s'],
+                                  camera.state_velocity(np.array(states)) * cfg.frame_rate)
+    np.testing.assert_array_equal(out.expected_positions[:, 0],
+                                  camera.expected_pan(ref.learner_marginals))
+    assert plan.value == ref.value and plan.stamp == 2.0 and plan.state == state
     assert out.next_waypoint.shape == (1,)
+    # X held: one X (14,) stands for the horizon's.
+    held = camera_planner(cfg).plan(None, state, w, history[-1], 2.0)
+    same = camera_planner(cfg).plan(None, state, w, np.repeat(history[-1:], H, 0), 2.0)
+    np.testing.assert_array_equal(held.states, same.states)
 
 
 def test_mode_rollout_follows_the_most_likely_action_and_successor():
@@ -170,3 +186,91 @@ def test_a_sequence_persists_through_npz_without_knowing_the_task(tmp_path, name
     a, b = task.demonstration(seq), task.demonstration(back)
     np.testing.assert_array_equal(a.feature_counts, b.feature_counts)
     np.testing.assert_array_equal(a.learner.mask, b.learner.mask)
+
+
+# -- what a task declares beyond its game: validated settings, horizon context, body ----------
+
+def test_validated_settings_are_the_ones_the_node_chooses():
+    from aioc_ros.online import LearnerConfig, TaskLearnerConfig
+    from aioc_ros.online.config import SELECTABLE, UNSELECTED
+    cam = {v.name: v for v in CameraTask().validated_settings}
+    assert list(cam) == list(SELECTABLE) and {v.key for v in cam.values()} == set(UNSELECTED)
+    c = LearnerConfig()
+    assert c.candidates('game_state_window') == cam['game_state_window'].candidates
+    assert c.candidates('lp_bound') == cam['lp_bound'].candidates
+    assert c.candidates('game_forecast') == cam['game_forecast'].candidates
+    assert c.resolve({}) == {v.key: v.initial() for v in cam.values()}
+    # Only the box is ordered (ties go to the smaller box); windows and forecasts go by loss.
+    assert [v.name for v in cam.values() if v.ordered] == ['lp_bound']
+    (bound,) = NavigationTask().validated_settings
+    assert bound.name == 'lp_bound' and bound.ordered
+    assert TaskLearnerConfig().bound_candidates() == bound.candidates
+    # Navigation's unselected bound is its grid's middle, whatever grid the node is given.
+    assert bound.initial() == 10.0 and bound.initial((0.3, 1.0, 3.0)) == 1.0
+
+
+def test_camera_horizon_context_is_the_forecast_through_the_window():
+    from aioc_ros.tasks.camera.forecast import fit_forecast, hold_forecast
+    from aioc_ros.tasks.camera.task import game_state_ahead
+    rng = np.random.default_rng(5)
+    games = [rng.dirichlet(np.ones(14), 90) for _ in range(3)]
+    task = CameraTask()
+    for forecast in (hold_forecast(12), fit_forecast(games, 12, 1e-2)):
+        for K in (1, 8, 60):
+            model = {'game_state_window': K, 'forecast': forecast}
+            need = task.context_frames(model)
+            assert need == max(K, forecast.history_frames)
+            hist = games[0][:70][-need:]
+            x = task.horizon_context(None, hist, 12, model)
+            assert x.shape == (12, 14)
+            np.testing.assert_array_equal(x, game_state_ahead(hist, K, forecast))
+    # Held X through X_t's window is the latest X, as the paper plans.
+    x = task.horizon_context(None, games[1][:5], 12,
+                             {'game_state_window': 1, 'forecast': hold_forecast(12)})
+    np.testing.assert_array_equal(x, np.repeat(games[1][4][None], 12, 0))
+    nav = NavigationTask()
+    assert nav.context_frames({}) == 0 and nav.horizon_context(None, None, 5, {}) is None
+
+
+def test_camera_body_is_its_tracker_and_keeps_its_state_across_new_parameters():
+    from aioc_ros.tasks import camera
+    from aioc_ros.tasks.camera.tracker import CameraTracker
+    task = CameraTask({'pan_min': -10, 'pan_max': 10, 'frame_rate': 30.0,
+                       'model_min_transitions': 4})
+    body = task.body()
+    assert isinstance(body, CameraTracker)
+    assert body.pan_limits == (-10, 10) and body.frame_rate == 30.0
+    body.reset(1.0, 25.0)                     # beyond the learner's limits: clipped to them
+    assert body.current(1.0) == camera.state_index(10, 0)
+    again = CameraTask({'pan_min': -20, 'pan_max': 20}).body(body)
+    assert again is body and again.pan_limits == (-20, 20) and again.frame_rate == 60.0
+    assert again.current(1.0) == camera.state_index(10, 0)      # its reset is kept
+    assert NavigationTask().body() is None
+
+
+def test_camera_context_model_is_the_learners_forecast():
+    """The camera task's context model on the learning set is the forecast the node's learner
+    fitted with the same settings (it sums Gram matrices across updates: equal to rounding)."""
+    from aioc_ros.online import LearnerConfig, OnlineAIOC
+    from aioc_ros.tasks.base import DemonstrationSequence
+    rng = np.random.default_rng(2)
+    seqs = [CameraSequence(rng.dirichlet(np.ones(14), 80), np.clip(np.cumsum(
+        rng.normal(0, 1, 80)), -30, 30), name=f's{k}') for k in range(4)]
+    on = OnlineAIOC(LearnerConfig(learn=False, horizon=12))
+    w = np.zeros(len(CameraTask.feature_names))
+    for settings in ({'game_state_window': 10, 'lp_bound': 3.0, 'forecast': 'ridge',
+                      'forecast_ridge': 1e-2, 'forecast_lags': [1, 2, 4], 'forecast_advect': 8,
+                      'selected_at': 3},
+                     {'game_state_window': 30, 'lp_bound': 3.0, 'forecast': 'hold',
+                      'selected_at': 3}):
+        on.learner.set_state(w, w, 1, seqs, settings=settings)
+        protocol = [DemonstrationSequence(s.name, np.arange(len(s)) / 60.0, s.pan_deg[:, None],
+                                          s.game_state) for s in seqs]
+        model = CameraTask().context_model(protocol, settings, 12)
+        w_, K, forecast = on.learner.current_model()
+        assert model['game_state_window'] == K == settings['game_state_window']
+        assert model['forecast'].kind == forecast.kind == settings['forecast']
+        hist = seqs[0].game_state[:70]
+        np.testing.assert_allclose(model['forecast'].predict(hist), forecast.predict(hist),
+                                   rtol=1e-9, atol=1e-12)
+        assert CameraTask().context_frames(model) == max(K, forecast.history_frames)

@@ -14,11 +14,10 @@ from ..tasks.camera.sequences import PAN_MAX_DEG, PAN_MIN_DEG
 from .config import SELECTABLE, LearnerConfig
 from .demonstrations import DemonstrationSet
 from .learner import OnlineLearner
-from .planner import Plan, RecedingHorizonPlanner, game_state_ahead
+from .planner import Plan, camera_planner
 from .rejections import Rejections
 from .persistence import JournaledLearning, selection_status
 from .store import Model, StateStore
-from .tracker import CameraTracker
 from .update_process import checkpoint_file
 
 
@@ -46,8 +45,11 @@ class OnlineAIOC(JournaledLearning):
         self._lock = threading.RLock()
         self.demonstrations = DemonstrationSet(config, self.rejections)
         self.learner = OnlineLearner(config, seed)
-        self.tracker = CameraTracker(config)
-        self.planner = RecedingHorizonPlanner(config)
+        # The camera task holds what only the camera has: its context over the horizon (the
+        # forecast of X through the window) and its body state (the tracker).
+        self.task = config.make_task()
+        self.tracker = self.task.body()
+        self.planner = camera_planner(config)
         self._init_persistence(state_file)
         self.learner.fit_checkpoint = checkpoint_file(state_file) if state_file else None
         self.last_plan: Optional[Plan] = None
@@ -85,9 +87,10 @@ class OnlineAIOC(JournaledLearning):
         with self._lock:
             self.config = config
             self.demonstrations.config = config
-            self.tracker.config = config
+            self.task = config.make_task()
+            self.tracker = self.task.body(self.tracker)
             self.learner.reconfigure(config)
-            self.planner = RecedingHorizonPlanner(config, self._observed_slip(config))
+            self.planner = camera_planner(config, self._observed_slip(config))
 
     def _observed_slip(self, config: LearnerConfig) -> Optional[float]:
         return self.tracker.slip_estimate() if config.learner_model == 'observed' else None
@@ -149,7 +152,7 @@ class OnlineAIOC(JournaledLearning):
             after = self.tracker.slip_estimate()
             if c.learner_model == 'observed' and after is not None and (
                     before is None or abs(after - before) > 0.02):
-                self.planner = RecedingHorizonPlanner(c, after)
+                self.planner = camera_planner(c, after)
         return True
 
     # control (ticks)
@@ -185,7 +188,9 @@ class OnlineAIOC(JournaledLearning):
         # w, the window its features were fitted with and the forecast, as one triple: a
         # selection changes them together.
         w, window, forecast = self.learner.current_model()
-        frames = max(window, forecast.history_frames)
+        model = {'game_state_window': window, 'forecast': forecast}
+        task = self.task
+        frames = task.context_frames(model)
         with self._lock:
             d = self.demonstrations
             if d.ticks:
@@ -204,11 +209,11 @@ class OnlineAIOC(JournaledLearning):
                 stamp = d.latest_game_stamp
             # The predictor: the learned forecast of X over the horizon (or X held), seen
             # through the window.
-            x = game_state_ahead(history, window, forecast)
+            x = task.horizon_context(None, history, c.horizon, model)
             state = self.tracker.current(stamp)
             planner = self.planner
         try:
-            plan = planner.plan(stamp, state, x, w)
+            plan = planner.plan(None, state, w, x, stamp)
             fresh = True
         except Exception:          # keep the last good policy; the failure is counted
             self.solver_failures += 1
@@ -222,14 +227,15 @@ class OnlineAIOC(JournaledLearning):
                     # Its sequence ended while it waited or solved: it answers its own frame,
                     # and the next sequence's ticks plan from that sequence's reset.
                     self.superseded_plans += 1
-                self.tracker.plan = plan
+                self.tracker.follow(plan)
                 self.last_plan = plan
                 self.plans += 1
                 self._solve_times.append(plan.solve_time)
         k = 1 if fresh else int(np.clip(round((stamp - plan.stamp) * c.frame_rate) + 1, 1,
                                         plan.states.size - 1))
-        return Command(stamp, float(plan.pan_deg[k]), float(plan.velocity_deg_s[k]), plan, fresh,
-                       recv)
+        out = plan.output
+        return Command(stamp, float(out.positions[k, 0]), float(out.extras['velocity_deg_s'][k]),
+                       plan, fresh, recv)
 
     def _settings_status(self) -> dict:
         """The settings in force (and whether fixed or chosen), and the last selection's
@@ -264,7 +270,7 @@ class OnlineAIOC(JournaledLearning):
                 'ticks_dropped': self.demonstrations.ticks_dropped,
                 **self._learning_status(),
                 **self._settings_status(),
-                'learner_slip': self.planner.learner_options['slip'],
+                'learner_slip': self.planner.task.learner_options['slip'],
                 'observed_transitions': self.tracker.executed + self.tracker.slipped,
                 **self._input_status(),
             }

@@ -8,6 +8,12 @@ Inputs, each returning False when dropped (the reason is counted in ``rejections
 before any, the latest demonstration frame's pose stands in). Learning and persistence are
 :class:`~aioc_ros.online.persistence.JournaledLearning`'s (the camera's guarantees);
 :meth:`control` plans from the learner's state with the current w.
+
+What the task declares beyond its game is used as declared: the plan's context over the
+horizon is ``task.horizon_context`` of the recent frames' context (the newest
+``task.context_frames`` of them, whatever sequence they came in), and a task with a body
+(``task.body()`` not None) has its state from the body, which sees the learner's poses and
+follows each plan.
 """
 from __future__ import annotations
 
@@ -24,7 +30,7 @@ from .rejections import Rejections
 from .task_config import TaskLearnerConfig
 from .task_demonstrations import TaskDemonstrationSet
 from .task_learner import TaskLearner
-from .task_planner import TaskPlan, TaskPlanner
+from .planner import Plan, RecedingHorizonPlanner
 
 
 @dataclass(frozen=True)
@@ -56,10 +62,13 @@ class OnlineTaskAIOC(JournaledLearning):
         self._lock = threading.RLock()
         self.demonstrations = TaskDemonstrationSet(self.task, config, self.rejections)
         self.learner = TaskLearner(self.task, config, seed)
-        self.planner = TaskPlanner(self.task, config.horizon, config.plan_tol)
+        self.planner = RecedingHorizonPlanner(self.task, config.horizon, config.plan_tol)
         self._pose: Optional[tuple] = None      # (observation, recv) of the learner's pose
+        self.body = self.task.body()
+        # The accepted frames' context, newest last (what horizon_context sees).
+        self._contexts: deque = deque(maxlen=max(1, int(config.max_frames)))
         self._init_persistence(state_file, self.task)
-        self.last_plan: Optional[TaskPlan] = None
+        self.last_plan: Optional[Plan] = None
         self._last_key: Optional[tuple] = None
         self.solver_failures = 0
         self.plans = 0
@@ -93,12 +102,13 @@ class OnlineTaskAIOC(JournaledLearning):
                     for s in self.learner.sequences]
                 self.demonstrations.task = task
                 self.task = task
+                self.body = task.body(self.body)
                 if self.journal is not None:
                     self.journal.task = task
             self.config = config
             self.demonstrations.config = config
             self.learner.reconfigure(config, task)
-            self.planner = TaskPlanner(task, config.horizon, config.plan_tol)
+            self.planner = RecedingHorizonPlanner(task, config.horizon, config.plan_tol)
             self._last_key = None
 
     # inputs (each returns False when the input was dropped; reasons are counted)
@@ -115,8 +125,11 @@ class OnlineTaskAIOC(JournaledLearning):
         a task whose frames need context gets it here); ``arrival``: its receipt by the
         middleware (the order markers are placed in)."""
         with self._lock:
-            return self.demonstrations.add_frame(stamp, observation, recv, context,
-                                                 arrival) is not None
+            ok = self.demonstrations.add_frame(stamp, observation, recv, context,
+                                               arrival) is not None
+            if ok and context is not None:
+                self._contexts.append(np.asarray(context, dtype=float))
+            return ok
 
     def on_marker(self, text: str, recv: float, arrival: Optional[float] = None) -> bool:
         """A begin/end marker handed over at ``recv``; ``arrival``: its receipt by the
@@ -144,6 +157,8 @@ class OnlineTaskAIOC(JournaledLearning):
                     self.rejections.add('learner_pose', e.reason)
                     return False
             self._pose = (obs.copy(), float(recv))
+            if self.body is not None:
+                self.body.observe(float(recv), obs.copy())
         return True
 
     # control (timer)
@@ -151,8 +166,10 @@ class OnlineTaskAIOC(JournaledLearning):
         """The plan from where the learner is, or None without a fresh state or a complete
         setting. ``now`` is on the clock of the inputs' ``recv``. Solved outside the lock."""
         c = self.config
-        w = self.learner.current_weights()
+        w, model = self.learner.current_model()
         with self._lock:
+            # (with the settings validation chose for it: the task that was fitted)
+            task = self.learner.task_in_force()
             setting = self.demonstrations.setting
             if self._pose is not None:
                 obs, recv = self._pose
@@ -164,17 +181,28 @@ class OnlineTaskAIOC(JournaledLearning):
             if now - recv > c.stale_s:
                 return None
             try:
-                state = self.task.state(setting, obs)
+                state = (self.task.state(setting, obs) if self.body is None
+                         else self.body.current(stamp))
             except (TaskInputError, AttributeError, TypeError):   # no setting to place it in
                 return None
-            key = (self.demonstrations.setting_changes, id(self.task), int(state), w.tobytes())
+            need = task.context_frames(model)
+            history = np.stack(list(self._contexts)[-need:]) if need and self._contexts \
+                else None
+            try:
+                context = task.horizon_context(setting, history, c.horizon, model)
+            except TaskInputError:
+                return None
+            key = (self.demonstrations.setting_changes, id(task), int(state), w.tobytes(),
+                   None if context is None else np.asarray(context).tobytes())
+            if self.planner.task is not task:
+                self.planner = RecedingHorizonPlanner(task, c.horizon, c.plan_tol)
             planner, last = self.planner, self.last_plan
             if key == self._last_key and last is not None:
                 self.plans_reused += 1
                 return TaskCommand(stamp, last.output, setting, True, last.solve_time,
                                    last.gap, last.iterations)
         try:
-            plan = planner.plan(setting, state, w)
+            plan = planner.plan(setting, state, w, context, stamp)
         except TaskInputError:       # the setting is incomplete (no goal yet): nothing to plan
             return None
         except Exception:            # keep the last good plan of this setting; counted
@@ -185,6 +213,8 @@ class OnlineTaskAIOC(JournaledLearning):
                                last.iterations)
         with self._lock:
             self.last_plan, self._last_key = plan, key
+            if self.body is not None:
+                self.body.follow(plan)
             self.plans += 1
             self._solve_times.append(plan.solve_time)
         return TaskCommand(stamp, plan.output, setting, True, plan.solve_time, plan.gap,
@@ -206,6 +236,7 @@ class OnlineTaskAIOC(JournaledLearning):
                 'settings/lp_bound': self.learner.in_force()['lp_bound'],
                 'settings/lp_bound/source': 'fixed' if c.fixed_bound() is not None
                 else ('chosen' if 'lp_bound' in sel else 'not yet chosen'),
+                **self._offered_status(),
                 'selection/demonstrations': int(sel.get('selected_at', 0)),
                 **self._input_status(),
             }
@@ -213,6 +244,22 @@ class OnlineTaskAIOC(JournaledLearning):
                 out.update(selection_status(v, f'forward: fit on {v["n_train"]}, '
                                                f'{v["n_validation"]} scored'))
             return out
+
+    def _offered_status(self) -> dict:
+        """The task's validated settings besides the box: in force, and fixed or chosen."""
+        out = {}
+        force = self.learner.in_force()
+        for v in getattr(self.task, 'validated_settings', ()):
+            if v.name == 'lp_bound':
+                continue
+            if v.name in self.config.task_parameters:
+                out[f'settings/{v.key}'] = self.config.task_parameters[v.name]
+                out[f'settings/{v.key}/source'] = 'fixed'
+            else:
+                out[f'settings/{v.key}'] = force[v.key]
+                out[f'settings/{v.key}/source'] = ('chosen' if v.key in self.learner.settings
+                                                   else 'not yet chosen')
+        return out
 
 
 def _carry(old: Task, new: Task, setting: Any) -> Any:

@@ -8,6 +8,11 @@ camera's state with X held over the horizon (test/test_tasks_protocol.py checks 
 
 Frames: observation ``[pan_deg]`` of ``/operator/joint_states``, context X_t (14,) of the latest
 ``/game/state``. No setting (``setting_inputs == ()``).
+
+What only the camera has, behind the protocol: validation chooses its game-state window K, its
+forecast of X and the box bound (:data:`CAMERA_SETTINGS`); its context over the horizon is the
+forecast of X through the window (:meth:`CameraTask.horizon_context`); its body state is the
+:class:`~aioc_ros.tasks.camera.tracker.CameraTracker` (:meth:`CameraTask.body`).
 """
 from __future__ import annotations
 
@@ -16,18 +21,43 @@ from typing import Any, Mapping, Optional
 
 import numpy as np
 
+from dataclasses import replace
+
 from ...core import DecisionProcess, Demonstration, Features, StateLoss
+from .forecast import LAGS, GameForecast, fit_forecast, hold_forecast
 from .sequences import N_GAME_FEATURES, PAN_MAX_DEG, PAN_MIN_DEG, CameraSequence
 from . import model as camera
-from ..base import (DemonstrationFrame, DemonstrationSequence, Game, PlanOutput, TaskInputError,
-                   mode_rollout, resolve_parameters)
+from .tracker import CameraTracker
+from ..base import (LP_BOUND, DemonstrationFrame, DemonstrationSequence, Game, PlanOutput,
+                    TaskInputError, ValidatedSetting, mode_rollout, resolve_parameters)
 
 # The learner camera's parameters, named as the node's (config/learner.yaml). The window
 # defaults to X_t (the paper's features): the node chooses it by validation and passes it in;
 # 60 was the old node default, chosen on the bundled simulator.
 CAMERA_DEFAULTS = dict(max_speed=2, max_accel=0, slip=0.0, pan_min=-30, pan_max=30,
                        game_state_window=1, start_at_operator=True, frame_rate=60.0,
-                       pan_tolerance_deg=0.5)
+                       pan_tolerance_deg=0.5, model_min_transitions=120, horizon=30,
+                       game_forecast='hold')
+
+# What validation chooses for the camera, in the order the node lists them. Windows: X_t, 1/6,
+# 1/2, 1 and 2 s at 60 Hz; forecasts: X held (the paper's predictor) or the ridge regression of
+# forecast.py; bounds: half-decades. Until the first choice: the paper's features X_t, its
+# predictor and the box the one-LP fit always had.
+CAMERA_SETTINGS = (
+    ValidatedSetting('game_state_window', 'game_state_window', (1, 10, 30, 60, 120), 1),
+    replace(LP_BOUND, unselected=10.0),
+    ValidatedSetting('game_forecast', 'forecast', ('hold', 'ridge'), 'hold'),
+)
+
+
+def game_state_ahead(history: np.ndarray, window: int, forecast: GameForecast) -> np.ndarray:
+    """What the plan's features see over the horizon (H, 14): the forecast raw X (row 0 the
+    latest) through the causal window of ``window`` frames over the known past and the
+    forecast. ``history``: the sequence's X up to now, oldest first (at least the last
+    ``max(window, forecast.history_frames)`` frames when it has them)."""
+    hist = np.asarray(history, dtype=float)
+    return camera.forecast_window_mean(hist[-int(window):], int(window), forecast.horizon,
+                                       forecast.predict(hist))
 
 
 class CameraTask:
@@ -36,6 +66,7 @@ class CameraTask:
     name = 'camera'
     feature_names = tuple(camera.FEATURE_NAMES)
     setting_inputs = ()
+    validated_settings = CAMERA_SETTINGS
 
     def __init__(self, parameters: Optional[Mapping[str, Any]] = None):
         p = resolve_parameters(self.name, CAMERA_DEFAULTS, parameters)
@@ -48,7 +79,11 @@ class CameraTask:
         camera.camera_dynamics(**self.learner_options)
         if int(p['game_state_window']) < 1 or not float(p['frame_rate']) > 0:
             raise ValueError('camera task: game_state_window >= 1 and frame_rate > 0')
+        if int(p['horizon']) < 2 or p['game_forecast'] not in ('hold', 'ridge'):
+            raise ValueError("camera task: horizon >= 2 frames, game_forecast 'hold' or "
+                             "'ridge'")
         self._processes: dict = {}
+        self._loss = camera.camera_loss()
 
     # processes, features, loss
     def _cached(self, horizon: int, options: Mapping[str, Any]) -> DecisionProcess:
@@ -71,7 +106,9 @@ class CameraTask:
         return camera.camera_features(X)
 
     def loss(self) -> StateLoss:
-        return camera.camera_loss()
+        # One object per task: the solver keeps what it derives from a loss with the object
+        # (a fresh one per plan made each plan 0.4 ms slower, benchmarks/bench_speed.py).
+        return self._loss
 
     # inputs
     def update_setting(self, setting: Any, name: str, value: Any) -> Any:
@@ -134,12 +171,14 @@ class CameraTask:
     # planning
     def game(self, setting: Any, state: int, context: Optional[np.ndarray],
              horizon: int) -> Game:
-        """X is forecast by holding the latest one over the horizon, seen through the window
-        (:func:`camera.forecast_window_mean`); ``context`` is the recent X, oldest first."""
+        """From the learner camera's ``state`` over ``horizon`` frames; ``context``: X over the
+        horizon (horizon, 14), :meth:`horizon_context`'s, or one X (14,) held over it."""
         if context is None or np.asarray(context).size == 0:
-            raise TaskInputError('no_game_state', 'planning needs the recent game state')
-        X = camera.forecast_window_mean(np.atleast_2d(np.asarray(context, float)),
-                                        int(self.parameters['game_state_window']), horizon)
+            raise TaskInputError('no_game_state', 'planning needs the game state')
+        horizon = int(horizon) or int(self.parameters['horizon'])
+        X = np.asarray(context, float)
+        if X.ndim == 1:
+            X = np.repeat(X[None], horizon, 0)
         return Game(self.demonstrator_process(None, state, horizon),
                     self.learner_process(None, state, horizon), self.loss(),
                     self.features(None, X, horizon))
@@ -152,3 +191,56 @@ class CameraTask:
         return PlanOutput(states, camera.state_pan_deg(states)[:, None],
                           camera.expected_pan(marginals)[:, None], np.asarray(marginals),
                           np.asarray(policy), {'velocity_deg_s': velocity})
+
+    # context over the horizon, body
+    def context_model(self, sequences, settings: Mapping[str, Any],
+                      horizon: int) -> dict:
+        """The window in force and the forecast of X the settings call for, fitted on the
+        sequences' X (those longer than the horizon): the ridge forecast with the chosen
+        structure and penalty, else X held. (The node's learner sums the ridge's Gram matrices
+        across updates instead: the same model to rounding. With 'ridge' fixed and no choice
+        yet it validates a penalty itself; here X is held until one is chosen.)"""
+        K = int(settings.get('game_state_window', self.parameters['game_state_window']))
+        horizon = int(horizon) or int(self.parameters['horizon'])
+        games = [np.asarray(s.context, float) for s in sequences if len(s) >= horizon]
+        kind = settings.get('forecast', self.parameters['game_forecast'])
+        if kind != 'ridge' or 'forecast_ridge' not in settings or not games:
+            return {'game_state_window': K, 'forecast': hold_forecast(horizon)}
+        forecast = fit_forecast(games, horizon, float(settings['forecast_ridge']),
+                                tuple(int(l) for l in settings.get('forecast_lags', LAGS)),
+                                int(settings.get('forecast_advect', 0)))
+        return {'game_state_window': K, 'forecast': forecast}
+
+    def _model(self, model: Mapping[str, Any], horizon: int) -> tuple:
+        """The window and the fitted forecast of ``model``; before any fit, this task's
+        window and X held."""
+        K = int(model.get('game_state_window', self.parameters['game_state_window']))
+        forecast = model.get('forecast')
+        if not isinstance(forecast, GameForecast):
+            forecast = hold_forecast(int(horizon) or int(self.parameters['horizon']))
+        return K, forecast
+
+    def context_frames(self, model: Mapping[str, Any]) -> int:
+        """The window's frames or the forecast's history, the longer."""
+        K, forecast = self._model(model, 0)
+        return max(K, forecast.history_frames)
+
+    def horizon_context(self, setting: Any, history: Optional[np.ndarray], horizon: int,
+                        model: Mapping[str, Any]) -> Optional[np.ndarray]:
+        """(horizon, 14): the forecast of X (``model['forecast']``) seen through the window
+        ``model['game_state_window']`` over the known past (:func:`game_state_ahead`)."""
+        if history is None or np.asarray(history).size == 0:
+            raise TaskInputError('no_game_state', 'planning needs the recent game state')
+        # (the forecast's own horizon: a plan of another one is refused by its planner)
+        K, forecast = self._model(model, horizon)
+        return game_state_ahead(np.atleast_2d(np.asarray(history, float)), K, forecast)
+
+    def body(self, previous: Any = None) -> CameraTracker:
+        """The tracker of the learner camera with this task's pan limits and frame rate; a
+        ``previous`` tracker keeps its resets, readings and counts under them."""
+        p = self.parameters
+        tracker = previous if isinstance(previous, CameraTracker) else CameraTracker()
+        tracker.pan_limits = self.learner_options['pan_limits']
+        tracker.frame_rate = float(p['frame_rate'])
+        tracker.min_transitions = int(p['model_min_transitions'])
+        return tracker
