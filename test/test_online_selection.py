@@ -196,7 +196,7 @@ def test_chosen_settings_survive_a_restart(tmp_path):
     assert again.learner.in_force() == on.learner.in_force()
     assert again.learner.forecast.kind == on.learner.forecast.kind
     if on.learner.forecast.kind == 'ridge':
-        np.testing.assert_allclose(again.learner.forecast.coef, on.learner.forecast.coef)
+        np.testing.assert_array_equal(again.learner.forecast.coef, on.learner.forecast.coef)
     np.testing.assert_array_equal(again.learner.current_weights(), on.learner.current_weights())
     assert not again.learner.selection_due()         # chosen at 3, next at 6
     # Another candidate grid: the next update chooses again.

@@ -14,7 +14,7 @@ from ..tasks.camera.sequences import CameraSequence
 from ..tasks import camera
 from .config import LearnerConfig
 from .demonstrations import node_demonstration
-from ..tasks.camera.forecast import LAGS, ForecastGrams, GameForecast, hold_forecast
+from ..tasks.camera.forecast import LAGS, ForecastGrams, GameForecast, GramSums, hold_forecast
 from .schedule import ScheduledLearning
 from .selection import fit_forecast_validated, select_job
 from .update_process import NODE_PRICE_LIMIT, UpdateAbandoned, UpdateProcessClient, fit_lp_job
@@ -96,6 +96,10 @@ class OnlineLearner(ScheduledLearning, UpdateProcessClient):
         self._lock = threading.Lock()      # guards weights for readers on other threads
         self._init_update_process()
         self.forecast: GameForecast = hold_forecast(config.horizon)
+        # The ridge forecast's sums behind ``forecast`` (None: hold, or a member without a
+        # journal entry), saved with the model so that a restart need not sum the set again.
+        self.forecast_sums: Optional[GramSums] = None
+        self._forecast_grams: Optional[ForecastGrams] = None
         # Where the one-LP fits save their progress (update_process.FitCheckpoint; the
         # facade puts it next to the model file): a fit cut short by a kill resumes there.
         self.fit_checkpoint: Optional[str] = None
@@ -121,7 +125,13 @@ class OnlineLearner(ScheduledLearning, UpdateProcessClient):
     def set_state(self, weights: np.ndarray, accumulator: np.ndarray, updates: int,
                   sequences: Sequence[CameraSequence], *,
                   entry_ids: Optional[Sequence[Optional[int]]] = None,
-                  settings: Optional[dict] = None) -> None:
+                  settings: Optional[dict] = None,
+                  forecast_grams: Optional[ForecastGrams] = None) -> None:
+        """``forecast_grams``: the ridge forecast's sums as saved with the model (restored
+        over these sequences and those that left since), used when the settings call for
+        their structure; otherwise the forecast is summed afresh."""
+        if forecast_grams is not None:
+            self._forecast_grams = forecast_grams
         self.sequences = list(sequences)
         self.entry_ids = list(entry_ids) if entry_ids is not None else [None] * len(sequences)
         self._demos = [None] * len(self.sequences)
@@ -148,7 +158,9 @@ class OnlineLearner(ScheduledLearning, UpdateProcessClient):
         """The forecast the settings call for, fitted on every demonstration."""
         c = self.config
         H = c.horizon
-        games = [s.game_state for s in self.sequences if len(s) >= H]
+        members = [(s.game_state, e) for s, e in zip(self.sequences, self.entry_ids)
+                   if len(s) >= H]
+        games = [X for X, _ in members]
         if c.resolve(settings)['forecast'] != 'ridge' or not games:
             return hold_forecast(H)
         ridge = settings.get('forecast_ridge')
@@ -164,13 +176,14 @@ class OnlineLearner(ScheduledLearning, UpdateProcessClient):
         # Summed Gram matrices kept between updates: a refit costs the sequences that joined
         # and left, not the whole set (a full refit grew the update with the set).
         key = (int(H), tuple(int(l) for l in lags), int(advect))
-        if getattr(self, '_forecast_grams', None) is None or self._forecast_grams.key != key:
+        if self._forecast_grams is None or self._forecast_grams.key != key:
             self._forecast_grams = ForecastGrams(H, lags, int(advect))
-        return self._forecast_grams.fit(games, ridge)
+        return self._forecast_grams.fit(games, ridge, [e for _, e in members])
 
     def _install(self, settings: dict, weights: Optional[np.ndarray] = None) -> None:
         """New settings (and the w fitted with them) in force together."""
         forecast = self._forecast_for(settings)
+        sums = self._forecast_grams.sums() if forecast.kind == 'ridge' else None
         window = self.config.resolve(settings)['game_state_window']
         with self._lock:
             if window != self.config.resolve(self.settings)['game_state_window']:
@@ -178,6 +191,7 @@ class OnlineLearner(ScheduledLearning, UpdateProcessClient):
                 self._sets = [None] * len(self.sequences)
             self.settings = settings
             self.forecast = forecast
+            self.forecast_sums = sums
             if weights is not None:
                 self.weights = np.asarray(weights, float).copy()
 

@@ -3,11 +3,15 @@
 reloads both and relearns what the model had not learned.
 
 Guarantees: every accepted demonstration is journaled durably before any update uses
-it; the model file (w, accumulator, updates, the journal entries learned, the settings, and
-for a task its name) is rewritten atomically after each update; on start the journal is
-reloaded, the newest ``max_demonstrations`` form the learning set, what the model had not
-learned is relearned (:meth:`JournaledLearning.relearn`), and entries that do not load are set
-aside and counted. A model file or journal of another task is refused (ForeignModel,
+it; the model file (w, accumulator, updates, the journal entries learned, the settings, for a
+task its name, and for the camera the ridge forecast's sums with their members' entry ids) is
+rewritten atomically after each update; on start the journal is reloaded, the newest
+``max_demonstrations`` form the learning set, what the model had not learned is relearned
+(:meth:`JournaledLearning.relearn`), and entries that do not load are set aside and counted.
+The forecast sums are restored, not recomputed (a start-up that does not grow with the
+learning set, and forecasts equal to the bit to those before the restart); members that left
+the learning set since the save are read back from the journal to be subtracted, and sums that
+cannot be restored (a file without them, a member gone) are summed afresh. A model file or journal of another task is refused (ForeignModel,
 ForeignJournal) and left as it is.
 """
 from __future__ import annotations
@@ -21,6 +25,7 @@ from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
+from ..tasks.camera.forecast import ForecastGrams
 from .journal import Journal, journal_folder
 from .learner import UpdateReport
 from .store import STATE_FORMAT, ForeignModel, Model, ModelStore, file_format, set_aside
@@ -119,12 +124,15 @@ class JournaledLearning:
                 set_aside_count += 1
                 self.load_messages.append(('error', f'journal entry set aside: {item}'))
         keep = entries[-self.config.max_demonstrations:]
+        grams = self._restored_forecast(keep) if status == 'loaded' else None
         if model is None:
             K = len(names)
             model = Model(np.zeros(K), np.zeros(K))
+        # (only a camera model file holds forecast sums: a task's learner never gets them)
+        extra = {} if grams is None else {'forecast_grams': grams}
         self.learner.set_state(model.weights, model.accumulator, model.updates,
                                [e.sequence for e in keep], entry_ids=[e.id for e in keep],
-                               settings=model.settings)
+                               settings=model.settings, **extra)
         self.learner.dropped = self.journal.entries - len(keep)
         self.learned_through = model.learned_through
         self.relearn_pending = sum(1 for e in keep if e.id > model.learned_through)
@@ -135,6 +143,27 @@ class JournaledLearning:
         if status == 'corrupt':
             detail = f'{self.load_messages[0][1]}; {detail}'
         self.persistence = {'status': status, 'detail': detail}
+
+    def _restored_forecast(self, keep) -> Optional[ForecastGrams]:
+        """The forecast sums saved with the model over their members: the loaded learning
+        set's sequences, and (read from the journal) those that left it since the save; None
+        when the file has none or they cannot be restored (then they are summed afresh)."""
+        try:
+            sums = self.store.load_forecast_sums()
+            if sums is None:
+                return None
+            by_id = {e.id: e.sequence for e in keep}
+            games = []
+            for label in sums.labels:
+                seq = by_id.get(label)
+                if seq is None:          # left the learning set after the save
+                    seq = self.journal.read(int(label)).sequence
+                games.append(seq.game_state)
+            return ForecastGrams.restored(sums, games)
+        except ValueError as e:
+            self.load_messages.append(('info', f'forecast sums not restored ({e}): summed '
+                                               f'over the learning set'))
+            return None
 
     def _journal_summary(self) -> str:
         n = self.journal_counts
@@ -247,7 +276,7 @@ class JournaledLearning:
             self.store.save(Model(self.learner.current_weights(), self.learner.accumulator,
                                   self.learner.updates, self.learned_through,
                                   self.learner.settings), self.learner.feature_names,
-                            self.model_task)
+                            self.model_task, getattr(self.learner, 'forecast_sums', None))
         except OSError as e:
             self._disk_failed('model save', e)
             self.save_pending = True

@@ -1,6 +1,7 @@
 """The learner's model (w, AdaGrad accumulator, update count, the journal entries it has
-learned, settings) in one small .npz written atomically; and the reader of the old single-file
-state (``aioc_ros.online/1``), kept to migrate it into the journal once."""
+learned, settings, and the camera's ridge forecast sums) in one .npz written atomically; and
+the reader of the old single-file state (``aioc_ros.online/1``), kept to migrate it into the
+journal once."""
 from __future__ import annotations
 
 import json
@@ -12,10 +13,16 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from ..tasks.camera.forecast import GramSums
 from ..tasks.camera.sequences import CameraSequence, N_GAME_FEATURES
 
 STATE_FORMAT = 'aioc_ros.online/1'      # the old single file: model and demonstration set
 MODEL_FORMAT = 'aioc_ros.model/1'
+# The ridge forecast's sums in a model file (optional: files without them load, and the
+# forecast is then summed over the learning set; a reader of MODEL_FORMAT that does not know
+# them reads the rest).
+SUMS_FORMAT = 'aioc_ros.forecast_sums/1'
+_SUMS = 'forecast_sums/'
 
 
 def fsync_folder(folder: str) -> None:
@@ -140,10 +147,19 @@ class ModelStore:
         return len(stale)
 
     def save(self, model: Model, feature_names: Sequence[str],
-             task: Optional[str] = None) -> None:
+             task: Optional[str] = None, forecast_sums: Optional[GramSums] = None) -> None:
         """``task``: the task's name, saved so that another task's learner refuses the file
-        (the camera node's files have none: 'camera')."""
+        (the camera node's files have none: 'camera'). ``forecast_sums``: the camera's ridge
+        forecast sums (:class:`~aioc_ros.tasks.camera.forecast.GramSums`; their members by
+        journal entry id), so that a restart restores them instead of summing the set."""
         extra = {} if task is None else {'task': np.asarray(str(task))}
+        if forecast_sums is not None:
+            f = forecast_sums
+            extra.update({_SUMS + k: v for k, v in dict(
+                format=np.asarray(SUMS_FORMAT), horizon=np.asarray(int(f.horizon)),
+                lags=np.asarray(f.lags, np.int64), advect=np.asarray(int(f.advect)),
+                G=np.asarray(f.G, float), ZY=np.asarray(f.ZY, float),
+                N=np.asarray(int(f.N)), labels=np.asarray(f.labels, np.int64)).items()})
         atomic_savez(self.path, format=np.asarray(MODEL_FORMAT), **extra,
                      feature_names=np.asarray(list(feature_names)),
                      weights=np.asarray(model.weights, float),
@@ -176,6 +192,29 @@ class ModelStore:
         if not isinstance(settings, dict):
             raise ValueError('settings: not a JSON object')
         return Model(w, acc, int(z['updates']), int(z['learned_through']), settings)
+
+    def load_forecast_sums(self) -> Optional[GramSums]:
+        """The ridge forecast sums saved with the model; None when the file has none (saved
+        by a version without them, or with the hold forecast in force). ValueError when they
+        do not read or are of another format (the caller sums afresh)."""
+        keys = ['format', 'horizon', 'lags', 'advect', 'G', 'ZY', 'N', 'labels']
+        try:
+            with np.load(self.path, allow_pickle=False) as z:
+                if _SUMS + 'format' not in z.files:
+                    return None
+        except Exception as e:
+            raise ValueError(f'{type(e).__name__}: {e}') from e
+        a = read_npz(self.path, [_SUMS + k for k in keys])
+        a = {k[len(_SUMS):]: v for k, v in a.items()}
+        if str(a['format']) != SUMS_FORMAT:
+            raise ValueError(f'format {str(a["format"])!r}, expected {SUMS_FORMAT!r}')
+        labels = np.asarray(a['labels'])
+        if labels.ndim != 1 or labels.dtype.kind not in 'iu':
+            raise ValueError('labels: not a list of entry ids')
+        return GramSums(int(a['horizon']), tuple(int(l) for l in np.ravel(a['lags'])),
+                        int(a['advect']), np.asarray(a['G'], float),
+                        np.asarray(a['ZY'], float), int(a['N']),
+                        tuple(int(l) for l in labels))
 
 
 def _check_features(names: np.ndarray, feature_names: Sequence[str]) -> None:

@@ -186,6 +186,26 @@ def fit_forecast(game_states: Sequence[np.ndarray], horizon: int, ridge: float,
     return _model(int(horizon), lags, int(advect), ridge, G, ZY, B.shape[0])
 
 
+@dataclass(frozen=True)
+class GramSums:
+    """What :class:`ForecastGrams` holds, to be saved with a model and restored
+    (:meth:`ForecastGrams.restored`): its structure, the summed ``G = Z'Z`` (H-1, q, q) and
+    ``ZY = Z'Y`` (H-1, q, n) over ``N`` frames, and one label per member sequence (e.g. its
+    journal entry id), in the order the sums hold them."""
+
+    horizon: int
+    lags: tuple
+    advect: int
+    G: np.ndarray
+    ZY: np.ndarray
+    N: int
+    labels: tuple
+
+    @property
+    def key(self) -> tuple:
+        return (int(self.horizon), tuple(int(l) for l in self.lags), int(self.advect))
+
+
 class ForecastGrams:
     """The ridge forecast's Gram matrices summed over a set of sequences that changes one
     sequence at a time (an online learner's): a fit costs one design per sequence that joins
@@ -193,12 +213,15 @@ class ForecastGrams:
 
     The fit differs from :func:`fit_forecast`'s on the same sequences by the rounding of the
     additions and subtractions only (float64 sums of positive terms: relative 1e-13 after
-    thousands of updates in the tests).
+    thousands of updates in the tests). The sums are a function of the order in which
+    sequences joined and left, so a restart restores them (:meth:`sums`,
+    :meth:`restored`) rather than summing the set afresh: its forecasts are then the ones
+    before it, to the bit.
     """
 
     def __init__(self, horizon: int, lags: Sequence[int] = LAGS, advect: int = 0):
         self.key = (int(horizon), tuple(int(l) for l in lags), int(advect))
-        self._members: dict = {}           # id(X) -> X (held, so the id stays its own)
+        self._members: dict = {}           # id(X) -> (X, label) (X held: the id stays its own)
         self._G = self._ZY = None
         self._N = 0
 
@@ -209,21 +232,27 @@ class ForecastGrams:
         return np.array(G), ZY, B.shape[0]
 
     def _apply(self, X: np.ndarray, sign: int) -> None:
+        # New arrays, not in-place sums: the arrays a :meth:`sums` handed out stay as they were.
         G, ZY, N = self._part(X)
         if self._G is None:
             self._G, self._ZY, self._N = G * sign, ZY * sign, N * sign
         else:
-            self._G += sign * G
-            self._ZY += sign * ZY
+            self._G = self._G + sign * G
+            self._ZY = self._ZY + sign * ZY
             self._N += sign * N
 
-    def fit(self, game_states: Sequence[np.ndarray], ridge: float) -> GameForecast:
+    def fit(self, game_states: Sequence[np.ndarray], ridge: float,
+            labels: Optional[Sequence] = None) -> GameForecast:
         """:func:`fit_forecast` of ``game_states`` (each longer than the horizon), from the
         sums of the previous call's set updated by the sequences that joined and left (the
-        same array objects are the same sequences)."""
+        same array objects are the same sequences). ``labels``: one per sequence, kept for
+        :meth:`sums` (a restart finds the members by them)."""
         if not ridge >= 0:
             raise ValueError(f'ridge: must be >= 0, got {ridge}')
-        now = {id(X): X for X in game_states}
+        labels = [None] * len(game_states) if labels is None else list(labels)
+        if len(labels) != len(game_states):
+            raise ValueError(f'labels: {len(labels)} for {len(game_states)} sequences')
+        now = {id(X): (X, lab) for X, lab in zip(game_states, labels)}
         if not now:
             raise ValueError(f'game_states: no sequence is longer than the horizon '
                              f'({self.key[0]})')
@@ -233,12 +262,46 @@ class ForecastGrams:
             self._G, self._N = None, 0
             gone, new, self._members = [], list(now), {}
         for k in gone:
-            self._apply(np.asarray(self._members.pop(k), float), -1)
+            self._apply(np.asarray(self._members.pop(k)[0], float), -1)
         for k in new:
             self._members[k] = now[k]
-            self._apply(np.asarray(now[k], float), +1)
+            self._apply(np.asarray(now[k][0], float), +1)
         H, lags, advect = self.key
         return _model(H, lags, advect, ridge, self._G, self._ZY, self._N)
+
+    def sums(self) -> Optional[GramSums]:
+        """The sums and their members' labels (None before a fit, or when a member has no
+        label). The arrays are not copied: later fits make new ones."""
+        labels = tuple(lab for _, lab in self._members.values())
+        if self._G is None or any(lab is None for lab in labels):
+            return None
+        H, lags, advect = self.key
+        return GramSums(H, lags, advect, self._G, self._ZY, int(self._N), labels)
+
+    @classmethod
+    def restored(cls, sums: GramSums, game_states: Sequence[np.ndarray]) -> 'ForecastGrams':
+        """The sums of ``sums`` with ``game_states`` (one per label, in its order) as their
+        members: the next :meth:`fit` removes and adds from there, as the one that made them
+        would have. ValueError when the arrays do not fit the structure."""
+        H, lags, advect = sums.key
+        if len(game_states) != len(sums.labels) or not game_states:
+            raise ValueError(f'{len(game_states)} sequences for {len(sums.labels)} labels')
+        n = None
+        for X in game_states:
+            if np.ndim(X) != 2 or X.shape[0] < H:
+                raise ValueError('a member is not a (T >= horizon, n) game state')
+            n = X.shape[1] if n is None else n
+        q = 1 + n * (1 + len(lags)) + (n if advect else 0)
+        G, ZY = np.asarray(sums.G, float), np.asarray(sums.ZY, float)
+        if G.shape != (H - 1, q, q) or ZY.shape != (H - 1, q, n) or int(sums.N) < 1 \
+                or not (np.all(np.isfinite(G)) and np.all(np.isfinite(ZY))):
+            raise ValueError(f'sums of shapes {G.shape}, {ZY.shape} over {sums.N} frames do '
+                             f'not fit horizon {H}, {len(lags)} lags, advect {advect}, '
+                             f'{n} zones')
+        out = cls(H, lags, advect)
+        out._members = {id(X): (X, lab) for X, lab in zip(game_states, sums.labels)}
+        out._G, out._ZY, out._N = G, ZY, int(sums.N)
+        return out
 
 
 def _model(horizon, lags, advect, ridge, G, ZY, N) -> GameForecast:
