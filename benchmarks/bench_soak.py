@@ -26,8 +26,9 @@ the node's process and of the update process, update wall time and CPU seconds (
 CPU: of the process that ran it, by psutil), the work per update (lp: pricing rounds and the
 certified gap; subgradient: double-oracle iterations), the time of a journal write (one
 sequence) and of a model save (median, p99), the start-up time (a second facade made from the
-state file: model, journal index, learning set; the stream stands meanwhile and catches up
-after it, like a node whose executor stalled) and the load average. Asserts nothing.
+state file: model, journal index, learning set, the forecast's sums; wall and CPU seconds;
+the stream stands meanwhile and catches up after it, like a node whose executor stalled) and
+the load average. Asserts nothing.
 
     python benchmarks/bench_soak.py --hours 24 --speed 25
 """
@@ -69,12 +70,13 @@ def _folder_mb(folder):
 
 
 def _start_up(config, state):
-    """Seconds to make the facade from the state file (what a node restart does)."""
-    start = time.perf_counter()
+    """Wall and CPU seconds (of this thread: the learning thread runs meanwhile) to make the
+    facade from the state file (what a node restart does)."""
+    start, cpu = time.perf_counter(), time.thread_time()
     again = OnlineAIOC(config, state_file=str(state))
-    seconds = time.perf_counter() - start
+    seconds, cpu = time.perf_counter() - start, time.thread_time() - cpu
     again.close()
-    return seconds
+    return seconds, cpu
 
 
 def _pct(a, q):
@@ -209,7 +211,7 @@ def main(argv=None):
     print(f'{"hour":>5} {"seqs":>6} {"upd":>4} {"seq/upd":>7} {"fits":>5} {"set":>4} {"journal":>7} '
           f'{"arch":>5} {"jMB":>6} {"RSS node":>8} {"RSS upd":>7} {"update s med/p99":>16} '
           f'{"CPU s med/p99":>14} {work + " med/p99":>15} {"gap med":>7} {"|w|max":>6} '
-          f'{"write ms med/p99":>16} {"save ms med/p99":>15} {"start s":>7} {"load":>5} '
+          f'{"write ms med/p99":>16} {"save ms med/p99":>15} {"start s":>7} {"CPU s":>6} {"load":>5} '
           f'{"lag s":>5} {"wall s":>6}', flush=True)
     learning = Learning(on, lp)
     learning.start()
@@ -254,7 +256,7 @@ def main(argv=None):
             records = learning.take()
             updates_total += len(records)
             st = on.status()
-            start_s = _start_up(config, state)
+            start_s, start_cpu = _start_up(config, state)
             col = lambda key: [r[key] for r in records]  # noqa: E731
             try:
                 upd_pid = on.learner.update_process_pid() if lp else None
@@ -272,7 +274,7 @@ def main(argv=None):
                   f'{_pct(col("gap"), 50):7.3f} {_pct(col("w"), 50):6.3f} '
                   f'{1e3 * _pct(writes, 50):7.2f}/{1e3 * _pct(writes, 99):<8.2f} '
                   f'{1e3 * _pct(col("save"), 50):6.2f}/{1e3 * _pct(col("save"), 99):<8.2f} '
-                  f'{start_s:7.3f} {os.getloadavg()[0]:5.1f} {lag[0]:5.1f} '
+                  f'{start_s:7.3f} {start_cpu:6.3f} {os.getloadavg()[0]:5.1f} {lag[0]:5.1f} '
                   f'{time.perf_counter() - wall0:6.0f}', flush=True)
             if learning.error:
                 print(f'update failed: {learning.error}', flush=True)

@@ -241,6 +241,7 @@ class ForecastGrams:
             self._ZY = self._ZY + sign * ZY
             self._N += sign * N
 
+    @one_blas_thread
     def fit(self, game_states: Sequence[np.ndarray], ridge: float,
             labels: Optional[Sequence] = None) -> GameForecast:
         """:func:`fit_forecast` of ``game_states`` (each longer than the horizon), from the
