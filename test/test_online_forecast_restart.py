@@ -110,8 +110,12 @@ def test_members_that_left_the_set_since_the_save_are_read_back_from_the_journal
     designs[0] = 0
     again = _node(path)
     assert [s.name for s in again.learner.sequences] == ['s3', 's4', 'late0', 'late1']
-    assert designs[0] == 4                    # two subtracted, two added; not the whole set
     assert again.relearn_pending == 2
+    # In force: the saved forecast, as w is the saved one (both learn the late ones next).
+    assert designs[0] == 0
+    np.testing.assert_array_equal(again.learner.forecast.coef, on.learner.forecast.coef)
+    again.relearn()
+    assert designs[0] == 4                    # two subtracted, two added; not the whole set
     on.learn(late)                            # the node that did not stop, at the same set
     np.testing.assert_array_equal(again.learner.forecast.coef, on.learner.forecast.coef)
 

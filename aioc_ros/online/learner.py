@@ -127,9 +127,11 @@ class OnlineLearner(ScheduledLearning, UpdateProcessClient):
                   entry_ids: Optional[Sequence[Optional[int]]] = None,
                   settings: Optional[dict] = None,
                   forecast_grams: Optional[ForecastGrams] = None) -> None:
-        """``forecast_grams``: the ridge forecast's sums as saved with the model (restored
-        over these sequences and those that left since), used when the settings call for
-        their structure; otherwise the forecast is summed afresh."""
+        """``forecast_grams``: the ridge forecast's sums as saved with the model, over the
+        members they were saved with (some may have left ``sequences`` since): the forecast
+        in force is theirs, as w is the saved one, when the settings call for their
+        structure, and the next update moves them to the set; otherwise the forecast is
+        summed over ``sequences``."""
         if forecast_grams is not None:
             self._forecast_grams = forecast_grams
         self.sequences = list(sequences)
@@ -139,7 +141,8 @@ class OnlineLearner(ScheduledLearning, UpdateProcessClient):
         with self._lock:
             self.accumulator = np.asarray(accumulator, float).copy()
             self.updates = int(updates)
-        self._install(dict(settings or {}), np.asarray(weights, float))
+        self._install(dict(settings or {}), np.asarray(weights, float),
+                      as_saved=forecast_grams is not None)
 
     def reconfigure(self, config: LearnerConfig) -> None:
         """New parameters; a new learner embodiment or window invalidates the built
@@ -154,8 +157,10 @@ class OnlineLearner(ScheduledLearning, UpdateProcessClient):
             self._install(self.settings)
 
     # settings
-    def _forecast_for(self, settings: dict) -> GameForecast:
-        """The forecast the settings call for, fitted on every demonstration."""
+    def _forecast_for(self, settings: dict, as_saved: bool = False) -> GameForecast:
+        """The forecast the settings call for, fitted on every demonstration (``as_saved``:
+        on the members of the sums restored with the model, when their structure is the
+        settings')."""
         c = self.config
         H = c.horizon
         members = [(s.game_state, e) for s, e in zip(self.sequences, self.entry_ids)
@@ -178,11 +183,14 @@ class OnlineLearner(ScheduledLearning, UpdateProcessClient):
         key = (int(H), tuple(int(l) for l in lags), int(advect))
         if self._forecast_grams is None or self._forecast_grams.key != key:
             self._forecast_grams = ForecastGrams(H, lags, int(advect))
+        elif as_saved:
+            return self._forecast_grams.solve(ridge)
         return self._forecast_grams.fit(games, ridge, [e for _, e in members])
 
-    def _install(self, settings: dict, weights: Optional[np.ndarray] = None) -> None:
+    def _install(self, settings: dict, weights: Optional[np.ndarray] = None,
+                 as_saved: bool = False) -> None:
         """New settings (and the w fitted with them) in force together."""
-        forecast = self._forecast_for(settings)
+        forecast = self._forecast_for(settings, as_saved)
         sums = self._forecast_grams.sums() if forecast.kind == 'ridge' else None
         window = self.config.resolve(settings)['game_state_window']
         with self._lock:

@@ -39,7 +39,8 @@ class JournaledLearning:
     """What both facades share: persistence, the hand-over of finished sequences, and the
     /diagnostics figures they have in common. The facade provides ``self.learner`` (with
     ``feature_names``, ``set_state``, ``add``, ``update``, ``close``, ``sequences``,
-    ``entry_ids``, ``settings``, ``accumulator``, ``updates``, ``dropped``), ``self.config``
+    ``entry_ids``, ``settings``, ``accumulator``, ``updates``, ``dropped``; the camera's also
+    ``forecast_sums``, saved with the model, and ``set_state(forecast_grams=)``), ``self.config``
     (``learn``, ``max_demonstrations``), ``self.rejections``, ``self.demonstrations`` (a
     :class:`~aioc_ros.online.cutting.SequenceCutter`), ``self._lock`` and :meth:`_migrate`."""
 

@@ -270,6 +270,14 @@ class ForecastGrams:
         H, lags, advect = self.key
         return _model(H, lags, advect, ridge, self._G, self._ZY, self._N)
 
+    def solve(self, ridge: float) -> GameForecast:
+        """The forecast of the sums as they are (the members of the last :meth:`fit`, or of
+        :meth:`restored`): one solve per step, no design."""
+        if self._G is None:
+            raise ValueError('nothing summed yet')
+        H, lags, advect = self.key
+        return _model(H, lags, advect, ridge, self._G, self._ZY, self._N)
+
     def sums(self) -> Optional[GramSums]:
         """The sums and their members' labels (None before a fit, or when a member has no
         label). The arrays are not copied: later fits make new ones."""
