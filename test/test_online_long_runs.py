@@ -115,6 +115,31 @@ def test_the_node_journal_stays_within_budget_and_restarts_with_every_learned_se
     assert _names(again) == ['s09', 's10', 's11'] and again.relearn_pending == 0
 
 
+def test_demonstrations_journaled_between_updates_keep_the_journal_within_budget(tmp_path):
+    """Entries accepted while an update runs are protected (not learned): the oldest segments
+    make room for them when they are written, not only at the next compaction."""
+    path = tmp_path / 'learner.npz'
+    on = OnlineAIOC(_config(max_demonstrations=3), state_file=str(path))
+    on.journal.segment_entries = 2
+    one = on.journal.bytes
+    on.learn(_sequence(40, 0, 's00'))
+    one = on.journal.bytes - one
+    for i in range(1, 9):
+        on.learn(_sequence(40, i, f's{i:02d}'))
+    on.set_journal_budget(7.5 * one / 1e6)       # the learning set, some segments, some room
+    on.compact_journal()
+    assert on.journal.archived_entries > 0 and on.journal.bytes <= on.journal.max_bytes
+    before = on.journal.ids()
+    for i in range(9, 12):                        # accepted, not learned yet
+        assert on.journal_sequence(_sequence(40, i, f's{i:02d}')) is not None
+        assert on.journal.bytes <= on.journal.max_bytes
+    st = on.status()
+    assert st['journal_removed'] > 0 and st['journal_mb'] <= st['journal_max_mb']
+    kept = on.journal.ids()
+    assert set(on.learner.entry_ids) <= set(kept)                 # the learning set
+    assert kept[-3:] == [before[-1] + k for k in (1, 2, 3)]       # and the unlearned ones
+
+
 def test_start_up_reads_the_learning_set_and_what_is_not_learned_only(tmp_path, monkeypatch):
     path = tmp_path / 'learner.npz'
     on = OnlineAIOC(_config(max_demonstrations=3), state_file=str(path))

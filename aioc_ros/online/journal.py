@@ -404,13 +404,29 @@ class Journal:
             fsync_folder(self.folder)
             done['archived'] += len(ok)
         with self._lock:
-            while self._segments and self.bytes > self.max_bytes:
-                first, last, count, _b, name = self._segments.pop(0)
-                _remove(os.path.join(self.archive, name))
-                self.removed += count
-                done['removed'] += count
+            done['removed'] = self._trim()
             self.over_budget = self.bytes > self.max_bytes
         return done
+
+    def trim(self) -> int:
+        """The budget between compactions (after an append): while the journal is larger
+        than its budget its oldest segments go, as :meth:`compact` removes them (nothing is
+        written, so it is cheap enough for the thread that journals). Without it the entries
+        accepted while an update runs (protected: not yet learned) took the journal over its
+        budget by their size until the next compaction. Returns the entries removed."""
+        if self.max_bytes <= 0:
+            return 0
+        with self._lock:
+            return self._trim()
+
+    def _trim(self) -> int:
+        removed = 0
+        while self._segments and self.bytes > self.max_bytes:
+            first, last, count, _b, name = self._segments.pop(0)
+            _remove(os.path.join(self.archive, name))
+            self.removed += count
+            removed += count
+        return removed
 
     def migrated_sources(self) -> dict:
         """``{source: id}`` of the entries migrated from the old state file (so that a

@@ -8,10 +8,11 @@ task its name, and for the camera the ridge forecast's sums with their members' 
 rewritten atomically after each update; on start the journal is reloaded, the newest
 ``max_demonstrations`` form the learning set, what the model had not learned is relearned
 (:meth:`JournaledLearning.relearn`), and entries that do not load are set aside and counted.
-The forecast sums are restored, not recomputed (a start-up that does not grow with the
-learning set, and forecasts equal to the bit to those before the restart); members that left
-the learning set since the save are read back from the journal to be subtracted, and sums that
-cannot be restored (a file without them, a member gone) are summed afresh. A model file or journal of another task is refused (ForeignModel,
+The forecast sums are restored, not recomputed (no design per demonstration at start-up, and
+the forecast in force is the one before the restart, to the bit, as w is, until the update
+that learns what was not learned); members that left the learning set since the save are read
+back from the journal for that update to subtract, and sums that cannot be restored (a file
+without them, a member gone) are summed afresh over the learning set. A model file or journal of another task is refused (ForeignModel,
 ForeignJournal) and left as it is.
 """
 from __future__ import annotations
@@ -220,6 +221,7 @@ class JournaledLearning:
                 self.rejections.add('demonstration', 'journal_failed')
                 return None
             self._journal_times.append(time.perf_counter() - start)
+            self.compaction['removed'] += self.journal.trim()
             if not learned:       # until the learner takes it (bounded by the work queue)
                 self._journaled[id(seq)] = (seq, entry)
             return entry
