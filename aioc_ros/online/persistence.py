@@ -12,8 +12,8 @@ The forecast sums are restored, not recomputed (no design per demonstration at s
 the forecast in force is the one before the restart, to the bit, as w is, until the update
 that learns what was not learned); members that left the learning set since the save are read
 back from the journal for that update to subtract, and sums that cannot be restored (a file
-without them, a member gone) are summed afresh over the learning set. A model file or journal of another task is refused (ForeignModel,
-ForeignJournal) and left as it is.
+without them, a member gone) are summed afresh over the learning set. A model file or
+journal of another task is refused (ForeignModel, ForeignJournal) and left as it is.
 """
 from __future__ import annotations
 

@@ -270,6 +270,7 @@ class ForecastGrams:
         H, lags, advect = self.key
         return _model(H, lags, advect, ridge, self._G, self._ZY, self._N)
 
+    @one_blas_thread
     def solve(self, ridge: float) -> GameForecast:
         """The forecast of the sums as they are (the members of the last :meth:`fit`, or of
         :meth:`restored`): one solve per step, no design."""
