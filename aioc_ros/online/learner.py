@@ -14,7 +14,7 @@ from ..tasks.camera.sequences import CameraSequence
 from ..tasks import camera
 from .config import LearnerConfig
 from .demonstrations import node_demonstration
-from ..tasks.camera.forecast import LAGS, ForecastGrams, GameForecast, hold_forecast
+from ..tasks.camera.forecast import LAGS, ForecastGrams, GameForecast, GramSums, hold_forecast
 from .schedule import ScheduledLearning
 from .selection import fit_forecast_validated, select_job
 from .update_process import NODE_PRICE_LIMIT, UpdateAbandoned, UpdateProcessClient, fit_lp_job
@@ -96,6 +96,10 @@ class OnlineLearner(ScheduledLearning, UpdateProcessClient):
         self._lock = threading.Lock()      # guards weights for readers on other threads
         self._init_update_process()
         self.forecast: GameForecast = hold_forecast(config.horizon)
+        # The ridge forecast's sums behind ``forecast`` (None: hold, or a member without a
+        # journal entry), saved with the model so that a restart need not sum the set again.
+        self.forecast_sums: Optional[GramSums] = None
+        self._forecast_grams: Optional[ForecastGrams] = None
         # Where the one-LP fits save their progress (update_process.FitCheckpoint; the
         # facade puts it next to the model file): a fit cut short by a kill resumes there.
         self.fit_checkpoint: Optional[str] = None
@@ -119,14 +123,20 @@ class OnlineLearner(ScheduledLearning, UpdateProcessClient):
             return self.weights.copy()
 
     def _restore(self, weights: np.ndarray, accumulator: np.ndarray, updates: int,
-                 settings: dict) -> None:
-        # (set_state's part for the camera: the demonstrations are built again when used)
+                 settings: dict, forecast_grams: Optional[ForecastGrams] = None) -> None:
+        """set_state's part for the camera (the demonstrations are built again when used).
+        ``forecast_grams``: the ridge forecast's sums as saved with the model, over the
+        members they were saved with (some may have left the set since): the forecast in force
+        is theirs, as w is the saved one, when the settings call for their structure, and the
+        next update moves them to the set; otherwise the forecast is summed over the set."""
+        if forecast_grams is not None:
+            self._forecast_grams = forecast_grams
         self._demos = [None] * len(self.sequences)
         self._sets = [None] * len(self.sequences)
         with self._lock:
             self.accumulator = np.asarray(accumulator, float).copy()
             self.updates = updates
-        self._install(settings, np.asarray(weights, float))
+        self._install(settings, np.asarray(weights, float), as_saved=forecast_grams is not None)
 
     def reconfigure(self, config: LearnerConfig) -> None:
         """New parameters; a new learner embodiment or window invalidates the built
@@ -141,11 +151,15 @@ class OnlineLearner(ScheduledLearning, UpdateProcessClient):
             self._install(self.settings)
 
     # settings
-    def _forecast_for(self, settings: dict) -> GameForecast:
-        """The forecast the settings call for, fitted on every demonstration."""
+    def _forecast_for(self, settings: dict, as_saved: bool = False) -> GameForecast:
+        """The forecast the settings call for, fitted on every demonstration (``as_saved``:
+        on the members of the sums restored with the model, when their structure is the
+        settings')."""
         c = self.config
         H = c.horizon
-        games = [s.game_state for s in self.sequences if len(s) >= H]
+        members = [(s.game_state, e) for s, e in zip(self.sequences, self.entry_ids)
+                   if len(s) >= H]
+        games = [X for X, _ in members]
         if c.resolve(settings)['forecast'] != 'ridge' or not games:
             return hold_forecast(H)
         ridge = settings.get('forecast_ridge')
@@ -161,13 +175,17 @@ class OnlineLearner(ScheduledLearning, UpdateProcessClient):
         # Summed Gram matrices kept between updates: a refit costs the sequences that joined
         # and left, not the whole set (a full refit grew the update with the set).
         key = (int(H), tuple(int(l) for l in lags), int(advect))
-        if getattr(self, '_forecast_grams', None) is None or self._forecast_grams.key != key:
+        if self._forecast_grams is None or self._forecast_grams.key != key:
             self._forecast_grams = ForecastGrams(H, lags, int(advect))
-        return self._forecast_grams.fit(games, ridge)
+        elif as_saved:
+            return self._forecast_grams.solve(ridge)
+        return self._forecast_grams.fit(games, ridge, [e for _, e in members])
 
-    def _install(self, settings: dict, weights: Optional[np.ndarray] = None) -> None:
+    def _install(self, settings: dict, weights: Optional[np.ndarray] = None,
+                 as_saved: bool = False) -> None:
         """New settings (and the w fitted with them) in force together."""
-        forecast = self._forecast_for(settings)
+        forecast = self._forecast_for(settings, as_saved)
+        sums = self._forecast_grams.sums() if forecast.kind == 'ridge' else None
         window = self.config.resolve(settings)['game_state_window']
         with self._lock:
             if window != self.config.resolve(self.settings)['game_state_window']:
@@ -175,6 +193,7 @@ class OnlineLearner(ScheduledLearning, UpdateProcessClient):
                 self._sets = [None] * len(self.sequences)
             self.settings = settings
             self.forecast = forecast
+            self.forecast_sums = sums
             if weights is not None:
                 self.weights = np.asarray(weights, float).copy()
 

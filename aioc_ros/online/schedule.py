@@ -76,13 +76,15 @@ class ScheduledLearning:
 
     def set_state(self, weights, accumulator, updates: int, sequences: Sequence, *,
                   entry_ids: Optional[Sequence[Optional[int]]] = None,
-                  settings: Optional[dict] = None) -> None:
+                  settings: Optional[dict] = None, **saved) -> None:
         """The learner as a restart restores it: w, the accumulator, the update count, the
-        learning set with each one's journal entry, and the settings saved with the model."""
+        learning set with each one's journal entry, and the settings saved with the model;
+        ``saved``: what else a learner keeps with its model (the camera's forecast sums,
+        ``forecast_grams``), handed to its ``_restore``."""
         self.sequences = list(sequences)
         self.entry_ids = (list(entry_ids) if entry_ids is not None
                           else [None] * len(self.sequences))
-        self._restore(weights, accumulator, int(updates), dict(settings or {}))
+        self._restore(weights, accumulator, int(updates), dict(settings or {}), **saved)
 
     # -- what the schedule says ----------------------------------------------------------
     @property
