@@ -61,7 +61,7 @@ def _commands(on, X, t0=100.0):
         on.on_game_state(X[k], t)
         if k % 6 == 5:
             cmd = on.control(t)
-            out.append(np.r_[cmd.pan_deg, cmd.plan.pan_deg])
+            out.append(np.r_[cmd.pan_deg, cmd.plan.output.positions[:, 0]])
     return np.array(out)
 
 
