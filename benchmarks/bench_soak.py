@@ -57,7 +57,8 @@ FR = 60.0
 SETTINGS = {'forecast_ridge': 1e-3, 'forecast_lags': [1, 2, 4, 8, 16], 'forecast_advect': 16}
 
 
-def _sequence(rng, frames, name):
+def soak_sequence(rng, frames: int, name: str) -> CameraSequence:
+    """One simulated demonstration: X a clipped random walk, the pan one too."""
     X = np.clip(0.5 + np.cumsum(rng.normal(0, 0.03, (frames, 14)), axis=0), 0, 1)
     pan = np.clip(np.cumsum(rng.normal(0, 0.6, frames)), -25, 25)
     return CameraSequence(X, pan, name=name)
@@ -232,7 +233,7 @@ def main(argv=None):
         lag[0] = max(lag[0], -ahead)
 
     while t < end:
-        seq = _sequence(rng, frames, f'soak_{k:06d}')
+        seq = soak_sequence(rng, frames, f'soak_{k:06d}')
         on.on_marker(f'begin {seq.name}', t)
         for j in range(frames):
             if j % 30 == 0:

@@ -31,18 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from aioc_ros.online import LearnerConfig, OnlineAIOC  # noqa: E402
 from aioc_ros.online.store import ModelStore  # noqa: E402
 from aioc_ros.tasks.camera.forecast import ForecastGrams  # noqa: E402
-from aioc_ros.tasks.camera.sequences import CameraSequence  # noqa: E402
-
-FR = 60.0
-# The soak's settings (benchmarks/bench_soak.py): what a selection records, fixed.
-SETTINGS = {'forecast_ridge': 1e-3, 'forecast_lags': [1, 2, 4, 8, 16], 'forecast_advect': 16}
-
-
-def _sequence(rng, frames, name):
-    X = np.clip(0.5 + np.cumsum(rng.normal(0, 0.03, (frames, 14)), axis=0), 0, 1)
-    pan = np.clip(np.cumsum(rng.normal(0, 0.6, frames)), -25, 25)
-    return CameraSequence(X, pan, name=name)
-
+from bench_soak import FR, SETTINGS, soak_sequence  # noqa: E402  (the soak's demonstrations)
 
 def _config(n):
     return LearnerConfig(game_state_window=60, lp_bound=1.0, game_forecast='ridge',
@@ -55,7 +44,7 @@ def _write_state(folder: Path, n: int, frames: int, pending: int, seed: int):
     rng = np.random.default_rng(seed)
     state = folder / 'learner.npz'
     on = OnlineAIOC(_config(n), state_file=str(state))
-    seqs = [_sequence(rng, frames, f's{k:04d}') for k in range(n)]
+    seqs = [soak_sequence(rng, frames, f's{k:04d}') for k in range(n)]
     ids = [on.journal_sequence(s) for s in seqs]
     K = len(on.learner.feature_names)
     w = np.random.default_rng(seed + 1).normal(0, 0.1, K)
@@ -67,7 +56,7 @@ def _write_state(folder: Path, n: int, frames: int, pending: int, seed: int):
         on.save()
         saves.append(on.model_save_seconds)
     for k in range(pending):
-        on.journal_sequence(_sequence(rng, frames, f'late{k:04d}'))
+        on.journal_sequence(soak_sequence(rng, frames, f'late{k:04d}'))
     on.close()
     return float(np.median(saves)), state.stat().st_size
 

@@ -95,13 +95,20 @@ def test_a_compaction_interrupted_after_the_rename_is_finished_at_start(tmp_path
     assert not os.path.exists(os.path.join(folder, '00000001.npz'))
 
 
-def test_the_node_journal_stays_within_budget_and_restarts_with_every_learned_set(tmp_path):
-    path = tmp_path / 'learner.npz'
+def _small_journal_node(path):
+    """A node keeping 3 demonstrations, journal segments of 2 entries, one demonstration
+    learned; and the bytes that one took in the journal."""
     on = OnlineAIOC(_config(max_demonstrations=3), state_file=str(path))
     on.journal.segment_entries = 2
-    one = on.journal.bytes
+    before = on.journal.bytes
     on.learn(_sequence(40, 0, 's00'))
-    one = on.journal.bytes - one
+    return on, on.journal.bytes - before
+
+
+
+def test_the_node_journal_stays_within_budget_and_restarts_with_every_learned_set(tmp_path):
+    path = tmp_path / 'learner.npz'
+    on, one = _small_journal_node(path)
     on.set_journal_budget(6.5 * one / 1e6)       # the learning set and a few segments
     for i in range(1, 12):
         on.learn(_sequence(40, i, f's{i:02d}'))
@@ -119,11 +126,7 @@ def test_demonstrations_journaled_between_updates_keep_the_journal_within_budget
     """Entries accepted while an update runs are protected (not learned): the oldest segments
     make room for them when they are written, not only at the next compaction."""
     path = tmp_path / 'learner.npz'
-    on = OnlineAIOC(_config(max_demonstrations=3), state_file=str(path))
-    on.journal.segment_entries = 2
-    one = on.journal.bytes
-    on.learn(_sequence(40, 0, 's00'))
-    one = on.journal.bytes - one
+    on, one = _small_journal_node(path)
     for i in range(1, 9):
         on.learn(_sequence(40, i, f's{i:02d}'))
     on.set_journal_budget(7.5 * one / 1e6)       # the learning set, some segments, some room
