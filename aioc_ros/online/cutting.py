@@ -50,9 +50,10 @@ from typing import Any, List, Optional
 # closed anyway (the operator's stream stopped without an 'end').
 MARKED_SILENCE_S = 5.0
 
+
 @dataclass
 class PendingMarker:
-    """A marker waiting for the frames stamped before it."""
+    """A marker waiting for a frame that arrived after it."""
 
     kind: str                          # 'begin' or 'end'
     name: str
@@ -200,21 +201,25 @@ class SequenceCutter:
         if arrival is not None and math.isfinite(arrival):
             self._pending.append(PendingMarker(kind, name, float(arrival), recv))
             return True
-        self._flush_markers(self._finished)      # after those received before it
+        self._place_markers(None, self._finished)      # after those received before it
+        o = self._open
         if kind == 'begin':
-            o = self._open
-            if o is not None and not o.marked and o.first_recv is not None \
-                    and recv - o.first_recv <= self.config.marker_grace_s:
-                # The marker came after the sequence's first frames: they belong to it.
-                o.name, o.marked = name or o.name, True
-            else:
-                self._begin(name, self._finished)
-        elif self._open is not None:
+            self._begin(name, self._finished,
+                        None if o is None or o.first_recv is None else recv - o.first_recv)
+        elif o is not None:
             # Frames of this sequence may still be in flight on the other topics.
-            self._open.close_at = recv + self.config.marker_grace_s
+            o.close_at = recv + self.config.marker_grace_s
         return True
 
-    def _begin(self, name: str, finished: list) -> None:
+    def _begin(self, name: str, finished: list, since_first: Optional[float] = None) -> None:
+        """A ``begin``: it names the open unnamed sequence when that started at most
+        ``marker_grace_s`` before it (``since_first``: the first frame came first, topics are
+        not ordered with each other), else it opens a new one."""
+        o = self._open
+        if o is not None and not o.marked and since_first is not None \
+                and since_first <= self.config.marker_grace_s:
+            o.name, o.marked = name or o.name, True
+            return
         self._close(finished)
         self._counter += 1
         self._open = OpenSequence(name=name or f'seq_{self._counter:04d}', marked=True)
@@ -225,6 +230,8 @@ class SequenceCutter:
         ``begin`` that arrived before it (or with it: a bag's marker is written before the
         first frame it stamps alike), an ``end`` more than ``marker_grace_s`` before it, and
         every marker received before a due one."""
+        if not self._pending:
+            return
         grace = self.config.marker_grace_s
         due = len(self._pending) if arrival is None else max(
             (k + 1 for k, m in enumerate(self._pending)
@@ -239,9 +246,6 @@ class SequenceCutter:
             self._apply_marker(m, finished)
         del self._pending[:due]
 
-    def _flush_markers(self, finished: list) -> None:
-        self._place_markers(None, finished)
-
     def _apply_marker(self, m: PendingMarker, finished: list) -> None:
         """A marker placed by arrival takes effect: every frame that came before it is in."""
         if m.kind == 'end':
@@ -249,12 +253,8 @@ class SequenceCutter:
                 self._close(finished)
             return
         o = self._open
-        if o is not None and not o.marked and o.first_arrival is not None \
-                and m.arrival - o.first_arrival <= self.config.marker_grace_s:
-            # The marker came after the sequence's first frames: they belong to it.
-            o.name, o.marked = m.name or o.name, True
-            return
-        self._begin(m.name, finished)
+        self._begin(m.name, finished, None if o is None or o.first_arrival is None
+                    else m.arrival - o.first_arrival)
 
     # closing
     def poll(self, now: float) -> list:
@@ -266,7 +266,7 @@ class SequenceCutter:
         take effect once the frames have been silent for ``marker_grace_s``."""
         if self._pending and now - max(self._pending[-1].recv, self._last_frame_recv or -math.inf) \
                 >= self.config.marker_grace_s:
-            self._flush_markers(self._finished)
+            self._place_markers(None, self._finished)
         o = self._open
         silence = max(self.config.gap_s, MARKED_SILENCE_S) \
             if o is not None and o.marked and o.close_at is None else self.config.gap_s
